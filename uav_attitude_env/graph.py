@@ -1,0 +1,163 @@
+"""Directed communication graph of the followers and the leader pinning.
+
+Conventions (SPEC errata 1, 2, 6):
+
+* ``A = [a_ij]``, ``a_ii = 0``, ``a_ij > 0`` ⇔ follower *i* receives from follower *j*.
+* ``L = D − A`` with ``D = diag(Σ_j a_ij)`` the in-degree, so ``L·1 = 0``.
+* ``b_i > 0`` ⇔ follower *i* receives from the leader; ``B = diag(b)``.
+* Assumption 1 of the paper: the augmented graph has a directed spanning tree rooted at
+  the leader, i.e. every follower is reachable from the leader. Then ``L + B`` is a
+  nonsingular M-matrix (all eigenvalues have positive real part).
+
+Followers are indexed from 0 here and named ``follower_<i>`` at the API boundary.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "laplacian",
+    "validate_graph",
+    "unreachable_followers",
+    "paper_ring",
+    "chain",
+    "ring",
+    "star",
+    "random_spanning_digraph",
+    "jacobi_spectral_radius",
+]
+
+
+def laplacian(adjacency: ArrayLike) -> NDArray[np.float64]:
+    """``L = D − A`` with ``D`` the in-degree (row sums), shape ``(..., N, N)``."""
+    A = np.asarray(adjacency, dtype=np.float64)
+    return np.einsum("...ij->...i", A)[..., :, None] * np.eye(A.shape[-1]) - A
+
+
+def unreachable_followers(adjacency: ArrayLike, pinning: ArrayLike) -> list[int]:
+    """Indices of followers with no directed path from the leader."""
+    A = np.asarray(adjacency, dtype=np.float64)
+    b = np.asarray(pinning, dtype=np.float64)
+    reached = b > 0
+    frontier = list(np.flatnonzero(reached))
+    while frontier:
+        j = frontier.pop()
+        # followers i that receive from j
+        for i in np.flatnonzero((A[:, j] > 0) & ~reached):
+            reached[i] = True
+            frontier.append(i)
+    return [int(i) for i in np.flatnonzero(~reached)]
+
+
+def validate_graph(adjacency: ArrayLike, pinning: ArrayLike, field: str = "adjacency") -> None:
+    """Raise ``ValueError`` naming the problem if ``(A, b)`` is not a valid leader graph.
+
+    Checks shape ``(N, N)`` and ``(N,)``, finiteness, non-negative weights, zero diagonal,
+    and that every follower is reachable from the leader (Assumption 1).
+    """
+    A = np.asarray(adjacency, dtype=np.float64)
+    b = np.asarray(pinning, dtype=np.float64)
+    if A.ndim != 2 or A.shape[0] != A.shape[1]:
+        raise ValueError(f"{field}: expected a square (N, N) matrix, got shape {A.shape}")
+    n = A.shape[0]
+    if b.shape != (n,):
+        raise ValueError(f"pinning: expected shape ({n},) to match adjacency, got {b.shape}")
+    if not np.all(np.isfinite(A)):
+        raise ValueError(f"{field}: contains NaN or inf")
+    if not np.all(np.isfinite(b)):
+        raise ValueError("pinning: contains NaN or inf")
+    if np.any(A < 0):
+        raise ValueError(f"{field}: edge weights must be >= 0")
+    if np.any(b < 0):
+        raise ValueError("pinning: weights must be >= 0")
+    if np.any(np.diag(A) != 0):
+        raise ValueError(f"{field}: self-loops are not allowed (diagonal must be zero)")
+    bad = unreachable_followers(A, b)
+    if bad:
+        names = ", ".join(f"follower_{i}" for i in bad)
+        raise ValueError(
+            f"{field}/pinning: no directed spanning tree from the leader "
+            f"(paper Assumption 1); unreachable: {names}"
+        )
+
+
+def paper_ring() -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Eq. (27) with its transpose applied and ``b = (1, 0, 0, 0)`` (SPEC erratum 6, A1).
+
+    ``a_14 = a_21 = a_32 = a_43 = 1`` (1-based): information flows 1→2→3→4→1.
+    """
+    L = np.array([[1, -1, 0, 0], [0, 1, -1, 0], [0, 0, 1, -1], [-1, 0, 0, 1]], float).T
+    A = np.diag(np.diag(L)) - L
+    return A, np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def ring(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Directed ring 0→1→…→n−1→0, leader pins follower 0. ``paper_ring()`` for n = 4."""
+    _check_n(n)
+    A = np.zeros((n, n))
+    if n > 1:
+        for i in range(n):
+            A[i, (i - 1) % n] = 1.0
+    b = np.zeros(n)
+    b[0] = 1.0
+    return A, b
+
+
+def chain(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Directed chain leader→0→1→…→n−1."""
+    _check_n(n)
+    A = np.zeros((n, n))
+    for i in range(1, n):
+        A[i, i - 1] = 1.0
+    b = np.zeros(n)
+    b[0] = 1.0
+    return A, b
+
+
+def star(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Follower 0 is pinned and every other follower receives from it."""
+    _check_n(n)
+    A = np.zeros((n, n))
+    A[1:, 0] = 1.0
+    b = np.zeros(n)
+    b[0] = 1.0
+    return A, b
+
+
+def random_spanning_digraph(
+    rng: np.random.Generator, n: int, edge_prob: float = 0.3, pin_prob: float = 0.25
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Seeded random digraph that always contains a spanning tree rooted at the leader.
+
+    A random tree is grown first (each new follower receives from a random earlier one,
+    in a random order), then extra edges appear with probability ``edge_prob`` and extra
+    leader pins with probability ``pin_prob``. Weights are 1.
+    """
+    _check_n(n)
+    if not (0.0 <= edge_prob <= 1.0 and 0.0 <= pin_prob <= 1.0):
+        raise ValueError("random_spanning_digraph: probabilities must lie in [0, 1]")
+    order = rng.permutation(n)
+    A = np.zeros((n, n))
+    b = np.zeros(n)
+    b[order[0]] = 1.0
+    for k in range(1, n):
+        A[order[k], order[rng.integers(0, k)]] = 1.0
+    extra = rng.random((n, n)) < edge_prob
+    np.fill_diagonal(extra, False)
+    A[extra] = 1.0
+    b[rng.random(n) < pin_prob] = 1.0
+    return A, b
+
+
+def jacobi_spectral_radius(adjacency: ArrayLike, pinning: ArrayLike) -> float:
+    """``ρ((D + B)⁻¹ A)``: the neighbour-only iteration of law (J) converges iff < 1."""
+    A = np.asarray(adjacency, dtype=np.float64)
+    db = A.sum(axis=1) + np.asarray(pinning, dtype=np.float64)
+    return float(np.max(np.abs(np.linalg.eigvals(A / db[:, None]))))
+
+
+def _check_n(n: int) -> None:
+    if int(n) != n or n < 1:
+        raise ValueError(f"num_followers must be an integer >= 1, got {n}")

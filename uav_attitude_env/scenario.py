@@ -1,0 +1,587 @@
+"""Scenarios: frozen, validated data that fully define a run.
+
+A :class:`Scenario` holds the followers' true and nominal inertia, the communication graph,
+the disturbance model, the leader reference, the initial-state distribution, the time
+discretisation, actuator and divergence limits, sensor noise and reward weights. A scenario
+with a :class:`Randomization` is a *family*: :meth:`Scenario.sample` draws a concrete
+scenario from the episode's generator (domain randomisation).
+
+Named scenarios live in one table, :data:`SCENARIOS`; use :func:`make_scenario`.
+Controllers never see a scenario: they get :meth:`Scenario.nominal`, a
+:class:`NominalModel` with no truth fields.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uav_attitude_env import graph as _graph
+from uav_attitude_env import quaternion as quat
+from uav_attitude_env.disturbances import (
+    DisturbanceModel,
+    paper_disturbance,
+    random_sinusoid_disturbance,
+)
+from uav_attitude_env.dynamics import SinusoidParams
+
+__all__ = [
+    "Scenario",
+    "NominalModel",
+    "LeaderReference",
+    "InitialStateSpec",
+    "RewardWeights",
+    "SensorNoise",
+    "Randomization",
+    "SCENARIOS",
+    "list_scenarios",
+    "make_scenario",
+    "PAPER_INERTIA",
+]
+
+
+def _frozen_array(x, name: str, shape: tuple[int, ...] | None = None) -> NDArray[np.float64]:
+    try:
+        a = np.array(x, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{name}: not a numeric array ({e})") from None
+    if shape is not None and a.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: contains NaN or inf")
+    a.setflags(write=False)
+    return a
+
+
+def _check_spd(J: NDArray, name: str) -> None:
+    for i, Ji in enumerate(J):
+        asym = np.max(np.abs(Ji - Ji.T))
+        if asym > 1e-9 * max(1.0, np.max(np.abs(Ji))):
+            raise ValueError(
+                f"{name}: follower {i} inertia is not symmetric (max |J - J^T| = {asym:.3g}); "
+                "the paper's (28) must be symmetrised, see SPEC erratum 7"
+            )
+        lam = np.linalg.eigvalsh(Ji)
+        if lam[0] <= 0:
+            raise ValueError(
+                f"{name}: follower {i} inertia is not positive definite (eigenvalues {lam})"
+            )
+
+
+@dataclass(frozen=True, eq=False)
+class LeaderReference:
+    """Virtual leader: ``Q_d(0)`` and ``ω_d(t) = offset + Σ_k a_k sin(ν_k t + φ_k)``.
+
+    ``ω_d`` and its analytic derivative are in the leader frame, rad/s and rad/s².
+    Shapes: ``initial_attitude (4,)``, ``amplitude/frequency/phase (3, K)``, ``offset (3,)``.
+    """
+
+    kind: str = "constant"
+    initial_attitude: NDArray[np.float64] = field(default_factory=lambda: quat.IDENTITY.copy())
+    amplitude: NDArray[np.float64] = field(default_factory=lambda: np.zeros((3, 1)))
+    frequency: NDArray[np.float64] = field(default_factory=lambda: np.zeros((3, 1)))
+    phase: NDArray[np.float64] = field(default_factory=lambda: np.zeros((3, 1)))
+    offset: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self) -> None:
+        q = _frozen_array(self.initial_attitude, "leader.initial_attitude", (4,))
+        if abs(np.linalg.norm(q) - 1.0) > 1e-6:
+            raise ValueError(f"leader.initial_attitude: not a unit quaternion (norm {np.linalg.norm(q)})")
+        object.__setattr__(self, "initial_attitude", q)
+        amp = _frozen_array(self.amplitude, "leader.amplitude")
+        if amp.ndim != 2 or amp.shape[0] != 3:
+            raise ValueError(f"leader.amplitude: expected shape (3, K), got {amp.shape}")
+        object.__setattr__(self, "amplitude", amp)
+        for n in ("frequency", "phase"):
+            object.__setattr__(self, n, _frozen_array(getattr(self, n), f"leader.{n}", amp.shape))
+        object.__setattr__(self, "offset", _frozen_array(self.offset, "leader.offset", (3,)))
+
+    def params(self) -> SinusoidParams:
+        return SinusoidParams(self.amplitude, self.frequency, self.phase, self.offset)
+
+    @classmethod
+    def constant(cls, attitude=None) -> LeaderReference:
+        """Constant desired attitude (the paper: ``Q_d = [0,0,0,1]``, ``ω_d = 0``)."""
+        return cls("constant", quat.IDENTITY.copy() if attitude is None else attitude)
+
+    @classmethod
+    def paper_time_varying(cls) -> LeaderReference:
+        """``ω_d = 0.1·[sin 0.2t, cos 0.2t, sin 0.1t]`` rad/s (SPEC (c), TV leader)."""
+        return cls(
+            "sinusoidal",
+            quat.IDENTITY.copy(),
+            np.full((3, 1), 0.1),
+            np.array([[0.2], [0.2], [0.1]]),
+            np.array([[0.0], [np.pi / 2], [0.0]]),
+            np.zeros(3),
+        )
+
+    def to_dict(self) -> dict:
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else v)
+                for k, v in dataclasses.asdict(self).items()}
+
+
+@dataclass(frozen=True)
+class InitialStateSpec:
+    """Initial-state distribution (SPEC §B.9).
+
+    Per follower, ZYX Euler angles ``rng.uniform(-max_euler_deg, max_euler_deg, 3)`` as
+    (roll, pitch, yaw), ``Q = Q_z ⊙ Q_y ⊙ Q_x`` with ``q0 ≥ 0``; then all rates together,
+    ``rng.uniform(-max_rate, max_rate, (N, 3))`` rad/s. The hemisphere of each ``Q_i(0)``
+    is then chosen so that ``Q̃_i0(0) ≥ 0`` relative to the leader (SPEC A4, erratum 21).
+    """
+
+    max_euler_deg: float = 60.0
+    max_rate: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.max_euler_deg) and 0 <= self.max_euler_deg <= 180):
+            raise ValueError(f"initial_state.max_euler_deg: must be in [0, 180], got {self.max_euler_deg}")
+        if not (np.isfinite(self.max_rate) and self.max_rate >= 0):
+            raise ValueError(f"initial_state.max_rate: must be finite and >= 0, got {self.max_rate}")
+
+    def sample(self, rng: np.random.Generator, n: int) -> tuple[NDArray, NDArray]:
+        """Draw ``(Q (n,4), ω (n,3))`` exactly as SPEC §B.9 (seed 0 reproduces its table)."""
+        ang = np.empty((n, 3))
+        for i in range(n):
+            ang[i] = rng.uniform(-self.max_euler_deg, self.max_euler_deg, 3)
+        rad = np.deg2rad(ang)
+        Q = quat.from_euler_zyx(rad[:, 0], rad[:, 1], rad[:, 2])
+        W = rng.uniform(-self.max_rate, self.max_rate, (n, 3))
+        return Q, W
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the named reward terms (all costs, reward = −dt·Σ wₖ·termₖ).
+
+    Terms per follower i: ``attitude = θ_i²`` (rad², error angle to the leader),
+    ``rate = ‖ω̃_i‖²`` (rad²/s²), ``effort = ‖u_i / u_max‖²`` (dimensionless),
+    ``disagreement = Σ_j a_ij θ_ij²`` (rad², relative angle to in-neighbours).
+    """
+
+    attitude: float = 1.0
+    rate: float = 0.1
+    effort: float = 0.01
+    disagreement: float = 0.1
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"reward_weights.{f.name}: must be finite and >= 0, got {v}")
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Gaussian measurement noise on what followers observe.
+
+    ``attitude_std`` (rad): std of a random small rotation applied to each measured
+    attitude; ``rate_std`` (rad/s): std of additive noise on measured body rates.
+    """
+
+    attitude_std: float = 0.0
+    rate_std: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"sensor_noise.{f.name}: must be finite and >= 0, got {v}")
+
+    @property
+    def active(self) -> bool:
+        return self.attitude_std > 0 or self.rate_std > 0
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """Domain randomisation drawn per episode from the reset seed.
+
+    Attributes:
+        inertia_uncertainty: relative spread ``u`` of the true inertia around the
+            nominal: ``J = J*^½ R diag(λ) Rᵀ J*^½`` with ``λ ~ U(1−u, 1+u)`` and a random
+            rotation ``R``. ``u < 0.5`` keeps ``0 < J* < 2J`` (SPEC erratum 13).
+        edge_prob, pin_prob: extra-edge and extra-pin probabilities of the random
+            spanning digraph (:func:`graph.random_spanning_digraph`).
+        disturbance_amplitude, disturbance_terms, disturbance_frequency: random
+            sum-of-sinusoids torque (N·m, count, rad/s range).
+        disturbance_bias: max constant torque, N·m.
+    """
+
+    inertia_uncertainty: float = 0.2
+    edge_prob: float = 0.3
+    pin_prob: float = 0.25
+    disturbance_amplitude: float = 0.8
+    disturbance_terms: int = 3
+    disturbance_frequency: tuple[float, float] = (0.1, 1.0)
+    disturbance_bias: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.inertia_uncertainty < 0.5:
+            raise ValueError(
+                f"randomization.inertia_uncertainty: must lie in [0, 0.5) so that 0 < J* < 2J, "
+                f"got {self.inertia_uncertainty}"
+            )
+        for n in ("edge_prob", "pin_prob"):
+            if not 0 <= getattr(self, n) <= 1:
+                raise ValueError(f"randomization.{n}: must lie in [0, 1], got {getattr(self, n)}")
+        if self.disturbance_amplitude < 0 or self.disturbance_bias < 0:
+            raise ValueError("randomization.disturbance_amplitude/bias: must be >= 0")
+        if int(self.disturbance_terms) < 1:
+            raise ValueError("randomization.disturbance_terms: must be >= 1")
+
+
+@dataclass(frozen=True, eq=False)
+class NominalModel:
+    """What a real controller may know: the graph, J*, the time step and actuator limits.
+
+    Deliberately has no true inertia and no disturbance (the expert must not see them).
+    """
+
+    num_followers: int
+    nominal_inertia: NDArray[np.float64]
+    adjacency: NDArray[np.float64]
+    pinning: NDArray[np.float64]
+    control_dt: float
+    torque_limit: NDArray[np.float64]
+
+    @property
+    def laplacian(self) -> NDArray[np.float64]:
+        return _graph.laplacian(self.adjacency)
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A fully specified cooperative-attitude task. Validated on construction.
+
+    Attributes:
+        name: identifier, e.g. ``"paper2022"``.
+        num_followers: N ≥ 1.
+        inertia: ``(N, 3, 3)`` true inertia, kg·m², symmetric positive definite.
+        nominal_inertia: ``(N, 3, 3)`` nominal J* known to controllers, with ``0 < J* < 2J``.
+        adjacency: ``(N, N)`` weights, ``a_ij > 0`` ⇔ i receives from j.
+        pinning: ``(N,)`` leader weights b_i.
+        disturbance: the torque model ``d_i(t)``.
+        leader: the leader reference.
+        initial_state: initial-state distribution.
+        control_dt: control period, s.
+        physics_substeps: RK4 steps per control period.
+        horizon: episode length, s (truncation).
+        torque_limit: ``(3,)`` per-axis |u| limit, N·m (actions in [−1, 1] are scaled by it).
+        max_rate: divergence limit on any |ω| component, rad/s (termination).
+        reward_weights: weights of the named reward terms.
+        sensor_noise: measurement noise on observations.
+        randomization: if set, :meth:`sample` draws graph, inertia and disturbance per episode.
+    """
+
+    name: str
+    num_followers: int
+    inertia: NDArray[np.float64]
+    nominal_inertia: NDArray[np.float64]
+    adjacency: NDArray[np.float64]
+    pinning: NDArray[np.float64]
+    disturbance: DisturbanceModel
+    leader: LeaderReference = field(default_factory=LeaderReference.constant)
+    initial_state: InitialStateSpec = field(default_factory=InitialStateSpec)
+    control_dt: float = 0.01
+    physics_substeps: int = 1
+    horizon: float = 30.0
+    torque_limit: NDArray[np.float64] = field(default_factory=lambda: np.full(3, 100.0))
+    max_rate: float = 10.0
+    reward_weights: RewardWeights = field(default_factory=RewardWeights)
+    sensor_noise: SensorNoise = field(default_factory=SensorNoise)
+    randomization: Randomization | None = None
+
+    def __post_init__(self) -> None:
+        n = self.num_followers
+        if isinstance(n, bool) or int(n) != n or n < 1:
+            raise ValueError(f"num_followers: must be an integer >= 1, got {n!r}")
+        object.__setattr__(self, "num_followers", int(n))
+        J = _frozen_array(self.inertia, "inertia", (n, 3, 3))
+        Js = _frozen_array(self.nominal_inertia, "nominal_inertia", (n, 3, 3))
+        _check_spd(J, "inertia")
+        _check_spd(Js, "nominal_inertia")
+        for i in range(n):
+            lam = np.linalg.eigvalsh(2.0 * J[i] - Js[i])
+            if lam[0] <= 0:
+                raise ValueError(
+                    f"nominal_inertia: follower {i} violates 0 < J* < 2J (SPEC erratum 13); "
+                    f"eigenvalues of 2J - J* are {lam}"
+                )
+        object.__setattr__(self, "inertia", J)
+        object.__setattr__(self, "nominal_inertia", Js)
+        A = _frozen_array(self.adjacency, "adjacency", (n, n))
+        b = _frozen_array(self.pinning, "pinning", (n,))
+        _graph.validate_graph(A, b)
+        object.__setattr__(self, "adjacency", A)
+        object.__setattr__(self, "pinning", b)
+        if not isinstance(self.disturbance, DisturbanceModel):
+            raise ValueError(f"disturbance: expected a DisturbanceModel, got {type(self.disturbance).__name__}")
+        if self.disturbance.num_followers != n:
+            raise ValueError(
+                f"disturbance: model is for {self.disturbance.num_followers} followers, scenario has {n}"
+            )
+        for name, cls in (("leader", LeaderReference), ("initial_state", InitialStateSpec),
+                          ("reward_weights", RewardWeights), ("sensor_noise", SensorNoise)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"{name}: expected a {cls.__name__}, got {type(getattr(self, name)).__name__}")
+        if self.randomization is not None and not isinstance(self.randomization, Randomization):
+            raise ValueError("randomization: expected a Randomization or None")
+        for name in ("control_dt", "horizon", "max_rate"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float, np.floating, np.integer)) or not np.isfinite(v) or v <= 0:
+                raise ValueError(f"{name}: must be a finite number > 0, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        s = self.physics_substeps
+        if isinstance(s, bool) or int(s) != s or s < 1:
+            raise ValueError(f"physics_substeps: must be an integer >= 1, got {s!r}")
+        object.__setattr__(self, "physics_substeps", int(s))
+        if self.horizon < self.control_dt:
+            raise ValueError(f"horizon: {self.horizon} s is shorter than control_dt {self.control_dt} s")
+        tl = np.broadcast_to(np.asarray(self.torque_limit, dtype=np.float64), (3,)).copy()
+        if np.any(~(tl > 0)) or np.any(np.isnan(tl)):
+            raise ValueError(f"torque_limit: must be > 0 per axis, got {tl}")
+        if np.any(~np.isfinite(tl)):
+            raise ValueError("torque_limit: must be finite (actions in [-1, 1] are scaled by it)")
+        tl.setflags(write=False)
+        object.__setattr__(self, "torque_limit", tl)
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def num_steps(self) -> int:
+        """Control steps per episode, ``round(horizon / control_dt)``."""
+        return int(round(self.horizon / self.control_dt))
+
+    @property
+    def laplacian(self) -> NDArray[np.float64]:
+        return _graph.laplacian(self.adjacency)
+
+    def nominal(self) -> NominalModel:
+        """The controller's view: graph, J*, dt, torque limit. No truth fields."""
+        return NominalModel(
+            self.num_followers, self.nominal_inertia, self.adjacency, self.pinning,
+            self.control_dt, self.torque_limit,
+        )
+
+    def replace(self, **changes) -> Scenario:
+        """``dataclasses.replace`` that names unknown keys."""
+        _check_keys(changes, {f.name for f in dataclasses.fields(self)}, "Scenario")
+        return dataclasses.replace(self, **changes)
+
+    def sample(self, rng: np.random.Generator) -> Scenario:
+        """Draw a concrete scenario of this family (itself if there is no randomization)."""
+        r = self.randomization
+        if r is None:
+            return self
+        n = self.num_followers
+        A, b = _graph.random_spanning_digraph(rng, n, r.edge_prob, r.pin_prob)
+        J = np.empty((n, 3, 3))
+        for i in range(n):
+            Js = self.nominal_inertia[i]
+            lam_s, V = np.linalg.eigh(Js)
+            sq = V @ np.diag(np.sqrt(lam_s)) @ V.T
+            Rm = quat.to_rotation_matrix(quat.exp_rotvec(rng.normal(size=3) * np.pi))
+            lam = rng.uniform(1 - r.inertia_uncertainty, 1 + r.inertia_uncertainty, 3)
+            Ji = sq @ Rm @ np.diag(lam) @ Rm.T @ sq
+            J[i] = 0.5 * (Ji + Ji.T)
+        dist = random_sinusoid_disturbance(
+            rng, n, int(r.disturbance_terms), r.disturbance_amplitude,
+            tuple(r.disturbance_frequency), r.disturbance_bias,
+            self.disturbance.scale, self.disturbance.noise_std,
+        )
+        return dataclasses.replace(
+            self, inertia=J, adjacency=A, pinning=b, disturbance=dist, randomization=None
+        )
+
+    # ------------------------------------------------------------------ I/O
+    def to_dict(self) -> dict:
+        """JSON-serialisable dict; :meth:`from_dict` inverts it."""
+        out: dict = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, np.ndarray):
+                out[f.name] = v.tolist()
+            elif hasattr(v, "to_dict"):
+                out[f.name] = v.to_dict()
+            elif dataclasses.is_dataclass(v):
+                out[f.name] = dataclasses.asdict(v)
+            else:
+                out[f.name] = v
+        return out
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Scenario:
+        _check_keys(d, {f.name for f in dataclasses.fields(cls)}, "Scenario")
+        d = dict(d)
+        d["disturbance"] = DisturbanceModel.from_dict(d["disturbance"])
+        if "leader" in d:
+            d["leader"] = LeaderReference(**d["leader"])
+        for key, sub in (("initial_state", InitialStateSpec), ("reward_weights", RewardWeights),
+                         ("sensor_noise", SensorNoise)):
+            if key in d:
+                _check_keys(d[key], {f.name for f in dataclasses.fields(sub)}, key)
+                d[key] = sub(**d[key])
+        if d.get("randomization") is not None:
+            rd = dict(d["randomization"])
+            rd["disturbance_frequency"] = tuple(rd.get("disturbance_frequency", (0.1, 1.0)))
+            d["randomization"] = Randomization(**rd)
+        return cls(**d)
+
+
+def _check_keys(given, valid: set[str], what: str) -> None:
+    unknown = sorted(set(given) - valid)
+    if unknown:
+        raise ValueError(f"{what}: unknown key(s) {unknown}; valid keys are {sorted(valid)}")
+
+
+# ======================================================================================
+# Named scenarios
+# ======================================================================================
+
+#: The paper's eq. (28) inertias (kg·m²), *as printed* (J2–J4 are not symmetric).
+PAPER_INERTIA = np.array(
+    [
+        [[20, 2, 0.5], [2, 22, 0.9], [0.5, 0.9, 30]],
+        [[22, 1, 0.9], [1, 25, 0.3], [1.5, 0.7, 25]],
+        [[23, 0.5, 1], [1, 21, 1.5], [1, 1.5, 22]],
+        [[25, 0.5, 1.5], [0.9, 28, 0.5], [0.5, 0.7, 25]],
+    ],
+    dtype=np.float64,
+)
+
+
+def paper2022(num_followers: int = 4, **fields) -> Scenario:
+    """Section 4 of the paper as SPEC corrects it.
+
+    J symmetrised (erratum 7), J* = 20 I, L of eq. (27) transposed with B = diag(1,0,0,0)
+    (erratum 6, A1), the paper's disturbances d_1..d_4, Q_d = identity, ω_d = 0, 30 s,
+    ICs of SPEC §B.9. For N ≠ 4 the inertias and disturbances repeat cyclically on the
+    directed ring with follower 0 pinned (identical to the paper's graph for N = 4).
+    """
+    idx = np.arange(num_followers) % 4
+    J = 0.5 * (PAPER_INERTIA + np.swapaxes(PAPER_INERTIA, 1, 2))[idx]
+    A, b = _graph.paper_ring() if num_followers == 4 else _graph.ring(num_followers)
+    base = dict(
+        name="paper2022",
+        num_followers=num_followers,
+        inertia=J,
+        nominal_inertia=np.broadcast_to(20.0 * np.eye(3), (num_followers, 3, 3)),
+        adjacency=A,
+        pinning=b,
+        disturbance=paper_disturbance(num_followers),
+        leader=LeaderReference.constant(),
+        initial_state=InitialStateSpec(60.0, 0.1),
+        control_dt=0.01,
+        physics_substeps=1,
+        horizon=30.0,
+        torque_limit=np.full(3, 100.0),
+        max_rate=10.0,
+    )
+    base.update(fields)
+    return Scenario(**base)
+
+
+def paper2022_tv(num_followers: int = 4, **fields) -> Scenario:
+    """``paper2022`` with the time-varying leader ``ω_d = 0.1·[sin .2t, cos .2t, sin .1t]``."""
+    fields.setdefault("name", "paper2022-tv")
+    fields.setdefault("leader", LeaderReference.paper_time_varying())
+    return paper2022(num_followers, **fields)
+
+
+def randomized(num_followers: int = 4, **fields) -> Scenario:
+    """Domain-randomised family for RL: graph, inertia (±20 %), disturbance, ICs per seed.
+
+    Nominal J* = 20 I; the concrete values of ``inertia``/``adjacency``/``pinning``/
+    ``disturbance`` here are placeholders replaced by :meth:`Scenario.sample` at reset.
+    """
+    A, b = _graph.chain(num_followers)
+    base = dict(
+        name="randomized",
+        num_followers=num_followers,
+        inertia=np.broadcast_to(20.0 * np.eye(3), (num_followers, 3, 3)),
+        nominal_inertia=np.broadcast_to(20.0 * np.eye(3), (num_followers, 3, 3)),
+        adjacency=A,
+        pinning=b,
+        disturbance=paper_disturbance(num_followers),
+        initial_state=InitialStateSpec(90.0, 0.2),
+        randomization=Randomization(),
+    )
+    base.update(fields)
+    return Scenario(**base)
+
+
+#: Crazyflie 2.0 inertia tensor, kg·m², from J. Förster, "System Identification of the
+#: Crazyflie 2.0 Nano Quadrocopter", BSc thesis, ETH Zürich, 2015 (Table 4.4).
+CRAZYFLIE_INERTIA = 1e-6 * np.array(
+    [[16.571710, 0.830806, 0.718277], [0.830806, 16.655602, 1.800197], [0.718277, 1.800197, 29.261652]]
+)
+
+#: Per-axis torque limits, N·m, from the Crazyflie 2.x parameters in gym-pybullet-drones
+#: (``cf2x.urdf``: arm 0.0397 m, kf = 3.16e-10 N/rpm², km = 7.94e-12 N·m/rpm², max rpm ≈
+#: 21 702): roll/pitch 2·l·kf·rpm²/√2 ≈ 8.4e-3, yaw 2·km·rpm² ≈ 7.5e-3.
+CRAZYFLIE_TORQUE_LIMIT = np.array([8.4e-3, 8.4e-3, 7.5e-3])
+
+
+def quadrotor(num_followers: int = 4, **fields) -> Scenario:
+    """Crazyflie-class quadrotors (J ≈ 1.7e-5 kg·m²) at 500 Hz control, 1 kHz physics.
+
+    Nominal J* is the diagonal of the identified tensor (products of inertia unknown to
+    the controller). Disturbances are the paper's sinusoids scaled to 1e-4 (≈ 1 % of the
+    torque limit). Divergence at 35 rad/s (the gyro range, 2000 °/s).
+    """
+    A, b = _graph.paper_ring() if num_followers == 4 else _graph.ring(num_followers)
+    J = np.broadcast_to(CRAZYFLIE_INERTIA, (num_followers, 3, 3))
+    base = dict(
+        name="quadrotor",
+        num_followers=num_followers,
+        inertia=J,
+        nominal_inertia=np.broadcast_to(np.diag(np.diag(CRAZYFLIE_INERTIA)), (num_followers, 3, 3)),
+        adjacency=A,
+        pinning=b,
+        disturbance=paper_disturbance(num_followers, scale=1e-4),
+        initial_state=InitialStateSpec(60.0, 0.5),
+        control_dt=0.002,
+        physics_substeps=2,
+        horizon=5.0,
+        torque_limit=CRAZYFLIE_TORQUE_LIMIT,
+        max_rate=35.0,
+    )
+    base.update(fields)
+    return Scenario(**base)
+
+
+#: The named-scenario table. Builders take ``num_followers`` and any Scenario field.
+SCENARIOS: dict[str, Callable[..., Scenario]] = {
+    "paper2022": paper2022,
+    "paper2022-tv": paper2022_tv,
+    "randomized": randomized,
+    "quadrotor": quadrotor,
+}
+
+
+def list_scenarios() -> list[str]:
+    """Names accepted by :func:`make_scenario`."""
+    return sorted(SCENARIOS)
+
+
+def make_scenario(name: str | Scenario, **overrides) -> Scenario:
+    """Build a named scenario, with field overrides (e.g. ``control_dt=0.001``).
+
+    ``num_followers`` rebuilds the N-dependent fields; every other key replaces a field.
+    Unknown names or keys raise ``ValueError`` listing the valid ones.
+    """
+    if isinstance(name, Scenario):
+        return name.replace(**overrides) if overrides else name
+    if name not in SCENARIOS:
+        raise ValueError(f"unknown scenario {name!r}; valid names are {list_scenarios()}")
+    valid = {f.name for f in dataclasses.fields(Scenario)} | set(
+        inspect.signature(SCENARIOS[name]).parameters
+    ) - {"fields"}
+    _check_keys(overrides, valid, f"make_scenario({name!r})")
+    return SCENARIOS[name](**overrides)

@@ -1,0 +1,197 @@
+"""Batched simulation core shared by every environment form.
+
+:class:`EpisodeParams` packs the constants of B episodes of one scenario family (same N,
+time step and limits; per-episode inertia, graph, disturbance and leader) into flat
+contiguous arrays once per reset. :class:`SimState` is the state value: time, followers'
+attitudes and rates, and the leader attitude. :func:`step` advances the state by one
+control period and returns what the task needs: observations, cost terms, the true
+disturbance and the exact lumped disturbance ``ΔM`` of SPEC §B.5.
+
+There is no Python loop over environments or agents: every call is a handful of compiled
+kernels over all ``B·N`` rows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uav_attitude_env import dynamics as _dyn
+from uav_attitude_env.quaternion import _conjmul_rows
+from uav_attitude_env.scenario import Scenario
+from uav_attitude_env.task import features
+
+__all__ = ["EpisodeParams", "SimState", "StepResult", "episode_params", "initial_state", "step",
+           "observe", "leader_rates"]
+
+
+@dataclass(frozen=True, eq=False)
+class EpisodeParams:
+    """Constants of B episodes; follower arrays are flattened to ``B·N`` rows."""
+
+    B: int
+    N: int
+    J: NDArray  # (B·N, 3, 3) true inertia
+    Jinv: NDArray  # (B·N, 3, 3)
+    Js: NDArray  # (B·N, 3, 3) nominal inertia
+    amp: NDArray  # (B·N, 3, K) disturbance sinusoids, scale folded in
+    freq: NDArray
+    phase: NDArray
+    bias: NDArray  # (B·N, 3)
+    noise_std: NDArray  # (B,)
+    lamp: NDArray  # (B, 3, Kl) leader rate sinusoids
+    lfreq: NDArray
+    lphase: NDArray
+    loffset: NDArray  # (B, 3)
+    A: NDArray  # (B, N, N)
+    b: NDArray  # (B, N)
+    control_dt: float
+    substeps: int
+
+
+@dataclass(eq=False)
+class SimState:
+    """State value of B episodes: ``t (B,)`` s, ``Q (B,N,4)``, ``W (B,N,3)`` rad/s body,
+    ``Qd (B,4)`` leader attitude, ``k (B,)`` control-step counter."""
+
+    t: NDArray
+    Q: NDArray
+    W: NDArray
+    Qd: NDArray
+    k: NDArray
+
+    def copy(self) -> SimState:
+        return SimState(self.t.copy(), self.Q.copy(), self.W.copy(), self.Qd.copy(), self.k.copy())
+
+
+@dataclass(eq=False)
+class StepResult:
+    """Outputs of one control step (arrays over ``(B, N, ...)``).
+
+    ``obs``/``cost`` are at the *new* time; ``disturbance`` and ``lumped`` are the true
+    ``d_i(t_k)`` and ``ΔM_i(t_k)`` at the start of the step, with the applied torque.
+    """
+
+    obs: NDArray
+    cost: NDArray
+    disturbance: NDArray
+    lumped: NDArray
+
+
+def _pad_last(a: NDArray, K: int) -> NDArray:
+    if a.shape[-1] == K:
+        return a
+    pad = [(0, 0)] * (a.ndim - 1) + [(0, K - a.shape[-1])]
+    return np.pad(a, pad)
+
+
+def episode_params(scenarios: list[Scenario]) -> EpisodeParams:
+    """Pack concrete scenarios (one per episode, same family) into :class:`EpisodeParams`."""
+    s0 = scenarios[0]
+    for s in scenarios[1:]:
+        if (s.num_followers, s.control_dt, s.physics_substeps) != (
+            s0.num_followers, s0.control_dt, s0.physics_substeps
+        ):
+            raise ValueError("episode_params: scenarios differ in num_followers, control_dt or "
+                             "physics_substeps and cannot share a batch")
+    B, N = len(scenarios), s0.num_followers
+    K = max(s.disturbance.amplitude.shape[-1] for s in scenarios)
+    Kl = max(s.leader.amplitude.shape[-1] for s in scenarios)
+    dist = [s.disturbance.scaled() for s in scenarios]
+    J = np.concatenate([s.inertia for s in scenarios])
+    c = np.ascontiguousarray
+    return EpisodeParams(
+        B=B,
+        N=N,
+        J=c(J),
+        Jinv=c(np.linalg.inv(J)),
+        Js=c(np.concatenate([s.nominal_inertia for s in scenarios])),
+        amp=c(np.concatenate([_pad_last(d[0], K) for d in dist])),
+        freq=c(np.concatenate([_pad_last(d[1], K) for d in dist])),
+        phase=c(np.concatenate([_pad_last(d[2], K) for d in dist])),
+        bias=c(np.concatenate([d[3] for d in dist])),
+        noise_std=np.array([s.disturbance.noise_std for s in scenarios]),
+        lamp=c(np.stack([_pad_last(s.leader.amplitude, Kl) for s in scenarios])),
+        lfreq=c(np.stack([_pad_last(s.leader.frequency, Kl) for s in scenarios])),
+        lphase=c(np.stack([_pad_last(s.leader.phase, Kl) for s in scenarios])),
+        loffset=c(np.stack([s.leader.offset for s in scenarios])),
+        A=c(np.stack([s.adjacency for s in scenarios])),
+        b=c(np.stack([s.pinning for s in scenarios])),
+        control_dt=s0.control_dt,
+        substeps=s0.physics_substeps,
+    )
+
+
+def initial_state(scenarios: list[Scenario], Q0: NDArray, W0: NDArray) -> SimState:
+    """State at t = 0 from ``Q0 (B,N,4)``, ``W0 (B,N,3)``.
+
+    Each ``Q_i(0)`` is put in the hemisphere with ``Q̃_i0(0) ≥ 0`` relative to ``Q_d(0)``
+    (SPEC A4 / erratum 21); the sign is never flipped afterwards.
+    """
+    B = len(scenarios)
+    Qd = np.stack([s.leader.initial_attitude for s in scenarios]).astype(np.float64)
+    Q = np.array(Q0, dtype=np.float64)
+    Q /= np.linalg.norm(Q, axis=-1, keepdims=True)
+    N = Q.shape[1]
+    err = np.empty((B * N, 4))
+    _conjmul_rows(np.repeat(Qd, N, axis=0), Q.reshape(-1, 4), err)
+    flip = err[:, 3].reshape(B, N) < 0
+    Q[flip] *= -1.0
+    return SimState(np.zeros(B), Q, np.array(W0, dtype=np.float64), Qd, np.zeros(B, np.int64))
+
+
+def leader_rates(p: EpisodeParams, t: NDArray) -> tuple[NDArray, NDArray]:
+    """``ω_d(t), ω̇_d(t)`` of each episode, ``(B, 3)`` each, leader frame."""
+    out = np.empty((p.B, 6))
+    _dyn._sinusoid_rows(p.lamp, p.lfreq, p.lphase, p.loffset, t, out, True)
+    return out[:, :3], out[:, 3:]
+
+
+def observe(p: EpisodeParams, s: SimState, Q: NDArray | None = None, W: NDArray | None = None):
+    """Observations and costs of the state (optionally of measured ``Q``/``W`` instead)."""
+    wd, wdd = leader_rates(p, s.t)
+    return features(s.Q if Q is None else Q, s.W if W is None else W, s.Qd, wd, wdd, p.A, p.b)
+
+
+def step(
+    p: EpisodeParams,
+    s: SimState,
+    torque: NDArray,
+    noise: NDArray | None = None,
+) -> tuple[SimState, StepResult]:
+    """Advance B episodes by one control period with ``torque (B,N,3)`` N·m held.
+
+    Args:
+        p: episode constants.
+        s: current state (not modified).
+        torque: applied (already clipped) torque, body frame, N·m.
+        noise: optional held disturbance-noise sample ``(B,N,3)`` N·m, added to ``d``.
+
+    Returns:
+        The new state and a :class:`StepResult`. Observations in the result are of the
+        *true* state; environments apply sensor noise themselves.
+    """
+    B, N = p.B, p.N
+    M = B * N
+    U = np.ascontiguousarray(torque, dtype=np.float64).reshape(M, 3)
+    t_rows = np.repeat(s.t, N)
+    bias = p.bias if noise is None else p.bias + noise.reshape(M, 3)
+    # true d(t_k) and ΔM(t_k) for logging (pre-step state, applied torque)
+    d = np.empty((M, 6))
+    _dyn._sinusoid_rows(p.amp, p.freq, p.phase, bias, t_rows, d, False)
+    d = d[:, :3].copy()
+    lumped = np.empty((M, 3))
+    _dyn._lumped_rows(s.W.reshape(M, 3), U, d, p.J, p.Jinv, p.Js, lumped)
+    Q = s.Q.copy()
+    W = s.W.copy()
+    Qd = s.Qd.copy()
+    h = p.control_dt / p.substeps
+    _dyn._follower_rk4_rows(Q.reshape(M, 4), W.reshape(M, 3), U, p.J, p.Jinv, t_rows, h,
+                            p.substeps, p.amp, p.freq, p.phase, bias)
+    _dyn._leader_rk4_rows(Qd, s.t, h, p.substeps, p.lamp, p.lfreq, p.lphase, p.loffset)
+    k = s.k + 1
+    new = SimState(k * p.control_dt, Q, W, Qd, k)
+    obs, cost = observe(p, new)
+    return new, StepResult(obs, cost, d.reshape(B, N, 3), lumped.reshape(B, N, 3))
