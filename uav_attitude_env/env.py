@@ -12,6 +12,7 @@ from typing import Any
 
 import gymnasium
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
@@ -187,6 +188,8 @@ class CoopAttitudeParallelEnv(ParallelEnv):
             if options.get("angular_velocity") is not None:
                 W0 = _check_array(options["angular_velocity"], (n, 3), "options['angular_velocity']")
         self._params = sim.episode_params([self.scenario])
+        w = self.scenario.reward_weights
+        self._wvec = np.array([w.attitude, w.rate, w.disagreement])
         self._state = sim.initial_state([self.scenario], Q0[None], W0[None])
         self.agents = list(self.possible_agents)
         obs, _ = self._observe()
@@ -203,40 +206,59 @@ class CoopAttitudeParallelEnv(ParallelEnv):
         }
         return {a: obs[i] for i, a in enumerate(self.agents)}, infos
 
-    def _observe(self):
+    def _observe(self, obs=None, cost=None):
+        """float32 observations of the current state (noisy if sensor noise is on)."""
         p, s = self._params, self._state
         noise = self.scenario.sensor_noise
-        obs, cost = sim.observe(p, s)
+        if obs is None:
+            obs, cost = sim.observe(p, s)
         if noise.active:
             Qm = quat.multiply(s.Q, quat.exp_rotvec(self._rng.normal(0.0, noise.attitude_std, s.W.shape)))
             Wm = s.W + self._rng.normal(0.0, noise.rate_std, s.W.shape)
             obs, _ = sim.observe(p, s, Qm, Wm)
-        obs32 = np.clip(obs[0], -self._obs_high, self._obs_high).astype(np.float32)
+        obs32 = obs[0].astype(np.float32)
+        np.minimum(obs32, self._obs_high, out=obs32)
+        np.maximum(obs32, -self._obs_high, out=obs32)
         return obs32, cost
 
     def torque_from_actions(self, actions: dict[str, Any]) -> tuple[NDArray, NDArray]:
         """Validate an action dict and return ``(torque (N,3) N·m, saturated (N,) bool)``."""
-        n = self.num_followers
         if not isinstance(actions, dict):
             raise ValueError(f"actions: expected a dict keyed by agent, got {type(actions).__name__}")
+        agents = self.agents
+        try:  # fast path: one array conversion for all agents
+            raw = np.array([actions[a] for a in agents], dtype=np.float64)
+            ok = raw.shape == (len(agents), 3) and len(actions) == len(agents)
+            ok = ok and _all_finite(raw)
+        except (KeyError, ValueError, TypeError):
+            ok = False
+        if not ok:
+            raw = self._diagnose_actions(actions)
+        torque = np.empty_like(raw)
+        saturated = np.empty(raw.shape[0], dtype=np.bool_)
+        _scale_clip(raw, self.scenario.torque_limit, self.action_mode == "normalized", torque,
+                    saturated)
+        return torque, saturated
+
+    def _diagnose_actions(self, actions: dict[str, Any]) -> NDArray:
+        """Slow path: find and name the offending agent."""
         for a in actions:
             if a not in self._index:
                 raise ValueError(f"actions: unknown agent {a!r}; agents are {self.possible_agents}")
-        raw = np.empty((n, 3))
-        for a in self.agents:
+        raw = np.empty((len(self.agents), 3))
+        for k, a in enumerate(self.agents):
             if a not in actions:
                 raise ValueError(f"actions: missing action for live agent {a!r}")
-            v = np.asarray(actions[a], dtype=np.float64)
+            try:
+                v = np.asarray(actions[a], dtype=np.float64)
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"actions[{a!r}]: not a numeric array ({e})") from None
             if v.shape != (3,):
                 raise ValueError(f"actions[{a!r}]: expected shape (3,), got {v.shape}")
             if not np.all(np.isfinite(v)):
                 raise ValueError(f"actions[{a!r}]: contains NaN or inf: {v}")
-            raw[self._index[a]] = v
-        lim = self.scenario.torque_limit
-        scaled = raw * lim if self.action_mode == "normalized" else raw
-        torque = np.clip(scaled, -lim, lim)
-        saturated = np.any(np.abs(scaled) > lim * (1 + 1e-9), axis=1)
-        return torque, saturated
+            raw[k] = v
+        return raw
 
     def step(self, actions: dict[str, Any]):
         if not self.agents:
@@ -248,36 +270,38 @@ class CoopAttitudeParallelEnv(ParallelEnv):
             noise = self._rng.normal(0.0, p.noise_std[0], (1, self.num_followers, 3))
         self._state, res = sim.step(p, s, torque[None], noise)
         s = self._state
-        obs, cost = self._observe()
+        obs, cost = self._observe(res.obs, res.cost)
         w = scen.reward_weights
-        effort = np.sum((torque / scen.torque_limit) ** 2, axis=1)
+        tn = torque / scen.torque_limit
+        effort = (tn * tn).sum(axis=1)
         c = cost[0]
-        reward = -scen.control_dt * (w.attitude * c[:, 0] + w.rate * c[:, 1] + w.effort * effort
-                                     + w.disagreement * c[:, 2])
-        diverged = not (np.all(np.isfinite(s.Q)) and np.all(np.isfinite(s.W))) or bool(
-            np.any(np.abs(s.W) > scen.max_rate))
+        reward = (c @ self._wvec + w.effort * effort) * -scen.control_dt
+        # NaN propagates through max/sum, so "not <=" also catches non-finite states
+        diverged = not (np.abs(s.W).max() <= scen.max_rate and np.isfinite(s.Q.sum()))
         truncated = bool(s.k[0] >= scen.num_steps) and not diverged
-        err_deg = np.rad2deg(np.sqrt(np.maximum(c[:, 0], 0.0)))
+        err_deg = np.sqrt(c[:, 0]) * (180.0 / np.pi)
         if self.render_mode:
             self._history.append(err_deg)
         t = float(s.t[0])
         agents = self.agents
+        cl, el, dl, sl = c.tolist(), effort.tolist(), err_deg.tolist(), saturated.tolist()
         infos = {}
         for i, a in enumerate(agents):
+            ci = cl[i]
             infos[a] = {
                 "attitude": s.Q[0, i],
                 "angular_velocity": s.W[0, i],
                 "torque": torque[i],
-                "attitude_error_deg": float(err_deg[i]),
+                "attitude_error_deg": dl[i],
                 "disturbance": res.disturbance[0, i],
                 "lumped_disturbance": res.lumped[0, i],
-                "saturated": bool(saturated[i]),
-                "reward_terms": {"attitude": float(c[i, 0]), "rate": float(c[i, 1]),
-                                 "effort": float(effort[i]), "disagreement": float(c[i, 2])},
+                "saturated": sl[i],
+                "reward_terms": {"attitude": ci[0], "rate": ci[1], "effort": el[i],
+                                 "disagreement": ci[2]},
                 "t": t,
             }
         observations = {a: obs[i] for i, a in enumerate(agents)}
-        rewards = {a: float(reward[i]) for i, a in enumerate(agents)}
+        rewards = dict(zip(agents, reward.tolist()))
         terminations = {a: diverged for a in agents}
         truncations = {a: truncated for a in agents}
         if diverged or truncated:
@@ -319,6 +343,31 @@ class CoopAttitudeParallelEnv(ParallelEnv):
 
             plt.close(self._fig)
             self._fig = None
+
+
+@njit(cache=True)
+def _all_finite(x):
+    for v in x.flat:
+        if not np.isfinite(v):
+            return False
+    return True
+
+
+@njit(cache=True)
+def _scale_clip(raw, lim, normalized, torque, saturated):
+    """torque = clip(raw·lim or raw, ±lim); saturated[i] = some axis of agent i was clipped."""
+    for i in range(raw.shape[0]):
+        sat = False
+        for a in range(3):
+            v = raw[i, a] * lim[a] if normalized else raw[i, a]
+            if v > lim[a]:
+                sat = sat or v > lim[a] * (1 + 1e-9)
+                v = lim[a]
+            elif v < -lim[a]:
+                sat = sat or v < -lim[a] * (1 + 1e-9)
+                v = -lim[a]
+            torque[i, a] = v
+        saturated[i] = sat
 
 
 def _check_array(x, shape: tuple[int, ...], name: str) -> NDArray[np.float64]:

@@ -16,12 +16,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from uav_attitude_env import dynamics as _dyn
 from uav_attitude_env.quaternion import _conjmul_rows
 from uav_attitude_env.scenario import Scenario
-from uav_attitude_env.task import features
+from uav_attitude_env.task import OBS_DIM, _features_rows, features
 
 __all__ = ["EpisodeParams", "SimState", "StepResult", "episode_params", "initial_state", "step",
            "observe", "leader_rates"]
@@ -155,6 +156,34 @@ def observe(p: EpisodeParams, s: SimState, Q: NDArray | None = None, W: NDArray 
     return features(s.Q if Q is None else Q, s.W if W is None else W, s.Qd, wd, wdd, p.A, p.b)
 
 
+@njit(cache=True)
+def _step_rows(Q, W, Qd, t, U, bias, J, Jinv, Js, amp, freq, phase, lamp, lfreq, lphase,
+               loffset, A, b, dt, nsub, t1, d, lumped, obs, cost):
+    """Fused control step over all rows: d(t_k), ΔM(t_k), RK4 of followers and leader,
+    then observations/costs at t_k + dt. Composes the module kernels; no new math."""
+    B, N = Q.shape[0], Q.shape[1]
+    M = B * N
+    Qr = Q.reshape(M, 4)
+    Wr = W.reshape(M, 3)
+    t_rows = np.empty(M)
+    for e in range(B):
+        for i in range(N):
+            t_rows[e * N + i] = t[e]
+    tmp = np.empty((M, 6))
+    _dyn._sinusoid_rows(amp, freq, phase, bias, t_rows, tmp, False)
+    dr = d.reshape(M, 3)
+    for m in range(M):
+        for a in range(3):
+            dr[m, a] = tmp[m, a]
+    _dyn._lumped_rows(Wr, U, dr, J, Jinv, Js, lumped.reshape(M, 3))
+    h = dt / nsub
+    _dyn._follower_rk4_rows(Qr, Wr, U, J, Jinv, t_rows, h, nsub, amp, freq, phase, bias)
+    _dyn._leader_rk4_rows(Qd, t, h, nsub, lamp, lfreq, lphase, loffset)
+    lr = np.empty((B, 6))
+    _dyn._sinusoid_rows(lamp, lfreq, lphase, loffset, t1, lr, True)
+    _features_rows(Q, W, Qd, lr[:, :3], lr[:, 3:], A, b, obs, cost)
+
+
 def step(
     p: EpisodeParams,
     s: SimState,
@@ -174,24 +203,18 @@ def step(
         *true* state; environments apply sensor noise themselves.
     """
     B, N = p.B, p.N
-    M = B * N
-    U = np.ascontiguousarray(torque, dtype=np.float64).reshape(M, 3)
-    t_rows = np.repeat(s.t, N)
-    bias = p.bias if noise is None else p.bias + noise.reshape(M, 3)
-    # true d(t_k) and ΔM(t_k) for logging (pre-step state, applied torque)
-    d = np.empty((M, 6))
-    _dyn._sinusoid_rows(p.amp, p.freq, p.phase, bias, t_rows, d, False)
-    d = d[:, :3].copy()
-    lumped = np.empty((M, 3))
-    _dyn._lumped_rows(s.W.reshape(M, 3), U, d, p.J, p.Jinv, p.Js, lumped)
+    U = np.ascontiguousarray(torque, dtype=np.float64).reshape(B * N, 3)
+    bias = p.bias if noise is None else p.bias + noise.reshape(B * N, 3)
     Q = s.Q.copy()
     W = s.W.copy()
     Qd = s.Qd.copy()
-    h = p.control_dt / p.substeps
-    _dyn._follower_rk4_rows(Q.reshape(M, 4), W.reshape(M, 3), U, p.J, p.Jinv, t_rows, h,
-                            p.substeps, p.amp, p.freq, p.phase, bias)
-    _dyn._leader_rk4_rows(Qd, s.t, h, p.substeps, p.lamp, p.lfreq, p.lphase, p.loffset)
+    d = np.empty((B, N, 3))
+    lumped = np.empty((B, N, 3))
+    obs = np.empty((B, N, OBS_DIM))
+    cost = np.empty((B, N, 3))
     k = s.k + 1
-    new = SimState(k * p.control_dt, Q, W, Qd, k)
-    obs, cost = observe(p, new)
-    return new, StepResult(obs, cost, d.reshape(B, N, 3), lumped.reshape(B, N, 3))
+    t1 = k * p.control_dt  # t_k = k·dt, not accumulated, so long episodes do not drift
+    _step_rows(Q, W, Qd, s.t, U, bias, p.J, p.Jinv, p.Js, p.amp, p.freq, p.phase, p.lamp,
+               p.lfreq, p.lphase, p.loffset, p.A, p.b, p.control_dt, p.substeps, t1, d, lumped,
+               obs, cost)
+    return SimState(t1, Q, W, Qd, k), StepResult(obs, cost, d, lumped)
