@@ -253,7 +253,8 @@ def follower_step(
     W = _rows(angular_velocity, lead, (3,)).copy()
     U = _rows(torque, lead, (3,))
     J = _rows(inertia, lead, (3, 3))
-    Ji = _rows(np.linalg.inv(J) if inertia_inv is None else inertia_inv, lead, (3, 3))
+    # J is already flattened to rows here, so its inverse is too
+    Ji = np.linalg.inv(J) if inertia_inv is None else _rows(inertia_inv, lead, (3, 3))
     T0 = _rows(t, lead, ())
     _follower_rk4_rows(Q, W, U, J, Ji, T0, dt / n_substeps, int(n_substeps),
                        *_sin_rows(disturbance, lead))
