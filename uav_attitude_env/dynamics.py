@@ -63,14 +63,19 @@ class SinusoidParams:
 
 
 @njit(inline="always", cache=True)
+def _kin_rhs(q, w, dq):
+    """Quaternion kinematics of eq. (2): dq = ½ Q ⊙ [ω; 0] (body rates)."""
+    dq[0] = 0.5 * (q[3] * w[0] + q[1] * w[2] - q[2] * w[1])
+    dq[1] = 0.5 * (q[3] * w[1] + q[2] * w[0] - q[0] * w[2])
+    dq[2] = 0.5 * (q[3] * w[2] + q[0] * w[1] - q[1] * w[0])
+    dq[3] = -0.5 * (q[0] * w[0] + q[1] * w[1] + q[2] * w[2])
+
+
+@njit(inline="always", cache=True)
 def _rigid_body_rhs(q, w, u, J, Jinv, d, dq, dw, tmp):
     """Right-hand side of eq. (2) for one body (writes dq, dw)."""
+    _kin_rhs(q, w, dq)
     wx, wy, wz = w[0], w[1], w[2]
-    # kinematics: ½ Q ⊙ [ω; 0]
-    dq[0] = 0.5 * (q[3] * wx + q[1] * wz - q[2] * wy)
-    dq[1] = 0.5 * (q[3] * wy + q[2] * wx - q[0] * wz)
-    dq[2] = 0.5 * (q[3] * wz + q[0] * wy - q[1] * wx)
-    dq[3] = -0.5 * (q[0] * wx + q[1] * wy + q[2] * wz)
     hx = J[0, 0] * wx + J[0, 1] * wy + J[0, 2] * wz
     hy = J[1, 0] * wx + J[1, 1] * wy + J[1, 2] * wz
     hz = J[2, 0] * wx + J[2, 1] * wy + J[2, 2] * wz
@@ -79,6 +84,26 @@ def _rigid_body_rhs(q, w, u, J, Jinv, d, dq, dw, tmp):
     tmp[2] = u[2] + d[2] - (wx * hy - wy * hx)
     for a in range(3):
         dw[a] = Jinv[a, 0] * tmp[0] + Jinv[a, 1] * tmp[1] + Jinv[a, 2] * tmp[2]
+
+
+@njit(inline="always", cache=True)
+def _axpy(x, c, k, out):
+    """out = x + c·k (an RK4 stage point)."""
+    for i in range(x.shape[0]):
+        out[i] = x[i] + c * k[i]
+
+
+@njit(inline="always", cache=True)
+def _rk4_update(x, h, k1, k2, k3, k4):
+    for i in range(x.shape[0]):
+        x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@njit(inline="always", cache=True)
+def _renormalize(q):
+    n = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    for i in range(4):
+        q[i] /= n
 
 
 @njit(inline="always", cache=True)
@@ -114,39 +139,21 @@ def _follower_rk4_rows(Q, W, U, J, Jinv, t0, h, nsub, amp, freq, phase, bias):
         for _ in range(nsub):
             _eval_sinusoids(a_, f_, p_, b_, t, d)
             _rigid_body_rhs(q, w, u, Jm, Ji, d, k1q, k1w, tmp)
-            for i in range(4):
-                qs[i] = q[i] + 0.5 * h * k1q[i]
-            for i in range(3):
-                ws[i] = w[i] + 0.5 * h * k1w[i]
+            _axpy(q, 0.5 * h, k1q, qs)
+            _axpy(w, 0.5 * h, k1w, ws)
             _eval_sinusoids(a_, f_, p_, b_, t + 0.5 * h, d)
             _rigid_body_rhs(qs, ws, u, Jm, Ji, d, k2q, k2w, tmp)
-            for i in range(4):
-                qs[i] = q[i] + 0.5 * h * k2q[i]
-            for i in range(3):
-                ws[i] = w[i] + 0.5 * h * k2w[i]
+            _axpy(q, 0.5 * h, k2q, qs)
+            _axpy(w, 0.5 * h, k2w, ws)
             _rigid_body_rhs(qs, ws, u, Jm, Ji, d, k3q, k3w, tmp)
-            for i in range(4):
-                qs[i] = q[i] + h * k3q[i]
-            for i in range(3):
-                ws[i] = w[i] + h * k3w[i]
+            _axpy(q, h, k3q, qs)
+            _axpy(w, h, k3w, ws)
             _eval_sinusoids(a_, f_, p_, b_, t + h, d)
             _rigid_body_rhs(qs, ws, u, Jm, Ji, d, k4q, k4w, tmp)
-            for i in range(4):
-                q[i] += h / 6.0 * (k1q[i] + 2.0 * k2q[i] + 2.0 * k3q[i] + k4q[i])
-            for i in range(3):
-                w[i] += h / 6.0 * (k1w[i] + 2.0 * k2w[i] + 2.0 * k3w[i] + k4w[i])
-            n = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-            for i in range(4):
-                q[i] /= n
+            _rk4_update(q, h, k1q, k2q, k3q, k4q)
+            _rk4_update(w, h, k1w, k2w, k3w, k4w)
+            _renormalize(q)
             t += h
-
-
-@njit(inline="always", cache=True)
-def _kin_rhs(q, w, dq):
-    dq[0] = 0.5 * (q[3] * w[0] + q[1] * w[2] - q[2] * w[1])
-    dq[1] = 0.5 * (q[3] * w[1] + q[2] * w[0] - q[0] * w[2])
-    dq[2] = 0.5 * (q[3] * w[2] + q[0] * w[1] - q[1] * w[0])
-    dq[3] = -0.5 * (q[0] * w[0] + q[1] * w[1] + q[2] * w[2])
 
 
 @njit(cache=True)
@@ -165,21 +172,15 @@ def _leader_rk4_rows(Q, t0, h, nsub, amp, freq, phase, offset):
             _eval_sinusoids(amp[m], freq[m], phase[m], offset[m], t, w)
             _kin_rhs(q, w, k1)
             _eval_sinusoids(amp[m], freq[m], phase[m], offset[m], t + 0.5 * h, w)
-            for i in range(4):
-                qs[i] = q[i] + 0.5 * h * k1[i]
+            _axpy(q, 0.5 * h, k1, qs)
             _kin_rhs(qs, w, k2)
-            for i in range(4):
-                qs[i] = q[i] + 0.5 * h * k2[i]
+            _axpy(q, 0.5 * h, k2, qs)
             _kin_rhs(qs, w, k3)
             _eval_sinusoids(amp[m], freq[m], phase[m], offset[m], t + h, w)
-            for i in range(4):
-                qs[i] = q[i] + h * k3[i]
+            _axpy(q, h, k3, qs)
             _kin_rhs(qs, w, k4)
-            for i in range(4):
-                q[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-            n = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-            for i in range(4):
-                q[i] /= n
+            _rk4_update(q, h, k1, k2, k3, k4)
+            _renormalize(q)
             t += h
 
 

@@ -48,25 +48,26 @@ IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 
 
 @njit(inline="always", cache=True)
+def _hamilton(px, py, pz, pw, qx, qy, qz, qw):
+    """Eq. (3) on scalars: the components of P ⊙ Q."""
+    return (
+        pw * qx + qw * px + py * qz - pz * qy,
+        pw * qy + qw * py + pz * qx - px * qz,
+        pw * qz + qw * pz + px * qy - py * qx,
+        pw * qw - px * qx - py * qy - pz * qz,
+    )
+
+
+@njit(inline="always", cache=True)
 def _qmul(p, q, out):
-    """out = p ⊙ q, eq. (3). ``out`` may not alias ``p`` or ``q``."""
-    px, py, pz, pw = p[0], p[1], p[2], p[3]
-    qx, qy, qz, qw = q[0], q[1], q[2], q[3]
-    out[0] = pw * qx + qw * px + py * qz - pz * qy
-    out[1] = pw * qy + qw * py + pz * qx - px * qz
-    out[2] = pw * qz + qw * pz + px * qy - py * qx
-    out[3] = pw * qw - px * qx - py * qy - pz * qz
+    """out = p ⊙ q, eq. (3)."""
+    out[0], out[1], out[2], out[3] = _hamilton(p[0], p[1], p[2], p[3], q[0], q[1], q[2], q[3])
 
 
 @njit(inline="always", cache=True)
 def _qconjmul(p, q, out):
     """out = p* ⊙ q (SPEC erratum 9: the error of q relative to p)."""
-    px, py, pz, pw = -p[0], -p[1], -p[2], p[3]
-    qx, qy, qz, qw = q[0], q[1], q[2], q[3]
-    out[0] = pw * qx + qw * px + py * qz - pz * qy
-    out[1] = pw * qy + qw * py + pz * qx - px * qz
-    out[2] = pw * qz + qw * pz + px * qy - py * qx
-    out[3] = pw * qw - px * qx - py * qy - pz * qz
+    out[0], out[1], out[2], out[3] = _hamilton(-p[0], -p[1], -p[2], p[3], q[0], q[1], q[2], q[3])
 
 
 @njit(inline="always", cache=True)
