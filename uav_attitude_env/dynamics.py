@@ -25,6 +25,7 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from uav_attitude_env.disturbances import _sinusoid_axis
+from uav_attitude_env.quaternion import _qnormalize
 
 __all__ = [
     "SinusoidParams",
@@ -100,13 +101,6 @@ def _rk4_update(x, h, k1, k2, k3, k4):
 
 
 @njit(inline="always", cache=True)
-def _renormalize(q):
-    n = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    for i in range(4):
-        q[i] /= n
-
-
-@njit(inline="always", cache=True)
 def _eval_sinusoids(amp, freq, phase, offset, t, out):
     for a in range(3):
         out[a] = offset[a] + _sinusoid_axis(amp[a], freq[a], phase[a], t)
@@ -152,7 +146,7 @@ def _follower_rk4_rows(Q, W, U, J, Jinv, t0, h, nsub, amp, freq, phase, bias):
             _rigid_body_rhs(qs, ws, u, Jm, Ji, d, k4q, k4w, tmp)
             _rk4_update(q, h, k1q, k2q, k3q, k4q)
             _rk4_update(w, h, k1w, k2w, k3w, k4w)
-            _renormalize(q)
+            _qnormalize(q)
             t += h
 
 
@@ -180,7 +174,7 @@ def _leader_rk4_rows(Q, t0, h, nsub, amp, freq, phase, offset):
             _axpy(q, h, k3, qs)
             _kin_rhs(qs, w, k4)
             _rk4_update(q, h, k1, k2, k3, k4)
-            _renormalize(q)
+            _qnormalize(q)
             t += h
 
 
