@@ -1,0 +1,96 @@
+"""Classical controllers: the FNTSMC+NDO expert and the comparison baselines.
+
+Every entry of :data:`BASELINES` is a factory ``f(nominal=None, **overrides) -> Policy``;
+use :func:`make_baseline`. All policies output physical torque (N·m) and implement the
+:class:`uav_attitude_env.policy.Policy` interface; the classical ones also have a
+batch-first ``reset_batch``/``act_batch`` pair.
+
+======================  =============================================================
+name                    controller
+======================  =============================================================
+``fntsmc``              FNTSMC+NDO, law (C), sat(·/0.05), observer O2 (recommended)
+``fntsmc-faithful``     law (C), sgn, O2 (the paper as corrected by SPEC)
+``fntsmc-d``            law (D) decentralised, sat, O2
+``fntsmc-j``            law (J) neighbour-only Jacobi, sat, O2
+``fntsmc-o1``/``-o3``   law (C), sat, Chen NDO O1 / super-twisting O3
+``fntsmc-quadrotor``    ``fntsmc`` with time scale λ = 4 (Crazyflie-scale scenario)
+``rfc-a/-b/-c``         FNTSMC without NDO (SPEC §B.8), sgn
+``pd``, ``pd-ndo``      quaternion PD floor, without / with the O2 observer
+``zero``, ``random``    floors (zero torque, seeded uniform torque)
+======================  =============================================================
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import partial
+from typing import Any
+
+from baselines.fntsmc import FNTSMC, FNTSMCGains
+from baselines.pd import QuaternionPD
+from baselines.rfc import rfc_a, rfc_b, rfc_c
+from uav_attitude_env.policy import Policy, RandomPolicy, ZeroPolicy
+from uav_attitude_env.scenario import NominalModel
+
+__all__ = ["BASELINES", "make_baseline", "list_baselines", "FNTSMC", "FNTSMCGains",
+           "QuaternionPD", "ZeroPolicy", "RandomPolicy"]
+
+
+def _fntsmc(name: str, nominal: NominalModel | None = None, **kw: Any) -> FNTSMC:
+    kw.setdefault("policy_id", name)
+    return FNTSMC(nominal, **kw)
+
+
+def _pd(name: str, nominal: NominalModel | None = None, **kw: Any) -> QuaternionPD:
+    kw.setdefault("policy_id", name)
+    return QuaternionPD(nominal, **kw)
+
+
+def _floor(cls: type[Policy], nominal: NominalModel | None = None, **kw: Any) -> Policy:
+    if kw:
+        raise ValueError(f"{cls.__name__} takes no options, got {sorted(kw)}")
+    return cls(nominal)
+
+
+def _with(factory: Callable[..., Policy], name: str, **defaults: Any) -> Callable[..., Policy]:
+    def make(nominal: NominalModel | None = None, **kw: Any) -> Policy:
+        return factory(name, nominal, **{**defaults, **kw})
+
+    make.__doc__ = f"{name}: {defaults}"
+    return make
+
+
+#: name -> factory(nominal=None, **overrides)
+BASELINES: dict[str, Callable[..., Policy]] = {
+    "fntsmc": _with(_fntsmc, "fntsmc", law="C", observer="O2", faithful=False),
+    "fntsmc-faithful": _with(_fntsmc, "fntsmc-faithful", law="C", observer="O2", faithful=True),
+    "fntsmc-d": _with(_fntsmc, "fntsmc-d", law="D", observer="O2", faithful=False),
+    "fntsmc-j": _with(_fntsmc, "fntsmc-j", law="J", observer="O2", faithful=False),
+    "fntsmc-o1": _with(_fntsmc, "fntsmc-o1", law="C", observer="O1", faithful=False),
+    "fntsmc-o3": _with(_fntsmc, "fntsmc-o3", law="C", observer="O3", faithful=False),
+    "fntsmc-quadrotor": _with(_fntsmc, "fntsmc-quadrotor", law="C", observer="O2",
+                              faithful=False, time_scale=4.0),
+    "rfc-a": rfc_a,
+    "rfc-b": rfc_b,
+    "rfc-c": rfc_c,
+    "pd": _with(_pd, "pd", observer=None),
+    "pd-ndo": _with(_pd, "pd-ndo", observer="O2"),
+    "zero": partial(_floor, ZeroPolicy),
+    "random": partial(_floor, RandomPolicy),
+}
+
+
+def list_baselines() -> list[str]:
+    """Names accepted by :func:`make_baseline`."""
+    return sorted(BASELINES)
+
+
+def make_baseline(name: str, nominal: NominalModel | None = None, **overrides: Any) -> Policy:
+    """Build a baseline by name; ``overrides`` are passed to its constructor.
+
+    Raises:
+        ValueError: for an unknown name (listing the valid ones) or a bad option.
+    """
+    if name not in BASELINES:
+        raise ValueError(f"unknown baseline {name!r}; valid names are {list_baselines()}")
+    return BASELINES[name](nominal, **overrides)

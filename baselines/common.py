@@ -1,0 +1,383 @@
+"""Shared numerical kernels of the classical controllers (batch-first, compiled).
+
+Everything here works on arrays shaped ``(B, N, ...)``: ``B`` environments of ``N``
+followers. The per-agent terms are rebuilt from the observation (SPEC §B.3-B.5) and the
+nominal inertia only; no truth field is ever read.
+
+Observation layout (``uav_attitude_env.task.OBS_SLICES``): ``0:4`` Q̃ᵢ = Q_d*⊙Qᵢ,
+``4:7`` ω̃ᵢ (body, rad/s), ``7:10`` R(Q̃ᵢ)ω_d (body, rad/s), ``10:13`` R(Q̃ᵢ)ω̇_d (body,
+rad/s²). The body rate is ωᵢ = ω̃ᵢ + R(Q̃ᵢ)ω_d.
+
+Observers (SPEC §B.6, paper eqs. (14)-(16) as corrected by erratum 22):
+
+* O1 (Chen 2000): ``ΔM̂ = φ + n₁J*ω̃``, ``φ̇ = −n₁(f + u + ΔM̂)``.
+* O2 (paper-mapped, default): O1 plus ``ξ``, ``ΔM̂ = φ + n₁J*ω̃ + ξ``,
+  ``ξ̇ = n₂ sig^{n_m}(ς) + n₃ sgn(ς)`` with the measurable ``ς = φ/n₁ + J*ω̃``
+  (``ς̇ = ΔM − ΔM̂``).
+* O3 (super-twisting, not in the paper): ``ς = J*ω̃ − z``,
+  ``ΔM̂ = λ₁ sig^{½}(ς) + λ₃ ς + ξ``, ``ż = f + u + ΔM̂``, ``ξ̇ = λ₂ sgn(ς)``.
+
+The observer is stepped with forward Euler after the control is computed, with the
+torque actually applied (clipped to the torque limit), so ``ΔM̂(t_k)`` never depends
+on ``u(t_k)`` (no algebraic loop, SPEC §B.6).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from uav_attitude_env.scenario import NominalModel
+
+__all__ = [
+    "OBSERVERS",
+    "NominalBatch",
+    "pack_nominals",
+    "inertia_scale",
+    "h_fun",
+    "h_prime",
+    "sliding_terms",
+    "check_gain",
+]
+
+#: observer name -> kernel code (0 = no observer, ΔM̂ ≡ 0)
+OBSERVERS: dict[str | None, int] = {None: 0, "none": 0, "O1": 1, "O2": 2, "O3": 3}
+
+#: inertia at which the paper's gains are specified (J* = 20 I kg·m², SPEC §B.9)
+REFERENCE_INERTIA = 20.0
+
+
+# --------------------------------------------------------------------------------------
+# Scalar kernels
+# --------------------------------------------------------------------------------------
+
+
+@njit(inline="always", cache=True)
+def _sgn(x):
+    """sgn with sgn(0) = 0 (SPEC §B.0)."""
+    if x > 0.0:
+        return 1.0
+    if x < 0.0:
+        return -1.0
+    return 0.0
+
+
+@njit(inline="always", cache=True)
+def _sig(x, a):
+    """sig^a(x) = sgn(x)|x|^a."""
+    if x > 0.0:
+        return x**a
+    if x < 0.0:
+        return -((-x) ** a)
+    return 0.0
+
+
+@njit(inline="always", cache=True)
+def _switch(x, phi, mode):
+    """Φ(x): sgn (mode 0) or sat(x/φ) = clip(x/φ, −1, 1) (mode 1)."""
+    if mode == 0:
+        return _sgn(x)
+    y = x / phi
+    if y > 1.0:
+        return 1.0
+    if y < -1.0:
+        return -1.0
+    return y
+
+
+@njit(inline="always", cache=True)
+def _h(x, r, g):
+    """C¹ FNTSM function of eq. (9) as corrected by erratum 16, one axis.
+
+    ``sig^r(x)`` for ``|x| > g``, else ``δ₁x + δ₂ sgn(x) x²`` with
+    ``δ₁ = (2−r)g^{r−1}``, ``δ₂ = (r−1)g^{r−2}``: value ``g^r`` and slope ``r g^{r−1}``
+    match at ``|x| = g``, so h is continuous with a continuous derivative.
+    """
+    ax = abs(x)
+    if ax > g:
+        return _sig(x, r)
+    d1 = (2.0 - r) * g ** (r - 1.0)
+    d2 = (r - 1.0) * g ** (r - 2.0)
+    return d1 * x + d2 * _sgn(x) * x * x
+
+
+@njit(inline="always", cache=True)
+def _hp(x, r, g):
+    """h′(x): ``r|x|^{r−1}`` for ``|x| > g``, else ``δ₁ + 2δ₂|x|`` (0 < h′ ≤ δ₁)."""
+    ax = abs(x)
+    if ax > g:
+        return r * ax ** (r - 1.0)
+    d1 = (2.0 - r) * g ** (r - 1.0)
+    d2 = (r - 1.0) * g ** (r - 2.0)
+    return d1 + 2.0 * d2 * ax
+
+
+@njit(cache=True)
+def _h_rows(x, r, g, out, deriv):
+    flat = x.ravel()
+    o = out.ravel()
+    for k in range(flat.shape[0]):
+        o[k] = _hp(flat[k], r, g) if deriv else _h(flat[k], r, g)
+
+
+def h_fun(x: NDArray, r: float = 0.6, g: float = 0.01) -> NDArray[np.float64]:
+    """Element-wise C¹ switching function h of eq. (9) (erratum 16), dimensionless."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    out = np.empty_like(x)
+    _h_rows(x, float(r), float(g), out, False)
+    return out
+
+
+def h_prime(x: NDArray, r: float = 0.6, g: float = 0.01) -> NDArray[np.float64]:
+    """Element-wise derivative h′ of :func:`h_fun`."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    out = np.empty_like(x)
+    _h_rows(x, float(r), float(g), out, True)
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# Per-agent terms of SPEC §B.3-B.5 (eqs. (4), (8), (11), (12) corrected)
+# --------------------------------------------------------------------------------------
+
+
+@njit(inline="always", cache=True)
+def _agent_terms(o, Js, k1, k2, r, g, sig_out, f_out, x_out, jwe_out):
+    """σᵢ = J*sᵢ*, fᵢ, xᵢ and J*ω̃ᵢ of one agent from its observation row ``o`` (21,).
+
+    sᵢ* = ω̃ + k₁q̃ + k₂h(q̃)                                    (eq. (8), erratum 15/16)
+    fᵢ  = −ω×(J*ω) + J*[ω̃×(Rω_d) − Rω̇_d]                       (ω̃ channel of eq. (12))
+    xᵢ  = fᵢ + J*[(k₁ + k₂h′(q̃))∘q̃̇],  q̃̇ = ½(q̃₀ω̃ + q̃×ω̃)     (eq. (12), erratum 19)
+    """
+    qx, qy, qz, q0 = o[0], o[1], o[2], o[3]
+    ex, ey, ez = o[4], o[5], o[6]
+    dx, dy, dz = o[7], o[8], o[9]
+    ax, ay, az = o[10], o[11], o[12]
+    wx, wy, wz = ex + dx, ey + dy, ez + dz
+    # q̃̇ = ½ E(Q̃) ω̃, eq. (5)
+    pdx = 0.5 * (q0 * ex + qy * ez - qz * ey)
+    pdy = 0.5 * (q0 * ey + qz * ex - qx * ez)
+    pdz = 0.5 * (q0 * ez + qx * ey - qy * ex)
+    s0 = ex + k1 * qx + k2 * _h(qx, r, g)
+    s1 = ey + k1 * qy + k2 * _h(qy, r, g)
+    s2 = ez + k1 * qz + k2 * _h(qz, r, g)
+    c0 = (k1 + k2 * _hp(qx, r, g)) * pdx
+    c1 = (k1 + k2 * _hp(qy, r, g)) * pdy
+    c2 = (k1 + k2 * _hp(qz, r, g)) * pdz
+    # ω̃ × (Rω_d) − Rω̇_d
+    v0 = ey * dz - ez * dy - ax
+    v1 = ez * dx - ex * dz - ay
+    v2 = ex * dy - ey * dx - az
+    jw0 = Js[0, 0] * wx + Js[0, 1] * wy + Js[0, 2] * wz
+    jw1 = Js[1, 0] * wx + Js[1, 1] * wy + Js[1, 2] * wz
+    jw2 = Js[2, 0] * wx + Js[2, 1] * wy + Js[2, 2] * wz
+    for a in range(3):
+        J0, J1, J2 = Js[a, 0], Js[a, 1], Js[a, 2]
+        sig_out[a] = J0 * s0 + J1 * s1 + J2 * s2
+        jwe_out[a] = J0 * ex + J1 * ey + J2 * ez
+        f_out[a] = J0 * v0 + J1 * v1 + J2 * v2
+        x_out[a] = J0 * c0 + J1 * c1 + J2 * c2
+    # − ω × (J*ω)
+    f_out[0] -= wy * jw2 - wz * jw1
+    f_out[1] -= wz * jw0 - wx * jw2
+    f_out[2] -= wx * jw1 - wy * jw0
+    for a in range(3):
+        x_out[a] += f_out[a]
+
+
+@njit(cache=True)
+def _terms_rows(obs, Js, k1, k2, r, g, sig, f, x, jwe):
+    B, N = obs.shape[0], obs.shape[1]
+    for e in range(B):
+        for i in range(N):
+            _agent_terms(obs[e, i], Js[e, i], k1, k2, r, g, sig[e, i], f[e, i], x[e, i], jwe[e, i])
+
+
+def sliding_terms(obs: NDArray, nominal_inertia: NDArray, k1: float = 1.0, k2: float = 0.3,
+                  r: float = 0.6, g: float = 0.01) -> dict[str, NDArray[np.float64]]:
+    """σ = J*s*, f, x and J*ω̃ (all ``(B, N, 3)``) from observations ``(B, N, 21)``.
+
+    ``nominal_inertia`` is ``(N, 3, 3)`` or ``(B, N, 3, 3)`` kg·m². Units: σ, J*ω̃ in
+    N·m·s; f, x in N·m. With the true lumped disturbance ΔM (SPEC §B.5),
+    ``J*ṡ* = x + u + ΔM`` and ``J*ω̃̇ = f + u + ΔM`` (eq. (11), erratum 18/19).
+    """
+    obs = np.ascontiguousarray(obs, dtype=np.float64)
+    B, N = obs.shape[:2]
+    Js = np.ascontiguousarray(np.broadcast_to(nominal_inertia, (B, N, 3, 3)), dtype=np.float64)
+    out = {k: np.empty((B, N, 3)) for k in ("sigma", "f", "x", "Jwe")}
+    _terms_rows(obs, Js, float(k1), float(k2), float(r), float(g),
+                out["sigma"], out["f"], out["x"], out["Jwe"])
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# Observers (SPEC §B.6)
+# --------------------------------------------------------------------------------------
+
+
+@njit(inline="always", cache=True)
+def _observer_init(kind, jwe, n1, p1, p2):
+    """Initial observer state from J*ω̃(0): O1/O2 φ = −n₁J*ω̃, ξ = 0; O3 z = J*ω̃, ξ = 0.
+
+    Both give ΔM̂(0) = 0.
+    """
+    for a in range(3):
+        if kind == 3:
+            p1[a] = jwe[a]
+        else:
+            p1[a] = -n1 * jwe[a]
+        p2[a] = 0.0
+
+
+@njit(inline="always", cache=True)
+def _observer_output(kind, jwe, og, p1, p2, out):
+    """ΔM̂(t_k) from the state before its update. ``og = [n1, n2, n3, nm, l1, l2, l3]``."""
+    if kind == 0:
+        for a in range(3):
+            out[a] = 0.0
+    elif kind == 3:
+        for a in range(3):
+            c = jwe[a] - p1[a]  # ς = J*ω̃ − z
+            out[a] = og[4] * _sig(c, 0.5) + og[6] * c + p2[a]
+    else:
+        for a in range(3):
+            out[a] = p1[a] + og[0] * jwe[a] + p2[a]
+
+
+@njit(inline="always", cache=True)
+def _observer_update(kind, jwe, f, ua, dmh, og, dt, p1, p2):
+    """Forward-Euler step of the observer with the applied torque ``ua`` (N·m)."""
+    if kind == 0:
+        return
+    if kind == 3:
+        for a in range(3):
+            c = jwe[a] - p1[a]
+            p1[a] += dt * (f[a] + ua[a] + dmh[a])
+            p2[a] += dt * og[5] * _sgn(c)
+        return
+    n1 = og[0]
+    for a in range(3):
+        c = p1[a] / n1 + jwe[a]  # ς = φ/n₁ + J*ω̃, dς/dt = ΔM − ΔM̂
+        p1[a] += dt * (-n1 * (f[a] + ua[a] + dmh[a]))
+        if kind == 2:
+            p2[a] += dt * (og[1] * _sig(c, og[3]) + og[2] * _sgn(c))
+
+
+# --------------------------------------------------------------------------------------
+# Nominal models packed for a batch
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class NominalBatch:
+    """Nominal knowledge of B environments as contiguous arrays.
+
+    Attributes:
+        B, N: batch size and followers per environment.
+        Js: ``(B, N, 3, 3)`` nominal inertia J*, kg·m².
+        A: ``(B, N, N)`` adjacency (``a_ij > 0``: i receives from j).
+        db: ``(B, N)`` in-degree plus pinning, ``dᵢ + bᵢ`` = diag(L + B).
+        Minv: ``(B, N, N)`` ``(L + B)⁻¹``, computed once per nominal model (law C).
+        lim: ``(B, 3)`` per-axis torque limit, N·m.
+        dt: control period, s (common to the batch).
+        scale: ``(B,)`` inertia scale c = mean eigenvalue of J* / 20 kg·m².
+    """
+
+    B: int
+    N: int
+    Js: NDArray
+    A: NDArray
+    db: NDArray
+    Minv: NDArray
+    lim: NDArray
+    dt: float
+    scale: NDArray
+
+
+def inertia_scale(nominal: NominalModel, reference: float | None = REFERENCE_INERTIA) -> float:
+    """c = mean eigenvalue of J* over agents / ``reference`` (1 for the paper; None → 1)."""
+    if reference is None:
+        return 1.0
+    J = np.asarray(nominal.nominal_inertia, dtype=np.float64)
+    return float(np.trace(J, axis1=-2, axis2=-1).mean() / 3.0 / reference)
+
+
+def pack_nominals(nominals: NominalModel | Sequence[NominalModel], B: int | None = None,
+                  reference: float | None = REFERENCE_INERTIA) -> NominalBatch:
+    """Stack one nominal model per environment (or broadcast one to ``B``).
+
+    Raises:
+        ValueError: if the models disagree on N or control_dt, or ``L + B`` is singular.
+    """
+    if isinstance(nominals, NominalModel):
+        nominals = [nominals] * (1 if B is None else int(B))
+    nominals = list(nominals)
+    if not nominals:
+        raise ValueError("nominals: need at least one NominalModel")
+    for m in nominals:
+        if not isinstance(m, NominalModel):
+            raise ValueError(f"nominals: expected NominalModel, got {type(m).__name__}")
+    if B is not None and len(nominals) != B:
+        raise ValueError(f"nominals: got {len(nominals)} models for B = {B}")
+    N, dt = nominals[0].num_followers, float(nominals[0].control_dt)
+    if any(m.num_followers != N or float(m.control_dt) != dt for m in nominals):
+        raise ValueError("nominals: all models of a batch need the same num_followers and control_dt")
+    c = np.ascontiguousarray
+    A = np.stack([np.asarray(m.adjacency, float) for m in nominals])
+    b = np.stack([np.asarray(m.pinning, float) for m in nominals])
+    db = A.sum(axis=2) + b
+    M = -A.copy()
+    idx = np.arange(N)
+    M[:, idx, idx] += db
+    try:
+        Minv = np.linalg.inv(M)  # once per nominal model (SPEC §B.7 law C)
+    except np.linalg.LinAlgError:
+        raise ValueError("nominals: L + B is singular (no spanning tree from the leader)") from None
+    return NominalBatch(
+        B=len(nominals), N=N,
+        Js=c(np.stack([np.asarray(m.nominal_inertia, float) for m in nominals])),
+        A=c(A), db=c(db), Minv=c(Minv),
+        lim=c(np.stack([np.asarray(m.torque_limit, float) for m in nominals])),
+        dt=dt,
+        scale=np.array([inertia_scale(m, reference) for m in nominals]),
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Validation
+# --------------------------------------------------------------------------------------
+
+
+def check_gain(name: str, value, *, positive: bool = True, vector: bool = False,
+               upper: float | None = None) -> NDArray[np.float64] | float:
+    """Validate a gain; errors name it.
+
+    Args:
+        name: gain name used in the message.
+        value: a number, or for ``vector=True`` a number or a ``(3,)`` per-axis diagonal.
+        positive: require ``> 0`` (else ``≥ 0``).
+        upper: exclusive upper bound, if any.
+    """
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"gain {name!r}: not a number ({value!r})") from None
+    if vector:
+        if a.shape not in ((), (3,)):
+            raise ValueError(f"gain {name!r}: expected a scalar or shape (3,), got shape {a.shape}")
+        a = np.broadcast_to(a, (3,)).astype(np.float64)
+    elif a.shape != ():
+        raise ValueError(f"gain {name!r}: expected a scalar, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"gain {name!r}: must be finite, got {value!r}")
+    if positive and np.any(a <= 0):
+        raise ValueError(f"gain {name!r}: must be > 0, got {value!r}")
+    if not positive and np.any(a < 0):
+        raise ValueError(f"gain {name!r}: must be >= 0, got {value!r}")
+    if upper is not None and np.any(a >= upper):
+        raise ValueError(f"gain {name!r}: must be < {upper}, got {value!r}")
+    return a.copy() if vector else float(a)

@@ -1,0 +1,358 @@
+"""FNTSMC + NDO: the paper's expert, as corrected by SPEC §B.4-B.7.
+
+One control step (SPEC §B.10), per environment of a batch, rows = agents:
+
+1. From each observation: q̃ᵢ, ω̃ᵢ, sᵢ* = ω̃ᵢ + k₁q̃ᵢ + k₂h(q̃ᵢ), σᵢ = J*sᵢ*, fᵢ and xᵢ
+   (eqs. (8), (9), (12); errata 15, 16, 19), see :mod:`baselines.common`.
+2. S = (L+B)Σ (eq. (10), erratum 17).
+3. ΔM̂ᵢ(t_k) from the observer state (eqs. (14)-(16) corrected, erratum 22).
+4. Reaching law w = −Z S − β Φ(S) − α sig^r(S) (eq. (20)) and one of
+   (C) U = −X − ΔM̂ + (L+B)⁻¹w (paper-faithful, centralised, erratum 25),
+   (D) uᵢ = −xᵢ − ΔM̂ᵢ − zσᵢ − βΦ(σᵢ) − α sig^r(σᵢ) (decentralised),
+   (J) vᵢ[k] = (wᵢ[k] + Σⱼ a_ij vⱼ[k−1])/(dᵢ + bᵢ), uᵢ = −xᵢ − ΔM̂ᵢ + vᵢ[k]
+       (neighbours only, one-step-delay Jacobi iteration towards (L+B)⁻¹w).
+5. Clip u to the torque limit and step the observer with the applied torque.
+
+The command returned to the environment is the unclipped u, so the env can count
+saturation; the observer always integrates the clipped torque.
+
+**Scaling.** Gains are specified at the paper's scale (J* = 20 I kg·m², time scale 1).
+For a nominal model with mean inertia c·20 kg·m² and a requested time scale λ (the loop
+runs λ times faster), the effective gains follow the similarity law that maps the
+paper's closed loop onto ``J → cJ, t → t/λ`` exactly::
+
+    k₁, k₂, Z, n₁, λ₃ · λ        β · cλ²        α · c^{1−r} λ^{2−r}       φ · cλ
+    n₂ · c^{1−n_m} λ^{3−n_m}      n₃, L_d · cλ³   λ₁ = 1.5 √L_d (scaled L_d)
+
+c = 1 for ``paper2022``/``randomized`` (J* = 20 I), so their gains are the paper's.
+For ``quadrotor`` (J* ≈ 1.7e-5 kg·m², 5 s episodes) use ``time_scale=4``
+(registry name ``fntsmc-quadrotor``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from baselines.common import (
+    OBSERVERS,
+    REFERENCE_INERTIA,
+    NominalBatch,
+    _agent_terms,
+    _observer_init,
+    _observer_output,
+    _observer_update,
+    _sig,
+    _switch,
+    check_gain,
+    pack_nominals,
+)
+from uav_attitude_env.policy import Policy
+from uav_attitude_env.scenario import NominalModel
+
+__all__ = ["FNTSMCGains", "FNTSMC", "LAWS"]
+
+Law = Literal["C", "D", "J"]
+#: law name -> kernel code
+LAWS: dict[str, int] = {"C": 0, "D": 1, "J": 2}
+_SWITCHING = {"sgn": 0, "sat": 1}
+
+
+@dataclass(frozen=True)
+class FNTSMCGains:
+    """Gains at the paper's scale (SPEC §B.9, erratum 31). Validated on construction.
+
+    Attributes:
+        k1, k2: sliding-surface gains, 1/s (eq. (8)).
+        r: FNTSM power, 0 < r < 1 (surface and reaching law).
+        g: half-width of the C¹ patch of h (erratum 16), dimensionless.
+        z, beta, alpha: reaching-law gains Z (1/s), β (N·m), α; scalar or per axis (3,).
+        phi: boundary layer of sat(·/φ), units of S (N·m·s); used when switching = sat.
+        n1, n2, n3, nm: observer O1/O2 gains (n₁ 1/s; n₂ = n₃ = 0 gives O1).
+        Ld: O3 bound on |ΔṀ|, N·m/s; λ₁ = 1.5√L_d, λ₂ = 1.1 L_d, λ₃ = n₁.
+    """
+
+    k1: float = 1.0
+    k2: float = 0.3
+    r: float = 0.6
+    g: float = 0.01
+    z: Any = 2.0
+    beta: Any = 0.2
+    alpha: Any = 2.0
+    phi: float = 0.05
+    n1: float = 20.0
+    n2: float = 0.5
+    n3: float = 0.5
+    nm: float = 0.4
+    Ld: float = 5.0
+
+    def __post_init__(self) -> None:
+        for n in ("k1", "k2", "g", "phi", "n1", "Ld"):
+            object.__setattr__(self, n, check_gain(n, getattr(self, n)))
+        object.__setattr__(self, "r", check_gain("r", self.r, upper=1.0))
+        object.__setattr__(self, "nm", check_gain("nm", self.nm, upper=1.0))
+        if self.g >= 1.0:
+            raise ValueError(f"gain 'g': must be < 1 (|q̃| ≤ 1), got {self.g}")
+        for n in ("n2", "n3"):
+            object.__setattr__(self, n, check_gain(n, getattr(self, n), positive=False))
+        object.__setattr__(self, "z", check_gain("z", self.z, vector=True))
+        object.__setattr__(self, "beta", check_gain("beta", self.beta, positive=False, vector=True))
+        object.__setattr__(self, "alpha", check_gain("alpha", self.alpha, positive=False, vector=True))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else v)
+                for k, v in dataclasses.asdict(self).items()}
+
+    def effective(self, c: float, lam: float = 1.0) -> dict[str, Any]:
+        """Gains for inertia scale ``c`` and time scale ``lam`` (module docstring)."""
+        r, nm = self.r, self.nm
+        Ld = self.Ld * c * lam**3
+        return {
+            "k1": self.k1 * lam, "k2": self.k2 * lam, "r": r, "g": self.g,
+            "z": self.z * lam, "beta": self.beta * c * lam**2,
+            "alpha": self.alpha * c ** (1 - r) * lam ** (2 - r), "phi": self.phi * c * lam,
+            "n1": self.n1 * lam, "n2": self.n2 * c ** (1 - nm) * lam ** (3 - nm),
+            "n3": self.n3 * c * lam**3,
+            "l1": 1.5 * np.sqrt(Ld), "l2": 1.1 * Ld, "l3": self.n1 * lam,
+        }
+
+
+# --------------------------------------------------------------------------------------
+# Compiled step over a batch
+# --------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _fntsmc_rows(obs, Js, A, db, Minv, lim, dt, kin, reach, phi, og, law, okind, smode,
+                 init, p1, p2, v, U, S, Sig, DMH):
+    """One control step of B environments; writes U, S, Σ, ΔM̂ ``(B, N, 3)`` in place.
+
+    obs ``(B,N,21)`` f64; Js ``(B,N,3,3)``; A, Minv ``(B,N,N)``; db ``(B,N)``; lim
+    ``(B,3)``; kin ``(B,4)`` = k1,k2,r,g; reach ``(B,3,3)`` rows Z, β, α; phi ``(B,)``;
+    og ``(B,7)`` = n1,n2,n3,nm,l1,l2,l3; init ``(B,)`` bool (cleared here); p1, p2
+    observer states and v (law J memory) ``(B,N,3)``, updated in place.
+    """
+    B, N = obs.shape[0], obs.shape[1]
+    X = np.empty((N, 3))
+    F = np.empty((N, 3))
+    JWE = np.empty((N, 3))
+    Wr = np.empty((N, 3))
+    Vn = np.empty((N, 3))
+    ua = np.empty(3)
+    for e in range(B):
+        k1, k2, r, g = kin[e, 0], kin[e, 1], kin[e, 2], kin[e, 3]
+        ph = phi[e]
+        for i in range(N):
+            _agent_terms(obs[e, i], Js[e, i], k1, k2, r, g, Sig[e, i], F[i], X[i], JWE[i])
+            if init[e]:
+                _observer_init(okind, JWE[i], og[e, 0], p1[e, i], p2[e, i])
+                for a in range(3):
+                    v[e, i, a] = 0.0
+            _observer_output(okind, JWE[i], og[e], p1[e, i], p2[e, i], DMH[e, i])
+        init[e] = False
+        # S = (L + B) Σ, eq. (10): sᵢ = (dᵢ + bᵢ)σᵢ − Σⱼ a_ij σⱼ
+        for i in range(N):
+            for a in range(3):
+                acc = db[e, i] * Sig[e, i, a]
+                for j in range(N):
+                    aij = A[e, i, j]
+                    if aij != 0.0:
+                        acc -= aij * Sig[e, j, a]
+                S[e, i, a] = acc
+        # reaching law on S (C, J) or on σ (D)
+        for i in range(N):
+            for a in range(3):
+                y = Sig[e, i, a] if law == 1 else S[e, i, a]
+                Wr[i, a] = (-reach[e, 0, a] * y - reach[e, 1, a] * _switch(y, ph, smode)
+                            - reach[e, 2, a] * _sig(y, r))
+        if law == 0:  # (C): (L+B)⁻¹ w, eq. (20)
+            for i in range(N):
+                for a in range(3):
+                    acc = 0.0
+                    for j in range(N):
+                        acc += Minv[e, i, j] * Wr[j, a]
+                    Vn[i, a] = acc
+        elif law == 1:  # (D)
+            for i in range(N):
+                for a in range(3):
+                    Vn[i, a] = Wr[i, a]
+        else:  # (J): one Jacobi sweep with the neighbours' previous v
+            for i in range(N):
+                for a in range(3):
+                    acc = Wr[i, a]
+                    for j in range(N):
+                        aij = A[e, i, j]
+                        if aij != 0.0:
+                            acc += aij * v[e, j, a]
+                    Vn[i, a] = acc / db[e, i]
+            for i in range(N):
+                for a in range(3):
+                    v[e, i, a] = Vn[i, a]
+        for i in range(N):
+            for a in range(3):
+                u = -X[i, a] - DMH[e, i, a] + Vn[i, a]
+                U[e, i, a] = u
+                lo = lim[e, a]
+                ua[a] = lo if u > lo else (-lo if u < -lo else u)
+            _observer_update(okind, JWE[i], F[i], ua, DMH[e, i], og[e], dt, p1[e, i], p2[e, i])
+
+
+# --------------------------------------------------------------------------------------
+# Policy
+# --------------------------------------------------------------------------------------
+
+
+class FNTSMC(Policy):
+    """FNTSMC + NDO expert (SPEC §B.4-B.7), batch-first.
+
+    Args:
+        nominal: the controller's model knowledge (graph, J*, dt, torque limit); may be
+            given later through :meth:`reset` / :meth:`reset_batch`.
+        law: ``"C"`` (centralised, paper eq. (20)), ``"D"`` (decentralised) or ``"J"``
+            (neighbour-only Jacobi with one-step delay).
+        observer: ``"O2"`` (default), ``"O1"`` (Chen), ``"O3"`` (super-twisting) or
+            ``None`` (ΔM̂ ≡ 0, the RFC baselines).
+        faithful: use Φ = sgn (the paper) instead of sat(·/φ).
+        gains: a :class:`FNTSMCGains`; keyword gains (``k1=…``) override its fields.
+        time_scale: λ of the similarity scaling (module docstring), > 0.
+        reference_inertia: inertia (kg·m²) at which gains are given; None disables
+            inertia scaling.
+        policy_id: leaderboard name.
+    """
+
+    policy_id = "fntsmc"
+
+    def __init__(self, nominal: NominalModel | None = None, *, law: Law = "C",
+                 observer: str | None = "O2", faithful: bool = False,
+                 gains: FNTSMCGains | None = None, time_scale: float = 1.0,
+                 reference_inertia: float | None = REFERENCE_INERTIA,
+                 policy_id: str | None = None, **gain_overrides: Any) -> None:
+        super().__init__(nominal)
+        if law not in LAWS:
+            raise ValueError(f"law: {law!r} not in {sorted(LAWS)}")
+        if observer not in OBSERVERS:
+            raise ValueError(f"observer: {observer!r} not in ['O1', 'O2', 'O3', None]")
+        base = gains if gains is not None else FNTSMCGains()
+        if not isinstance(base, FNTSMCGains):
+            raise ValueError(f"gains: expected FNTSMCGains, got {type(base).__name__}")
+        unknown = set(gain_overrides) - {f.name for f in dataclasses.fields(FNTSMCGains)}
+        if unknown:
+            raise ValueError(f"unknown gain(s) {sorted(unknown)}; valid are "
+                             f"{[f.name for f in dataclasses.fields(FNTSMCGains)]}")
+        self.gains = dataclasses.replace(base, **gain_overrides)
+        self.time_scale = check_gain("time_scale", time_scale)
+        if reference_inertia is not None:
+            check_gain("reference_inertia", reference_inertia)
+        self.reference_inertia = reference_inertia
+        self.law = law
+        self.observer = None if observer in (None, "none") else observer
+        self.faithful = bool(faithful)
+        if policy_id is not None:
+            self.policy_id = policy_id
+        self._nb: NominalBatch | None = None
+        self._last: dict[str, NDArray] = {}
+
+    # ------------------------------------------------------------------ config
+    def config(self) -> dict[str, Any]:
+        return {
+            "policy": self.policy_id, "law": self.law, "observer": self.observer,
+            "switching": "sgn" if self.faithful else "sat", "time_scale": self.time_scale,
+            "reference_inertia": self.reference_inertia, "gains": self.gains.to_dict(),
+        }
+
+    # ------------------------------------------------------------------ batch API
+    def reset_batch(self, nominals: NominalModel | Sequence[NominalModel], B: int | None = None,
+                    seeds: Sequence[int | None] | None = None) -> None:
+        """Start B episodes: one nominal model per environment (or one broadcast to ``B``).
+
+        Precomputes (L+B)⁻¹ and the scaled gains once; observer states are initialised
+        from the first observation of each environment (ΔM̂(0) = 0).
+        """
+        nb = pack_nominals(nominals, B, self.reference_inertia)
+        if self.law == "J":
+            M = nb.A / nb.db[:, :, None]
+            rho = max(float(np.max(np.abs(np.linalg.eigvals(m)))) for m in M)
+            if rho >= 1.0:
+                raise ValueError(f"law 'J': Jacobi iteration diverges, ρ((D+B)⁻¹A) = {rho:.3f} ≥ 1")
+        self._nb = nb
+        Bn, N = nb.B, nb.N
+        eff = [self.gains.effective(float(c), self.time_scale) for c in nb.scale]
+        self._kin = np.array([[e["k1"], e["k2"], e["r"], e["g"]] for e in eff])
+        self._reach = np.array([[e["z"], e["beta"], e["alpha"]] for e in eff])
+        self._phi = np.array([e["phi"] for e in eff])
+        if self.observer == "O1":
+            self._og = np.array([[e["n1"], 0.0, 0.0, self.gains.nm, e["l1"], e["l2"], e["l3"]]
+                                 for e in eff])
+        else:
+            self._og = np.array([[e["n1"], e["n2"], e["n3"], self.gains.nm, e["l1"], e["l2"],
+                                  e["l3"]] for e in eff])
+        self._p1 = np.zeros((Bn, N, 3))
+        self._p2 = np.zeros((Bn, N, 3))
+        self._v = np.zeros((Bn, N, 3))
+        self._init = np.ones(Bn, dtype=np.bool_)
+        self._U = np.zeros((Bn, N, 3))
+        self._S = np.zeros((Bn, N, 3))
+        self._Sig = np.zeros((Bn, N, 3))
+        self._DMH = np.zeros((Bn, N, 3))
+        self._okind = OBSERVERS[self.observer]
+        self._smode = _SWITCHING["sgn" if self.faithful else "sat"]
+        self._lawk = LAWS[self.law]
+
+    def reset_envs(self, mask: NDArray) -> None:
+        """Restart the episodes where ``mask (B,)`` is True (same nominal models)."""
+        m = np.asarray(mask, dtype=bool)
+        self._init |= m
+        self._p1[m] = 0.0
+        self._p2[m] = 0.0
+        self._v[m] = 0.0
+
+    def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
+        """Torques ``(B, N, 3)`` N·m (body frame, unclipped) for observations ``(B, N, 21)``."""
+        nb = self._nb
+        if nb is None:
+            raise RuntimeError("act_batch() before reset_batch()/reset() with a nominal model")
+        o = np.ascontiguousarray(obs, dtype=np.float64)
+        if o.shape != (nb.B, nb.N, 21):
+            raise ValueError(f"obs: expected shape {(nb.B, nb.N, 21)}, got {o.shape}")
+        _fntsmc_rows(o, nb.Js, nb.A, nb.db, nb.Minv, nb.lim, nb.dt, self._kin, self._reach,
+                     self._phi, self._og, self._lawk, self._okind, self._smode, self._init,
+                     self._p1, self._p2, self._v, self._U, self._S, self._Sig, self._DMH)
+        return self._U.copy()
+
+    def internals_batch(self) -> dict[str, NDArray[np.float64]]:
+        """Last step's S, Σ = J*s* (N·m·s) and ΔM̂ (N·m), each ``(B, N, 3)``."""
+        return {"s": self._S.copy(), "sigma": self._Sig.copy(), "dM_hat": self._DMH.copy()}
+
+    # ------------------------------------------------------------------ Policy API
+    def reset(self, seed: int | None = None, nominal: NominalModel | None = None) -> None:
+        super().reset(seed, nominal)
+        if self.nominal is None:
+            raise ValueError("FNTSMC.reset: no nominal model (pass nominal=...)")
+        self.reset_batch(self.nominal)
+        self._agents: list[str] | None = None
+
+    def act(self, observations: dict[str, NDArray]) -> dict[str, NDArray[np.float64]]:
+        """Joint torques ``{agent: (3,) N·m}``; agents in ``follower_i`` row order."""
+        if self._nb is None:
+            self.reset()
+        agents = sorted(observations, key=_agent_index)
+        obs = np.stack([observations[a] for a in agents])[None]
+        U = self.act_batch(obs)[0]
+        return {a: U[k] for k, a in enumerate(agents)}
+
+    def internals(self) -> dict[str, NDArray[np.float64]]:
+        """``{"s", "sigma", "dM_hat"}``, each ``(N, 3)``, of the last :meth:`act` call."""
+        return {"s": self._S[0].copy(), "sigma": self._Sig[0].copy(), "dM_hat": self._DMH[0].copy()}
+
+
+def _agent_index(name: str) -> int:
+    try:
+        return int(str(name).rsplit("_", 1)[1])
+    except (IndexError, ValueError):
+        raise ValueError(f"agent name {name!r} is not of the form 'follower_<i>'") from None

@@ -1,0 +1,144 @@
+"""Quaternion PD floor (SPEC §B.8), optionally with the NDO of SPEC §B.6.
+
+``uᵢ = −K_p q̃ᵢ − K_d ω̃ᵢ − ΔM̂ᵢ`` with K_p = K_d = 40 (N·m, N·m·s) at the paper's scale
+(J* = 20 I). ΔM̂ ≡ 0 without an observer (``pd``) and the O2 estimate with one
+(``pd-ndo``). Gains scale with the nominal inertia c and time scale λ like the FNTSMC
+(:mod:`baselines.fntsmc`): ``K_p · cλ²``, ``K_d · cλ``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from baselines.common import (
+    OBSERVERS,
+    REFERENCE_INERTIA,
+    NominalBatch,
+    _agent_terms,
+    _observer_init,
+    _observer_output,
+    _observer_update,
+    check_gain,
+    pack_nominals,
+)
+from baselines.fntsmc import FNTSMCGains, _agent_index
+from uav_attitude_env.policy import Policy
+from uav_attitude_env.scenario import NominalModel
+
+__all__ = ["QuaternionPD"]
+
+
+@njit(cache=True)
+def _pd_rows(obs, Js, lim, dt, kp, kd, og, okind, init, p1, p2, U, DMH):
+    """One PD step of B environments; kp, kd ``(B,)``; arrays as in ``_fntsmc_rows``."""
+    B, N = obs.shape[0], obs.shape[1]
+    sig = np.empty(3)
+    f = np.empty(3)
+    x = np.empty(3)
+    jwe = np.empty(3)
+    ua = np.empty(3)
+    for e in range(B):
+        for i in range(N):
+            o = obs[e, i]
+            _agent_terms(o, Js[e, i], 1.0, 0.0, 0.5, 0.01, sig, f, x, jwe)
+            if init[e]:
+                _observer_init(okind, jwe, og[e, 0], p1[e, i], p2[e, i])
+            _observer_output(okind, jwe, og[e], p1[e, i], p2[e, i], DMH[e, i])
+            for a in range(3):
+                u = -kp[e] * o[a] - kd[e] * o[4 + a] - DMH[e, i, a]
+                U[e, i, a] = u
+                lo = lim[e, a]
+                ua[a] = lo if u > lo else (-lo if u < -lo else u)
+            _observer_update(okind, jwe, f, ua, DMH[e, i], og[e], dt, p1[e, i], p2[e, i])
+        init[e] = False
+
+
+class QuaternionPD(Policy):
+    """Quaternion PD ``u = −K_p q̃ − K_d ω̃ (− ΔM̂)`` per follower (SPEC §B.8).
+
+    Args:
+        nominal: controller model knowledge.
+        kp, kd: gains at the paper's scale, N·m and N·m·s.
+        observer: None (PD floor) or ``"O1"``/``"O2"``/``"O3"`` (adds −ΔM̂).
+        observer_gains: :class:`~baselines.fntsmc.FNTSMCGains` supplying n1, n2, n3, nm, Ld.
+        time_scale, reference_inertia: as for :class:`~baselines.fntsmc.FNTSMC`.
+    """
+
+    policy_id = "pd"
+
+    def __init__(self, nominal: NominalModel | None = None, *, kp: float = 40.0,
+                 kd: float = 40.0, observer: str | None = None,
+                 observer_gains: FNTSMCGains | None = None, time_scale: float = 1.0,
+                 reference_inertia: float | None = REFERENCE_INERTIA,
+                 policy_id: str | None = None) -> None:
+        super().__init__(nominal)
+        self.kp = check_gain("kp", kp)
+        self.kd = check_gain("kd", kd)
+        if observer not in OBSERVERS:
+            raise ValueError(f"observer: {observer!r} not in ['O1', 'O2', 'O3', None]")
+        self.observer = None if observer in (None, "none") else observer
+        self.observer_gains = observer_gains if observer_gains is not None else FNTSMCGains()
+        self.time_scale = check_gain("time_scale", time_scale)
+        self.reference_inertia = reference_inertia
+        if policy_id is not None:
+            self.policy_id = policy_id
+        self._nb: NominalBatch | None = None
+
+    def config(self) -> dict[str, Any]:
+        return {"policy": self.policy_id, "kp": self.kp, "kd": self.kd,
+                "observer": self.observer, "time_scale": self.time_scale,
+                "observer_gains": self.observer_gains.to_dict() if self.observer else None}
+
+    def reset_batch(self, nominals: NominalModel | Sequence[NominalModel],
+                    B: int | None = None) -> None:
+        """Start B episodes (see :meth:`baselines.fntsmc.FNTSMC.reset_batch`)."""
+        nb = pack_nominals(nominals, B, self.reference_inertia)
+        self._nb = nb
+        lam = self.time_scale
+        eff = [self.observer_gains.effective(float(c), lam) for c in nb.scale]
+        self._kp = np.array([self.kp * c * lam**2 for c in nb.scale])
+        self._kd = np.array([self.kd * c * lam for c in nb.scale])
+        n2 = 0.0 if self.observer == "O1" else None
+        self._og = np.array([[e["n1"], e["n2"] if n2 is None else 0.0,
+                              e["n3"] if n2 is None else 0.0, self.observer_gains.nm,
+                              e["l1"], e["l2"], e["l3"]] for e in eff])
+        self._okind = OBSERVERS[self.observer]
+        self._p1 = np.zeros((nb.B, nb.N, 3))
+        self._p2 = np.zeros((nb.B, nb.N, 3))
+        self._init = np.ones(nb.B, dtype=np.bool_)
+        self._U = np.zeros((nb.B, nb.N, 3))
+        self._DMH = np.zeros((nb.B, nb.N, 3))
+
+    def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
+        """Torques ``(B, N, 3)`` N·m for observations ``(B, N, 21)``."""
+        nb = self._nb
+        if nb is None:
+            raise RuntimeError("act_batch() before reset_batch()/reset() with a nominal model")
+        o = np.ascontiguousarray(obs, dtype=np.float64)
+        if o.shape != (nb.B, nb.N, 21):
+            raise ValueError(f"obs: expected shape {(nb.B, nb.N, 21)}, got {o.shape}")
+        _pd_rows(o, nb.Js, nb.lim, nb.dt, self._kp, self._kd, self._og, self._okind,
+                 self._init, self._p1, self._p2, self._U, self._DMH)
+        return self._U.copy()
+
+    def reset(self, seed: int | None = None, nominal: NominalModel | None = None) -> None:
+        super().reset(seed, nominal)
+        if self.nominal is None:
+            raise ValueError("QuaternionPD.reset: no nominal model (pass nominal=...)")
+        self.reset_batch(self.nominal)
+
+    def act(self, observations: dict[str, NDArray]) -> dict[str, NDArray[np.float64]]:
+        if self._nb is None:
+            self.reset()
+        agents = sorted(observations, key=_agent_index)
+        U = self.act_batch(np.stack([observations[a] for a in agents])[None])[0]
+        return {a: U[k] for k, a in enumerate(agents)}
+
+    def internals(self) -> dict[str, NDArray[np.float64]]:
+        """``{"dM_hat": (N, 3)}`` when an observer is used, else ``{}``."""
+        return {"dM_hat": self._DMH[0].copy()} if self.observer else {}
