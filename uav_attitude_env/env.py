@@ -177,8 +177,9 @@ class CoopAttitudeParallelEnv(ParallelEnv):
         if options:
             unknown = set(options) - {"attitude", "angular_velocity"}
             if unknown:
-                raise ValueError(f"reset options: unknown key(s) {sorted(unknown)}; valid are "
-                                 "['angular_velocity', 'attitude']")
+                # warn, not raise: PettingZoo's api tests call reset(options={"options": 1})
+                gymnasium.logger.warn(f"reset options: ignoring unknown key(s) {sorted(unknown)}; "
+                                      "valid are ['angular_velocity', 'attitude']")
             if options.get("attitude") is not None:
                 Q0 = _check_array(options["attitude"], (n, 4), "options['attitude']")
                 norms = np.linalg.norm(Q0, axis=1)
