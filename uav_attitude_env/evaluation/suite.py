@@ -1,0 +1,339 @@
+"""Versioned evaluation suites: fixed (scenario, overrides, seeds) lists with a hash.
+
+A :class:`Suite` is data. Each :class:`SuiteEntry` names a scenario of the table in
+:mod:`uav_attitude_env.scenario`, JSON overrides, and disjoint **train** and **test**
+seeds. Results carry :attr:`Suite.hash`, the SHA-256 of the canonical JSON of the suite
+definition *and* of every entry's fully resolved scenario (``Scenario.to_dict``), so a
+change to the suite or to a scenario's defaults changes the hash and results computed
+against different definitions cannot be mixed silently.
+
+**Overrides** are JSON: plain keys replace scenario fields (``horizon``,
+``torque_limit``, ``num_followers`` …); a dict value for a dataclass field is applied with
+``dataclasses.replace`` on that field (``{"disturbance": {"scale": 3.0}}``,
+``{"sensor_noise": {"attitude_std": 0.003}}``,
+``{"randomization": {"inertia_uncertainty": 0.3}}``).
+
+**Test seeds are guarded.** :meth:`Suite.seeds` requires an explicit ``split``; inside
+:func:`training_context` (which also marks child processes through the environment
+variable ``UAV_ATTITUDE_TRAINING``) asking for ``split="test"`` raises
+:class:`TestSeedAccessError`, and so does :func:`~uav_attitude_env.evaluation.runner.evaluate`.
+Training code should wrap itself in ``with training_context(): ...``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hashlib
+import json
+import os
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from uav_attitude_env.evaluation.metrics import DEFAULT_PARAMS
+from uav_attitude_env.scenario import Scenario, make_scenario
+
+__all__ = [
+    "Split",
+    "SuiteEntry",
+    "Suite",
+    "SUITES",
+    "SUITE_V1",
+    "get_suite",
+    "build_scenario",
+    "training_context",
+    "in_training_context",
+    "check_split_allowed",
+    "TestSeedAccessError",
+    "TRAINING_ENV_VAR",
+]
+
+Split = Literal["train", "test"]
+_SPLITS = ("train", "test")
+
+#: Environment variable set by :func:`training_context` (inherited by worker processes).
+TRAINING_ENV_VAR = "UAV_ATTITUDE_TRAINING"
+
+
+class TestSeedAccessError(RuntimeError):
+    """Test seeds were requested from training code (inside :func:`training_context`)."""
+
+    __test__ = False  # not a pytest test class
+
+
+def in_training_context() -> bool:
+    """True inside :func:`training_context` (in this process or a parent process)."""
+    return os.environ.get(TRAINING_ENV_VAR, "") not in ("", "0")
+
+
+@contextlib.contextmanager
+def training_context() -> Iterator[None]:
+    """Mark the enclosed code (and processes it starts) as training code.
+
+    Inside it, :meth:`Suite.seeds` with ``split="test"`` and evaluation on the test split
+    raise :class:`TestSeedAccessError`. Nesting is allowed.
+    """
+    old = os.environ.get(TRAINING_ENV_VAR)
+    os.environ[TRAINING_ENV_VAR] = "1"
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(TRAINING_ENV_VAR, None)
+        else:
+            os.environ[TRAINING_ENV_VAR] = old
+
+
+def check_split_allowed(split: str, what: str = "evaluation") -> None:
+    """Raise if ``split`` is unknown, or is ``"test"`` inside :func:`training_context`."""
+    if split not in _SPLITS:
+        raise ValueError(f"split: must be one of {_SPLITS} (given explicitly), got {split!r}")
+    if split == "test" and in_training_context():
+        raise TestSeedAccessError(
+            f"{what}: test seeds requested from training code (inside training_context(), "
+            f"{TRAINING_ENV_VAR}=1). Training and model selection must use split='train'; "
+            "test seeds are for the final evaluation only."
+        )
+
+
+def _canonical(obj: Any) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=True,
+                      allow_nan=False)
+
+
+def build_scenario(name: str, overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """The scenario of a suite entry: ``make_scenario(name, **plain)`` then nested replaces.
+
+    Args:
+        name: a name of the scenario table.
+        overrides: JSON overrides (see module docstring).
+
+    Raises:
+        ValueError: unknown scenario, field or nested key (naming it).
+    """
+    overrides = dict(overrides or {})
+    nested = {k: v for k, v in overrides.items() if isinstance(v, Mapping)}
+    plain = {k: v for k, v in overrides.items() if k not in nested}
+    scen = make_scenario(name, **plain)
+    changes = {}
+    for key, sub in nested.items():
+        cur = getattr(scen, key, None)
+        if cur is None or not dataclasses.is_dataclass(cur):
+            raise ValueError(f"override {key!r}: not a dataclass field of scenario {name!r}")
+        valid = {f.name for f in dataclasses.fields(cur)}
+        unknown = sorted(set(sub) - valid)
+        if unknown:
+            raise ValueError(f"override {key!r}: unknown key(s) {unknown}; valid are {sorted(valid)}")
+        vals = {k: (tuple(v) if isinstance(v, list) else v) for k, v in sub.items()}
+        changes[key] = dataclasses.replace(cur, **vals)
+    return scen.replace(**changes) if changes else scen
+
+
+@dataclass(frozen=True)
+class SuiteEntry:
+    """One evaluation condition.
+
+    Attributes:
+        name: unique id within the suite (a leaderboard column).
+        scenario: scenario-table name.
+        overrides: JSON overrides (see module docstring).
+        train_seeds: seeds for training / tuning / model selection.
+        test_seeds: seeds for the reported evaluation; disjoint from ``train_seeds``.
+        core: counts toward the leaderboard's normalised score.
+        sweep: ``(axis, value)`` if the entry is a point of a robustness curve, e.g.
+            ``("disturbance_scale", 3.0)``.
+        description: one line for the docs.
+        expert: policy id whose mean ITAE is the normalised score's 1 on this entry
+            (the zero policy is 0).
+    """
+
+    name: str
+    scenario: str
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+    train_seeds: tuple[int, ...] = ()
+    test_seeds: tuple[int, ...] = ()
+    core: bool = True
+    sweep: tuple[str, float] | None = None
+    description: str = ""
+    expert: str = "fntsmc"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "train_seeds", tuple(int(s) for s in self.train_seeds))
+        object.__setattr__(self, "test_seeds", tuple(int(s) for s in self.test_seeds))
+        both = set(self.train_seeds) & set(self.test_seeds)
+        if both:
+            raise ValueError(f"suite entry {self.name!r}: seeds {sorted(both)[:5]} are in both splits")
+        if not self.test_seeds:
+            raise ValueError(f"suite entry {self.name!r}: no test seeds")
+        # canonical JSON form of the overrides (also checks they are JSON)
+        object.__setattr__(self, "overrides", json.loads(_canonical(dict(self.overrides))))
+
+    def build(self) -> Scenario:
+        """The entry's :class:`Scenario` (a family if it has a randomization)."""
+        return build_scenario(self.scenario, self.overrides)
+
+    def definition(self) -> dict[str, Any]:
+        """JSON-serialisable definition (without the resolved scenario)."""
+        return {
+            "name": self.name,
+            "scenario": self.scenario,
+            "overrides": self.overrides,
+            "train_seeds": list(self.train_seeds),
+            "test_seeds": list(self.test_seeds),
+            "core": self.core,
+            "sweep": list(self.sweep) if self.sweep else None,
+            "description": self.description,
+            "expert": self.expert,
+        }
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A named, versioned list of :class:`SuiteEntry` plus the metric parameters."""
+
+    name: str
+    entries: tuple[SuiteEntry, ...]
+    metric_params: Mapping[str, float] = field(default_factory=lambda: dict(DEFAULT_PARAMS))
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "entries", tuple(self.entries))
+        names = [e.name for e in self.entries]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"suite {self.name!r}: duplicate entry names {dup}")
+        unknown = sorted(set(self.metric_params) - set(DEFAULT_PARAMS))
+        if unknown:
+            raise ValueError(f"suite {self.name!r}: unknown metric params {unknown}")
+        object.__setattr__(self, "metric_params", {**DEFAULT_PARAMS, **self.metric_params})
+
+    # ------------------------------------------------------------------ access
+    @property
+    def entry_names(self) -> list[str]:
+        return [e.name for e in self.entries]
+
+    def entry(self, name: str) -> SuiteEntry:
+        """The entry called ``name`` (``ValueError`` listing the valid names)."""
+        for e in self.entries:
+            if e.name == name:
+                return e
+        raise ValueError(f"suite {self.name!r}: no entry {name!r}; entries are {self.entry_names}")
+
+    def seeds(self, entry: str, *, split: Split) -> tuple[int, ...]:
+        """Seeds of one entry for an explicit split ("train" or "test").
+
+        Raises:
+            TestSeedAccessError: ``split="test"`` inside :func:`training_context`.
+        """
+        check_split_allowed(split, f"suite {self.name!r} seeds({entry!r})")
+        e = self.entry(entry)
+        return e.test_seeds if split == "test" else e.train_seeds
+
+    def episodes(self, *, split: Split) -> list[tuple[SuiteEntry, int]]:
+        """All ``(entry, seed)`` pairs of a split, in suite order."""
+        check_split_allowed(split, f"suite {self.name!r} episodes")
+        return [(e, s) for e in self.entries
+                for s in (e.test_seeds if split == "test" else e.train_seeds)]
+
+    def is_test_seed(self, seed: int, scenario: str | None = None) -> bool:
+        """Whether ``seed`` is a test seed of any entry (of ``scenario`` if given)."""
+        return any(int(seed) in e.test_seeds for e in self.entries
+                   if scenario is None or e.scenario == scenario)
+
+    # ------------------------------------------------------------------ hash
+    def definition(self) -> dict[str, Any]:
+        """JSON definition: name, metric params and entries (no resolved scenarios)."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            "metric_params": dict(sorted(self.metric_params.items())),
+            "entries": [e.definition() for e in self.entries],
+        }
+
+    def hash_payload(self) -> dict[str, Any]:
+        """What :attr:`hash` digests: the definition and each entry's resolved scenario."""
+        return {
+            "definition": self.definition(),
+            "scenarios": {e.name: e.build().to_dict() for e in self.entries},
+        }
+
+    @property
+    def hash(self) -> str:
+        """``sha256(canonical JSON of hash_payload())`` as hex."""
+        cached = self.__dict__.get("_hash")
+        if cached is None:
+            cached = hashlib.sha256(_canonical(self.hash_payload()).encode()).hexdigest()
+            object.__setattr__(self, "_hash", cached)
+        return cached
+
+
+# ======================================================================================
+# Suite v1
+# ======================================================================================
+
+#: Seeds of v1. Train seeds start at 0 (what training code reaches for); test seeds are
+#: a distinctive block far away from it.
+V1_TRAIN_SEEDS = tuple(range(0, 100))
+V1_TEST_SEEDS = tuple(range(100_000, 100_020))
+
+_H = 20.0  # s: the expert settles in ~5 s (SPEC (c)); 20 s leaves a 10 s steady window
+
+
+def _v1_entries() -> list[SuiteEntry]:
+    e: list[SuiteEntry] = []
+
+    def add(name, scenario, overrides, *, core=True, sweep=None, description="",
+            expert="fntsmc"):
+        e.append(SuiteEntry(name, scenario, overrides, V1_TRAIN_SEEDS, V1_TEST_SEEDS,
+                            core, sweep, description, expert))
+
+    add("paper2022", "paper2022", {"horizon": _H},
+        sweep=("disturbance_scale", 1.0),
+        description="paper §4: 4 followers, ring digraph, paper disturbances, ±60° ICs")
+    add("paper2022-tv", "paper2022-tv", {"horizon": _H},
+        description="paper2022 with the time-varying leader ω_d = 0.1·[sin .2t, cos .2t, sin .1t]")
+    add("inertia-30", "randomized", {"horizon": _H, "randomization": {"inertia_uncertainty": 0.3}},
+        sweep=("inertia_uncertainty", 0.3),
+        description="randomized family (graph, disturbance, ±90° ICs), true inertia ±30 % around J*")
+    add("disturbance-x3", "paper2022", {"horizon": _H, "disturbance": {"scale": 3.0}},
+        sweep=("disturbance_scale", 3.0), description="paper2022 with disturbances ×3")
+    add("saturation-15", "paper2022", {"horizon": _H, "torque_limit": [15.0, 15.0, 15.0]},
+        description="paper2022 with a 15 N·m per-axis torque limit (the expert's unconstrained peak is 50-75 N·m)")
+    add("sensor-noise", "paper2022",
+        {"horizon": _H, "sensor_noise": {"attitude_std": 0.003, "rate_std": 0.003}},
+        description="paper2022 with Gaussian measurement noise, 3 mrad attitude, 3 mrad/s rate")
+    add("random-digraph-n8", "randomized", {"horizon": _H, "num_followers": 8},
+        description="8 followers on a random spanning digraph, inertia ±20 %, random disturbance")
+    add("quadrotor", "quadrotor", {},
+        description="Crazyflie-class quadrotors: J ≈ 1.7e-5 kg·m², 500 Hz control, 5 s",
+        expert="fntsmc-quadrotor")  # the paper gains are too slow at this scale
+    # robustness curves (not in the normalised score)
+    for s in (2.0, 5.0, 10.0):
+        add(f"sweep-disturbance-x{s:g}", "paper2022", {"horizon": _H, "disturbance": {"scale": s}},
+            core=False, sweep=("disturbance_scale", s), description=f"paper2022, disturbances ×{s:g}")
+    for u in (0.0, 0.1, 0.2, 0.45):
+        add(f"sweep-inertia-{round(100 * u)}", "randomized",
+            {"horizon": _H, "randomization": {"inertia_uncertainty": u}},
+            core=False, sweep=("inertia_uncertainty", u),
+            description=f"randomized family, inertia ±{round(100 * u)} %")
+    return e
+
+
+SUITE_V1 = Suite(
+    "v1",
+    tuple(_v1_entries()),
+    description="uav-attitude-env evaluation suite v1: 8 core conditions + 7 robustness-sweep points",
+)
+
+#: Registered suites by name.
+SUITES: dict[str, Suite] = {"v1": SUITE_V1}
+
+
+def get_suite(suite: str | Suite) -> Suite:
+    """A registered suite by name (or the suite itself)."""
+    if isinstance(suite, Suite):
+        return suite
+    if suite not in SUITES:
+        raise ValueError(f"unknown suite {suite!r}; registered suites are {sorted(SUITES)}")
+    return SUITES[suite]
