@@ -1,0 +1,227 @@
+"""Evaluation suite, runner and leaderboard: determinism, ordering, bad input, seed guard."""
+
+from __future__ import annotations
+
+import importlib
+import json
+
+import numpy as np
+import pytest
+
+from uav_attitude_env.evaluation import leaderboard as lb
+from uav_attitude_env.evaluation.runner import bootstrap_ci, evaluate, resolve_policy, write_result
+from uav_attitude_env.evaluation.suite import (
+    SUITE_V1,
+    Suite,
+    SuiteEntry,
+    TestSeedAccessError,
+    build_scenario,
+    training_context,
+)
+
+try:
+    importlib.import_module("baselines")
+    HAVE_BASELINES = True
+except ModuleNotFoundError:
+    HAVE_BASELINES = False
+needs_baselines = pytest.mark.skipif(not HAVE_BASELINES, reason="baselines/ package not present")
+
+# short episodes: 10 s at 100 Hz; the expert settles in ~5 s
+TINY = Suite("tiny-test", (
+    SuiteEntry("paper", "paper2022", {"horizon": 10.0}, (0, 1), (500, 501, 502)),
+    SuiteEntry("noisy", "paper2022", {"horizon": 2.0, "sensor_noise": {"attitude_std": 0.01}},
+               (0,), (600, 601), core=False, sweep=("noise", 0.01)),
+))
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    d = tmp_path_factory.mktemp("results")
+    pols = ["zero", "fntsmc", "rfc-a", "pd"] if HAVE_BASELINES else ["zero", "random"]
+    out = {}
+    for p in pols:
+        r = evaluate(p, TINY, split="test", progress=False)
+        out[p] = (r, write_result(r, d / f"{p}.json"))
+    return out
+
+
+# ---------------------------------------------------------------------- suite v1
+def test_suite_v1_covers_the_required_conditions():
+    S = SUITE_V1
+    scen = {e.name: e.build() for e in S.entries}
+    names = {e.scenario for e in S.entries}
+    assert {"paper2022", "paper2022-tv", "quadrotor", "randomized"} <= names
+    assert max(s.randomization.inertia_uncertainty for s in scen.values() if s.randomization) >= 0.3
+    assert any(s.disturbance.scale == 3.0 for s in scen.values())
+    assert any(np.all(s.torque_limit < 100.0) and s.name == "paper2022" for s in scen.values())
+    assert any(s.sensor_noise.active for s in scen.values())
+    assert any(s.num_followers == 8 and s.randomization is not None for s in scen.values())
+    for e in S.entries:
+        assert not set(e.train_seeds) & set(e.test_seeds)
+    assert {e.sweep[0] for e in S.entries if e.sweep} == {"disturbance_scale", "inertia_uncertainty"}
+
+
+def test_suite_hash_is_stable_and_sensitive():
+    h = SUITE_V1.hash
+    assert len(h) == 64 and h == Suite("v1", SUITE_V1.entries, description=SUITE_V1.description).hash
+    e0 = SUITE_V1.entries[0]
+    changed = SuiteEntry(e0.name, e0.scenario, {**e0.overrides, "horizon": 21.0},
+                         e0.train_seeds, e0.test_seeds, e0.core, e0.sweep, e0.description)
+    assert Suite("v1", (changed,) + SUITE_V1.entries[1:],
+                 description=SUITE_V1.description).hash != h
+
+
+def test_build_scenario_nested_overrides_and_errors():
+    s = build_scenario("paper2022", {"disturbance": {"scale": 3.0}, "horizon": 5.0})
+    assert s.disturbance.scale == 3.0 and s.horizon == 5.0
+    with pytest.raises(ValueError, match="bogus"):
+        build_scenario("paper2022", {"disturbance": {"bogus": 1}})
+    with pytest.raises(ValueError, match="horizont"):
+        build_scenario("paper2022", {"horizont": 1.0})
+    with pytest.raises(ValueError, match="both splits"):
+        SuiteEntry("x", "paper2022", {}, (1, 2), (2, 3))
+
+
+# ---------------------------------------------------------------------- seed guard
+def test_test_seeds_refused_inside_training_context():
+    assert SUITE_V1.seeds("paper2022", split="test")
+    with pytest.raises(TypeError):
+        SUITE_V1.seeds("paper2022")  # split is keyword-only and required
+    with pytest.raises(ValueError, match="split"):
+        SUITE_V1.seeds("paper2022", split="validation")
+    with training_context():
+        assert SUITE_V1.seeds("paper2022", split="train") == SUITE_V1.entries[0].train_seeds
+        with pytest.raises(TestSeedAccessError, match="test seeds requested from training code"):
+            SUITE_V1.seeds("paper2022", split="test")
+        with pytest.raises(TestSeedAccessError, match="evaluate"):
+            evaluate("zero", TINY, split="test", progress=False)
+        r = evaluate("zero", TINY, split="train", progress=False, max_steps=5)
+        assert r["suite"]["split"] == "train" and r["entries"]["paper"]["seeds"] == [0, 1]
+    assert SUITE_V1.seeds("paper2022", split="test")  # guard lifted on exit
+
+
+# ---------------------------------------------------------------------- bad input
+def test_unknown_policy_name():
+    with pytest.raises(ValueError, match="unknown policy 'no-such-policy'"):
+        resolve_policy("no-such-policy")
+
+
+@pytest.mark.parametrize("spec, match", [
+    ("a:b:c", "malformed import path"),
+    ("mod:1x", "malformed import path"),
+    ("no_such_module_xyz:Policy", "cannot import module 'no_such_module_xyz'"),
+    ("uav_attitude_env.policy:NoSuchPolicy", "has no attribute 'NoSuchPolicy'"),
+])
+def test_bad_import_paths(spec, match):
+    with pytest.raises(ValueError, match=match):
+        resolve_policy(spec)
+
+
+def test_import_path_and_object_policies():
+    from uav_attitude_env.policy import ZeroPolicy
+
+    assert resolve_policy("uav_attitude_env.policy:ZeroPolicy").describe()["policy_id"] == "zero"
+    assert resolve_policy(ZeroPolicy()).describe()["kind"] == "object"
+    with pytest.raises(TypeError, match="SUITE_V1.*not a Policy"):
+        resolve_policy("uav_attitude_env.evaluation.suite:SUITE_V1")
+    with pytest.raises(TypeError, match="returned int, not a Policy"):
+        resolve_policy(lambda: 3)
+
+
+def test_agent_file_errors(tmp_path):
+    with pytest.raises(ValueError, match="does not exist"):
+        resolve_policy(str(tmp_path / "missing.zip"))
+    f = tmp_path / "agent.zip"
+    f.write_bytes(b"PK")
+    try:
+        has_loader = hasattr(importlib.import_module("agents"), "load_policy")
+    except ModuleNotFoundError:
+        has_loader = False
+    if has_loader:
+        pytest.skip("agents.load_policy exists; its own tests cover loading")
+    with pytest.raises(RuntimeError, match="load_policy"):
+        resolve_policy(str(f))
+
+
+def test_corrupt_and_mismatched_result_files(results, tmp_path):
+    bad = tmp_path / "corrupt.json"
+    bad.write_text('{"format": "uav-attitude-eval-result/1", "suite": ')
+    with pytest.raises(lb.ResultFileError, match="corrupt.json"):
+        lb.load_result(bad)
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({"format": "something-else"}))
+    with pytest.raises(lb.ResultFileError, match="other.json.*not an evaluation result"):
+        lb.load_result(other)
+    r0, p0 = next(iter(results.values()))
+    missing = tmp_path / "missing.json"
+    missing.write_text(json.dumps({k: v for k, v in r0.items() if k != "policy"}))
+    with pytest.raises(lb.ResultFileError, match="missing.json.*policy"):
+        lb.load_result(missing)
+    # a v1 result whose hash is not the v1 hash
+    fake = dict(r0, suite=dict(r0["suite"], name="v1", hash="0" * 64))
+    fp = tmp_path / "fake_v1.json"
+    fp.write_text(json.dumps(fake))
+    with pytest.raises(lb.ResultFileError, match="fake_v1.json.*hash mismatch"):
+        lb.load_result(fp)
+    # mixing results of different suite definitions
+    mixed = dict(r0, suite=dict(r0["suite"], hash="1" * 64))
+    mp_ = tmp_path / "mixed.json"
+    mp_.write_text(json.dumps(mixed))
+    with pytest.raises(lb.ResultFileError, match="mixed.json.*differs"):
+        lb.load_results([p0, mp_])
+
+
+# ---------------------------------------------------------------------- determinism
+def test_same_seeds_same_numbers_across_workers(results):
+    pol = "fntsmc" if HAVE_BASELINES else "random"
+    r1 = results[pol][0]
+    r2 = evaluate(pol, TINY, split="test", workers=2, progress=False)
+    assert r1["entries"] == r2["entries"]
+    assert r1["suite"]["hash"] == r2["suite"]["hash"] == TINY.hash
+    assert r1["policy"]["policy_id"] == pol
+
+
+def test_bootstrap_ci_is_seeded_and_brackets_the_mean():
+    v = np.random.default_rng(3).normal(size=20)
+    a, b = bootstrap_ci(v, seed=7), bootstrap_ci(v, seed=7)
+    assert a == b and a[1] < a[0] < a[2]
+    assert a[0] == pytest.approx(v.mean())
+    assert bootstrap_ci([2.5]) == (2.5, 2.5, 2.5)
+
+
+def test_result_contents(results):
+    r = results["zero"][0]
+    assert r["package_version"] and r["suite"]["hash"] == TINY.hash
+    m = r["entries"]["paper"]["metrics"]["itae"]
+    assert m["n"] == 3 and m["ci95"][0] <= m["mean"] <= m["ci95"][1]
+    assert r["entries"]["paper"]["seeds"] == [500, 501, 502]
+
+
+# ---------------------------------------------------------------------- ordering
+@needs_baselines
+def test_expert_beats_rfc_a_on_steady_state_error(results):
+    ex = results["fntsmc"][0]["entries"]["paper"]["per_seed"]["steady_state_error_deg"]
+    rfc = results["rfc-a"][0]["entries"]["paper"]["per_seed"]["steady_state_error_deg"]
+    assert all(a < b for a, b in zip(ex, rfc))
+
+
+@needs_baselines
+def test_every_baseline_beats_zero_on_itae(results):
+    zero = results["zero"][0]["entries"]["paper"]["metrics"]["itae"]["mean"]
+    for p in ("fntsmc", "rfc-a", "pd"):
+        assert results[p][0]["entries"]["paper"]["metrics"]["itae"]["mean"] < zero, p
+
+
+# ---------------------------------------------------------------------- leaderboard
+@needs_baselines
+def test_leaderboard_normalisation_and_outputs(results, tmp_path):
+    paths = [p for _, p in results.values()]
+    out = lb.write_leaderboard(paths, tmp_path / "lb")
+    md = out["markdown"].read_text()
+    assert "| `fntsmc` |" in md and "noise" in md
+    assert (tmp_path / "lb" / "index.html").exists()
+    assert (tmp_path / "lb" / "robustness_noise.png").exists()
+    sc = lb.normalised_scores(lb.load_results(paths))
+    assert sc["zero"]["score"] == 0.0 and sc["fntsmc"]["score"] == 1.0
+    r = {k: v[0]["entries"]["paper"]["metrics"]["itae"]["mean"] for k, v in results.items()}
+    assert sc["pd"]["paper"] == pytest.approx((r["zero"] - r["pd"]) / (r["zero"] - r["fntsmc"]))
