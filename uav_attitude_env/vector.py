@@ -277,6 +277,9 @@ class BatchedCoopAttitude:
         episode_index: ``(B,)`` episodes started by each env since its generator was seeded.
     """
 
+    #: no rendering in the batched form (SB3/Gymnasium look this attribute up)
+    render_mode: str | None = None
+
     def __init__(self, scenario: str | Scenario = "paper2022", num_envs: int = 1,
                  action_mode: str = "normalized", autoreset: bool = True,
                  **overrides: Any) -> None:
