@@ -227,7 +227,7 @@ def test_leader_rk4_matches_solve_ivp():
         q = dyn.leader_step(q, ts[k], 0.01, 1, rate)
         if (k + 1) % 100 == 0:
             worst = max(worst, quat.error_angle(ref[(k + 1) // 100], q))
-    assert worst < 1e-9, worst
+    assert worst < 1e-10, worst  # reached ≈ 1.5e-12 rad over 30 s at h = 0.01 s
     assert quat.error_angle(lead.initial_attitude, q) > 0.5  # the leader did move
     # the analytic ω̇_d is the derivative of ω_d
     t = np.linspace(0, 30, 13)
@@ -286,7 +286,8 @@ def test_lumped_disturbance_identity_along_trajectory():
         q, w = dyn.follower_step(q, w, u, J_FULL, t, 0.5, 50, dist)
         qd = dyn.leader_step(qd, t, 0.5, 50, lead)
         t += 0.5
-    assert worst < 1e-4, worst  # O(h²) finite-difference error on a signal of scale ~10
+    # O(h²) finite-difference error on a signal of scale ~10; reached ≈ 4e-7 N·m
+    assert worst < 1e-5, worst
 
 
 # ------------------------------------------------------------------ disturbance models
