@@ -286,6 +286,14 @@ def test_unseeded_envs_differ():
     o1, _ = U.parallel_env("paper2022").reset()
     o2, _ = U.parallel_env("paper2022").reset()
     assert not np.array_equal(o1["follower_0"], o2["follower_0"])
+    # vectorising wrappers clone envs before the first reset (supersuit uses cloudpickle)
+    import copy
+
+    proto = U.parallel_env("randomized")
+    c1, c2 = copy.deepcopy(proto), pickle.loads(pickle.dumps(proto))
+    o1, _ = c1.reset()
+    o2, _ = c2.reset()
+    assert not np.array_equal(o1["follower_0"], o2["follower_0"])
 
 
 # ====================================================================== reset options
