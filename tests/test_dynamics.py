@@ -372,3 +372,33 @@ def test_disturbance_model_validation():
     m = paper_disturbance(4)
     back = DisturbanceModel.from_dict(m.to_dict())
     np.testing.assert_array_equal(back.phase, m.phase)
+
+
+# ------------------------------------------------------------------ batched simulator
+def test_simulator_batch_equals_separate_episodes():
+    """B episodes of one family (different inertia, graph, disturbance, leader) in one batch
+    give bit-for-bit the results of B separate runs."""
+    rng = np.random.default_rng(0)
+    fam = make_scenario("randomized")
+    scs = [fam.sample(rng) for _ in range(3)] + [
+        make_scenario("paper2022"), make_scenario("paper2022-tv")]  # leader K padding
+    ics = [s.initial_state.sample(rng, 4) for s in scs]
+    Q0 = np.stack([q for q, _ in ics])
+    W0 = np.stack([w for _, w in ics])
+    U = np.random.default_rng(1).uniform(-50, 50, (60, len(scs), 4, 3))
+    p = sim.episode_params(scs)
+    s = sim.initial_state(scs, Q0, W0)
+    for k in range(60):
+        s, r = sim.step(p, s, U[k])
+    for b, sc in enumerate(scs):
+        pb = sim.episode_params([sc])
+        sb = sim.initial_state([sc], Q0[b:b + 1], W0[b:b + 1])
+        for k in range(60):
+            sb, rb = sim.step(pb, sb, U[k, b:b + 1])
+        np.testing.assert_array_equal(sb.Q[0], s.Q[b])
+        np.testing.assert_array_equal(sb.W[0], s.W[b])
+        np.testing.assert_array_equal(sb.Qd[0], s.Qd[b])
+        np.testing.assert_array_equal(rb.obs[0], r.obs[b])
+        np.testing.assert_array_equal(rb.lumped[0], r.lumped[b])
+    with pytest.raises(ValueError, match="cannot share a batch"):
+        sim.episode_params([make_scenario("paper2022"), make_scenario("quadrotor")])
