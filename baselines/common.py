@@ -261,10 +261,119 @@ def _observer_update(kind, jwe, f, ua, dmh, og, dt, p1, p2):
         return
     n1 = og[0]
     for a in range(3):
-        c = p1[a] / n1 + jwe[a]  # ς = φ/n₁ + J*ω̃, dς/dt = ΔM − ΔM̂
+        # ς = φ/n₁ + J*ω̃ (dς/dt = ΔM − ΔM̂), written so that ς(0) is exactly 0 and
+        # sgn(ς(0)) = 0 instead of the sign of a rounding error
+        c = (p1[a] + n1 * jwe[a]) / n1
         p1[a] += dt * (-n1 * (f[a] + ua[a] + dmh[a]))
         if kind == 2:
             p2[a] += dt * (og[1] * _sig(c, og[3]) + og[2] * _sgn(c))
+
+
+# --------------------------------------------------------------------------------------
+# Controller kernels. They live in this file, next to every kernel they inline, because
+# numba's on-disk cache is invalidated only by changes to the file defining a function.
+# --------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _fntsmc_rows(obs, Js, A, db, Minv, lim, dt, kin, reach, phi, og, law, okind, smode,
+                 init, p1, p2, v, U, S, Sig, DMH):
+    """One control step of B environments; writes U, S, Σ, ΔM̂ ``(B, N, 3)`` in place.
+
+    obs ``(B,N,21)`` f64; Js ``(B,N,3,3)``; A, Minv ``(B,N,N)``; db ``(B,N)``; lim
+    ``(B,3)``; kin ``(B,4)`` = k1,k2,r,g; reach ``(B,3,3)`` rows Z, β, α; phi ``(B,)``;
+    og ``(B,7)`` = n1,n2,n3,nm,l1,l2,l3; init ``(B,)`` bool (cleared here); p1, p2
+    observer states and v (law J memory) ``(B,N,3)``, updated in place.
+    """
+    B, N = obs.shape[0], obs.shape[1]
+    X = np.empty((N, 3))
+    F = np.empty((N, 3))
+    JWE = np.empty((N, 3))
+    Wr = np.empty((N, 3))
+    Vn = np.empty((N, 3))
+    ua = np.empty(3)
+    for e in range(B):
+        k1, k2, r, g = kin[e, 0], kin[e, 1], kin[e, 2], kin[e, 3]
+        ph = phi[e]
+        for i in range(N):
+            _agent_terms(obs[e, i], Js[e, i], k1, k2, r, g, Sig[e, i], F[i], X[i], JWE[i])
+            if init[e]:
+                _observer_init(okind, JWE[i], og[e, 0], p1[e, i], p2[e, i])
+                for a in range(3):
+                    v[e, i, a] = 0.0
+            _observer_output(okind, JWE[i], og[e], p1[e, i], p2[e, i], DMH[e, i])
+        init[e] = False
+        # S = (L + B) Σ, eq. (10): sᵢ = (dᵢ + bᵢ)σᵢ − Σⱼ a_ij σⱼ
+        for i in range(N):
+            for a in range(3):
+                acc = db[e, i] * Sig[e, i, a]
+                for j in range(N):
+                    aij = A[e, i, j]
+                    if aij != 0.0:
+                        acc -= aij * Sig[e, j, a]
+                S[e, i, a] = acc
+        # reaching law on S (C, J) or on σ (D)
+        for i in range(N):
+            for a in range(3):
+                y = Sig[e, i, a] if law == 1 else S[e, i, a]
+                Wr[i, a] = (-reach[e, 0, a] * y - reach[e, 1, a] * _switch(y, ph, smode)
+                            - reach[e, 2, a] * _sig(y, r))
+        if law == 0:  # (C): (L+B)⁻¹ w, eq. (20)
+            for i in range(N):
+                for a in range(3):
+                    acc = 0.0
+                    for j in range(N):
+                        acc += Minv[e, i, j] * Wr[j, a]
+                    Vn[i, a] = acc
+        elif law == 1:  # (D)
+            for i in range(N):
+                for a in range(3):
+                    Vn[i, a] = Wr[i, a]
+        else:  # (J): one Jacobi sweep with the neighbours' previous v
+            for i in range(N):
+                for a in range(3):
+                    acc = Wr[i, a]
+                    for j in range(N):
+                        aij = A[e, i, j]
+                        if aij != 0.0:
+                            acc += aij * v[e, j, a]
+                    Vn[i, a] = acc / db[e, i]
+            for i in range(N):
+                for a in range(3):
+                    v[e, i, a] = Vn[i, a]
+        for i in range(N):
+            for a in range(3):
+                u = -X[i, a] - DMH[e, i, a] + Vn[i, a]
+                U[e, i, a] = u
+                lo = lim[e, a]
+                ua[a] = lo if u > lo else (-lo if u < -lo else u)
+            _observer_update(okind, JWE[i], F[i], ua, DMH[e, i], og[e], dt, p1[e, i], p2[e, i])
+
+
+
+@njit(cache=True)
+def _pd_rows(obs, Js, lim, dt, kp, kd, og, okind, init, p1, p2, U, DMH):
+    """One PD step of B environments; kp, kd ``(B,)``; arrays as in ``_fntsmc_rows``."""
+    B, N = obs.shape[0], obs.shape[1]
+    sig = np.empty(3)
+    f = np.empty(3)
+    x = np.empty(3)
+    jwe = np.empty(3)
+    ua = np.empty(3)
+    for e in range(B):
+        for i in range(N):
+            o = obs[e, i]
+            _agent_terms(o, Js[e, i], 1.0, 0.0, 0.5, 0.01, sig, f, x, jwe)
+            if init[e]:
+                _observer_init(okind, jwe, og[e, 0], p1[e, i], p2[e, i])
+            _observer_output(okind, jwe, og[e], p1[e, i], p2[e, i], DMH[e, i])
+            for a in range(3):
+                u = -kp[e] * o[a] - kd[e] * o[4 + a] - DMH[e, i, a]
+                U[e, i, a] = u
+                lo = lim[e, a]
+                ua[a] = lo if u > lo else (-lo if u < -lo else u)
+            _observer_update(okind, jwe, f, ua, DMH[e, i], og[e], dt, p1[e, i], p2[e, i])
+        init[e] = False
 
 
 # --------------------------------------------------------------------------------------

@@ -37,19 +37,13 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from baselines.common import (
     OBSERVERS,
     REFERENCE_INERTIA,
     NominalBatch,
-    _agent_terms,
-    _observer_init,
-    _observer_output,
-    _observer_update,
-    _sig,
-    _switch,
+    _fntsmc_rows,
     check_gain,
     pack_nominals,
 )
@@ -121,86 +115,6 @@ class FNTSMCGains:
             "n3": self.n3 * c * lam**3,
             "l1": 1.5 * np.sqrt(Ld), "l2": 1.1 * Ld, "l3": self.n1 * lam,
         }
-
-
-# --------------------------------------------------------------------------------------
-# Compiled step over a batch
-# --------------------------------------------------------------------------------------
-
-
-@njit(cache=True)
-def _fntsmc_rows(obs, Js, A, db, Minv, lim, dt, kin, reach, phi, og, law, okind, smode,
-                 init, p1, p2, v, U, S, Sig, DMH):
-    """One control step of B environments; writes U, S, Σ, ΔM̂ ``(B, N, 3)`` in place.
-
-    obs ``(B,N,21)`` f64; Js ``(B,N,3,3)``; A, Minv ``(B,N,N)``; db ``(B,N)``; lim
-    ``(B,3)``; kin ``(B,4)`` = k1,k2,r,g; reach ``(B,3,3)`` rows Z, β, α; phi ``(B,)``;
-    og ``(B,7)`` = n1,n2,n3,nm,l1,l2,l3; init ``(B,)`` bool (cleared here); p1, p2
-    observer states and v (law J memory) ``(B,N,3)``, updated in place.
-    """
-    B, N = obs.shape[0], obs.shape[1]
-    X = np.empty((N, 3))
-    F = np.empty((N, 3))
-    JWE = np.empty((N, 3))
-    Wr = np.empty((N, 3))
-    Vn = np.empty((N, 3))
-    ua = np.empty(3)
-    for e in range(B):
-        k1, k2, r, g = kin[e, 0], kin[e, 1], kin[e, 2], kin[e, 3]
-        ph = phi[e]
-        for i in range(N):
-            _agent_terms(obs[e, i], Js[e, i], k1, k2, r, g, Sig[e, i], F[i], X[i], JWE[i])
-            if init[e]:
-                _observer_init(okind, JWE[i], og[e, 0], p1[e, i], p2[e, i])
-                for a in range(3):
-                    v[e, i, a] = 0.0
-            _observer_output(okind, JWE[i], og[e], p1[e, i], p2[e, i], DMH[e, i])
-        init[e] = False
-        # S = (L + B) Σ, eq. (10): sᵢ = (dᵢ + bᵢ)σᵢ − Σⱼ a_ij σⱼ
-        for i in range(N):
-            for a in range(3):
-                acc = db[e, i] * Sig[e, i, a]
-                for j in range(N):
-                    aij = A[e, i, j]
-                    if aij != 0.0:
-                        acc -= aij * Sig[e, j, a]
-                S[e, i, a] = acc
-        # reaching law on S (C, J) or on σ (D)
-        for i in range(N):
-            for a in range(3):
-                y = Sig[e, i, a] if law == 1 else S[e, i, a]
-                Wr[i, a] = (-reach[e, 0, a] * y - reach[e, 1, a] * _switch(y, ph, smode)
-                            - reach[e, 2, a] * _sig(y, r))
-        if law == 0:  # (C): (L+B)⁻¹ w, eq. (20)
-            for i in range(N):
-                for a in range(3):
-                    acc = 0.0
-                    for j in range(N):
-                        acc += Minv[e, i, j] * Wr[j, a]
-                    Vn[i, a] = acc
-        elif law == 1:  # (D)
-            for i in range(N):
-                for a in range(3):
-                    Vn[i, a] = Wr[i, a]
-        else:  # (J): one Jacobi sweep with the neighbours' previous v
-            for i in range(N):
-                for a in range(3):
-                    acc = Wr[i, a]
-                    for j in range(N):
-                        aij = A[e, i, j]
-                        if aij != 0.0:
-                            acc += aij * v[e, j, a]
-                    Vn[i, a] = acc / db[e, i]
-            for i in range(N):
-                for a in range(3):
-                    v[e, i, a] = Vn[i, a]
-        for i in range(N):
-            for a in range(3):
-                u = -X[i, a] - DMH[e, i, a] + Vn[i, a]
-                U[e, i, a] = u
-                lo = lim[e, a]
-                ua[a] = lo if u > lo else (-lo if u < -lo else u)
-            _observer_update(okind, JWE[i], F[i], ua, DMH[e, i], og[e], dt, p1[e, i], p2[e, i])
 
 
 # --------------------------------------------------------------------------------------

@@ -12,17 +12,13 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from baselines.common import (
     OBSERVERS,
     REFERENCE_INERTIA,
     NominalBatch,
-    _agent_terms,
-    _observer_init,
-    _observer_output,
-    _observer_update,
+    _pd_rows,
     check_gain,
     pack_nominals,
 )
@@ -31,31 +27,6 @@ from uav_attitude_env.policy import Policy
 from uav_attitude_env.scenario import NominalModel
 
 __all__ = ["QuaternionPD"]
-
-
-@njit(cache=True)
-def _pd_rows(obs, Js, lim, dt, kp, kd, og, okind, init, p1, p2, U, DMH):
-    """One PD step of B environments; kp, kd ``(B,)``; arrays as in ``_fntsmc_rows``."""
-    B, N = obs.shape[0], obs.shape[1]
-    sig = np.empty(3)
-    f = np.empty(3)
-    x = np.empty(3)
-    jwe = np.empty(3)
-    ua = np.empty(3)
-    for e in range(B):
-        for i in range(N):
-            o = obs[e, i]
-            _agent_terms(o, Js[e, i], 1.0, 0.0, 0.5, 0.01, sig, f, x, jwe)
-            if init[e]:
-                _observer_init(okind, jwe, og[e, 0], p1[e, i], p2[e, i])
-            _observer_output(okind, jwe, og[e], p1[e, i], p2[e, i], DMH[e, i])
-            for a in range(3):
-                u = -kp[e] * o[a] - kd[e] * o[4 + a] - DMH[e, i, a]
-                U[e, i, a] = u
-                lo = lim[e, a]
-                ua[a] = lo if u > lo else (-lo if u < -lo else u)
-            _observer_update(okind, jwe, f, ua, DMH[e, i], og[e], dt, p1[e, i], p2[e, i])
-        init[e] = False
 
 
 class QuaternionPD(Policy):

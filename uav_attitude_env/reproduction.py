@@ -1,0 +1,491 @@
+"""Reproduce the corrected paper: ``uav-attitude reproduce paper2022 --out DIR``.
+
+Runs the paper scenario (and ``paper2022-tv``) for seeds 0-4 at 1 ms and 10 ms control
+with the expert (sat and faithful sgn) and the comparison controllers, then writes
+
+* ``table.md`` / ``table.json``: the columns of SPEC (c) (mean [min-max] over seeds) and a
+  comparison against SPEC's reference numbers;
+* PNG figures equivalent to the paper's Figs 1-6 (seed 0, 1 ms), plus the two figures that
+  test the paper's unsupported claims (finite-time NDO; FNTSMC faster than RFC).
+
+Every episode goes through :func:`uav_attitude_env.rollout.run_episode`.
+
+Metric definitions (SPEC (c)): q̃ᵢ is the vector part of Q_d*⊙Qᵢ from the true state.
+
+* ``ts``: last time ‖q̃ᵢ‖ > 0.01, max over agents (inf if it is still above at the end).
+* ``ts2``: the same with threshold 0.02‖q̃ᵢ(0)‖.
+* ``ss``: max ‖q̃ᵢ‖ over t ∈ [20, 30] s and agents.
+* ``peak``: max |u| over time, agents and axes (N·m); ``peak_norm`` uses ‖uᵢ‖.
+* ``hf``: RMS (all agents and axes) of u minus its centred 0.1 s moving average, on [20, 30] s.
+* ``tv``: total variation of u on [20, 30] s, per second and per channel (N·m/s).
+* ``obs_raw`` / ``obs_avg``: RMS of ΔM_true − ΔM̂ for t > 2 s, raw and after a centred 0.1 s
+  moving average; ΔM_true is ``infos[agent]["lumped_disturbance"]``.
+* ``reach``: last time ‖S‖ > 0.01 (all agents, 2-norm), law-(C) sliding variable.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["metrics", "run_job", "reproduce", "SPEC_REFERENCE", "register", "DEFAULT_CONTROLLERS",
+           "EXTENDED_CONTROLLERS"]
+
+#: controllers the issue requires, and extra rows of SPEC (c)
+DEFAULT_CONTROLLERS = ("fntsmc", "fntsmc-faithful", "rfc-a", "rfc-b", "pd")
+EXTENDED_CONTROLLERS = ("fntsmc-d", "fntsmc-j", "fntsmc-o1", "fntsmc-o3", "rfc-c", "pd-ndo")
+#: controllers whose seed-0, 1 ms traces feed the figures
+_TRACED = ("fntsmc", "fntsmc-faithful", "rfc-a", "rfc-b", "pd", "fntsmc-o1", "fntsmc-o3")
+
+_NAN = float("nan")
+#: SPEC section (c) reference numbers, keyed (scenario, controller, control_dt):
+#: ts, ts2 (s), ss, peak (N·m), hf (N·m), tv (N·m/s), obs_raw, obs_avg (N·m).
+SPEC_REFERENCE: dict[tuple[str, str, float], dict[str, float]] = {
+    ("paper2022", "fntsmc-faithful", 0.001): dict(ts=4.67, ts2=4.58, ss=6.1e-7, peak=39.7, hf=0.525,
+                                                  tv=913, obs_raw=0.099, obs_avg=0.0045),
+    ("paper2022", "fntsmc", 0.001): dict(ts=4.67, ts2=4.58, ss=1.4e-7, peak=39.6, hf=0.004, tv=1,
+                                         obs_raw=0.0063, obs_avg=0.0044),
+    ("paper2022", "fntsmc-o1", 0.001): dict(ts=4.67, ts2=4.58, ss=1.4e-5, peak=39.6, hf=0.0, tv=0,
+                                            obs_raw=0.0123, obs_avg=0.0122),
+    ("paper2022", "fntsmc-o3", 0.001): dict(ts=4.67, ts2=4.58, ss=5.8e-9, peak=40.4, hf=0.005, tv=6,
+                                            obs_raw=0.0037, obs_avg=0.0001),
+    ("paper2022", "fntsmc-d", 0.001): dict(ts=4.63, ts2=4.54, ss=4.7e-8, peak=39.3, hf=0.003, tv=0,
+                                           obs_raw=0.0061, obs_avg=0.0042),
+    ("paper2022", "fntsmc-j", 0.001): dict(ts=4.67, ts2=4.58, ss=1.4e-7, peak=58.7, hf=0.005, tv=1,
+                                           obs_raw=0.0064, obs_avg=_NAN),
+    ("paper2022", "rfc-a", 0.001): dict(ts=4.72, ts2=4.63, ss=3.7e-3, peak=38.0, hf=0.288, tv=328),
+    ("paper2022", "rfc-b", 0.001): dict(ts=4.67, ts2=4.58, ss=2.0e-5, peak=44.5, hf=7.19, tv=10820),
+    ("paper2022", "rfc-c", 0.001): dict(ts=4.67, ts2=4.58, ss=1.3e-5, peak=38.6, hf=0.912, tv=1238),
+    ("paper2022", "pd", 0.001): dict(ts=math.inf, ss=2.2e-2, peak=20.0, hf=0.0, tv=0),
+    ("paper2022", "pd-ndo", 0.001): dict(ts=6.32, ts2=6.11, ss=6.1e-7, peak=21.3, hf=0.004, tv=1,
+                                         obs_raw=0.0048),
+    ("paper2022", "fntsmc-faithful", 0.01): dict(ts=4.67, ts2=4.58, ss=4.1e-6, peak=40.0, hf=0.54,
+                                                 tv=93, obs_raw=0.111),
+    ("paper2022", "fntsmc", 0.01): dict(ts=4.67, ts2=4.58, ss=1.4e-6, peak=39.9, hf=0.008, tv=1,
+                                        obs_raw=0.0119),
+    ("paper2022", "fntsmc-d", 0.01): dict(ts=4.63, ts2=4.54, ss=5.4e-7, peak=39.5, hf=0.005, tv=0,
+                                          obs_raw=0.0116),
+    ("paper2022-tv", "fntsmc-faithful", 0.001): dict(ts=4.68, ts2=4.60, ss=6.5e-7, peak=40.8,
+                                                     hf=0.517, tv=885, obs_raw=0.099),
+    ("paper2022-tv", "fntsmc", 0.001): dict(ts=4.69, ts2=4.60, ss=1.5e-7, peak=40.8, hf=0.004, tv=1,
+                                            obs_raw=0.0063),
+    ("paper2022-tv", "fntsmc-d", 0.001): dict(ts=4.65, ts2=4.56, ss=4.7e-8, peak=42.5, hf=0.003,
+                                              tv=0, obs_raw=0.0061),
+    ("paper2022-tv", "rfc-a", 0.001): dict(ts=4.74, ts2=4.65, ss=3.8e-3, peak=39.3, hf=0.301, tv=312),
+    ("paper2022-tv", "fntsmc", 0.01): dict(ts=4.69, ts2=4.60, ss=1.4e-6, peak=41.0, hf=0.009, tv=1,
+                                           obs_raw=0.0119),
+}
+
+
+# --------------------------------------------------------------------------------------
+# Metrics
+# --------------------------------------------------------------------------------------
+
+
+def _moving_average(x: np.ndarray, w: int) -> np.ndarray:
+    """Centred moving average over axis 0 with window ``w`` samples (edges: nearest)."""
+    from scipy.ndimage import uniform_filter1d
+
+    return uniform_filter1d(x, size=max(int(w), 1), axis=0, mode="nearest")
+
+
+def _last_above(t: np.ndarray, x: np.ndarray, thr: np.ndarray) -> float:
+    """Max over columns of the last time ``x[:, i] > thr[i]`` (0 if never, inf at the end)."""
+    out = 0.0
+    for i in range(x.shape[1]):
+        idx = np.nonzero(x[:, i] > thr[i])[0]
+        if len(idx) == 0:
+            continue
+        if idx[-1] == len(t) - 1:
+            return math.inf
+        out = max(out, float(t[idx[-1]]))
+    return out
+
+
+def metrics(traj, window: float = 0.1, ss_from: float = 20.0, obs_from: float = 2.0) -> dict[str, float]:
+    """SPEC (c) metrics of one :class:`~uav_attitude_env.rollout.Trajectory` (module docstring)."""
+    from uav_attitude_env import quaternion as quat
+
+    dt = traj.dt
+    t = traj.t
+    qe = quat.error(traj.leader_attitude[:, None, :], traj.attitude)
+    nq = np.linalg.norm(qe[..., :3], axis=-1)  # (T+1, N)
+    n = nq.shape[1]
+    res: dict[str, float] = {
+        "ts": _last_above(t, nq, np.full(n, 0.01)),
+        "ts2": _last_above(t, nq, 0.02 * nq[0]),
+        "q0_min": float(qe[..., 3].min()),
+        "terminated": float(traj.terminated),
+        "saturated_frac": float(traj.saturated.mean()),
+    }
+    mss = t >= ss_from - 1e-9
+    res["ss"] = float(nq[mss].max()) if mss.any() else _NAN
+    u = traj.torque
+    tk = t[:-1]
+    res["peak"] = float(np.abs(u).max())
+    res["peak_norm"] = float(np.linalg.norm(u, axis=-1).max())
+    w = int(round(window / dt))
+    uf = u.reshape(len(tk), -1)
+    m = tk >= ss_from - 1e-9
+    if m.sum() > 1:
+        hf = uf - _moving_average(uf, w)
+        res["hf"] = float(np.sqrt(np.mean(hf[m] ** 2)))
+        seg = uf[m]
+        dur = seg.shape[0] * dt
+        res["tv"] = float(np.abs(np.diff(seg, axis=0)).sum() / dur / seg.shape[1])
+    else:
+        res["hf"] = res["tv"] = _NAN
+    dmh = traj.internals.get("dM_hat")
+    mo = tk > obs_from
+    if dmh is not None and mo.any():
+        e = (traj.lumped_disturbance - dmh).reshape(len(tk), -1)
+        res["obs_raw"] = float(np.sqrt(np.mean(e[mo] ** 2)))
+        res["obs_avg"] = float(np.sqrt(np.mean(_moving_average(e, w)[mo] ** 2)))
+        res["obs_max"] = float(np.abs(e[mo]).max())
+        mlate = tk >= ss_from - 1e-9
+        res["obs_ss"] = float(np.sqrt(np.mean(e[mlate] ** 2))) if mlate.any() else _NAN
+    res["dM_rms"] = float(np.sqrt(np.mean(traj.lumped_disturbance[mo] ** 2))) if mo.any() else _NAN
+    S = traj.internals.get("s")
+    if S is not None:
+        nS = np.linalg.norm(S.reshape(len(tk), -1), axis=1)
+        res["reach"] = _last_above(tk, nS[:, None], np.array([0.01]))
+    # ‖ΔṀ‖∞ along the closed loop (SPEC erratum 12), by finite difference
+    dM = traj.lumped_disturbance
+    if len(tk) > 2:
+        rate = np.abs(np.diff(dM, axis=0)).max(axis=(1, 2)) / dt
+        late = tk[1:] > obs_from
+        res["dMdot_max_late"] = float(rate[late].max()) if late.any() else _NAN
+    return res
+
+
+# --------------------------------------------------------------------------------------
+# Jobs
+# --------------------------------------------------------------------------------------
+
+
+def run_job(job: dict[str, Any]) -> dict[str, Any]:
+    """Run one episode ``{scenario, controller, seed, dt, trace, horizon}`` → metrics (+ traces)."""
+    from baselines import make_baseline
+    from uav_attitude_env import quaternion as quat
+    from uav_attitude_env.rollout import run_episode
+
+    overrides: dict[str, Any] = {"control_dt": job["dt"]}
+    if job.get("horizon"):
+        overrides["horizon"] = job["horizon"]
+    pol = make_baseline(job["controller"])
+    traj = run_episode(job["scenario"], pol, seed=job["seed"], **overrides)
+    out = {k: job[k] for k in ("scenario", "controller", "seed", "dt")}
+    if getattr(pol, "observer", "none") is None:  # RFC / PD floor: ΔM̂ ≡ 0 is not an estimate
+        traj.internals.pop("dM_hat", None)
+    out["metrics"] = metrics(traj)
+    if job.get("trace"):
+        qe = quat.error(traj.leader_attitude[:, None, :], traj.attitude)
+        out["trace"] = {
+            "t": traj.t, "qe": qe, "we": traj.observations[:, :, 4:7].astype(np.float64),
+            "u": traj.torque, "dM": traj.lumped_disturbance,
+            "dM_hat": traj.internals.get("dM_hat"),
+        }
+    return out
+
+
+def _jobs(scenarios, controllers, seeds, dts, horizon) -> list[dict[str, Any]]:
+    jobs = []
+    for sc in scenarios:
+        for c in controllers:
+            for dt in dts:
+                for s in seeds:
+                    jobs.append({"scenario": sc, "controller": c, "seed": int(s), "dt": float(dt),
+                                 "horizon": horizon,
+                                 "trace": s == seeds[0] and abs(dt - min(dts)) < 1e-12 and c in _TRACED})
+    # longest first (1 ms before 10 ms) for better load balance
+    jobs.sort(key=lambda j: j["dt"])
+    return jobs
+
+
+def reproduce(scenarios: list[str], out: Path, seeds: list[int], dts: list[float],
+              controllers: list[str], jobs: int = 2, horizon: float | None = None,
+              figures: bool = True) -> dict[str, Any]:
+    """Run all episodes (in ``jobs`` processes), write the tables and figures to ``out``."""
+    from tqdm import tqdm
+
+    out.mkdir(parents=True, exist_ok=True)
+    todo = _jobs(scenarios, controllers, seeds, dts, horizon)
+    results: list[dict[str, Any]] = []
+    if jobs > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("fork")) as ex:
+            futs = [ex.submit(run_job, j) for j in todo]
+            for f in tqdm(as_completed(futs), total=len(futs), desc="episodes"):
+                results.append(f.result())
+    else:
+        for j in tqdm(todo, desc="episodes"):
+            results.append(run_job(j))
+    traces = {(r["scenario"], r["controller"]): r.pop("trace") for r in results if "trace" in r}
+    summary = summarise(results)
+    (out / "table.json").write_text(json.dumps(
+        {"settings": {"scenarios": scenarios, "seeds": seeds, "dts": dts, "horizon": horizon},
+         "rows": summary, "episodes": results}, indent=1, default=_json_default))
+    (out / "table.md").write_text(markdown_table(summary))
+    if figures:
+        for sc in scenarios:
+            make_figures({c: tr for (s, c), tr in traces.items() if s == sc}, out, sc)
+    return {"rows": summary, "episodes": results}
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o))
+
+
+def summarise(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Group episodes by (scenario, controller, dt): mean, min, max of every metric."""
+    groups: dict[tuple, list[dict[str, float]]] = {}
+    for r in results:
+        groups.setdefault((r["scenario"], r["controller"], r["dt"]), []).append(r["metrics"])
+    rows = []
+    for (sc, c, dt), ms in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][2], kv[0][1])):
+        row: dict[str, Any] = {"scenario": sc, "controller": c, "dt": dt, "n_seeds": len(ms)}
+        for k in ms[0]:
+            v = np.array([m.get(k, _NAN) for m in ms], dtype=float)
+            row[k] = {"mean": float(np.mean(v)), "min": float(np.min(v)), "max": float(np.max(v))}
+        ref = SPEC_REFERENCE.get((sc, c, dt))
+        if ref is not None:
+            row["spec"] = ref
+        rows.append(row)
+    return rows
+
+
+def _fmt(v: float, kind: str) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "—"
+    if math.isinf(v):
+        return "never"
+    if kind == "t":
+        return f"{v:.2f}"
+    if kind == "e":
+        return f"{v:.1e}"
+    if kind == "g":
+        return f"{v:.3g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.1e}"
+    return f"{v:.1f}"
+
+
+def markdown_table(rows: list[dict[str, Any]]) -> str:
+    """SPEC (c) table (mean [min–max] over seeds) and a comparison with SPEC's numbers."""
+    lines = ["# Reproduction of SPEC (c)", "",
+             "Mean [min–max] over seeds. Columns as in SPEC (c); definitions in "
+             "`uav_attitude_env/reproduction.py`.", ""]
+    hdr = ("| scenario | controller | dt s | ts s | ts 2% s | ss max‖q̃‖ | peak \\|u\\| N·m | "
+           "HF N·m | TV N·m/s | obs RMS raw / avg | reach ‖S‖<0.01 s |")
+    lines += [hdr, "|" + "---|" * 11]
+    for r in rows:
+        def g(k, kind, stat="mean", r=r):
+            return _fmt(r[k][stat], kind) if k in r else "—"
+        ts = f"{g('ts', 't')} [{g('ts', 't', 'min')}–{g('ts', 't', 'max')}]"
+        pk = f"{g('peak', 'f')} [{g('peak', 'f', 'min')}–{g('peak', 'f', 'max')}]"
+        obs = f"{g('obs_raw', 'g')} / {g('obs_avg', 'g')}" if "obs_raw" in r else "—"
+        lines.append(f"| {r['scenario']} | {r['controller']} | {r['dt']:g} | {ts} | {g('ts2', 't')} | "
+                     f"{g('ss', 'e')} | {pk} | {g('hf', 'g')} | {g('tv', 'g')} | {obs} | "
+                     f"{g('reach', 't')} |")
+    lines += ["", "## Against SPEC (c)", "",
+              "Ratio ours / SPEC for times (target within 2 %), and both values for the rest.", "",
+              "| scenario | controller | dt s | ts ours / SPEC (Δ%) | ts2 ours / SPEC (Δ%) | ss ours / SPEC | "
+              "peak ours / SPEC | HF ours / SPEC | TV ours / SPEC | obs raw ours / SPEC | obs avg ours / SPEC |",
+              "|" + "---|" * 11]
+    for r in rows:
+        ref = r.get("spec")
+        if ref is None:
+            continue
+
+        def cmp_t(k, r=r, ref=ref):
+            if k not in ref:
+                return "—"
+            a, b = r[k]["mean"], ref[k]
+            if math.isinf(a) or math.isinf(b):
+                return f"{_fmt(a, 't')} / {_fmt(b, 't')}"
+            return f"{a:.2f} / {b:.2f} ({100 * (a / b - 1):+.1f}%)"
+
+        def cmp(k, kind, r=r, ref=ref):
+            if k not in ref or k not in r:
+                return "—"
+            return f"{_fmt(r[k]['mean'], kind)} / {_fmt(ref[k], kind)}"
+
+        lines.append(f"| {r['scenario']} | {r['controller']} | {r['dt']:g} | {cmp_t('ts')} | "
+                     f"{cmp_t('ts2')} | {cmp('ss', 'e')} | {cmp('peak', 'f')} | {cmp('hf', 'g')} | "
+                     f"{cmp('tv', 'g')} | {cmp('obs_raw', 'g')} | {cmp('obs_avg', 'g')} |")
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------------------
+# Figures
+# --------------------------------------------------------------------------------------
+
+
+def make_figures(traces: dict[str, dict[str, np.ndarray]], out: Path, scenario: str) -> list[Path]:
+    """PNG equivalents of the paper's Figs 1-6 and the two claim checks (seed 0, finest dt)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths: list[Path] = []
+    tag = scenario
+
+    def save(fig, name):
+        p = out / f"{tag}_{name}.png"
+        fig.tight_layout()
+        fig.savefig(p, dpi=80)
+        plt.close(fig)
+        paths.append(p)
+
+    expert = traces.get("fntsmc-faithful") or traces.get("fntsmc")
+    if expert is not None:
+        n = expert["qe"].shape[1]
+        t = expert["t"]
+        # Fig. 1: quaternion errors; Fig. 2: rate errors
+        for name, key, comps, ylab in (("fig1_quaternion_errors", "qe", 4, "Q̃ᵢ"),
+                                       ("fig2_rate_errors", "we", 3, "ω̃ᵢ [rad/s]")):
+            fig, axs = plt.subplots(n, 1, figsize=(7, 1.8 * n), sharex=True)
+            for i in range(n):
+                for k in range(comps):
+                    axs[i].plot(t, expert[key][:, i, k], lw=0.8,
+                                label=["x", "y", "z", "0"][k] if key == "qe" else "xyz"[k])
+                axs[i].set_ylabel(f"UAV {i + 1}")
+            axs[0].legend(ncol=4, fontsize=7)
+            axs[0].set_title(f"{scenario}: FNTSMC (C, sgn, O2), {ylab}, seed 0")
+            axs[-1].set_xlabel("t [s]")
+            save(fig, name)
+    # Figs. 3/4: attitude and rates, RFC vs FNTSMC
+    for name, ctrl in (("fig3_rfc_attitude_rates", "rfc-a"), ("fig4_fntsmc_attitude_rates",
+                                                               "fntsmc-faithful")):
+        tr = traces.get(ctrl)
+        if tr is None:
+            continue
+        fig, axs = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+        for i in range(tr["qe"].shape[1]):
+            axs[0].semilogy(tr["t"], np.linalg.norm(tr["qe"][:, i, :3], axis=-1), lw=0.8,
+                            label=f"UAV {i + 1}")
+            axs[1].semilogy(tr["t"], np.linalg.norm(tr["we"][:, i], axis=-1), lw=0.8)
+        axs[0].set_ylabel("‖q̃ᵢ‖")
+        axs[1].set_ylabel("‖ω̃ᵢ‖ [rad/s]")
+        axs[0].legend(fontsize=7, ncol=4)
+        axs[0].set_title(f"{scenario}: {ctrl}, seed 0")
+        axs[1].set_xlabel("t [s]")
+        save(fig, name)
+    # claim 2: "FNTSMC converges faster than RFC" — overlay max-agent ‖q̃‖
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for ctrl, tr in traces.items():
+        if ctrl in ("fntsmc-o1", "fntsmc-o3"):
+            continue
+        ax.semilogy(tr["t"], np.linalg.norm(tr["qe"][..., :3], axis=-1).max(axis=1), lw=0.9,
+                    label=ctrl)
+    ax.axhline(0.01, color="k", lw=0.5, ls="--")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("maxᵢ ‖q̃ᵢ‖")
+    ax.set_title(f"{scenario}: same settling with and without the NDO (seed 0)")
+    ax.legend(fontsize=7)
+    save(fig, "claim_fntsmc_vs_rfc")
+    # Fig. 5: true vs estimated lumped disturbance
+    tr = traces.get("fntsmc-faithful") or traces.get("fntsmc")
+    if tr is not None and tr.get("dM_hat") is not None:
+        n = tr["dM"].shape[1]
+        tk = tr["t"][:-1]
+        fig, axs = plt.subplots(n, 1, figsize=(7, 1.8 * n), sharex=True)
+        for i in range(n):
+            for k in range(3):
+                axs[i].plot(tk, tr["dM"][:, i, k], lw=1.2, color=f"C{k}", label=f"ΔM {'xyz'[k]}")
+                axs[i].plot(tk, tr["dM_hat"][:, i, k], lw=0.6, ls="--", color="k" if k == 0 else f"C{k}",
+                            label=f"ΔM̂ {'xyz'[k]}")
+            axs[i].set_ylabel(f"UAV {i + 1} [N·m]")
+            axs[i].set_ylim(np.percentile(tr["dM"][:, i], [0.5, 99.5]) * np.array([1.3, 1.3]))
+        axs[0].legend(ncol=6, fontsize=6)
+        axs[0].set_title(f"{scenario}: true (solid) vs estimated (dashed) lumped disturbance, O2")
+        axs[-1].set_xlabel("t [s]")
+        save(fig, "fig5_lumped_disturbance")
+    # claim 1: "finite-time NDO" — observer error on a log scale
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for ctrl, lab in (("fntsmc", "O2 (paper, sat)"), ("fntsmc-faithful", "O2 (paper, sgn)"),
+                      ("fntsmc-o1", "O1 Chen"), ("fntsmc-o3", "O3 super-twisting")):
+        tr = traces.get(ctrl)
+        if tr is None or tr.get("dM_hat") is None:
+            continue
+        e = np.abs(tr["dM"] - tr["dM_hat"]).max(axis=(1, 2))
+        w = max(int(round(0.1 / (tr["t"][1] - tr["t"][0]))), 1)
+        ea = np.abs(_moving_average((tr["dM"] - tr["dM_hat"]).reshape(len(e), -1), w)).max(axis=1)
+        ax.semilogy(tr["t"][:-1], ea, lw=0.9, label=f"{lab}, 0.1 s avg")
+        if ctrl == "fntsmc":
+            ax.semilogy(tr["t"][:-1], e, lw=0.4, alpha=0.5, label=f"{lab}, raw")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("maxᵢ,ₖ |ΔM − ΔM̂| [N·m]")
+    ax.set_title(f"{scenario}: observer error does not vanish in finite time")
+    ax.legend(fontsize=7)
+    save(fig, "claim_observer_not_finite_time")
+    # Fig. 6: control torques, sgn vs sat
+    cols = [c for c in ("fntsmc-faithful", "fntsmc") if c in traces]
+    if cols:
+        n = traces[cols[0]]["u"].shape[1]
+        fig, axs = plt.subplots(n, len(cols), figsize=(5 * len(cols), 1.8 * n), sharex=True,
+                                squeeze=False)
+        for j, c in enumerate(cols):
+            tr = traces[c]
+            for i in range(n):
+                for k in range(3):
+                    axs[i, j].plot(tr["t"][:-1], tr["u"][:, i, k], lw=0.5, label="xyz"[k])
+                axs[i, j].set_ylim(-5, 5)
+                axs[i, j].set_ylabel(f"UAV {i + 1} u [N·m]")
+            axs[0, j].set_title(f"{c} (clipped view ±5 N·m)")
+            axs[-1, j].set_xlabel("t [s]")
+        axs[0, 0].legend(ncol=3, fontsize=7)
+        save(fig, "fig6_control_torques")
+    return paths
+
+
+# --------------------------------------------------------------------------------------
+# CLI
+# --------------------------------------------------------------------------------------
+
+
+def _cli(args) -> int:
+    controllers = list(args.controllers.split(",")) if args.controllers else list(DEFAULT_CONTROLLERS)
+    if args.extended:
+        controllers += [c for c in EXTENDED_CONTROLLERS if c not in controllers]
+    seeds = _parse_seeds(args.seeds)
+    dts = [float(x) for x in args.dts.split(",")]
+    res = reproduce(list(args.scenario), Path(args.out), seeds, dts, controllers, args.jobs,
+                    args.horizon, not args.no_figures)
+    print((Path(args.out) / "table.md").read_text())
+    print(f"wrote {args.out}/table.md, table.json and figures ({len(res['episodes'])} episodes)")
+    return 0
+
+
+def _parse_seeds(s: str) -> list[int]:
+    if "-" in s and "," not in s:
+        a, b = s.split("-")
+        return list(range(int(a), int(b) + 1))
+    return [int(x) for x in s.split(",")]
+
+
+def register(sub) -> None:
+    """Add the ``reproduce`` sub-command."""
+    p = sub.add_parser("reproduce", help="reproduce the corrected paper (SPEC (c)): table + figures")
+    p.add_argument("scenario", nargs="+", choices=["paper2022", "paper2022-tv"],
+                   help="scenario(s) to run")
+    p.add_argument("--out", default="out/reproduction")
+    p.add_argument("--seeds", default="0-4", help="'0-4' or '0,1,2'")
+    p.add_argument("--dts", default="0.001,0.01", help="control periods, s")
+    p.add_argument("--controllers", default=None,
+                   help=f"comma-separated baseline names (default {','.join(DEFAULT_CONTROLLERS)})")
+    p.add_argument("--extended", action="store_true",
+                   help=f"also run {','.join(EXTENDED_CONTROLLERS)}")
+    p.add_argument("--jobs", type=int, default=2, help="worker processes")
+    p.add_argument("--horizon", type=float, default=None, help="override the 30 s horizon")
+    p.add_argument("--no-figures", action="store_true")
+    p.set_defaults(func=_cli)
