@@ -499,9 +499,8 @@ class BatchedCoopAttitude:
             ok = a.shape == (B, N, 3)
         except (TypeError, ValueError):
             ok = False
-        if not ok:
-            self._diagnose(actions)
-            raise ValueError(f"actions: expected shape {(B, N, 3)}")  # pragma: no cover
+        if not ok:  # per-env sequences are assembled here, bad input raises
+            a = self._diagnose(actions)
         k = _first_nonfinite(a)
         if k >= 0:
             e, i = divmod(k // 3, N)
@@ -509,8 +508,9 @@ class BatchedCoopAttitude:
                              f"NaN or inf: {a[e, i]}")
         return a
 
-    def _diagnose(self, actions: Any) -> None:
-        """Slow path of :meth:`check_actions`: find and name the offending env and agent."""
+    def _diagnose(self, actions: Any) -> NDArray[np.float64]:
+        """Slow path of :meth:`check_actions`: name the offending env and agent, or return
+        the per-env sequence assembled as ``(B, N, 3)`` if every entry is valid."""
         B, N = self.num_envs, self.num_followers
         agents = self.possible_agents
         if isinstance(actions, np.ndarray) and actions.ndim >= 1:
@@ -520,6 +520,7 @@ class BatchedCoopAttitude:
         else:
             raise ValueError(f"actions: expected an array of shape {(B, N, 3)} or a sequence "
                              f"of {B} per-env actions, got {type(actions).__name__}")
+        out = np.empty((B, N, 3))
         for e in range(max(B, len(rows))):
             if e >= len(rows):
                 raise ValueError(f"actions: env {e}: missing (got {len(rows)} envs, expected {B})")
@@ -532,6 +533,11 @@ class BatchedCoopAttitude:
                         raise ValueError(f"actions: env {e}: unknown agent {ag!r}; agents are "
                                          f"{agents}")
                 per = [r.get(ag) for ag in agents]
+            elif isinstance(r, (list, tuple)):  # per-agent rows, possibly ragged
+                if len(r) > N:
+                    raise ValueError(f"actions: env {e}: action for unknown agent index {N} "
+                                     f"(got {len(r)} agents, expected {N})")
+                per = list(r) + [None] * (N - len(r))
             else:
                 try:
                     arr = np.asarray(r, dtype=np.float64)
@@ -563,7 +569,8 @@ class BatchedCoopAttitude:
                 if not np.all(np.isfinite(v)):
                     raise ValueError(f"actions: env {e}, agent {agents[i]!r}: contains NaN or "
                                      f"inf: {v}")
-        raise ValueError(f"actions: expected shape {(B, N, 3)}")
+                out[e, i] = v
+        return out
 
     def step(self, actions: Any) -> BatchStep:
         """Advance every environment by one control step (see :class:`BatchStep`).
@@ -725,8 +732,9 @@ class CoopAttitudeVectorEnv(VectorEnv):
             reset_err = np.rad2deg(quat.error_angle(s.Qd[:, None, :], s.Q))
             for key, val in (("attitude", s.Q), ("angular_velocity", s.W),
                              ("attitude_error_deg", reset_err), ("t", s.t)):
-                infos[key] = infos[key].copy()
-                infos[key][done] = val[done]
+                base = infos[key].copy() if key in infos else np.zeros_like(val)
+                base[done] = val[done]
+                infos[key] = base
                 infos[f"_{key}"] = np.ones(B, dtype=bool)
             final_obs = np.full(B, None, dtype=object)
             fo = r.final_obs.reshape(B, -1)
@@ -751,6 +759,8 @@ def _masked(x: NDArray, m: NDArray) -> NDArray:
 def _info_dict(values: dict[str, Any], m: NDArray) -> dict[str, Any]:
     """SyncVectorEnv-style ``{key: array, _key: mask}`` with zeros where ``m`` is False."""
     out: dict[str, Any] = {}
+    if not m.any():  # SyncVectorEnv only creates keys that some env reported
+        return out
     full = bool(m.all())
     for k, v in values.items():
         if isinstance(v, dict):
