@@ -1,0 +1,244 @@
+"""Expert-data generation: roll a policy out over seeds, in parallel, into a native dataset.
+
+Episodes are rolled out with :func:`uav_attitude_env.rollout.run_episode` (the project's
+one rollout loop) in worker processes; each worker writes its finished episodes
+atomically (:func:`~uav_attitude_env.data.native.write_episode`). Re-running the same
+command on the same directory resumes: finished episodes are kept, missing ones are
+generated.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from uav_attitude_env.data.native import load_dataset, write_episode, write_meta
+from uav_attitude_env.evaluation.runner import PolicyFactory, resolve_policy, to_jsonable
+from uav_attitude_env.evaluation.suite import SUITE_V1, build_scenario
+
+__all__ = ["GenerationReport", "generate_native"]
+
+
+@dataclass
+class GenerationReport:
+    """What a generation run did.
+
+    Attributes:
+        path: the native dataset directory.
+        episodes: complete episodes in the directory after the run.
+        generated: episodes written by this run.
+        transitions: joint transitions (env steps of all agents) written by this run.
+        wall_time_s: wall time of the rollouts and writes, s.
+    """
+
+    path: Path
+    episodes: int
+    generated: int
+    transitions: int
+    wall_time_s: float
+
+    @property
+    def transitions_per_s(self) -> float:
+        """Joint transitions per second of wall time."""
+        return self.transitions / self.wall_time_s if self.wall_time_s > 0 else float("nan")
+
+
+_W: dict[str, Any] = {}
+
+
+def _init(scenario_name: str, overrides: dict, factory: PolicyFactory, out: str,
+          policy_desc: dict, version: str) -> None:
+    _W.clear()
+    _W.update(family=build_scenario(scenario_name, overrides), factory=factory, out=out,
+              policy=policy_desc, version=version)
+
+
+class _Recorder:
+    """Batch-policy wrapper that keeps the torques and internals of every ``act_batch``."""
+
+    def __init__(self, inner: Any, per_env: list | None = None) -> None:
+        self.inner, self.per_env = inner, per_env
+        self.u: list = []
+        self.internals: dict[str, list] = {}
+
+    def reset_batch(self, nominals, B=None, seeds=None) -> None:
+        self.inner.reset_batch(nominals, B, seeds)
+        self.u, self.internals = [], {}
+
+    def act_batch(self, obs):
+        import numpy as np
+
+        u = np.asarray(self.inner.act_batch(obs), dtype=np.float64)
+        self.u.append(u.copy())
+        if self.per_env is not None:
+            ints = [p.internals() if hasattr(p, "internals") else {} for p in self.per_env]
+            got = {k: np.stack([d[k] for d in ints]) for k in (ints[0] if ints else {})
+                   if all(k in d for d in ints)}
+        elif hasattr(self.inner, "internals_batch"):
+            got = self.inner.internals_batch()
+        else:
+            got = {}
+        for k, v in got.items():
+            self.internals.setdefault(k, []).append(np.array(v, copy=True))
+        return u
+
+
+def _batch(items: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """Roll out several seeds in one batched env (:func:`vector.rollout_batched`)."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from uav_attitude_env.data.native import episode_arrays
+    from uav_attitude_env.vector import PerEnvPolicies, rollout_batched
+
+    seeds = [s for _, s in items]
+    pol = _W["factory"]()
+    if hasattr(pol, "reset_batch") and hasattr(pol, "act_batch"):
+        rec = _Recorder(pol)
+    else:
+        pols = [pol] + [_W["factory"]() for _ in seeds[1:]]
+        rec = _Recorder(PerEnvPolicies(pols), pols)
+    r = rollout_batched(_W["family"], rec, seeds, record=(
+        "obs", "reward", "torque", "lumped_disturbance", "attitude_error_deg"))
+    u = np.stack(rec.u)
+    ints = {k: np.stack(v) for k, v in rec.internals.items()}
+    out = []
+    for b, (index, seed) in enumerate(items):
+        T = int(r.length[b])
+        scen = r.scenarios[b]
+        lim = np.asarray(scen.torque_limit, dtype=np.float64)
+        traj = SimpleNamespace(
+            observations=r.records["obs"][:T + 1, b],
+            actions=(u[:T, b] / lim).astype(np.float32),  # as torques_to_actions does
+            rewards=r.records["reward"][:T, b],
+            torque=r.records["torque"][:T, b],
+            lumped_disturbance=r.records["lumped_disturbance"][:T, b],
+            attitude_error_deg=r.records["attitude_error_deg"][:T + 1, b],
+            internals={k: v[:T, b] for k, v in ints.items()},
+            terminated=bool(r.terminated[b]), truncated=bool(r.truncated[b]))
+        write_episode(_W["out"], index, episode_arrays(traj), seed, scen, _W["policy"],
+                      _W["version"])
+        out.append((index, T))
+    return out
+
+
+def _one(index: int, seed: int) -> tuple[int, int]:
+    from uav_attitude_env.data.native import episode_arrays
+    from uav_attitude_env.env import CoopAttitudeParallelEnv
+    from uav_attitude_env.rollout import run_episode
+
+    env = CoopAttitudeParallelEnv(_W["family"])
+    traj = run_episode(env, _W["factory"](), seed=seed)
+    write_episode(_W["out"], index, episode_arrays(traj), seed, traj.scenario, _W["policy"],
+                  _W["version"])
+    return index, traj.num_steps
+
+
+def generate_native(
+    policy: str | Any,
+    scenario: str,
+    episodes: int,
+    out: str | Path,
+    *,
+    overrides: dict[str, Any] | None = None,
+    seed_start: int = 0,
+    workers: int = 1,
+    progress: bool = True,
+    allow_test_seeds: bool = False,
+    batch: int = 1,
+) -> GenerationReport:
+    """Generate ``episodes`` episodes with seeds ``seed_start, seed_start+1, …`` into ``out``.
+
+    Args:
+        policy: POLICY spec (baseline name, ``module:attr``, agent file) or object.
+        scenario: scenario-table name; ``overrides`` are JSON overrides as in suites.
+        episodes: number of episodes.
+        out: native dataset directory (created).
+        seed_start: first seed.
+        workers: worker processes.
+        progress: tqdm progress bar on stderr.
+        allow_test_seeds: permit seeds that are test seeds of suite v1 (refused by
+            default: datasets are training data).
+        batch: episodes simulated together in one batched env per task
+            (:func:`uav_attitude_env.vector.rollout_batched`, bit-identical to
+            ``run_episode``); 1 uses ``run_episode``.
+
+    Raises:
+        ValueError: a seed is a v1 test seed, or ``out`` holds a different dataset.
+    """
+    from uav_attitude_env import __version__
+
+    overrides = dict(overrides or {})
+    seeds = list(range(int(seed_start), int(seed_start) + int(episodes)))
+    if not allow_test_seeds:
+        bad = [s for s in seeds if SUITE_V1.is_test_seed(s)]
+        if bad:
+            raise ValueError(
+                f"seeds {bad[:3]}{'…' if len(bad) > 3 else ''} are test seeds of suite v1; "
+                "datasets are training data (choose another --seed-start, or pass "
+                "allow_test_seeds=True / --allow-test-seeds deliberately)")
+    factory = resolve_policy(policy)
+    desc = factory.describe()
+    family = build_scenario(scenario, overrides)
+    out = Path(out)
+    meta = to_jsonable({
+        "scenario_name": scenario, "overrides": overrides, "scenario": family.to_dict(),
+        "policy": desc, "package_version": __version__,
+        "agents": [f"follower_{i}" for i in range(family.num_followers)],
+        "episodes_requested": len(seeds), "seeds": seeds,
+    })
+    if (out / "meta.json").exists():
+        old = load_dataset(out, warn=False).meta
+        same = all(old.get(k) == meta[k] for k in ("scenario", "policy", "seeds"))
+        if not same:
+            raise ValueError(f"{out}: holds a different dataset (scenario, policy or seeds "
+                             "differ); use an empty directory")
+    write_meta(out, meta)
+    done = {int(p.name[2:8]) for p in load_dataset(out, warn=False).episode_files}
+    todo = [(i, s) for i, s in enumerate(seeds) if i not in done]
+    bs = max(1, int(batch))
+    tasks = [todo[j:j + bs] for j in range(0, len(todo), bs)]
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(todo), desc=f"generate {desc['policy_id']} on {scenario}",
+                   unit="ep", file=sys.stderr)
+    t0 = time.perf_counter()
+    steps = 0
+    args = (scenario, overrides, factory, str(out), desc, __version__)
+    try:
+        if workers <= 1:
+            _init(*args)
+            for task in tasks:
+                for _, n_steps in _run_task(task):
+                    steps += n_steps
+                    if bar is not None:
+                        bar.update()
+        else:
+            ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else None)
+            with ProcessPoolExecutor(int(workers), mp_context=ctx, initializer=_init,
+                                     initargs=args) as pool:
+                for f in as_completed([pool.submit(_run_task, task) for task in tasks]):
+                    for _, n_steps in f.result():
+                        steps += n_steps
+                        if bar is not None:
+                            bar.update()
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - t0
+    n = load_dataset(out, warn=False).num_episodes
+    return GenerationReport(out, n, len(todo), steps, wall)
+
+
+def _run_task(task: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    if len(task) == 1:
+        return [_one(*task[0])]
+    return _batch(task)
