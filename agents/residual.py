@@ -1,0 +1,352 @@
+"""Residual RL on top of the classical expert.
+
+The executed torque of follower *i* is
+
+    uᵢ = u_expert,ᵢ + scale · aᵢ ⊙ u_max,        aᵢ ∈ [−1, 1]³ (the learned residual),
+
+and the environment clips ``uᵢ`` to ``±u_max`` as usual. ``scale`` is the residual
+authority as a fraction of the per-axis torque limit (default 0.1, i.e. ±10 N·m on
+``paper2022``).
+
+**Observer sync.** The expert's disturbance observer integrates the torque that is
+actually applied (``clip(u, ±u_max)``). The expert's own ``act`` integrates
+``clip(u_expert)``, so after every step the wrapper corrects the observer state by the
+difference between the applied torque and the expert's own clipped torque
+(:func:`sync_applied_torque`). The observer update is linear in the applied torque and
+nothing else in the step depends on it, so the correction is exact (up to rounding). A
+residual of exactly zero leaves the expert untouched, so the wrapper then reproduces the
+expert bit for bit (tested against :func:`~uav_attitude_env.rollout.run_episode`).
+
+Two forms share this logic:
+
+* :class:`ResidualParallelEnv` – a PettingZoo ``ParallelEnv`` whose per-follower
+  observation is the env's 21 entries plus the expert's normalised torque
+  ``clip(u_expert,ᵢ / u_max, −1, 1)`` (24 float32) and whose action is the residual
+  ``aᵢ``. It is trained with parameter sharing (one VecEnv slot per follower) or
+  centralised through :class:`CentralizedParallel`.
+* :class:`ResidualPolicy` – the :class:`~uav_attitude_env.policy.Policy` used for
+  evaluation: it runs the expert, asks the learned model for the residual and keeps the
+  observer in sync the same way.
+
+No torch here: the learned part is any callable ``features -> residual``.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium
+import numpy as np
+from numpy.typing import NDArray
+from pettingzoo import ParallelEnv
+
+from uav_attitude_env.env import CoopAttitudeParallelEnv
+from uav_attitude_env.gym_env import stack_infos
+from uav_attitude_env.policy import Policy, torques_to_actions
+from uav_attitude_env.scenario import NominalModel, Scenario
+
+__all__ = [
+    "EXPERT_FEATURES",
+    "make_expert",
+    "sync_applied_torque",
+    "residual_features",
+    "ResidualParallelEnv",
+    "CentralizedParallel",
+    "ResidualPolicy",
+]
+
+#: extra per-follower features appended to the 21 env observations (expert torque / u_max)
+EXPERT_FEATURES = 3
+
+
+def make_expert(name: str = "fntsmc", nominal: NominalModel | None = None,
+                **kwargs: Any) -> Policy:
+    """Build a classical expert from the baseline registry (``baselines.make_baseline``)."""
+    from baselines import make_baseline
+
+    return make_baseline(name, nominal, **kwargs)
+
+
+def _check_syncable(expert: Policy) -> None:
+    if callable(getattr(expert, "observe_applied", None)):
+        return
+    from baselines import FNTSMC, QuaternionPD
+
+    if not isinstance(expert, (FNTSMC, QuaternionPD)):
+        raise ValueError(
+            f"expert {getattr(expert, 'policy_id', type(expert).__name__)!r}: cannot keep its "
+            "observer in sync with the applied torque (supported: the FNTSMC/PD baselines, or "
+            "any policy with an observe_applied(applied, own) method)")
+
+
+def sync_applied_torque(expert: Policy, applied: NDArray, own: NDArray) -> None:
+    """Correct the expert's observer for a step where ``applied`` differed from its own torque.
+
+    Args:
+        expert: a batch-first baseline after its ``act``/``act_batch`` of this step.
+        applied: ``(N, 3)`` or ``(B, N, 3)`` torque actually applied, N·m (already clipped).
+        own: same shape, the expert's own torque clipped to the limit (what its ``act``
+            integrated), N·m.
+
+    The observers of :mod:`baselines.common` step their integrator ``p₁`` by
+    ``dt·(−n₁)(f + u + ΔM̂)`` (O1/O2) or ``dt·(f + u + ΔM̂)`` (O3) and nothing else in the
+    update depends on ``u``; adding the same term with ``u_applied − u_own`` is therefore
+    the update the observer would have made with the applied torque. Where the two agree
+    nothing is touched, so a zero residual is bit-exact.
+    """
+    applied = np.asarray(applied, dtype=np.float64)
+    own = np.asarray(own, dtype=np.float64)
+    delta = applied - own
+    if not np.any(delta):
+        return
+    hook = getattr(expert, "observe_applied", None)
+    if callable(hook):
+        hook(applied, own)
+        return
+    _check_syncable(expert)
+    kind = int(expert._okind)
+    if kind == 0:
+        return
+    p1 = expert._p1
+    if delta.ndim == 2:
+        delta = delta[None]
+    if delta.shape != p1.shape:
+        raise ValueError(f"applied torque: expected shape {p1.shape[1:]} or {p1.shape}, "
+                         f"got {applied.shape}")
+    dt = float(expert._nb.dt)
+    if kind == 3:
+        p1 += dt * delta
+    else:
+        n1 = np.asarray(expert._og)[:, 0][:, None, None]
+        p1 += dt * (-n1 * delta)
+
+
+def residual_features(obs: NDArray, expert_torque: NDArray, torque_limit: NDArray) -> NDArray:
+    """Per-follower features ``(..., N, 24)`` float32: obs ``(..., N, 21)`` + clip(u_e/u_max)."""
+    ue = np.clip(np.asarray(expert_torque, dtype=np.float64) / torque_limit, -1.0, 1.0)
+    return np.concatenate([np.asarray(obs, dtype=np.float32), ue.astype(np.float32)], axis=-1)
+
+
+def _index(name: str) -> int:
+    return int(str(name).rsplit("_", 1)[1])
+
+
+class ResidualParallelEnv(ParallelEnv):
+    """Residual-action form of :class:`~uav_attitude_env.env.CoopAttitudeParallelEnv`.
+
+    **Action space.** Per follower ``Box(-1, 1, (3,), float32)``: the residual ``aᵢ``;
+    the executed torque is ``u_expert,ᵢ + scale · aᵢ ⊙ u_max`` (clipped by the env).
+
+    **Observation space.** Per follower ``Box((24,), float32)``: the env's 21 entries
+    (see the base env's manual) followed by ``clip(u_expert,ᵢ / u_max, −1, 1)``.
+
+    **Rewards, episode end, state.** Those of the base env. ``infos[agent]`` adds
+    ``expert_torque`` and ``residual_torque`` (N·m, before clipping).
+
+    Args:
+        scenario: scenario name or :class:`Scenario`.
+        scale: residual authority as a fraction of the torque limit, > 0.
+        expert: baseline name (``baselines.make_baseline``), default ``"fntsmc"``.
+        expert_kwargs: options of the expert.
+        **overrides: scenario overrides.
+    """
+
+    metadata = {"name": "coop_attitude_residual_v0", "render_modes": ["rgb_array"],
+                "is_parallelizable": True}
+
+    def __init__(self, scenario: str | Scenario = "paper2022", scale: float = 0.1,
+                 expert: str = "fntsmc", expert_kwargs: dict[str, Any] | None = None,
+                 render_mode: str | None = None, **overrides: Any) -> None:
+        if not (np.isfinite(scale) and scale > 0):
+            raise ValueError(f"residual scale: must be a finite number > 0, got {scale!r}")
+        self.base = CoopAttitudeParallelEnv(scenario, render_mode=render_mode, **overrides)
+        self.scale = float(scale)
+        self.expert_name = expert
+        self.expert_kwargs = dict(expert_kwargs or {})
+        self.expert = make_expert(expert, self.base.nominal_model, **self.expert_kwargs)
+        _check_syncable(self.expert)
+        self.render_mode = render_mode
+        self.possible_agents = list(self.base.possible_agents)
+        self.agents: list[str] = []
+        hi = np.concatenate([self.base._obs_high, np.ones(EXPERT_FEATURES, np.float32)])
+        self._obs_space = gymnasium.spaces.Box(-hi, hi, dtype=np.float32)
+        self._act_space = gymnasium.spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self.state_space = self.base.state_space
+        self._u_exp: NDArray | None = None
+
+    @functools.cache  # noqa: B019 - spaces must be the same object
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        self.base._check_agent(agent)
+        return self._obs_space
+
+    @functools.cache  # noqa: B019
+    def action_space(self, agent: str) -> gymnasium.spaces.Box:
+        self.base._check_agent(agent)
+        return self._act_space
+
+    @property
+    def nominal_model(self) -> NominalModel:
+        return self.base.nominal_model
+
+    @property
+    def scenario(self) -> Scenario:
+        return self.base.scenario or self.base.family
+
+    def _expert_step(self, obs: dict[str, NDArray]) -> dict[str, NDArray]:
+        u = self.expert.act(obs)
+        self._u_exp = np.stack([u[a] for a in self.possible_agents])
+        lim = self.scenario.torque_limit
+        feats = residual_features(np.stack([obs[a] for a in self.possible_agents]),
+                                  self._u_exp, lim)
+        return {a: feats[i] for i, a in enumerate(self.possible_agents)}
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        obs, infos = self.base.reset(seed=seed, options=options)
+        self.expert.reset(seed=seed, nominal=self.base.nominal_model)
+        self.agents = list(self.base.agents)
+        return self._expert_step(obs), infos
+
+    def step(self, actions: dict[str, Any]):
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode; call reset() first")
+        lim = self.scenario.torque_limit
+        res = np.empty((len(self.agents), 3))
+        for k, a in enumerate(self.agents):
+            if a not in actions:
+                raise ValueError(f"actions: missing action for live agent {a!r}")
+            v = np.asarray(actions[a], dtype=np.float64)
+            if v.shape != (3,) or not np.all(np.isfinite(v)):
+                raise ValueError(f"actions[{a!r}]: expected 3 finite numbers, got {v!r}")
+            res[k] = np.clip(v, -1.0, 1.0)
+        u_exp = self._u_exp
+        r_torque = self.scale * res * lim
+        u = u_exp + r_torque
+        sync_applied_torque(self.expert, np.clip(u, -lim, lim), np.clip(u_exp, -lim, lim))
+        env_act = torques_to_actions({a: u[k] for k, a in enumerate(self.agents)}, lim,
+                                     self.base.action_mode)
+        obs, rew, term, trunc, infos = self.base.step(env_act)
+        for k, a in enumerate(self.possible_agents):
+            infos[a]["expert_torque"] = u_exp[k]
+            infos[a]["residual_torque"] = r_torque[k]
+        self.agents = list(self.base.agents)
+        feats = self._expert_step(obs) if self.agents else {}
+        return feats, rew, term, trunc, infos
+
+    def state(self) -> NDArray[np.float32]:
+        return self.base.state()
+
+    def render(self):
+        return self.base.render()
+
+    def close(self) -> None:
+        self.base.close()
+
+
+class CentralizedParallel(gymnasium.Env):
+    """Centralised Gymnasium view of a ParallelEnv: concatenated obs/actions, team reward.
+
+    Same conventions as :class:`~uav_attitude_env.gym_env.CoopAttitudeEnv` (agents in
+    ``possible_agents`` order, ``info`` stacked per agent, ``info["agent_rewards"]``).
+    """
+
+    metadata = {"render_modes": ["rgb_array"]}
+
+    def __init__(self, par: ParallelEnv) -> None:
+        self.par = par
+        self.render_mode = getattr(par, "render_mode", None)
+        ag = list(par.possible_agents)
+        self._agents = ag
+        osp, asp = par.observation_space(ag[0]), par.action_space(ag[0])
+        n = len(ag)
+        self._odim, self._adim = osp.shape[0], asp.shape[0]
+        self._started = False
+        self.observation_space = gymnasium.spaces.Box(
+            np.tile(osp.low, n), np.tile(osp.high, n), dtype=np.float32)
+        self.action_space = gymnasium.spaces.Box(
+            np.tile(asp.low, n), np.tile(asp.high, n), dtype=np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is None and not self._started:  # first reset unseeded: draw from np_random
+            seed = int(self.np_random.integers(2**31))
+        self._started = True
+        obs, infos = self.par.reset(seed=seed, options=options)
+        return np.concatenate([obs[a] for a in self._agents]), stack_infos(infos, self._agents)
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64)
+        n, d = len(self._agents), self._adim
+        if a.shape != (d * n,):
+            raise ValueError(f"action: expected shape ({d * n},), got {a.shape}")
+        acts = {ag: a[d * i:d * i + d] for i, ag in enumerate(self._agents)}
+        obs, rew, term, trunc, infos = self.par.step(acts)
+        info = stack_infos(infos, self._agents)
+        info["agent_rewards"] = np.array([rew[ag] for ag in self._agents])
+        o = (np.concatenate([obs[ag] for ag in self._agents]) if obs
+             else np.zeros(self.observation_space.shape, np.float32))
+        return o, float(sum(rew.values())), bool(any(term.values())), \
+            bool(any(trunc.values())), info
+
+    def render(self):
+        return self.par.render()
+
+    def close(self) -> None:
+        self.par.close()
+
+
+class ResidualPolicy(Policy):
+    """Expert + learned residual as a :class:`Policy` (torques in N·m).
+
+    Args:
+        expert: the classical expert (built with ``make_expert``).
+        predictor: maps features to residuals in [−1, 1]: for ``layout="shared"`` a
+            ``(N, 24)`` array to ``(N, 3)``; for ``"centralized"`` ``(24N,)`` to ``(3N,)``.
+        scale: residual authority (fraction of the torque limit).
+        layout: ``"shared"`` or ``"centralized"``.
+        policy_id: leaderboard name.
+        config: extra configuration recorded by :meth:`config`.
+    """
+
+    def __init__(self, expert: Policy, predictor: Callable[[NDArray], NDArray], scale: float,
+                 layout: str = "shared", policy_id: str = "residual",
+                 config: dict[str, Any] | None = None) -> None:
+        super().__init__(expert.nominal)
+        if layout not in ("shared", "centralized"):
+            raise ValueError(f"layout: {layout!r} not in ['centralized', 'shared']")
+        _check_syncable(expert)
+        self.expert = expert
+        self.predictor = predictor
+        self.scale = float(scale)
+        self.layout = layout
+        self.policy_id = policy_id
+        self._config = dict(config or {})
+
+    def reset(self, seed: int | None = None, nominal: NominalModel | None = None) -> None:
+        super().reset(seed, nominal)
+        self.expert.reset(seed=seed, nominal=self.nominal)
+
+    def act(self, observations: dict[str, NDArray]) -> dict[str, NDArray[np.float64]]:
+        agents = sorted(observations, key=_index)
+        u = self.expert.act(observations)
+        u_exp = np.stack([u[a] for a in agents])
+        lim = np.asarray(self.nominal.torque_limit, dtype=np.float64)
+        feats = residual_features(np.stack([observations[a] for a in agents]), u_exp, lim)
+        n = len(agents)
+        if self.layout == "shared":
+            res = np.asarray(self.predictor(feats), dtype=np.float64).reshape(n, 3)
+        else:
+            res = np.asarray(self.predictor(feats.reshape(-1)), dtype=np.float64).reshape(n, 3)
+        res = np.clip(res, -1.0, 1.0)
+        out = u_exp + self.scale * res * lim
+        sync_applied_torque(self.expert, np.clip(out, -lim, lim), np.clip(u_exp, -lim, lim))
+        return {a: out[k] for k, a in enumerate(agents)}
+
+    def internals(self) -> dict[str, NDArray]:
+        f = getattr(self.expert, "internals", None)
+        return f() if callable(f) else {}
+
+    def config(self) -> dict[str, Any]:
+        return {"policy": self.policy_id, "residual_scale": self.scale, "layout": self.layout,
+                "expert": self.expert.config(), **self._config}
