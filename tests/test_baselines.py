@@ -1,0 +1,144 @@
+"""Baseline registry, the comparison controllers and the policy interface they share."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from baselines import BASELINES, make_baseline
+from baselines.fntsmc import FNTSMC
+from baselines.pd import QuaternionPD
+from uav_attitude_env import policy as upolicy
+from uav_attitude_env import quaternion as quat
+from uav_attitude_env.env import CoopAttitudeParallelEnv
+from uav_attitude_env.rollout import run_episode
+
+REQUIRED = {"fntsmc", "fntsmc-faithful", "fntsmc-d", "fntsmc-j", "rfc-a", "rfc-b", "rfc-c",
+            "pd", "pd-ndo", "zero", "random"}
+
+
+def test_registry_has_required_names_and_rejects_unknown():
+    assert REQUIRED <= set(BASELINES)
+    with pytest.raises(ValueError, match="valid names") as e:
+        make_baseline("fntsmcx")
+    assert "fntsmc" in str(e.value) and "rfc-a" in str(e.value)
+    assert make_baseline("zero").__class__ is upolicy.ZeroPolicy
+    assert make_baseline("random").__class__ is upolicy.RandomPolicy
+    with pytest.raises(ValueError, match="no options"):
+        make_baseline("zero", beta=1.0)
+
+
+def test_configurations_match_spec_b8():
+    cfg = {n: make_baseline(n).config() for n in ("fntsmc", "fntsmc-faithful", "fntsmc-d",
+                                                  "fntsmc-j", "rfc-a", "rfc-b", "rfc-c")}
+    assert (cfg["fntsmc"]["law"], cfg["fntsmc"]["switching"], cfg["fntsmc"]["observer"]) == ("C", "sat", "O2")
+    assert cfg["fntsmc"]["gains"]["phi"] == 0.05
+    assert cfg["fntsmc-faithful"]["switching"] == "sgn"
+    assert cfg["fntsmc-d"]["law"] == "D" and cfg["fntsmc-j"]["law"] == "J"
+    for n, law, beta in (("rfc-a", "C", 0.2), ("rfc-b", "C", 3.0), ("rfc-c", "D", 1.0)):
+        assert cfg[n]["observer"] is None and cfg[n]["law"] == law
+        assert cfg[n]["gains"]["beta"] == [beta] * 3
+    g = cfg["fntsmc"]["gains"]  # paper gains, SPEC §B.9
+    assert (g["k1"], g["k2"], g["r"], g["n1"], g["n2"], g["n3"], g["nm"], g["g"]) == (
+        1.0, 0.3, 0.6, 20.0, 0.5, 0.5, 0.4, 0.01)
+    assert g["z"] == [2.0] * 3 and g["alpha"] == [2.0] * 3
+    for n in BASELINES:
+        json.dumps(make_baseline(n).config())
+    with pytest.raises(ValueError, match="observer"):
+        make_baseline("rfc-a", observer="O2")
+
+
+@pytest.mark.parametrize("name", sorted(REQUIRED | {"fntsmc-o1", "fntsmc-o3"}))
+def test_every_baseline_runs_an_episode(name):
+    traj = run_episode("paper2022", make_baseline(name), seed=0, max_steps=50)
+    assert traj.torque.shape == (50, 4, 3)
+    assert np.all(np.isfinite(traj.torque))
+
+
+def test_pd_is_the_closed_form_and_ndo_variant_compensates():
+    env = CoopAttitudeParallelEnv("paper2022")
+    obs, _ = env.reset(seed=4)
+    pd = make_baseline("pd")
+    pd.reset(4, env.nominal_model)
+    u = pd.act(obs)
+    for a, o in obs.items():
+        o = o.astype(np.float64)
+        np.testing.assert_allclose(u[a], -40.0 * o[0:3] - 40.0 * o[4:7], rtol=1e-12)
+    # PD alone keeps a disturbance-driven error (SPEC (c): ss 2.2e-2); PD + O2 removes it
+    t_pd = run_episode("paper2022", make_baseline("pd"), seed=0, horizon=25.0)
+    t_nd = run_episode("paper2022", make_baseline("pd-ndo"), seed=0, horizon=25.0)
+
+    def ss(t):
+        qe = quat.error(t.leader_attitude[:, None], t.attitude)
+        return np.linalg.norm(qe[..., :3], axis=-1)[t.t >= 20].max()
+
+    assert ss(t_pd) > 5e-3
+    assert ss(t_nd) < 1e-4
+    with pytest.raises(ValueError, match="kp"):
+        QuaternionPD(kp=-1.0)
+
+
+def test_rfc_without_observer_is_less_precise_than_expert():
+    """SPEC (c): RFC-A ss ≈ 3.7e-3 vs FNTSMC ≈ 1e-6 (10 ms), same settling."""
+    def ss(name):
+        t = run_episode("paper2022", make_baseline(name), seed=1, horizon=25.0)
+        qe = quat.error(t.leader_attitude[:, None], t.attitude)
+        return np.linalg.norm(qe[..., :3], axis=-1)[t.t >= 20].max()
+
+    assert ss("rfc-a") > 100 * ss("fntsmc")
+
+
+def test_saturation_is_reported_by_env_and_command_is_unclipped():
+    traj = run_episode("paper2022", make_baseline("fntsmc"), seed=0, max_steps=100,
+                       torque_limit=np.full(3, 5.0))
+    assert traj.saturated[:10].any()
+    assert np.abs(traj.torque).max() <= 5.0 + 1e-9
+    # the env's actions are the controller's unclipped command / limit
+    assert np.abs(traj.actions).max() > 1.0
+
+
+def test_predict_adapter_and_internals_shapes():
+    env = CoopAttitudeParallelEnv("paper2022")
+    obs, _ = env.reset(seed=0)
+    pol = FNTSMC()
+    pol.reset(0, env.nominal_model)
+    stacked = np.stack([obs[a] for a in env.possible_agents])
+    act, state = pol.predict(stacked)
+    assert act.shape == (4, 3) and state is None
+    it = pol.internals()
+    assert set(it) == {"s", "sigma", "dM_hat"} and all(v.shape == (4, 3) for v in it.values())
+    traj = run_episode("paper2022", FNTSMC(), seed=0, max_steps=20)
+    assert traj.internals["s"].shape == (20, 4, 3)
+
+
+def test_random_policy_is_seeded():
+    env = CoopAttitudeParallelEnv("paper2022")
+    obs, _ = env.reset(seed=0)
+    a, b = make_baseline("random"), make_baseline("random")
+    a.reset(7, env.nominal_model)
+    b.reset(7, env.nominal_model)
+    ua, ub = a.act(obs), b.act(obs)
+    assert all(np.array_equal(ua[k], ub[k]) for k in ua)
+    assert all(np.all(np.abs(ua[k]) <= env.nominal_model.torque_limit) for k in ua)
+
+
+def test_reset_envs_restarts_only_masked_episodes():
+    env = CoopAttitudeParallelEnv("paper2022")
+    obs, _ = env.reset(seed=0)
+    O = np.repeat(np.stack([obs[a] for a in env.possible_agents])[None], 2, axis=0)
+    pol = FNTSMC()
+    pol.reset_batch(env.nominal_model, 2)
+    for _ in range(5):
+        pol.act_batch(O)
+    pol.reset_envs(np.array([True, False]))
+    pol.act_batch(O)
+    dmh = pol.internals_batch()["dM_hat"]
+    assert np.all(dmh[0] == 0.0) and np.any(dmh[1] != 0.0)
+
+
+def test_benchmark_runs():
+    from baselines.benchmark import time_act
+
+    assert time_act(4, reps=200) < 5000.0  # µs; the target (≤100 µs) is reported, not asserted
