@@ -1,0 +1,151 @@
+"""Datasets: native round trip, Minari offline load, interrupted runs, seed guard."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import warnings
+
+import numpy as np
+import pytest
+
+from uav_attitude_env.data.generate import generate_native
+from uav_attitude_env.data.native import EPISODE_KEYS, load_dataset
+from uav_attitude_env.rollout import run_episode
+from uav_attitude_env.scenario import Scenario
+
+baselines = pytest.importorskip("baselines", reason="baselines/ package not present")
+
+SHORT = {"horizon": 1.0}  # 100 steps
+
+
+def _reference(seed, **overrides):
+    return run_episode("paper2022", baselines.make_baseline("fntsmc"), seed=seed,
+                       **{**SHORT, **overrides})
+
+
+@pytest.fixture(scope="module")
+def native(tmp_path_factory):
+    out = tmp_path_factory.mktemp("data") / "native"
+    rep = generate_native("fntsmc", "paper2022", 3, out, overrides=SHORT, seed_start=7,
+                          progress=False, batch=1)
+    assert rep.generated == 3 and rep.transitions == 300
+    return out
+
+
+def test_round_trip_matches_independent_rollouts(native):
+    ds = load_dataset(native)
+    assert ds.complete and len(ds) == 3 and ds.seeds == [7, 8, 9]
+    assert ds.agents == [f"follower_{i}" for i in range(4)]
+    for ep in ds:
+        tr = _reference(ep.seed)
+        term = np.zeros((tr.num_steps, 4), bool)
+        trunc = term.copy()
+        trunc[-1] = True  # 1 s horizon: truncation on the last step only
+        assert np.array_equal(ep["observations"], tr.observations)
+        assert np.array_equal(ep["actions"], tr.actions)
+        assert np.array_equal(ep["rewards"], tr.rewards)
+        assert np.array_equal(ep["terminations"], term)
+        assert np.array_equal(ep["truncations"], trunc)
+        assert np.array_equal(ep["torque"], tr.torque)
+        assert set(ep.internals) >= {"s", "dM_hat"}
+        for k, v in tr.internals.items():
+            assert np.array_equal(ep.internals[k], v), k
+        a2 = ep.agent("follower_2")
+        assert np.array_equal(a2["observations"], tr.observations[:, 2])
+        assert np.array_equal(a2["internals.dM_hat"], tr.internals["dM_hat"][:, 2])
+        assert Scenario.from_dict(ep.scenario).to_dict() == tr.scenario.to_dict()
+        assert ep.policy["policy_id"] == "fntsmc" and ep.package_version
+    assert ds.meta["policy"]["config"] and ds.meta["scenario_name"] == "paper2022"
+
+
+def test_batched_generation_is_bit_identical(native, tmp_path):
+    out = tmp_path / "batched"
+    generate_native("fntsmc", "paper2022", 3, out, overrides=SHORT, seed_start=7,
+                    progress=False, batch=3, workers=1)
+    for a, b in zip(load_dataset(native), load_dataset(out)):
+        assert a.seed == b.seed
+        for k in EPISODE_KEYS:
+            assert np.array_equal(a[k], b[k]), k
+        for k in a.internals:
+            assert np.array_equal(a.internals[k], b.internals[k]), k
+
+
+def test_minari_dataset_loads_offline(native, tmp_path):
+    minari = pytest.importorskip("minari")
+    from uav_attitude_env.data.minari_export import export_minari, minari_datasets_path
+
+    root = tmp_path / "minari"
+    did = export_minari(native, root)
+    ds_native = load_dataset(native)
+    with minari_datasets_path(root):
+        d = minari.load_dataset(did)  # local only (download defaults to False)
+        assert d.total_episodes == 3 and d.total_steps == 300
+        eps = list(d.iterate_episodes())
+        for ep_m, ep_n in zip(eps, ds_native):
+            assert np.array_equal(ep_m.observations, ep_n["observations"].reshape(101, 84))
+            assert np.array_equal(ep_m.actions, ep_n["actions"].reshape(100, 12))
+            assert np.allclose(ep_m.rewards, ep_n["rewards"].sum(axis=1))
+            assert ep_m.infos["agent_rewards"].shape == (101, 4)
+            assert np.array_equal(ep_m.infos["internals_dM_hat"][1:], ep_n.internals["dM_hat"])
+        env = d.recover_environment()
+        obs, _ = env.reset(seed=ds_native[0].seed)
+        assert np.array_equal(obs, eps[0].observations[0])
+        for k in range(20):
+            obs, r, *_ = env.step(eps[0].actions[k])
+        assert np.array_equal(obs, eps[0].observations[20])
+        env.close()
+
+
+def test_interrupted_run_leaves_exactly_the_complete_episodes(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "uav_attitude_env.cli", "generate-data", "--policy", "fntsmc",
+           "--scenario", "paper2022", "--episodes", "30", "--out", str(out), "--workers", "1",
+           "--batch", "1", "--format", "native", "--set", "horizon=20", "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    nat = out / "native"
+    t0 = time.time()
+    try:
+        while time.time() - t0 < 90:
+            if nat.exists() and len(list(nat.glob("ep*.npz"))) >= 2:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "generation finished before it could be interrupted"
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    # a worker killed while writing leaves a temp file; simulate one explicitly too
+    (nat / ".ep000029.npz.tmp12345").write_bytes(b"PK\x03\x04 truncated")
+    files = sorted(p.name for p in nat.glob("ep*.npz"))
+    with pytest.warns(UserWarning, match=f"{len(files)} of 30 requested episodes complete"):
+        ds = load_dataset(nat)
+    assert 2 <= ds.num_episodes == len(files) < 30 and not ds.complete
+    assert len(ds.partial_files) >= 1
+    assert [p.name for p in ds.episode_files] == files
+    for ep in ds:  # every listed episode is complete
+        assert ep.num_steps == 2000 and ep["observations"].shape == (2001, 4, 21)
+    last = ds[len(ds) - 1]
+    ref = _reference(last.seed, horizon=20.0)
+    assert np.array_equal(last["observations"], ref.observations)
+    # a corrupt episode file is reported, not returned
+    (nat / "ep000099.npz").write_bytes(b"not a zip")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds2 = load_dataset(nat)
+    assert ds2.num_episodes == ds.num_episodes and len(ds2.unreadable_files) == 1
+    os.remove(nat / "ep000099.npz")
+    # re-running resumes and completes the dataset
+    rep = generate_native("fntsmc", "paper2022", 30, nat, overrides={"horizon": 20}, progress=False,
+                          batch=8)
+    assert rep.generated == 30 - len(files) and load_dataset(nat).complete
+
+
+def test_test_seeds_and_foreign_directory_are_refused(native, tmp_path):
+    with pytest.raises(ValueError, match="test seeds of suite v1"):
+        generate_native("zero", "paper2022", 2, tmp_path / "x", seed_start=100_000, progress=False)
+    with pytest.raises(ValueError, match="holds a different dataset"):
+        generate_native("zero", "paper2022", 3, native, overrides=SHORT, seed_start=7,
+                        progress=False)
