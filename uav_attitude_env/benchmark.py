@@ -1,0 +1,282 @@
+"""The ``benchmark`` command: simulation speed, single env and batched.
+
+``uav-attitude benchmark`` prints (issue 2 §7):
+
+* steps/s and µs/step of the paper scenario through the PettingZoo ParallelEnv API with
+  zero actions (4 followers, auto-reset on truncation);
+* the cost of one bare physics step: :func:`simulator.step` for one env of 4 bodies (RK4,
+  leader, observations), the follower RK4 kernel alone, and the same RK4 in plain numpy.
+
+``uav-attitude benchmark --batched`` prints agent-steps/s (``B·N`` follower steps per
+second) of :class:`~uav_attitude_env.vector.BatchedCoopAttitude` for B ∈ {1, 64, 1024,
+8192}, N = 4, with zero actions and with the FNTSMC+NDO expert in the loop
+(``baselines.fntsmc.FNTSMC.act_batch``), next to a plain vectorised numpy RK4 step of the
+same physics (:func:`numpy_rk4_step`, timed in the same process; physics only, no
+observations/rewards) and the ratio to it.
+
+Every configuration is timed ``--repeats`` times for about ``--seconds`` each; the best and
+the median are printed (the machine is shared, so the best is the cleanest estimate).
+Everything runs on one core (numba kernels are serial).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["register", "numpy_rk4_step", "time_call", "bench_single", "bench_batch_size",
+           "bench_batched"]
+
+
+# --------------------------------------------------------------------------------------
+# Timing
+# --------------------------------------------------------------------------------------
+
+
+def time_call(fn: Callable[[], object], seconds: float = 0.5, repeats: int = 3
+              ) -> tuple[float, float]:
+    """Seconds per call of ``fn``: ``(best, median)`` over ``repeats`` runs of ~``seconds``."""
+    fn()  # warm-up (compilation, caches)
+    n, t0 = 1, time.perf_counter()
+    fn()
+    dt = time.perf_counter() - t0
+    n = max(1, int(seconds / max(dt, 1e-7)))
+    per = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        per.append((time.perf_counter() - t0) / n)
+    return min(per), float(np.median(per))
+
+
+# --------------------------------------------------------------------------------------
+# Numpy reference: the same physics as dynamics._follower_rk4_rows, vectorised
+# --------------------------------------------------------------------------------------
+
+
+def numpy_rk4_step(Q: NDArray, W: NDArray, U: NDArray, J: NDArray, Jinv: NDArray,
+                   t: NDArray, h: float, nsub: int, amp: NDArray, freq: NDArray,
+                   phase: NDArray, bias: NDArray) -> tuple[NDArray, NDArray]:
+    """One control step of M rigid bodies in plain vectorised numpy (reference, not used).
+
+    Same model as the compiled core: ``Q̇ = ½ Q ⊙ [ω; 0]``, ``J ω̇ = u − ω × Jω + d(t)``,
+    classical RK4 with the torque held, ``d(t) = bias + Σ_k a sin(ν t + φ)`` evaluated in
+    the stages, ``nsub`` substeps of ``h`` s, quaternion renormalised after each.
+
+    Args:
+        Q: ``(M, 4)`` scalar-last attitudes; W: ``(M, 3)`` body rates, rad/s.
+        U: ``(M, 3)`` torque, N·m; J, Jinv: ``(M, 3, 3)`` inertia and inverse, kg·m².
+        t: ``(M,)`` start time, s; amp/freq/phase: ``(M, 3, K)``; bias: ``(M, 3)`` N·m.
+
+    Returns:
+        New ``(Q, W)``.
+    """
+
+    # structure of arrays: one (M,) array per component, so every operation is one
+    # vectorised ufunc call (np.stack / np.cross / einsum on (M, 3) are 2-3x slower)
+    x = [Q[:, 0], Q[:, 1], Q[:, 2], Q[:, 3], W[:, 0], W[:, 1], W[:, 2]]
+    u = [U[:, 0], U[:, 1], U[:, 2]]
+    Jc = [[J[:, i, j] for j in range(3)] for i in range(3)]
+    Ic = [[Jinv[:, i, j] for j in range(3)] for i in range(3)]
+    ampT, freqT, phT = (np.moveaxis(a, -1, 0) for a in (amp, freq, phase))  # (K, M, 3)
+
+    def dist(tt: NDArray) -> NDArray:
+        s = np.sin(freqT * tt[:, None] + phT)
+        s *= ampT
+        return bias + s.sum(axis=0)  # (M, 3)
+
+    def rhs(y: list[NDArray], d: NDArray) -> list[NDArray]:
+        qx, qy, qz, qw, a, b, c = y
+        hx = Jc[0][0] * a + Jc[0][1] * b + Jc[0][2] * c
+        hy = Jc[1][0] * a + Jc[1][1] * b + Jc[1][2] * c
+        hz = Jc[2][0] * a + Jc[2][1] * b + Jc[2][2] * c
+        t0 = u[0] + d[:, 0] - (b * hz - c * hy)
+        t1 = u[1] + d[:, 1] - (c * hx - a * hz)
+        t2 = u[2] + d[:, 2] - (a * hy - b * hx)
+        return [0.5 * (qw * a + qy * c - qz * b), 0.5 * (qw * b + qz * a - qx * c),
+                0.5 * (qw * c + qx * b - qy * a), -0.5 * (qx * a + qy * b + qz * c),
+                Ic[0][0] * t0 + Ic[0][1] * t1 + Ic[0][2] * t2,
+                Ic[1][0] * t0 + Ic[1][1] * t1 + Ic[1][2] * t2,
+                Ic[2][0] * t0 + Ic[2][1] * t1 + Ic[2][2] * t2]
+
+    for _ in range(nsub):
+        d0, dm, d1 = dist(t), dist(t + 0.5 * h), dist(t + h)
+        k1 = rhs(x, d0)
+        k2 = rhs([xi + 0.5 * h * ki for xi, ki in zip(x, k1)], dm)
+        k3 = rhs([xi + 0.5 * h * ki for xi, ki in zip(x, k2)], dm)
+        k4 = rhs([xi + h * ki for xi, ki in zip(x, k3)], d1)
+        x = [xi + h / 6.0 * (a + 2.0 * b + 2.0 * c + d)
+             for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
+        n = np.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2] + x[3] * x[3])
+        x[:4] = [xi / n for xi in x[:4]]
+        t = t + h
+    return np.stack(x[:4], axis=1), np.stack(x[4:], axis=1)
+
+
+def _rows_of(core) -> dict[str, NDArray]:
+    """Flattened per-row physics inputs of a batched core's current episodes."""
+    p, s = core.params, core.state
+    M = p.B * p.N
+    return dict(Q=s.Q.reshape(M, 4).copy(), W=s.W.reshape(M, 3).copy(), U=np.zeros((M, 3)),
+                J=p.J, Jinv=p.Jinv, t=np.repeat(s.t, p.N), h=p.control_dt / p.substeps,
+                nsub=p.substeps, amp=p.amp, freq=p.freq, phase=p.phase, bias=p.bias)
+
+
+# --------------------------------------------------------------------------------------
+# Benchmarks
+# --------------------------------------------------------------------------------------
+
+
+def bench_single(scenario: str = "paper2022", seconds: float = 0.5, repeats: int = 3
+                 ) -> dict[str, tuple[float, float]]:
+    """Seconds per call ``(best, median)`` of the single-env ParallelEnv step and bare steps."""
+    from uav_attitude_env import simulator as sim
+    from uav_attitude_env.env import CoopAttitudeParallelEnv
+    from uav_attitude_env.vector import BatchedCoopAttitude
+
+    env = CoopAttitudeParallelEnv(scenario)
+    env.reset(seed=0)
+    zero = {a: np.zeros(3, dtype=np.float32) for a in env.possible_agents}
+
+    def env_step() -> None:
+        if not env.agents:
+            env.reset()
+        env.step(zero)
+
+    out = {"parallel_env.step": time_call(env_step, seconds, repeats)}
+    core = BatchedCoopAttitude(scenario, 1)
+    core.reset(seed=0)
+    p, st = core.params, core.state
+    u = np.zeros((1, core.num_followers, 3))
+    out["simulator.step (B=1)"] = time_call(lambda: sim.step(p, st, u), seconds, repeats)
+    r = _rows_of(core)
+    out["RK4 kernel (4 bodies)"] = time_call(_kernel_call(r), seconds, repeats)
+    out["numpy RK4 (4 bodies)"] = time_call(lambda: numpy_rk4_step(**r), seconds, repeats)
+    return out
+
+
+def _kernel_call(r: dict[str, NDArray]) -> Callable[[], None]:
+    """The compiled follower RK4 kernel on copies of the rows ``r`` (in place)."""
+    from uav_attitude_env import dynamics as dyn
+
+    Q, W = r["Q"].copy(), r["W"].copy()
+    return lambda: dyn._follower_rk4_rows(Q, W, r["U"], r["J"], r["Jinv"], r["t"], r["h"],
+                                          r["nsub"], r["amp"], r["freq"], r["phase"],
+                                          r["bias"])
+
+
+def _expert_loop(scenario: str, B: int) -> Callable[[], None] | None:
+    """One batched env step with the FNTSMC+NDO expert acting (None if unavailable)."""
+    try:
+        from baselines import make_baseline
+    except ImportError:
+        return None
+    from uav_attitude_env.vector import BatchedCoopAttitude
+
+    pol = make_baseline("fntsmc")
+    core = BatchedCoopAttitude(scenario, B)
+    obs, _ = core.reset(seed=0)
+    pol.reset_batch(core.nominal_models(), B)
+    lim = core._lim[:, None, :]
+    state = {"obs": obs}
+
+    def step() -> None:
+        u = pol.act_batch(state["obs"])
+        r = core.step(u / lim)
+        if r.done.any():
+            pol.reset_envs(r.done)
+        state["obs"] = r.obs
+
+    return step
+
+
+def bench_batch_size(B: int, scenario: str = "paper2022", seconds: float = 0.5,
+                     repeats: int = 3, expert: bool = True) -> dict[str, object]:
+    """Seconds per batched step ``(best, median)``: zero actions, expert, numpy RK4, kernel."""
+    from uav_attitude_env.vector import BatchedCoopAttitude
+
+    core = BatchedCoopAttitude(scenario, B)
+    core.reset(seed=0)
+    N = core.num_followers
+    zero = np.zeros((B, N, 3), dtype=np.float32)
+    res: dict[str, object] = {"B": B, "N": N}
+    res["zero"] = time_call(lambda: core.step(zero), seconds, repeats)
+    loop = _expert_loop(scenario, B) if expert else None
+    if loop is not None:
+        res["expert"] = time_call(loop, seconds, repeats)
+    r = _rows_of(core)
+    res["numpy"] = time_call(lambda: numpy_rk4_step(**r), seconds, repeats)
+    res["kernel"] = time_call(_kernel_call(r), seconds, repeats)
+    # the reference is the same physics: one step agrees with the compiled kernel
+    Qn, Wn = numpy_rk4_step(**r)
+    r2 = dict(r, Q=r["Q"].copy(), W=r["W"].copy())
+    _kernel_call(r2)  # warm
+    from uav_attitude_env import dynamics as dyn
+
+    dyn._follower_rk4_rows(r2["Q"], r2["W"], r["U"], r["J"], r["Jinv"], r["t"], r["h"],
+                           r["nsub"], r["amp"], r["freq"], r["phase"], r["bias"])
+    res["max_diff"] = float(max(np.abs(Qn - r2["Q"]).max(), np.abs(Wn - r2["W"]).max()))
+    return res
+
+
+def bench_batched(sizes=(1, 64, 1024, 8192), scenario: str = "paper2022", seconds: float = 0.5,
+                  repeats: int = 3, expert: bool = True) -> list[dict[str, object]]:
+    """:func:`bench_batch_size` for each batch size."""
+    return [bench_batch_size(B, scenario, seconds, repeats, expert) for B in sizes]
+
+
+def _fmt_rate(B: int, N: int, per: tuple[float, float]) -> str:
+    best, med = per
+    return f"{B * N / best / 1e6:7.2f}M ({B * N / med / 1e6:5.2f}M)"
+
+
+def _cli(args: argparse.Namespace) -> int:
+    import numba
+
+    print(f"numpy {np.__version__}, numba {numba.__version__}; one core, serial kernels; "
+          f"best (median) of {args.repeats} runs of ~{args.seconds:.2f} s")
+    if not args.batched:
+        out = bench_single(args.scenario, args.seconds, args.repeats)
+        print(f"\n{args.scenario}, 4 followers, zero actions")
+        best, med = out["parallel_env.step"]
+        print(f"  ParallelEnv.step            {1 / best:10,.0f} steps/s   "
+              f"{best * 1e6:7.1f} µs/step  (median {med * 1e6:.1f} µs)")
+        for name in ("simulator.step (B=1)", "RK4 kernel (4 bodies)", "numpy RK4 (4 bodies)"):
+            best, med = out[name]
+            print(f"  {name:26s}  {best * 1e6:9.2f} µs/step  (median {med * 1e6:.2f} µs)")
+        return 0
+    sizes = [int(s) for s in args.sizes.split(",")]
+    rows = bench_batched(sizes, args.scenario, args.seconds, args.repeats, not args.no_expert)
+    print(f"\n{args.scenario}, N = {rows[0]['N']}: agent-steps/s = B·N / (s per batched step)")
+    print(f"{'B':>6}  {'env, zero actions':>20}  {'env + expert':>20}  "
+          f"{'numpy RK4 (physics)':>20}  {'RK4 kernel':>20}  {'zero/numpy':>10}  "
+          f"{'max|Δ| np vs numba':>18}")
+    for r in rows:
+        B, N = r["B"], r["N"]
+        exp = _fmt_rate(B, N, r["expert"]) if "expert" in r else "n/a".rjust(20)
+        ratio = r["numpy"][0] / r["zero"][0]
+        print(f"{B:>6}  {_fmt_rate(B, N, r['zero']):>20}  {exp:>20}  "
+              f"{_fmt_rate(B, N, r['numpy']):>20}  {_fmt_rate(B, N, r['kernel']):>20}  "
+              f"{ratio:>10.2f}  {r['max_diff']:>18.1e}")
+    print("\n'env' columns are full batched env steps (validation, RK4 of followers and "
+          "leader, observations,\nrewards, termination, auto-reset); 'numpy RK4' and "
+          "'RK4 kernel' are the follower physics only.")
+    return 0
+
+
+def register(sub) -> None:
+    """Add the ``benchmark`` sub-command."""
+    p = sub.add_parser("benchmark", help="print simulation speed (single env, or --batched)")
+    p.add_argument("--batched", action="store_true",
+                   help="batched env: agent-steps/s for several batch sizes")
+    p.add_argument("--sizes", default="1,64,1024,8192", help="batch sizes for --batched")
+    p.add_argument("--scenario", default="paper2022")
+    p.add_argument("--seconds", type=float, default=0.5, help="approx. seconds per timing run")
+    p.add_argument("--repeats", type=int, default=3, help="timing runs per configuration")
+    p.add_argument("--no-expert", action="store_true", help="skip the expert-in-the-loop column")
+    p.set_defaults(func=_cli)
