@@ -39,7 +39,6 @@ import dataclasses
 import json
 import re
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -167,11 +166,6 @@ def load_config(out: str | Path) -> dict[str, Any]:
 # ======================================================================================
 
 
-def _slot_vec_env(env_fns: list[Callable[[], Any]]):
-    """One SB3 VecEnv slot per (env copy, follower) over ParallelEnv factories."""
-    return _TmpSlotVecEnv(env_fns)
-
-
 def _scenario_obj(cfg: TrainConfig):
     from uav_attitude_env.scenario import make_scenario
 
@@ -194,9 +188,9 @@ def make_vec_env_for(cfg: TrainConfig):
         venv = DummyVecEnv([lambda: CoopAttitudeEnv(scen)] * cfg.n_envs)
         dims = (OBS_DIM * n, 3 * n)
     elif cfg.mode == "shared":
-        from uav_attitude_env.env import CoopAttitudeParallelEnv
+        from agents.vec_env import SharedPolicyVecEnv
 
-        venv = _slot_vec_env([lambda: CoopAttitudeParallelEnv(scen)] * cfg.n_envs)
+        venv = SharedPolicyVecEnv(scen, cfg.n_envs)
         dims = (OBS_DIM, 3)
     elif cfg.mode == "residual":
         from agents.residual import EXPERT_FEATURES, CentralizedParallel, ResidualParallelEnv
@@ -206,7 +200,10 @@ def make_vec_env_for(cfg: TrainConfig):
 
         d = OBS_DIM + EXPERT_FEATURES
         if cfg.layout == "shared":
-            venv = _slot_vec_env([make_res] * cfg.n_envs)
+            from agents.residual_vec import ResidualVecEnv
+
+            venv = ResidualVecEnv(scen, cfg.n_envs, cfg.residual_scale, cfg.expert,
+                                  cfg.expert_kwargs)
             dims = (d, 3)
         else:
             venv = DummyVecEnv([lambda: CentralizedParallel(make_res())] * cfg.n_envs)
@@ -319,7 +316,17 @@ def _callbacks(cfg: TrainConfig, progress: bool):
         def _on_training_end(self) -> None:
             self.bar.close()
 
-    cbs = [Checkpoint(cfg.checkpoint_freq, Path(cfg.out) / "checkpoints")]
+    class FinalDump(BaseCallback):
+        """Write a last log row at the end (off-policy algos log only at episode ends)."""
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_training_end(self) -> None:
+            self.logger.record("time/total_timesteps", self.num_timesteps)
+            self.logger.dump(self.num_timesteps)
+
+    cbs = [Checkpoint(cfg.checkpoint_freq, Path(cfg.out) / "checkpoints"), FinalDump()]
     if progress:
         cbs.append(Progress(cfg.timesteps))
     return cbs
@@ -411,7 +418,7 @@ def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: b
         from stable_baselines3.common.logger import configure
 
         venv, odim, adim = make_vec_env_for(cfg)
-        _check_seeds(cfg, venv.num_envs)
+        _check_seeds(cfg, cfg.n_envs)
         what = (f"scenario {cfg.scenario!r} in mode {cfg.mode!r} "
                 f"(layout {cfg.layout!r}, {_scenario_obj(cfg).num_followers} followers)")
         if ckpt is not None:
@@ -440,93 +447,3 @@ def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: b
                       wall_time_s=time.time() - t0)
         venv.close()
         return model
-
-
-# ======================================================================================
-# Temporary parameter-sharing VecEnv (until agents/vec_env.py lands)
-# ======================================================================================
-
-
-def _make_tmp_slot_vec_env_class():
-    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
-
-    class TmpSlotVecEnv(VecEnv):
-        """Slots (copy c, follower i) → index ``c·N + i``; copy c reset with ``_seeds[c·N]``.
-
-        Time-limit ends set ``TimeLimit.truncated`` and ``terminal_observation`` so SB3
-        bootstraps them; finished copies are reset automatically.
-        """
-
-        def __init__(self, env_fns):
-            self.envs = [f() for f in env_fns]
-            e0 = self.envs[0]
-            self.agents_ = list(e0.possible_agents)
-            self.n = len(self.agents_)
-            a0 = self.agents_[0]
-            self.render_mode = getattr(e0, "render_mode", None)
-            super().__init__(len(self.envs) * self.n, e0.observation_space(a0), e0.action_space(a0))
-            self._actions = None
-
-        def _stack(self, obs):
-            return np.stack([obs[a] for a in self.agents_])
-
-        def reset(self):
-            out = []
-            for c, e in enumerate(self.envs):
-                seed = self._seeds[c * self.n]
-                obs, _ = e.reset(seed=seed)
-                out.append(self._stack(obs))
-            self._reset_seeds()
-            return np.concatenate(out).astype(np.float32)
-
-        def step_async(self, actions):
-            self._actions = np.asarray(actions)
-
-        def step_wait(self):
-            n = self.n
-            obs_l, rew_l, done_l, infos = [], [], [], []
-            for c, e in enumerate(self.envs):
-                acts = {a: self._actions[c * n + i] for i, a in enumerate(self.agents_)}
-                obs, rew, term, trunc, _ = e.step(acts)
-                te, tr = any(term.values()), any(trunc.values())
-                done = te or tr
-                slot_infos = [{} for _ in range(n)]
-                if done:
-                    o_term = self._stack(obs) if obs else np.zeros((n,) + self.observation_space.shape,
-                                                                   np.float32)
-                    for i in range(n):
-                        slot_infos[i]["terminal_observation"] = o_term[i]
-                        slot_infos[i]["TimeLimit.truncated"] = bool(tr and not te)
-                    obs, _ = e.reset()
-                obs_l.append(self._stack(obs))
-                rew_l.append([rew[a] for a in self.agents_])
-                done_l.append([done] * n)
-                infos.extend(slot_infos)
-            return (np.concatenate(obs_l).astype(np.float32), np.concatenate(rew_l).astype(np.float32),
-                    np.concatenate(done_l), infos)
-
-        def close(self):
-            for e in self.envs:
-                e.close()
-
-        def get_attr(self, attr_name, indices=None):
-            idx = range(self.num_envs) if indices is None else indices
-            return [getattr(self.envs[i // self.n], attr_name) for i in idx]
-
-        def set_attr(self, attr_name, value, indices=None):
-            for e in self.envs:
-                setattr(e, attr_name, value)
-
-        def env_method(self, method_name, *args, indices=None, **kwargs):
-            idx = range(self.num_envs) if indices is None else indices
-            return [getattr(self.envs[i // self.n], method_name)(*args, **kwargs) for i in idx]
-
-        def env_is_wrapped(self, wrapper_class, indices=None):
-            idx = range(self.num_envs) if indices is None else indices
-            return [False for _ in idx]
-
-    return TmpSlotVecEnv
-
-
-def _TmpSlotVecEnv(env_fns):  # noqa: N802 - factory standing in for a class
-    return _make_tmp_slot_vec_env_class()(env_fns)

@@ -1,0 +1,113 @@
+"""Parameter-sharing residual RL: a ``VecEnvWrapper`` over :class:`agents.vec_env.SharedPolicyVecEnv`.
+
+Slot ``b·N + i`` is follower ``i`` of batched env ``b`` (as in the wrapped VecEnv). The
+expert runs batch-first (``act_batch`` on ``(B, N, 21)``); each slot observes its 21 env
+entries plus ``clip(u_expert,ᵢ / u_max, −1, 1)`` (24 float32) and acts with a residual
+``aᵢ ∈ [−1, 1]³``; the executed torque is ``u_expert + scale·a⊙u_max`` (see
+:mod:`agents.residual`, whose observer sync and feature layout this reuses). Env ``b``
+with a zero residual reproduces :class:`agents.residual.ResidualParallelEnv` (and so the
+expert) bit for bit.
+
+Episode ends: the wrapped VecEnv resets finished envs in the same step; their
+``terminal_observation`` is turned into features with a copy of the expert (so the
+bootstrapped value sees the expert torque of the final state without disturbing the
+live observer), and the expert is restarted for those envs with their new nominal model.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import gymnasium
+import numpy as np
+from numpy.typing import NDArray
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvWrapper
+
+from agents.residual import EXPERT_FEATURES, make_expert, residual_features, sync_applied_torque
+from agents.vec_env import SharedPolicyVecEnv
+from uav_attitude_env.scenario import Scenario
+
+__all__ = ["ResidualVecEnv"]
+
+
+class ResidualVecEnv(VecEnvWrapper):
+    """Residual actions on B batched envs × N followers (one SB3 slot per follower).
+
+    Args:
+        scenario: scenario name or :class:`Scenario`.
+        num_envs: B, batched env copies (SB3 sees B·N slots).
+        scale: residual authority (fraction of the torque limit), > 0.
+        expert: baseline name; ``expert_kwargs`` its options.
+        **overrides: scenario overrides.
+    """
+
+    def __init__(self, scenario: str | Scenario = "paper2022", num_envs: int = 1,
+                 scale: float = 0.1, expert: str = "fntsmc",
+                 expert_kwargs: dict[str, Any] | None = None, **overrides: Any) -> None:
+        if not (np.isfinite(scale) and scale > 0):
+            raise ValueError(f"residual scale: must be a finite number > 0, got {scale!r}")
+        venv = SharedPolicyVecEnv(scenario, num_envs, **overrides)
+        base = venv.observation_space
+        hi = np.concatenate([base.high, np.ones(EXPERT_FEATURES, np.float32)])
+        super().__init__(venv, observation_space=gymnasium.spaces.Box(-hi, hi, dtype=np.float32),
+                         action_space=gymnasium.spaces.Box(-1.0, 1.0, (3,), np.float32))
+        self.core = venv.core
+        self.B, self.N = venv.num_batch_envs, venv.num_followers
+        self.scale = float(scale)
+        self.expert = make_expert(expert, None, **dict(expert_kwargs or {}))
+        if not hasattr(self.expert, "act_batch"):
+            raise ValueError(f"expert {expert!r}: needs the batch API (reset_batch/act_batch)")
+        self._u: NDArray | None = None
+        self._lim = np.ones((self.B, 1, 3))
+        self._pending: NDArray | None = None
+
+    def _restart_expert(self, mask: NDArray | None = None) -> None:
+        noms = self.core.nominal_models()
+        if mask is None or mask.all():
+            self.expert.reset_batch(noms)
+        elif self.core.family.randomization is None:
+            self.expert.reset_envs(mask)  # same nominal model for every episode
+        else:  # new graph/nominal for the finished envs: repack, keep the others' state
+            e = self.expert
+            keep = {k: getattr(e, k).copy() for k in ("_p1", "_p2", "_v", "_init")}
+            e.reset_batch(noms)
+            for k, v in keep.items():
+                getattr(e, k)[~mask] = v[~mask]
+        self._lim = np.stack([np.asarray(m.torque_limit, dtype=np.float64) for m in noms])[:, None, :]
+
+    def _features(self, obs: NDArray) -> NDArray[np.float32]:
+        o = np.asarray(obs).reshape(self.B, self.N, -1)
+        self._u = self.expert.act_batch(o)
+        return residual_features(o, self._u, self._lim).reshape(self.B * self.N, -1)
+
+    def reset(self) -> NDArray[np.float32]:
+        obs = self.venv.reset()
+        self._restart_expert()
+        return self._features(obs)
+
+    def step_async(self, actions: NDArray) -> None:
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.B * self.N, 3):
+            raise ValueError(f"actions: expected shape {(self.B * self.N, 3)}, got {a.shape}")
+        res = np.clip(a.reshape(self.B, self.N, 3), -1.0, 1.0)
+        lim = self._lim
+        u = self._u + self.scale * res * lim
+        sync_applied_torque(self.expert, np.clip(u, -lim, lim), np.clip(self._u, -lim, lim))
+        self.venv.step_async((u / lim).astype(np.float32).reshape(self.B * self.N, 3))
+
+    def step_wait(self):
+        obs, rew, dones, infos = self.venv.step_wait()
+        done_env = np.asarray(dones).reshape(self.B, self.N)[:, 0]
+        if done_env.any():
+            final = np.array(obs, dtype=np.float32).reshape(self.B, self.N, -1)
+            for b in np.flatnonzero(done_env):
+                for i in range(self.N):
+                    final[b, i] = infos[b * self.N + i]["terminal_observation"]
+            shadow = copy.deepcopy(self.expert)
+            feats_T = residual_features(final, shadow.act_batch(final), self._lim)
+            for b in np.flatnonzero(done_env):
+                for i in range(self.N):
+                    infos[b * self.N + i]["terminal_observation"] = feats_T[b, i]
+            self._restart_expert(done_env)
+        return self._features(obs), rew, dones, infos

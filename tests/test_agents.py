@@ -1,0 +1,325 @@
+"""Tests of agents/: training in every mode, save/load/evaluate, resume, residual exactness,
+observer sync, bad input. The default run is fast (tiny budgets); the learning test is
+marked slow."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("stable_baselines3")
+
+from agents import load_policy  # noqa: E402
+from agents.gains import GainEnv, GainPolicy  # noqa: E402
+from agents.residual import (  # noqa: E402
+    ResidualParallelEnv,
+    ResidualPolicy,
+    make_expert,
+    sync_applied_torque,
+)
+from agents.train import TrainConfig, latest_checkpoint, train  # noqa: E402
+from baselines import make_baseline  # noqa: E402
+from uav_attitude_env.rollout import run_episode  # noqa: E402
+
+torch.set_num_threads(1)
+
+#: tiny PPO: one update per 64 steps per slot
+PPO_TINY = {"n_steps": 32, "batch_size": 64, "n_epochs": 1}
+OFF_TINY = {"learning_starts": 50, "buffer_size": 2000, "batch_size": 32}
+SHORT = {"horizon": 0.5}  # 50-step episodes
+
+
+def _cfg(tmp_path, mode, algo="ppo", **kw):
+    base = dict(algo=algo, mode=mode, timesteps=256, out=str(tmp_path / f"{algo}-{mode}"),
+                n_envs=2, scenario_overrides=dict(SHORT), checkpoint_freq=128,
+                algo_kwargs=dict(PPO_TINY if algo == "ppo" else OFF_TINY), net_arch=[16, 16],
+                bc_episodes=1)
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+# ----------------------------------------------------------------------------- import
+def test_import_is_light():
+    code = ("import sys, agents, agents.cli; "
+            "print('torch' in sys.modules, 'stable_baselines3' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
+
+
+# ----------------------------------------------------------------------------- modes
+@pytest.mark.parametrize("mode,algo", [
+    ("centralized", "ppo"), ("shared", "ppo"), ("residual", "ppo"), ("gains", "ppo"),
+    ("bc", "ppo"), ("centralized", "sac"), ("residual", "td3"),
+])
+def test_train_save_load_evaluate(tmp_path, mode, algo):
+    cfg = _cfg(tmp_path, mode, algo)
+    model = train(cfg, progress=False)
+    assert model.num_timesteps >= cfg.timesteps
+    out = tmp_path / f"{algo}-{mode}"
+    assert (out / "model.zip").exists()
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["mode"] == mode and saved["algo"] == algo and saved["status"] == "done"
+    assert saved["num_timesteps"] == model.num_timesteps
+    assert saved["scenario_overrides"] == SHORT
+    assert list((out / "checkpoints").glob("model_*_steps.zip"))
+    logs = list((out / "logs").rglob("progress.csv"))
+    assert logs and logs[0].stat().st_size > 0
+    assert list((out / "logs").rglob("events.out.tfevents.*"))
+    pol = load_policy(out)
+    tr = run_episode("paper2022", pol, seed=3, max_steps=20)
+    assert tr.torque.shape == (20, 4, 3)
+    assert tr.actions.shape == (20, 4, 3)
+    assert np.all(np.isfinite(tr.torque))
+    # the policy outputs torques in N·m: direct policies stay within the torque limit
+    u = pol.act({f"follower_{i}": tr.observations[0, i] for i in range(4)})
+    assert set(u) == {f"follower_{i}" for i in range(4)} and u["follower_0"].shape == (3,)
+    if mode in ("centralized", "shared", "bc"):
+        assert np.all(np.abs(tr.actions) <= 1.0 + 1e-6)
+
+
+def test_shared_policy_runs_for_other_n(tmp_path):
+    train(_cfg(tmp_path, "shared"), progress=False)
+    pol = load_policy(tmp_path / "ppo-shared")
+    tr = run_episode("paper2022", pol, seed=1, max_steps=5, num_followers=6)
+    assert tr.torque.shape == (5, 6, 3)
+
+
+def test_env_copies_get_distinct_seeds(tmp_path):
+    cfg = _cfg(tmp_path, "centralized", n_envs=3, algo_kwargs={**PPO_TINY, "batch_size": 32})
+    model = train(cfg, progress=False)
+    model.env.seed(5)
+    obs = model.env.reset()
+    assert len({o.tobytes() for o in obs}) == 3
+    from uav_attitude_env.gym_env import CoopAttitudeEnv
+
+    for c in range(3):  # copy c is seeded seed + c
+        o, _ = CoopAttitudeEnv("paper2022", **SHORT).reset(seed=5 + c)
+        np.testing.assert_array_equal(obs[c], o)
+
+
+# ----------------------------------------------------------------------------- resume
+def test_resume_continues_step_count(tmp_path):
+    cfg = _cfg(tmp_path, "centralized")
+    m1 = train(cfg, progress=False)
+    first = m1.num_timesteps
+    ck = latest_checkpoint(cfg.out)
+    assert ck.name == f"model_{first}_steps.zip"
+    cfg2 = _cfg(tmp_path, "centralized", timesteps=first + 256)
+    m2 = train(cfg2, resume=True, progress=False)
+    assert m2.num_timesteps >= first + 256
+    saved = json.loads((tmp_path / "ppo-centralized" / "config.json").read_text())
+    assert saved["start_timesteps"] == first and saved["started_from"] == str(ck)
+    segs = sorted(p.name for p in (tmp_path / "ppo-centralized" / "logs").iterdir())
+    assert segs == ["from_000000000", f"from_{first:09d}"]
+    rows = (tmp_path / "ppo-centralized" / "logs" / segs[1] / "progress.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    steps = [float(r.split(",")[header.index("time/total_timesteps")]) for r in rows[1:]]
+    assert min(steps) > first  # the count goes on from the checkpoint
+
+
+def test_resume_bc_continues(tmp_path):
+    cfg = _cfg(tmp_path, "bc", timesteps=100, checkpoint_freq=50)
+    train(cfg, progress=False)
+    m = train(_cfg(tmp_path, "bc", timesteps=150, checkpoint_freq=50), resume=True, progress=False)
+    assert m.num_timesteps == 150
+    assert (tmp_path / "ppo-bc" / "checkpoints" / "model_150_steps.zip").exists()
+
+
+# ----------------------------------------------------------------------------- residual
+def _expert_traj(seed, steps, **kw):
+    return run_episode("paper2022", make_baseline("fntsmc"), seed=seed, max_steps=steps, **kw)
+
+
+def test_zero_residual_env_reproduces_expert_exactly():
+    ref = _expert_traj(4, 400)
+    env = ResidualParallelEnv("paper2022", scale=0.2)
+    obs, _ = env.reset(seed=4)
+    O, U = [np.stack([obs[a][:21] for a in env.possible_agents])], []
+    for _ in range(400):
+        obs, _, _, _, inf = env.step({a: np.zeros(3) for a in env.agents})
+        O.append(np.stack([obs[a][:21] for a in env.possible_agents]))
+        U.append(np.stack([inf[a]["torque"] for a in env.possible_agents]))
+    np.testing.assert_array_equal(np.array(O), ref.observations)
+    np.testing.assert_array_equal(np.array(U), ref.torque)
+
+
+def test_zero_residual_policy_reproduces_expert_exactly():
+    ref = _expert_traj(2, 600)
+    pol = ResidualPolicy(make_expert("fntsmc"), lambda x: np.zeros((x.shape[0], 3)), 0.1)
+    tr = run_episode("paper2022", pol, seed=2, max_steps=600)
+    np.testing.assert_array_equal(tr.observations, ref.observations)
+    np.testing.assert_array_equal(tr.torque, ref.torque)
+    np.testing.assert_array_equal(tr.internals["dM_hat"], ref.internals["dM_hat"])
+
+
+def test_zero_residual_vec_env_reproduces_expert_exactly():
+    from agents.residual_vec import ResidualVecEnv
+
+    v = ResidualVecEnv("paper2022", 2, scale=0.1, **SHORT)
+    v.seed(11)
+    o = v.reset()
+    obs = [o[:, :21].reshape(2, 4, 21)]
+    for _ in range(49):
+        o, _, d, _ = v.step(np.zeros((8, 3), np.float32))
+        assert not d.any()
+        obs.append(o[:, :21].reshape(2, 4, 21))
+    o, _, d, infos = v.step(np.zeros((8, 3), np.float32))
+    assert d.all() and all(inf["TimeLimit.truncated"] for inf in infos)
+    obs.append(np.array([inf["terminal_observation"][:21] for inf in infos]).reshape(2, 4, 21))
+    obs = np.array(obs)
+    for b in range(2):
+        ref = _expert_traj(11 + b, None, **SHORT)
+        np.testing.assert_array_equal(obs[:, b], ref.observations)
+
+
+def test_zero_gain_action_reproduces_expert_exactly():
+    ref = _expert_traj(5, 300)
+    tr = run_episode("paper2022", GainPolicy(make_expert("fntsmc"), lambda x: np.zeros(5)),
+                     seed=5, max_steps=300)
+    np.testing.assert_array_equal(tr.observations, ref.observations)
+    env = GainEnv("paper2022")
+    o, _ = env.reset(seed=5)
+    for _ in range(300):
+        o, *_ = env.step(np.zeros(5, np.float32))
+    np.testing.assert_array_equal(o.reshape(4, 21), ref.observations[300])
+
+
+def test_gain_action_changes_gains_within_bounds():
+    env = GainEnv("paper2022", bounds={"k1": 2.0, "beta": 4.0})
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([1.0, -1.0], np.float32))
+    assert info["gains"]["k1"] == pytest.approx(2.0)  # paper k1 = 1
+    assert np.allclose(info["gains"]["beta"], 0.2 / 4.0)
+    assert env.expert.gains.k1 == pytest.approx(2.0)
+    with pytest.raises(ValueError, match="unknown gain"):
+        GainEnv("paper2022", bounds={"kappa": 2.0})
+
+
+def test_residual_torque_is_expert_plus_scaled_residual():
+    env = ResidualParallelEnv("paper2022", scale=0.1)
+    obs, _ = env.reset(seed=0)
+    lim = env.scenario.torque_limit
+    a = np.array([0.5, -1.0, 0.25])
+    _, _, _, _, inf = env.step({ag: a for ag in env.agents})
+    for ag in env.possible_agents:
+        want = np.clip(inf[ag]["expert_torque"] + 0.1 * a * lim, -lim, lim)
+        np.testing.assert_allclose(inf[ag]["torque"], want, rtol=1e-6)
+        np.testing.assert_allclose(inf[ag]["residual_torque"], 0.1 * a * lim)
+
+
+def test_observer_tracks_lumped_disturbance_with_residual():
+    """With a constant residual the synced observer still estimates the true ΔM;
+    without the sync it would be off by the residual torque (3 N·m per axis)."""
+    pol = ResidualPolicy(make_expert("fntsmc"), lambda x: np.full((x.shape[0], 3), 0.3), 0.1)
+    tr = run_episode("paper2022", pol, seed=3, max_steps=1000)
+    err = tr.internals["dM_hat"][200:] - tr.lumped_disturbance[200:]
+    assert np.sqrt(np.mean(err**2)) < 0.1
+
+    e = make_expert("fntsmc")  # unsynced reference: the bias appears in the estimate
+    e_sync = make_expert("fntsmc")
+    nom = make_baseline("fntsmc")
+    from uav_attitude_env.env import CoopAttitudeParallelEnv
+
+    env = CoopAttitudeParallelEnv("paper2022")
+    obs, _ = env.reset(seed=3)
+    for p in (e, e_sync, nom):
+        p.reset(3, env.nominal_model)
+    u = e_sync.act(obs)
+    e.act(obs)
+    U = np.stack([u[a] for a in env.agents])
+    sync_applied_torque(e_sync, U + 3.0, U)  # as if 3 N·m more had been applied
+    assert not np.array_equal(e._p1, e_sync._p1)
+    np.testing.assert_allclose(e_sync._p1 - e._p1, -0.01 * 20.0 * 3.0, rtol=1e-9)
+
+
+# ----------------------------------------------------------------------------- bad input
+def test_unknown_algo_mode_layout():
+    with pytest.raises(ValueError, match="unknown algo 'a2c'"):
+        TrainConfig(algo="a2c")
+    with pytest.raises(ValueError, match="unknown mode 'imitation'"):
+        TrainConfig(mode="imitation")
+    with pytest.raises(ValueError, match="mode 'gains' needs layout 'centralized'"):
+        TrainConfig(mode="gains", layout="shared")
+    with pytest.raises(ValueError, match="residual_scale"):
+        TrainConfig(mode="residual", residual_scale=0.0)
+    with pytest.raises(ValueError, match="timesteps"):
+        TrainConfig(timesteps=0)
+
+
+def test_cli_rejects_unknown_algo_and_mode(tmp_path):
+    from uav_attitude_env.cli import main
+
+    for args in (["--algo", "a2c"], ["--mode", "imitation"]):
+        with pytest.raises(SystemExit):
+            main(["train", *args, "--out", str(tmp_path / "x")])
+
+
+def test_resume_from_missing_checkpoint(tmp_path):
+    cfg = _cfg(tmp_path, "centralized")
+    with pytest.raises(FileNotFoundError, match="no checkpoint found"):
+        train(cfg, resume=True, progress=False)
+    with pytest.raises(FileNotFoundError, match="nope.zip"):
+        train(cfg, resume=tmp_path / "nope.zip", progress=False)
+
+
+def test_model_spaces_must_match_scenario(tmp_path):
+    cfg = _cfg(tmp_path, "centralized")
+    train(cfg, progress=False)
+    pol = load_policy(cfg.out)
+    with pytest.raises(ValueError, match="model spaces do not match .*3 followers"):
+        run_episode("paper2022", pol, seed=0, max_steps=2, num_followers=3)
+    ck = latest_checkpoint(cfg.out)
+    other = _cfg(tmp_path, "centralized", out=str(tmp_path / "n3"),
+                 scenario_overrides={**SHORT, "num_followers": 3})
+    with pytest.raises(ValueError, match="model spaces do not match scenario 'paper2022'"):
+        train(other, resume=ck, progress=False)
+
+
+def test_training_refuses_test_seeds(tmp_path):
+    with pytest.raises(ValueError, match="test seeds"):
+        train(_cfg(tmp_path, "centralized", seed=100_000), progress=False)
+
+
+def test_load_policy_errors(tmp_path):
+    with pytest.raises(FileNotFoundError, match="agent model not found"):
+        load_policy(tmp_path / "missing")
+    d = tmp_path / "bad"
+    d.mkdir()
+    (d / "model.zip").write_bytes(b"")
+    with pytest.raises(FileNotFoundError, match="agent config not found"):
+        load_policy(d)
+    (d / "config.json").write_text("{not json")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        load_policy(d)
+
+
+# ----------------------------------------------------------------------------- learning
+@pytest.mark.slow
+def test_short_residual_and_ppo_runs_beat_zero_policy(tmp_path):
+    """A short residual run keeps the expert's quality; a short shared-PPO run beats zero."""
+    from uav_attitude_env.policy import ZeroPolicy
+
+    seeds = (0, 1, 2)
+    ret = {}
+    for name, pol in [("zero", ZeroPolicy())]:
+        ret[name] = np.mean([run_episode("paper2022", pol, seed=s, horizon=10.0).rewards.sum()
+                             for s in seeds])
+    res = _cfg(tmp_path, "residual", timesteps=40_000, n_envs=4,
+               scenario_overrides={"horizon": 10.0},
+               algo_kwargs={"n_steps": 256, "batch_size": 256, "n_epochs": 5}, net_arch=[64, 64])
+    train(res, progress=False)
+    sh = _cfg(tmp_path, "shared", timesteps=200_000, n_envs=8,
+              scenario_overrides={"horizon": 10.0},
+              algo_kwargs={"n_steps": 256, "batch_size": 512, "n_epochs": 5}, net_arch=[64, 64])
+    train(sh, progress=False)
+    for name, out in (("residual", res.out), ("shared", sh.out)):
+        pol = load_policy(out)
+        ret[name] = np.mean([run_episode("paper2022", pol, seed=s, horizon=10.0).rewards.sum()
+                             for s in seeds])
+    assert ret["residual"] > ret["zero"]
+    assert ret["shared"] > ret["zero"]
