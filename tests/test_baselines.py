@@ -142,3 +142,37 @@ def test_benchmark_runs():
     from baselines.benchmark import time_act
 
     assert time_act(4, reps=200) < 5000.0  # µs; the target (≤100 µs) is reported, not asserted
+
+
+def test_reproduction_metrics_on_closed_forms():
+    """SPEC (c) metrics on a synthetic trajectory with known answers."""
+    from types import SimpleNamespace
+
+    from uav_attitude_env.reproduction import metrics
+
+    dt, T = 1e-3, 30.0
+    t = np.arange(int(round(T / dt)) + 1) * dt
+    n = 2
+    a0 = np.array([0.4, 0.2])  # ‖q̃ᵢ(0)‖, decaying as a0·e^{−t}
+    qv = a0[None, :] * np.exp(-t)[:, None]
+    att = np.zeros((len(t), n, 4))
+    att[..., 0] = qv
+    att[..., 3] = np.sqrt(1 - qv**2)
+    tk = t[:-1]
+    A, f = 0.3, 50.0  # chatter: 5 whole periods per 0.1 s window
+    u = np.zeros((len(tk), n, 3))
+    u[..., 0] = (A * np.sin(2 * np.pi * f * tk))[:, None] + 2.0
+    dM = np.ones((len(tk), n, 3))
+    traj = SimpleNamespace(
+        dt=dt, t=t, attitude=att, leader_attitude=np.tile([0.0, 0, 0, 1], (len(t), 1)),
+        torque=u, lumped_disturbance=dM, internals={"dM_hat": dM - 0.01},
+        terminated=False, saturated=np.zeros((len(tk), n), bool))
+    m = metrics(traj)
+    assert m["ts"] == pytest.approx(np.log(0.4 / 0.01), abs=2 * dt)
+    assert m["ts2"] == pytest.approx(np.log(1 / 0.02), abs=2 * dt)
+    assert m["ss"] == pytest.approx(0.4 * np.exp(-20.0), rel=1e-6)
+    assert m["peak"] == pytest.approx(2.3, rel=1e-6)
+    # 2 of 6 channels chatter: RMS = (A/√2)·√(2/6); TV = 4Af per chattering channel
+    assert m["hf"] == pytest.approx(A / np.sqrt(2) * np.sqrt(2 / 6), rel=2e-3)
+    assert m["tv"] == pytest.approx(4 * A * f * 2 / 6, rel=2e-3)
+    assert m["obs_raw"] == pytest.approx(0.01) and m["obs_avg"] == pytest.approx(0.01)

@@ -20,7 +20,8 @@ Metric definitions (SPEC (c)): q̃ᵢ is the vector part of Q_d*⊙Qᵢ from the
 * ``tv``: total variation of u on [20, 30] s, per second and per channel (N·m/s).
 * ``obs_raw`` / ``obs_avg``: RMS of ΔM_true − ΔM̂ for t > 2 s, raw and after a centred 0.1 s
   moving average; ΔM_true is ``infos[agent]["lumped_disturbance"]``.
-* ``reach``: last time ‖S‖ > 0.01 (all agents, 2-norm), law-(C) sliding variable.
+* ``reach``: last time ‖S‖ > 0.01 (all agents, 2-norm), law-(C) sliding variable;
+  ``reach_bound``: the bound (23) on it from ‖S(0)‖ (law C only).
 """
 
 from __future__ import annotations
@@ -182,6 +183,16 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
     if getattr(pol, "observer", "none") is None:  # RFC / PD floor: ΔM̂ ≡ 0 is not an estimate
         traj.internals.pop("dM_hat", None)
     out["metrics"] = metrics(traj)
+    S = traj.internals.get("s")
+    gains = getattr(pol, "gains", None)
+    if S is not None and gains is not None and getattr(pol, "law", None) == "C":
+        # eq. (23): T_r ≤ 2/(μ₁(1−r)) ln((μ₁V₀^{(1−r)/2} + μ₂)/μ₂), μ₁ = 2λ_min(Z),
+        # μ₂ = 2^{(r+1)/2} λ_min(α), V₀ = ½‖S(0)‖² (valid when β dominates, erratum 26/27)
+        r = gains.r
+        mu1, mu2 = 2 * float(np.min(gains.z)), 2 ** ((r + 1) / 2) * float(np.min(gains.alpha))
+        V0 = 0.5 * float(np.sum(S[0] ** 2))
+        out["metrics"]["reach_bound"] = 2 / (mu1 * (1 - r)) * math.log(
+            (mu1 * V0 ** ((1 - r) / 2) + mu2) / mu2)
     if job.get("trace"):
         qe = quat.error(traj.leader_attitude[:, None, :], traj.attitude)
         out["trace"] = {
