@@ -20,6 +20,12 @@ Observers (SPEC §B.6, paper eqs. (14)-(16) as corrected by erratum 22):
 The observer is stepped with forward Euler after the control is computed, with the
 torque actually applied (clipped to the torque limit), so ``ΔM̂(t_k)`` never depends
 on ``u(t_k)`` (no algebraic loop, SPEC §B.6).
+
+The controller kernels ``_fntsmc_rows`` (used by :class:`baselines.fntsmc.FNTSMC`) and
+``_pd_rows`` (:class:`baselines.pd.QuaternionPD`) live here too, next to every helper they
+inline: numba's on-disk cache is only invalidated by edits to the file that defines the
+cached function, so a kernel inlining helpers from another file could silently run stale
+code after the helpers change.
 """
 
 from __future__ import annotations

@@ -249,7 +249,6 @@ class FNTSMC(Policy):
         if self.nominal is None:
             raise ValueError("FNTSMC.reset: no nominal model (pass nominal=...)")
         self.reset_batch(self.nominal)
-        self._agents: list[str] | None = None
 
     def act(self, observations: dict[str, NDArray]) -> dict[str, NDArray[np.float64]]:
         """Joint torques ``{agent: (3,) N·m}``; agents in ``follower_i`` row order."""
