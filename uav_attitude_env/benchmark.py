@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = ["register", "numpy_rk4_step", "time_call", "bench_single", "bench_batch_size",
-           "bench_batched"]
+           "bench_batched", "bench_rollouts"]
 
 
 # --------------------------------------------------------------------------------------
@@ -230,6 +230,26 @@ def bench_batched(sizes=(1, 64, 1024, 8192), scenario: str = "paper2022", second
     return [bench_batch_size(B, scenario, seconds, repeats, expert) for B in sizes]
 
 
+def bench_rollouts(n: int = 16, scenario: str = "paper2022", steps: int = 500,
+                   policy: str = "fntsmc") -> dict[str, float]:
+    """Wall time (s) of ``n`` expert episodes of ``steps`` steps: ``run_episode`` one by one
+    vs one :func:`~uav_attitude_env.vector.rollout_batched` call (same results)."""
+    from baselines import make_baseline
+    from uav_attitude_env.rollout import run_episode
+    from uav_attitude_env.vector import rollout_batched
+
+    seeds = list(range(n))
+    rollout_batched(scenario, make_baseline(policy), seeds[:2], max_steps=2)  # warm-up
+    t0 = time.perf_counter()
+    for s in seeds:
+        run_episode(scenario, make_baseline(policy), seed=s, max_steps=steps)
+    t1 = time.perf_counter()
+    rollout_batched(scenario, make_baseline(policy), seeds, max_steps=steps,
+                    record=("attitude_error_deg", "torque"))
+    t2 = time.perf_counter()
+    return {"run_episode": t1 - t0, "rollout_batched": t2 - t1}
+
+
 def _fmt_rate(B: int, N: int, per: tuple[float, float]) -> str:
     best, med = per
     return f"{B * N / best / 1e6:7.2f}M ({B * N / med / 1e6:5.2f}M)"
@@ -263,6 +283,11 @@ def _cli(args: argparse.Namespace) -> int:
         print(f"{B:>6}  {_fmt_rate(B, N, r['zero']):>20}  {exp:>20}  "
               f"{_fmt_rate(B, N, r['numpy']):>20}  {_fmt_rate(B, N, r['kernel']):>20}  "
               f"{ratio:>10.2f}  {r['max_diff']:>18.1e}")
+    if args.rollouts:
+        t = bench_rollouts(args.rollouts, args.scenario)
+        print(f"\n{args.rollouts} fntsmc episodes of 500 steps: run_episode loop "
+              f"{t['run_episode']:.2f} s, rollout_batched {t['rollout_batched']:.2f} s "
+              f"(x{t['run_episode'] / t['rollout_batched']:.1f})")
     print("\n'env' columns are full batched env steps (validation, RK4 of followers and "
           "leader, observations,\nrewards, termination, auto-reset); 'numpy RK4' and "
           "'RK4 kernel' are the follower physics only.")
@@ -279,4 +304,7 @@ def register(sub) -> None:
     p.add_argument("--seconds", type=float, default=0.5, help="approx. seconds per timing run")
     p.add_argument("--repeats", type=int, default=3, help="timing runs per configuration")
     p.add_argument("--no-expert", action="store_true", help="skip the expert-in-the-loop column")
+    p.add_argument("--rollouts", type=int, default=0, metavar="N",
+                   help="with --batched: also time N expert episodes, run_episode vs "
+                        "rollout_batched")
     p.set_defaults(func=_cli)
