@@ -181,6 +181,13 @@ def test_same_seeds_same_numbers_across_workers(results):
     assert r1["policy"]["policy_id"] == pol
 
 
+@pytest.mark.parametrize("pol", ["zero", "random"] + (["fntsmc", "pd-ndo"] if HAVE_BASELINES else []))
+def test_batched_evaluation_is_bit_identical(pol, results):
+    ref = results[pol][0] if pol in results else evaluate(pol, TINY, split="test", progress=False)
+    r = evaluate(pol, TINY, split="test", progress=False, batch=3)
+    assert r["entries"] == ref["entries"]
+
+
 def test_bootstrap_ci_is_seeded_and_brackets_the_mean():
     v = np.random.default_rng(3).normal(size=20)
     a, b = bootstrap_ci(v, seed=7), bootstrap_ci(v, seed=7)

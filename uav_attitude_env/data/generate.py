@@ -58,36 +58,6 @@ def _init(scenario_name: str, overrides: dict, factory: PolicyFactory, out: str,
               policy=policy_desc, version=version)
 
 
-class _Recorder:
-    """Batch-policy wrapper that keeps the torques and internals of every ``act_batch``."""
-
-    def __init__(self, inner: Any, per_env: list | None = None) -> None:
-        self.inner, self.per_env = inner, per_env
-        self.u: list = []
-        self.internals: dict[str, list] = {}
-
-    def reset_batch(self, nominals, B=None, seeds=None) -> None:
-        self.inner.reset_batch(nominals, B, seeds)
-        self.u, self.internals = [], {}
-
-    def act_batch(self, obs):
-        import numpy as np
-
-        u = np.asarray(self.inner.act_batch(obs), dtype=np.float64)
-        self.u.append(u.copy())
-        if self.per_env is not None:
-            ints = [p.internals() if hasattr(p, "internals") else {} for p in self.per_env]
-            got = {k: np.stack([d[k] for d in ints]) for k in (ints[0] if ints else {})
-                   if all(k in d for d in ints)}
-        elif hasattr(self.inner, "internals_batch"):
-            got = self.inner.internals_batch()
-        else:
-            got = {}
-        for k, v in got.items():
-            self.internals.setdefault(k, []).append(np.array(v, copy=True))
-        return u
-
-
 def _batch(items: list[tuple[int, int]]) -> list[tuple[int, int]]:
     """Roll out several seeds in one batched env (:func:`vector.rollout_batched`)."""
     from types import SimpleNamespace
@@ -95,15 +65,11 @@ def _batch(items: list[tuple[int, int]]) -> list[tuple[int, int]]:
     import numpy as np
 
     from uav_attitude_env.data.native import episode_arrays
-    from uav_attitude_env.vector import PerEnvPolicies, rollout_batched
+    from uav_attitude_env.evaluation.runner import batch_recorder
+    from uav_attitude_env.vector import rollout_batched
 
     seeds = [s for _, s in items]
-    pol = _W["factory"]()
-    if hasattr(pol, "reset_batch") and hasattr(pol, "act_batch"):
-        rec = _Recorder(pol)
-    else:
-        pols = [pol] + [_W["factory"]() for _ in seeds[1:]]
-        rec = _Recorder(PerEnvPolicies(pols), pols)
+    rec = batch_recorder(_W["factory"], len(seeds))
     r = rollout_batched(_W["family"], rec, seeds, record=(
         "obs", "reward", "torque", "lumped_disturbance", "attitude_error_deg"))
     u = np.stack(rec.u)

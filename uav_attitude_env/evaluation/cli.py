@@ -9,7 +9,8 @@ def _evaluate(args) -> int:
     from uav_attitude_env.evaluation.runner import evaluate, write_result
 
     res = evaluate(args.policy, args.suite, split=args.split, workers=args.workers,
-                   entries=args.entries or None, progress=not args.no_progress)
+                   entries=args.entries or None, progress=not args.no_progress,
+                   batch=args.batch)
     path = write_result(res, args.out)
     n, w = res["run"]["episodes"], res["run"]["wall_time_s"]
     print(f"{res['policy']['policy_id']}: {n} episodes in {w:.1f} s; wrote {path}")
@@ -33,6 +34,9 @@ def register(sub) -> None:
     p.add_argument("--split", default="test", choices=["train", "test"])
     p.add_argument("--out", required=True, help="result JSON path")
     p.add_argument("--workers", type=int, default=1, help="worker processes")
+    p.add_argument("--batch", type=int, default=10,
+                   help="seeds of one entry simulated together in a batched env "
+                        "(bit-identical to run_episode; 1 disables)")
     p.add_argument("--entries", nargs="*", help="only these suite entries (default: all)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=_evaluate)

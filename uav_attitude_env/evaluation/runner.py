@@ -256,6 +256,102 @@ def _run_one(entry_index: int, seed: int) -> tuple[int, int, dict[str, float]]:
     return entry_index, seed, episode_metrics(traj, dict(suite.metric_params))
 
 
+class RecordingBatchPolicy:
+    """Batch-policy wrapper keeping the torques and internals of every ``act_batch`` call.
+
+    Wraps a policy with ``reset_batch``/``act_batch`` (internals from ``internals_batch()``)
+    or a :class:`uav_attitude_env.vector.PerEnvPolicies` over ``per_env`` policies
+    (internals from each one's ``internals()``). ``u`` and ``internals`` are lists over
+    steps of ``(B, N, ...)`` arrays.
+    """
+
+    def __init__(self, inner: Any, per_env: list | None = None) -> None:
+        self.inner, self.per_env = inner, per_env
+        self.u: list = []
+        self.internals: dict[str, list] = {}
+
+    def reset_batch(self, nominals, B=None, seeds=None) -> None:
+        import inspect
+
+        params = inspect.signature(self.inner.reset_batch).parameters
+        if "seeds" in params or any(p.kind is p.VAR_KEYWORD for p in params.values()):
+            self.inner.reset_batch(nominals, B, seeds=seeds)
+        else:  # deterministic batch policies without a seed argument
+            self.inner.reset_batch(nominals, B)
+        self.u, self.internals = [], {}
+
+    def act_batch(self, obs):
+        u = np.asarray(self.inner.act_batch(obs), dtype=np.float64)
+        self.u.append(u.copy())
+        if self.per_env is not None:
+            ints = [p.internals() if hasattr(p, "internals") else {} for p in self.per_env]
+            got = {k: np.stack([d[k] for d in ints]) for k in (ints[0] if ints else {})
+                   if all(k in d for d in ints)}
+        elif hasattr(self.inner, "internals_batch"):
+            got = self.inner.internals_batch()
+        else:
+            got = {}
+        for k, v in got.items():
+            self.internals.setdefault(k, []).append(np.array(v, copy=True))
+        return u
+
+
+def batch_recorder(factory: Callable[[], Any], n: int) -> RecordingBatchPolicy:
+    """A :class:`RecordingBatchPolicy` for ``n`` episodes of policies from ``factory``."""
+    from uav_attitude_env.vector import PerEnvPolicies
+
+    pol = factory()
+    batched = hasattr(pol, "reset_batch") and hasattr(pol, "act_batch")
+    # internals() without internals_batch() only describes env 0: then go per env
+    if batched and (hasattr(pol, "internals_batch") or not hasattr(pol, "internals")):
+        return RecordingBatchPolicy(pol)
+    pols = [pol] + [factory() for _ in range(n - 1)]
+    return RecordingBatchPolicy(PerEnvPolicies(pols), pols)
+
+
+#: what :func:`episode_metrics` needs, recorded by the batched rollout
+_BATCH_RECORD = ("attitude_error_deg", "torque", "reward", "attitude", "angular_velocity",
+                 "lumped_disturbance", "saturated")
+
+
+def _run_batch(entry_index: int, seeds: list[int]) -> list[tuple[int, int, dict[str, float]]]:
+    """Several seeds of one entry in one batched env (bit-identical to :func:`_run_one`)."""
+    from types import SimpleNamespace
+
+    from uav_attitude_env.vector import rollout_batched
+
+    suite: Suite = _WORKER["suite"]
+    cache = _WORKER["scen"]
+    if entry_index not in cache:
+        cache[entry_index] = suite.entries[entry_index].build()
+    rec = batch_recorder(_WORKER["factory"], len(seeds))
+    r = rollout_batched(cache[entry_index], rec, list(seeds), max_steps=_WORKER["max_steps"],
+                        record=_BATCH_RECORD)
+    ints = {k: np.stack(v) for k, v in rec.internals.items()}
+    out = []
+    for b, seed in enumerate(seeds):
+        T = int(r.length[b])
+        sc = r.scenarios[b]
+        g = r.records
+        traj = SimpleNamespace(
+            t=np.arange(T + 1) * sc.control_dt, scenario=sc,
+            attitude_error_deg=g["attitude_error_deg"][:T + 1, b],
+            attitude=g["attitude"][:T + 1, b], angular_velocity=g["angular_velocity"][:T + 1, b],
+            torque=g["torque"][:T, b], saturated=g["saturated"][:T, b],
+            rewards=g["reward"][:T, b], lumped_disturbance=g["lumped_disturbance"][:T, b],
+            internals={k: v[:T, b] for k, v in ints.items()},
+            terminated=bool(r.terminated[b]), truncated=bool(r.truncated[b]))
+        out.append((entry_index, seed, episode_metrics(traj, dict(suite.metric_params))))
+    return out
+
+
+def _run_task(task: tuple[int, list[int]]) -> list[tuple[int, int, dict[str, float]]]:
+    ei, seeds = task
+    if len(seeds) == 1:
+        return [_run_one(ei, seeds[0])]
+    return _run_batch(ei, seeds)
+
+
 def _fork_context():
     methods = mp.get_all_start_methods()
     return mp.get_context("fork" if "fork" in methods else None)
@@ -272,6 +368,7 @@ def evaluate(
     max_steps: int | None = None,
     bootstrap_resamples: int = 2000,
     bootstrap_seed: int = 0,
+    batch: int = 1,
 ) -> dict[str, Any]:
     """Run ``policy`` on every (entry, seed) of a split and aggregate the metrics.
 
@@ -284,6 +381,9 @@ def evaluate(
         progress: show a tqdm progress bar on stderr.
         max_steps: cut episodes short (tests only; recorded in the result).
         bootstrap_resamples, bootstrap_seed: the CI's resampling.
+        batch: seeds of one entry simulated together in a batched env
+            (:func:`uav_attitude_env.vector.rollout_batched`, bit-identical to
+            ``run_episode``, several times faster); 1 uses ``run_episode``.
 
     Returns:
         The result dict (what :func:`write_result` writes).
@@ -298,32 +398,38 @@ def evaluate(
     for n in names:
         s.entry(n)  # raises naming the entry
     index = {e.name: i for i, e in enumerate(s.entries)}
-    tasks = [(index[n], seed) for n in names for seed in s.seeds(n, split=split)]
+    bs = max(1, int(batch))
+    tasks = []
+    for n in names:
+        sd = list(s.seeds(n, split=split))
+        tasks += [(index[n], sd[j:j + bs]) for j in range(0, len(sd), bs)]
+    n_episodes = sum(len(t[1]) for t in tasks)
     t0 = time.perf_counter()
     results: dict[tuple[int, int], dict[str, float]] = {}
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=len(tasks), desc=f"evaluate {factory.spec} on {s.name}/{split}",
+        bar = tqdm(total=n_episodes, desc=f"evaluate {factory.spec} on {s.name}/{split}",
                    unit="ep", file=sys.stderr)
     try:
         if workers <= 1:
             _init_worker(s, factory, max_steps)
-            for ei, seed in tasks:
-                results[(ei, seed)] = _run_one(ei, seed)[2]
-                if bar is not None:
-                    bar.update()
+            for task in tasks:
+                for ei, seed, m in _run_task(task):
+                    results[(ei, seed)] = m
+                    if bar is not None:
+                        bar.update()
         else:
             with ProcessPoolExecutor(max_workers=int(workers), mp_context=_fork_context(),
                                      initializer=_init_worker,
                                      initargs=(s, factory, max_steps)) as pool:
-                futs = [pool.submit(_run_one, ei, seed) for ei, seed in tasks]
+                futs = [pool.submit(_run_task, task) for task in tasks]
                 for f in as_completed(futs):
-                    ei, seed, m = f.result()
-                    results[(ei, seed)] = m
-                    if bar is not None:
-                        bar.update()
+                    for ei, seed, m in f.result():
+                        results[(ei, seed)] = m
+                        if bar is not None:
+                            bar.update()
     finally:
         if bar is not None:
             bar.close()
@@ -359,7 +465,8 @@ def evaluate(
                       "n_resamples": bootstrap_resamples, "seed": bootstrap_seed},
         "max_steps": max_steps,
         "entries": out_entries,
-        "run": {"episodes": len(tasks), "workers": int(workers), "wall_time_s": wall},
+        "run": {"episodes": n_episodes, "workers": int(workers), "batch": bs,
+                "wall_time_s": wall},
     })
 
 
