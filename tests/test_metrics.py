@@ -123,7 +123,7 @@ def test_torque_metrics_constant():
     c = np.array([3.0, -4.0, 12.0])  # ‖c‖ = 13
     u = np.broadcast_to(c, (T, n, 3)).copy()
     u[:, 1] *= 0.5
-    assert M.peak_torque(u) == pytest.approx(13.0)
+    assert M.peak_torque(u) == pytest.approx(12.0)  # largest |component|
     # mean over followers of Σ‖u‖²Δt = T Δt (169 + 169/4 + 169)/3
     assert M.control_energy(u, dt) == pytest.approx(T * dt * 169 * 2.25 / 3)
     assert M.chatter_index(u, dt) == pytest.approx(0.0, abs=1e-12)

@@ -202,7 +202,8 @@ def steady_state_error(t: ArrayLike, err: ArrayLike, window: float = 10.0) -> fl
 
 
 def peak_torque(torque: ArrayLike) -> float:
-    """Peak torque norm, N·m: ``max_{k,i} ‖u_i(t_k)‖₂``.
+    """Peak torque, N·m: ``max_{k,i,axis} |u_{i,axis}(t_k)|`` (per-axis, like the
+    per-axis torque limit and SPEC (c) "peak|u|").
 
     Args:
         torque: ``(T, N, 3)`` applied torques, N·m.
@@ -210,7 +211,7 @@ def peak_torque(torque: ArrayLike) -> float:
     u = np.asarray(torque, dtype=np.float64)
     if u.size == 0:
         return 0.0
-    return float(np.max(np.linalg.norm(u, axis=-1)))
+    return float(np.max(np.abs(u)))
 
 
 def control_energy(torque: ArrayLike, dt: float) -> float:
