@@ -232,3 +232,21 @@ def test_leaderboard_normalisation_and_outputs(results, tmp_path):
     assert sc["zero"]["score"] == 0.0 and sc["fntsmc"]["score"] == 1.0
     r = {k: v[0]["entries"]["paper"]["metrics"]["itae"]["mean"] for k, v in results.items()}
     assert sc["pd"]["paper"] == pytest.approx((r["zero"] - r["pd"]) / (r["zero"] - r["fntsmc"]))
+
+
+@needs_baselines
+def test_metrics_reproduce_spec_reference_numbers():
+    """SPEC (c), law C, sat, O2, dt = 1e-2, 30 s, seeds 0-4 (an independent reference
+    simulation): ts 4.67 s, peak|u| 39.9 N·m, HF 0.008 N·m, obs RMS 0.0119 N·m; RFC-A:
+    ts 4.72 s, ss max‖q̃‖ 3.7e-3."""
+    spec = Suite("spec-c", (SuiteEntry("paper", "paper2022", {"horizon": 30.0}, (), range(5)),))
+    ex = evaluate("fntsmc", spec, split="test", progress=False, batch=5)["entries"]["paper"]
+    m = {k: v["mean"] for k, v in ex["metrics"].items()}
+    assert m["settling_time"] == pytest.approx(4.67, abs=0.05)
+    assert m["peak_torque"] == pytest.approx(39.9, rel=0.02)
+    assert m["chatter"] == pytest.approx(0.008, abs=0.002)
+    assert m["observer_error"] == pytest.approx(0.0119, rel=0.05)
+    rfc = evaluate("rfc-a", spec, split="test", progress=False, batch=5)["entries"]["paper"]
+    r = {k: v["mean"] for k, v in rfc["metrics"].items()}
+    assert r["settling_time"] == pytest.approx(4.72, abs=0.05)
+    assert r["steady_state_error_q"] == pytest.approx(3.7e-3, rel=0.05)
