@@ -150,10 +150,10 @@ def fit(model: Any, X: NDArray, Y: NDArray, steps: int, start: int, cfg: Any,
 
 
 def _dagger_round(model: Any, cfg: Any, rnd: int) -> tuple[NDArray, NDArray]:
+    from agents.train import _scenario_obj
     from uav_attitude_env.rollout import run_episode
-    from uav_attitude_env.scenario import make_scenario
 
-    scen = make_scenario(cfg.scenario, **cfg.scenario_overrides)
+    scen = _scenario_obj(cfg)
     xs, ys = [], []
     for k in range(cfg.bc_episodes):
         lab = DaggerLabeller(SB3Policy(model, "centralized"),

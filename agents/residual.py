@@ -142,14 +142,19 @@ class ResidualParallelEnv(ParallelEnv):
     **Observation space.** Per follower ``Box((24,), float32)``: the env's 21 entries
     (see the base env's manual) followed by ``clip(u_expert,ᵢ / u_max, −1, 1)``.
 
-    **Rewards, episode end, state.** Those of the base env. ``infos[agent]`` adds
-    ``expert_torque`` and ``residual_torque`` (N·m, before clipping).
+    **Rewards, episode end, state.** Those of the base env, minus
+    ``penalty · control_dt · ‖aᵢ‖²`` per follower (default 0: the env reward). The
+    penalty pulls the residual to zero where it does not pay, e.g. at the target, where
+    any constant residual would become a steady-state error (the observer, kept in sync,
+    does not compensate it). ``infos[agent]`` adds ``expert_torque`` and
+    ``residual_torque`` (N·m, before clipping).
 
     Args:
         scenario: scenario name or :class:`Scenario`.
         scale: residual authority as a fraction of the torque limit, > 0.
         expert: baseline name (``baselines.make_baseline``), default ``"fntsmc"``.
         expert_kwargs: options of the expert.
+        penalty: weight of the residual-magnitude cost, >= 0.
         **overrides: scenario overrides.
     """
 
@@ -158,9 +163,12 @@ class ResidualParallelEnv(ParallelEnv):
 
     def __init__(self, scenario: str | Scenario = "paper2022", scale: float = 0.1,
                  expert: str = "fntsmc", expert_kwargs: dict[str, Any] | None = None,
-                 render_mode: str | None = None, **overrides: Any) -> None:
+                 render_mode: str | None = None, penalty: float = 0.0, **overrides: Any) -> None:
         if not (np.isfinite(scale) and scale > 0):
             raise ValueError(f"residual scale: must be a finite number > 0, got {scale!r}")
+        if not (np.isfinite(penalty) and penalty >= 0):
+            raise ValueError(f"residual penalty: must be a finite number >= 0, got {penalty!r}")
+        self.penalty = float(penalty)
         self.base = CoopAttitudeParallelEnv(scenario, render_mode=render_mode, **overrides)
         self.scale = float(scale)
         self.expert_name = expert
@@ -227,6 +235,9 @@ class ResidualParallelEnv(ParallelEnv):
         env_act = torques_to_actions({a: u[k] for k, a in enumerate(self.agents)}, lim,
                                      self.base.action_mode)
         obs, rew, term, trunc, infos = self.base.step(env_act)
+        if self.penalty > 0:
+            cost = self.penalty * self.scenario.control_dt * np.sum(res * res, axis=1)
+            rew = {a: rew[a] - float(cost[k]) for k, a in enumerate(self.possible_agents)}
         for k, a in enumerate(self.possible_agents):
             infos[a]["expert_torque"] = u_exp[k]
             infos[a]["residual_torque"] = r_torque[k]

@@ -39,14 +39,19 @@ class ResidualVecEnv(VecEnvWrapper):
         num_envs: B, batched env copies (SB3 sees B·N slots).
         scale: residual authority (fraction of the torque limit), > 0.
         expert: baseline name; ``expert_kwargs`` its options.
+        penalty: residual-magnitude cost weight (see :class:`agents.residual.ResidualParallelEnv`).
         **overrides: scenario overrides.
     """
 
     def __init__(self, scenario: str | Scenario = "paper2022", num_envs: int = 1,
                  scale: float = 0.1, expert: str = "fntsmc",
-                 expert_kwargs: dict[str, Any] | None = None, **overrides: Any) -> None:
+                 expert_kwargs: dict[str, Any] | None = None, penalty: float = 0.0,
+                 **overrides: Any) -> None:
         if not (np.isfinite(scale) and scale > 0):
             raise ValueError(f"residual scale: must be a finite number > 0, got {scale!r}")
+        if not (np.isfinite(penalty) and penalty >= 0):
+            raise ValueError(f"residual penalty: must be a finite number >= 0, got {penalty!r}")
+        self.penalty = float(penalty)
         venv = SharedPolicyVecEnv(scenario, num_envs, **overrides)
         base = venv.observation_space
         hi = np.concatenate([base.high, np.ones(EXPERT_FEATURES, np.float32)])
@@ -60,7 +65,7 @@ class ResidualVecEnv(VecEnvWrapper):
             raise ValueError(f"expert {expert!r}: needs the batch API (reset_batch/act_batch)")
         self._u: NDArray | None = None
         self._lim = np.ones((self.B, 1, 3))
-        self._pending: NDArray | None = None
+        self._res = np.zeros((self.B, self.N, 3))
 
     def _restart_expert(self, mask: NDArray | None = None) -> None:
         noms = self.core.nominal_models()
@@ -94,10 +99,15 @@ class ResidualVecEnv(VecEnvWrapper):
         lim = self._lim
         u = self._u + self.scale * res * lim
         sync_applied_torque(self.expert, np.clip(u, -lim, lim), np.clip(self._u, -lim, lim))
+        self._res = res
         self.venv.step_async((u / lim).astype(np.float32).reshape(self.B * self.N, 3))
 
     def step_wait(self):
         obs, rew, dones, infos = self.venv.step_wait()
+        if self.penalty > 0:
+            dt = np.array([s.control_dt for s in self.core.scenarios])[:, None]
+            cost = self.penalty * dt * np.sum(self._res * self._res, axis=2)
+            rew = (rew - cost.reshape(-1)).astype(np.float32)
         done_env = np.asarray(dones).reshape(self.B, self.N)[:, 0]
         if done_env.any():
             final = np.array(obs, dtype=np.float32).reshape(self.B, self.N, -1)

@@ -80,6 +80,8 @@ class TrainConfig:
         n_envs: env copies.
         layout: ``centralized``/``shared``; for ``residual`` only (others are fixed).
         residual_scale: residual authority as a fraction of the torque limit.
+        residual_penalty: training-only cost ``w·dt·‖a‖²`` on the residual (see
+            :class:`~agents.residual.ResidualParallelEnv`).
         gain_bounds: ``{gain: ratio}`` for gain tuning (None: the defaults).
         expert, expert_kwargs: the classical expert (residual, gains, bc).
         net_arch: hidden layer sizes of actor and critic.
@@ -101,6 +103,7 @@ class TrainConfig:
     n_envs: int = 4
     layout: str | None = None
     residual_scale: float = 0.1
+    residual_penalty: float = 0.0
     gain_bounds: dict[str, float] | None = None
     expert: str = "fntsmc"
     expert_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -134,6 +137,8 @@ class TrainConfig:
                 raise ValueError(f"{name}: must be an integer >= 1, got {v!r}")
         if not (np.isfinite(self.residual_scale) and self.residual_scale > 0):
             raise ValueError(f"residual_scale: must be a finite number > 0, got {self.residual_scale!r}")
+        if not (np.isfinite(self.residual_penalty) and self.residual_penalty >= 0):
+            raise ValueError(f"residual_penalty: must be a finite number >= 0, got {self.residual_penalty!r}")
         if self.dagger_rounds < 0:
             raise ValueError(f"dagger_rounds: must be >= 0, got {self.dagger_rounds}")
         if self.policy_id is None:
@@ -167,9 +172,15 @@ def load_config(out: str | Path) -> dict[str, Any]:
 
 
 def _scenario_obj(cfg: TrainConfig):
-    from uav_attitude_env.scenario import make_scenario
+    """The training scenario; overrides are JSON as in suites (nested dicts replace
+    dataclass fields, e.g. ``{"reward_weights": {"effort": 0.1}}``)."""
+    try:
+        from uav_attitude_env.evaluation.suite import build_scenario
+    except ImportError:
+        from uav_attitude_env.scenario import make_scenario
 
-    return make_scenario(cfg.scenario, **cfg.scenario_overrides)
+        return make_scenario(cfg.scenario, **cfg.scenario_overrides)
+    return build_scenario(cfg.scenario, cfg.scenario_overrides)
 
 
 def make_vec_env_for(cfg: TrainConfig):
@@ -196,14 +207,15 @@ def make_vec_env_for(cfg: TrainConfig):
         from agents.residual import EXPERT_FEATURES, CentralizedParallel, ResidualParallelEnv
 
         def make_res():
-            return ResidualParallelEnv(scen, cfg.residual_scale, cfg.expert, cfg.expert_kwargs)
+            return ResidualParallelEnv(scen, cfg.residual_scale, cfg.expert, cfg.expert_kwargs,
+                                       penalty=cfg.residual_penalty)
 
         d = OBS_DIM + EXPERT_FEATURES
         if cfg.layout == "shared":
             from agents.residual_vec import ResidualVecEnv
 
             venv = ResidualVecEnv(scen, cfg.n_envs, cfg.residual_scale, cfg.expert,
-                                  cfg.expert_kwargs)
+                                  cfg.expert_kwargs, penalty=cfg.residual_penalty)
             dims = (d, 3)
         else:
             venv = DummyVecEnv([lambda: CentralizedParallel(make_res())] * cfg.n_envs)

@@ -212,6 +212,24 @@ def test_residual_torque_is_expert_plus_scaled_residual():
         np.testing.assert_allclose(inf[ag]["residual_torque"], 0.1 * a * lim)
 
 
+def test_residual_penalty_is_subtracted_from_reward():
+    a = np.array([0.5, -1.0, 0.25])
+    rewards = []
+    for pen in (0.0, 2.0):
+        env = ResidualParallelEnv("paper2022", scale=0.1, penalty=pen)
+        env.reset(seed=0)
+        _, r, *_ = env.step({ag: a for ag in env.agents})
+        rewards.append(r["follower_0"])
+    assert rewards[0] - rewards[1] == pytest.approx(2.0 * 0.01 * float(a @ a), rel=1e-9)
+    from agents.residual_vec import ResidualVecEnv
+
+    v = ResidualVecEnv("paper2022", 1, scale=0.1, penalty=2.0)
+    v.seed(0)
+    v.reset()
+    _, rv, _, _ = v.step(np.tile(a, (4, 1)).astype(np.float32))
+    assert rv[0] == pytest.approx(rewards[1], rel=1e-5)
+
+
 def test_observer_tracks_lumped_disturbance_with_residual():
     """With a constant residual the synced observer still estimates the true ΔM;
     without the sync it would be off by the residual torque (3 N·m per axis)."""

@@ -1,0 +1,134 @@
+"""Learning curves and result tables for ``docs/agents.md`` (no torch needed).
+
+* :func:`read_progress` – a run's CSV logs (all resume segments) as column arrays.
+* :func:`plot_learning_curves` – per-follower episode return against joint control
+  steps for RL runs, and the BC loss, in one PNG.
+* :func:`results_table` – a Markdown table of selected metrics from evaluation result
+  files (``uav-attitude evaluate ... --out FILE``), one row per policy.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["read_progress", "plot_learning_curves", "results_table", "TABLE_METRICS"]
+
+#: (metric key, column title, format)
+TABLE_METRICS: tuple[tuple[str, str, str], ...] = (
+    ("success", "success", "{:.2f}"),
+    ("settling_time", "t_s [s]", "{:.2f}"),
+    ("itae", "ITAE", "{:.1f}"),
+    ("steady_state_error_deg", "ss err [deg]", "{:.2e}"),
+    ("control_energy", "energy", "{:.0f}"),
+    ("chatter", "chatter [N·m]", "{:.3g}"),
+    ("peak_torque", "peak u [N·m]", "{:.1f}"),
+)
+
+
+def read_progress(run_dir: str | Path) -> dict[str, np.ndarray]:
+    """Columns of ``run_dir/logs/*/progress.csv`` concatenated in step order (NaN = empty)."""
+    rows: list[dict[str, str]] = []
+    for p in sorted((Path(run_dir) / "logs").glob("*/progress.csv")):
+        with open(p, newline="") as f:
+            rows.extend(csv.DictReader(f))
+    keys = sorted({k for r in rows for k in r})
+    out: dict[str, np.ndarray] = {}
+    for k in keys:
+        vals = []
+        for r in rows:
+            v = r.get(k, "")
+            try:
+                vals.append(float(v) if v not in ("", None) else np.nan)
+            except ValueError:
+                vals.append(np.nan)
+        out[k] = np.array(vals)
+    if "time/total_timesteps" in out:
+        order = np.argsort(out["time/total_timesteps"], kind="stable")
+        out = {k: v[order] for k, v in out.items()}
+    return out
+
+
+def _run_scale(cfg: dict[str, Any], n: int) -> tuple[float, float]:
+    """(steps per joint control step, followers summed in the logged return)."""
+    shared = cfg.get("layout") == "shared"
+    return (float(n) if shared else 1.0), (1.0 if shared else float(n))
+
+
+def plot_learning_curves(runs: dict[str, str | Path], out_png: str | Path,
+                         references: dict[str, float] | None = None, num_followers: int = 4,
+                         title: str = "") -> Path:
+    """One PNG: RL runs' per-follower return vs joint steps (left), BC loss (right).
+
+    Args:
+        runs: ``{label: run directory}``.
+        out_png: output path.
+        references: horizontal lines ``{label: per-follower return}`` (expert, zero).
+        num_followers: N of the training scenario.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 4.5))
+    for label, d in runs.items():
+        cfg = json.loads((Path(d) / "config.json").read_text())
+        prog = read_progress(d)
+        if cfg["mode"] == "bc":
+            for key, ls in (("bc/loss", "-"), ("bc/val_loss", "--")):
+                if key in prog:
+                    m = np.isfinite(prog[key])
+                    bx.semilogy(prog["time/total_timesteps"][m], prog[key][m], ls,
+                                label=f"{label} {key.split('/')[1]}")
+            continue
+        if "rollout/ep_rew_mean" not in prog:
+            continue
+        per, summed = _run_scale(cfg, num_followers)
+        m = np.isfinite(prog["rollout/ep_rew_mean"])
+        ax.plot(prog["time/total_timesteps"][m] / per, prog["rollout/ep_rew_mean"][m] / summed,
+                label=label)
+    for label, v in (references or {}).items():
+        ax.axhline(v, ls=":", color="k" if "expert" in label else "grey", label=label)
+    ax.set_xlabel("joint control steps (all followers advance together)")
+    ax.set_ylabel("episode return per follower (train episodes)")
+    ax.set_yscale("symlog", linthresh=1.0)
+    ax.legend(fontsize=7)
+    ax.set_title(title or "RL learning curves")
+    bx.set_xlabel("gradient steps")
+    bx.set_ylabel("MSE of normalised torque")
+    bx.set_title("behaviour cloning")
+    if bx.lines:
+        bx.legend(fontsize=7)
+    fig.tight_layout()
+    out_png = Path(out_png)
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)
+    return out_png
+
+
+def results_table(files: dict[str, str | Path], entries: list[str],
+                  metrics: tuple[tuple[str, str, str], ...] = TABLE_METRICS) -> str:
+    """Markdown: one block per entry, one row per policy, mean [95 % CI] of each metric."""
+    loaded = {k: json.loads(Path(v).read_text()) for k, v in files.items()}
+    lines: list[str] = []
+    for entry in entries:
+        lines.append(f"\n**{entry}**\n")
+        lines.append("| policy | " + " | ".join(t for _, t, _ in metrics) + " |")
+        lines.append("|---|" + "---|" * len(metrics))
+        for name, res in loaded.items():
+            e = res["entries"].get(entry)
+            if e is None:
+                lines.append(f"| {name} | " + " | ".join("–" for _ in metrics) + " |")
+                continue
+            cells = []
+            for key, _, fmt in metrics:
+                m = e["metrics"].get(key)
+                cells.append("–" if m is None else fmt.format(m["mean"]))
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
