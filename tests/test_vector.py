@@ -373,3 +373,35 @@ def test_rollout_batched_with_expert_matches_run_episode():
         tr = run_episode("paper2022", baselines.make_baseline("fntsmc"), seed=s, max_steps=40)
         np.testing.assert_array_equal(res.returns[b], np.add.accumulate(tr.rewards)[-1])
         np.testing.assert_array_equal(res.final_attitude_error_deg[b], tr.attitude_error_deg[-1])
+
+
+def test_benchmark_numpy_reference_is_the_same_physics():
+    from uav_attitude_env import dynamics as dyn
+    from uav_attitude_env.benchmark import numpy_rk4_step
+
+    rng = np.random.default_rng(3)
+    M, K = 7, 3
+    Q = rng.normal(size=(M, 4))
+    Q /= np.linalg.norm(Q, axis=1, keepdims=True)
+    W, U = rng.normal(size=(M, 3)), 10 * rng.normal(size=(M, 3))
+    A = rng.normal(size=(M, 3, 3))
+    J = A @ A.transpose(0, 2, 1) + 20 * np.eye(3)
+    Ji = np.linalg.inv(J)
+    t = rng.uniform(0, 30, M)
+    amp, freq, ph = rng.normal(size=(M, 3, K)), rng.uniform(0, 1, (M, 3, K)), rng.normal(size=(M, 3, K))
+    bias = rng.normal(size=(M, 3))
+    Qn, Wn = numpy_rk4_step(Q, W, U, J, Ji, t, 0.005, 2, amp, freq, ph, bias)
+    Qc, Wc = Q.copy(), W.copy()
+    dyn._follower_rk4_rows(Qc, Wc, U, J, Ji, t, 0.005, 2, amp, freq, ph, bias)
+    np.testing.assert_allclose(Qn, Qc, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(Wn, Wc, rtol=0, atol=1e-12)
+
+
+def test_benchmark_command_runs(capsys):
+    from uav_attitude_env.cli import main
+
+    assert main(["benchmark", "--batched", "--sizes", "2", "--seconds", "0.01",
+                 "--repeats", "1"]) == 0
+    assert "agent-steps/s" in capsys.readouterr().out
+    assert main(["benchmark", "--seconds", "0.01", "--repeats", "1"]) == 0
+    assert "µs/step" in capsys.readouterr().out
