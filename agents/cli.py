@@ -38,7 +38,8 @@ def _cli(args: argparse.Namespace) -> int:
         algo=args.algo, mode=args.mode, scenario=args.scenario, scenario_overrides=overrides,
         timesteps=args.timesteps, out=args.out, seed=args.seed, n_envs=args.n_envs,
         layout=args.layout, residual_scale=args.residual_scale,
-        residual_penalty=args.residual_penalty, expert=args.expert,
+        residual_penalty=args.residual_penalty, residual_gate=args.residual_gate,
+        expert=args.expert,
         algo_kwargs=dict(args.algo_kwargs or {}), checkpoint_freq=args.checkpoint_freq,
         bc_episodes=args.bc_episodes, dataset=args.dataset, dagger_rounds=args.dagger_rounds,
         policy_id=args.policy_id,
@@ -78,6 +79,8 @@ def register(sub: Any) -> None:
                    help="residual authority, fraction of the torque limit")
     p.add_argument("--residual-penalty", type=float, default=0.0,
                    help="training cost weight on the residual magnitude, w·dt·|a|^2")
+    p.add_argument("--residual-gate", type=float, default=None,
+                   help="fade the residual out near the target: tanh((|q~|+|w~|)/EPS)")
     p.add_argument("--gain-bounds", type=_json_arg, default=None,
                    help='gain mode: JSON {gain: ratio}, e.g. \'{"k1": 3, "beta": 2}\'')
     p.add_argument("--expert", default="fntsmc", help="expert baseline (residual, gains, bc)")

@@ -194,7 +194,8 @@ def load_policy(path: str | Path) -> Policy:
             check_model_spaces(model, OBS_DIM + EXPERT_FEATURES, 3, "a shared residual policy")
         predictor = _predictor(model, f"residual ({layout}) inputs")
         expert = make_expert(cfg.get("expert", "fntsmc"), None, **cfg.get("expert_kwargs", {}))
-        return ResidualPolicy(expert, predictor, float(cfg["residual_scale"]), layout, pid, cfg)
+        return ResidualPolicy(expert, predictor, float(cfg["residual_scale"]), layout, pid, cfg,
+                              gate=cfg.get("residual_gate"))
     if mode == "gains":
         from agents.gains import GainPolicy
         from agents.residual import make_expert

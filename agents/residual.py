@@ -52,6 +52,8 @@ __all__ = [
     "make_expert",
     "sync_applied_torque",
     "residual_features",
+    "error_gate",
+    "check_residual_args",
     "ResidualParallelEnv",
     "CentralizedParallel",
     "ResidualPolicy",
@@ -129,6 +131,29 @@ def residual_features(obs: NDArray, expert_torque: NDArray, torque_limit: NDArra
     return np.concatenate([np.asarray(obs, dtype=np.float32), ue.astype(np.float32)], axis=-1)
 
 
+def error_gate(obs: NDArray, gate: float | None) -> NDArray[np.float64]:
+    """Residual gate ``tanh((‖q̃ᵢ‖ + ‖ω̃ᵢ‖) / ε)`` per follower, shape ``obs.shape[:-1] + (1,)``.
+
+    ``gate=None`` gives ones (no gating). With a gate the residual fades out as the
+    follower converges, so a residual network's bias cannot become a steady-state error.
+    """
+    o = np.asarray(obs, dtype=np.float64)
+    if gate is None:
+        return np.ones(o.shape[:-1] + (1,))
+    e = np.linalg.norm(o[..., 0:3], axis=-1) + np.linalg.norm(o[..., 4:7], axis=-1)
+    return np.tanh(e / float(gate))[..., None]
+
+
+def check_residual_args(scale: float, penalty: float = 0.0, gate: float | None = None) -> None:
+    """Validate residual options; errors name the option."""
+    if not (np.isfinite(scale) and scale > 0):
+        raise ValueError(f"residual scale: must be a finite number > 0, got {scale!r}")
+    if not (np.isfinite(penalty) and penalty >= 0):
+        raise ValueError(f"residual penalty: must be a finite number >= 0, got {penalty!r}")
+    if gate is not None and not (np.isfinite(gate) and gate > 0):
+        raise ValueError(f"residual gate: must be None or a finite number > 0, got {gate!r}")
+
+
 def _index(name: str) -> int:
     return int(str(name).rsplit("_", 1)[1])
 
@@ -155,6 +180,8 @@ class ResidualParallelEnv(ParallelEnv):
         expert: baseline name (``baselines.make_baseline``), default ``"fntsmc"``.
         expert_kwargs: options of the expert.
         penalty: weight of the residual-magnitude cost, >= 0.
+        gate: ε of :func:`error_gate` (None: no gate); the residual torque becomes
+            ``scale · tanh((‖q̃ᵢ‖ + ‖ω̃ᵢ‖)/ε) · aᵢ ⊙ u_max``.
         **overrides: scenario overrides.
     """
 
@@ -163,12 +190,12 @@ class ResidualParallelEnv(ParallelEnv):
 
     def __init__(self, scenario: str | Scenario = "paper2022", scale: float = 0.1,
                  expert: str = "fntsmc", expert_kwargs: dict[str, Any] | None = None,
-                 render_mode: str | None = None, penalty: float = 0.0, **overrides: Any) -> None:
-        if not (np.isfinite(scale) and scale > 0):
-            raise ValueError(f"residual scale: must be a finite number > 0, got {scale!r}")
-        if not (np.isfinite(penalty) and penalty >= 0):
-            raise ValueError(f"residual penalty: must be a finite number >= 0, got {penalty!r}")
+                 render_mode: str | None = None, penalty: float = 0.0, gate: float | None = None,
+                 **overrides: Any) -> None:
+        check_residual_args(scale, penalty, gate)
         self.penalty = float(penalty)
+        self.gate = None if gate is None else float(gate)
+        self._obs_raw: NDArray | None = None
         self.base = CoopAttitudeParallelEnv(scenario, render_mode=render_mode, **overrides)
         self.scale = float(scale)
         self.expert_name = expert
@@ -206,8 +233,8 @@ class ResidualParallelEnv(ParallelEnv):
         u = self.expert.act(obs)
         self._u_exp = np.stack([u[a] for a in self.possible_agents])
         lim = self.scenario.torque_limit
-        feats = residual_features(np.stack([obs[a] for a in self.possible_agents]),
-                                  self._u_exp, lim)
+        self._obs_raw = np.stack([obs[a] for a in self.possible_agents])
+        feats = residual_features(self._obs_raw, self._u_exp, lim)
         return {a: feats[i] for i, a in enumerate(self.possible_agents)}
 
     def reset(self, seed: int | None = None, options: dict | None = None):
@@ -229,6 +256,8 @@ class ResidualParallelEnv(ParallelEnv):
                 raise ValueError(f"actions[{a!r}]: expected 3 finite numbers, got {v!r}")
             res[k] = np.clip(v, -1.0, 1.0)
         u_exp = self._u_exp
+        if self.gate is not None:
+            res = res * error_gate(self._obs_raw, self.gate)
         r_torque = self.scale * res * lim
         u = u_exp + r_torque
         sync_applied_torque(self.expert, np.clip(u, -lim, lim), np.clip(u_exp, -lim, lim))
@@ -316,14 +345,17 @@ class ResidualPolicy(Policy):
             ``(N, 24)`` array to ``(N, 3)``; for ``"centralized"`` ``(24N,)`` to ``(3N,)``.
         scale: residual authority (fraction of the torque limit).
         layout: ``"shared"`` or ``"centralized"``.
+        gate: ε of :func:`error_gate`, or None.
         policy_id: leaderboard name.
         config: extra configuration recorded by :meth:`config`.
     """
 
     def __init__(self, expert: Policy, predictor: Callable[[NDArray], NDArray], scale: float,
                  layout: str = "shared", policy_id: str = "residual",
-                 config: dict[str, Any] | None = None) -> None:
+                 config: dict[str, Any] | None = None, gate: float | None = None) -> None:
         super().__init__(expert.nominal)
+        check_residual_args(scale, 0.0, gate)
+        self.gate = None if gate is None else float(gate)
         if layout not in ("shared", "centralized"):
             raise ValueError(f"layout: {layout!r} not in ['centralized', 'shared']")
         _check_syncable(expert)
@@ -350,6 +382,8 @@ class ResidualPolicy(Policy):
         else:
             res = np.asarray(self.predictor(feats.reshape(-1)), dtype=np.float64).reshape(n, 3)
         res = np.clip(res, -1.0, 1.0)
+        if self.gate is not None:
+            res = res * error_gate(np.stack([observations[a] for a in agents]), self.gate)
         out = u_exp + self.scale * res * lim
         sync_applied_torque(self.expert, np.clip(out, -lim, lim), np.clip(u_exp, -lim, lim))
         return {a: out[k] for k, a in enumerate(agents)}
@@ -360,4 +394,5 @@ class ResidualPolicy(Policy):
 
     def config(self) -> dict[str, Any]:
         return {"policy": self.policy_id, "residual_scale": self.scale, "layout": self.layout,
+                "residual_gate": self.gate,
                 "expert": self.expert.config(), **self._config}

@@ -24,7 +24,14 @@ import numpy as np
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvWrapper
 
-from agents.residual import EXPERT_FEATURES, make_expert, residual_features, sync_applied_torque
+from agents.residual import (
+    EXPERT_FEATURES,
+    check_residual_args,
+    error_gate,
+    make_expert,
+    residual_features,
+    sync_applied_torque,
+)
 from agents.vec_env import SharedPolicyVecEnv
 from uav_attitude_env.scenario import Scenario
 
@@ -40,18 +47,17 @@ class ResidualVecEnv(VecEnvWrapper):
         scale: residual authority (fraction of the torque limit), > 0.
         expert: baseline name; ``expert_kwargs`` its options.
         penalty: residual-magnitude cost weight (see :class:`agents.residual.ResidualParallelEnv`).
+        gate: residual gate ε (see :func:`agents.residual.error_gate`), or None.
         **overrides: scenario overrides.
     """
 
     def __init__(self, scenario: str | Scenario = "paper2022", num_envs: int = 1,
                  scale: float = 0.1, expert: str = "fntsmc",
                  expert_kwargs: dict[str, Any] | None = None, penalty: float = 0.0,
-                 **overrides: Any) -> None:
-        if not (np.isfinite(scale) and scale > 0):
-            raise ValueError(f"residual scale: must be a finite number > 0, got {scale!r}")
-        if not (np.isfinite(penalty) and penalty >= 0):
-            raise ValueError(f"residual penalty: must be a finite number >= 0, got {penalty!r}")
+                 gate: float | None = None, **overrides: Any) -> None:
+        check_residual_args(scale, penalty, gate)
         self.penalty = float(penalty)
+        self.gate = None if gate is None else float(gate)
         venv = SharedPolicyVecEnv(scenario, num_envs, **overrides)
         base = venv.observation_space
         hi = np.concatenate([base.high, np.ones(EXPERT_FEATURES, np.float32)])
@@ -66,6 +72,7 @@ class ResidualVecEnv(VecEnvWrapper):
         self._u: NDArray | None = None
         self._lim = np.ones((self.B, 1, 3))
         self._res = np.zeros((self.B, self.N, 3))
+        self._obs_raw: NDArray | None = None
 
     def _restart_expert(self, mask: NDArray | None = None) -> None:
         noms = self.core.nominal_models()
@@ -83,6 +90,7 @@ class ResidualVecEnv(VecEnvWrapper):
 
     def _features(self, obs: NDArray) -> NDArray[np.float32]:
         o = np.asarray(obs).reshape(self.B, self.N, -1)
+        self._obs_raw = o
         self._u = self.expert.act_batch(o)
         return residual_features(o, self._u, self._lim).reshape(self.B * self.N, -1)
 
@@ -96,6 +104,8 @@ class ResidualVecEnv(VecEnvWrapper):
         if a.shape != (self.B * self.N, 3):
             raise ValueError(f"actions: expected shape {(self.B * self.N, 3)}, got {a.shape}")
         res = np.clip(a.reshape(self.B, self.N, 3), -1.0, 1.0)
+        if self.gate is not None:
+            res = res * error_gate(self._obs_raw, self.gate)
         lim = self._lim
         u = self._u + self.scale * res * lim
         sync_applied_torque(self.expert, np.clip(u, -lim, lim), np.clip(self._u, -lim, lim))

@@ -82,6 +82,7 @@ class TrainConfig:
         residual_scale: residual authority as a fraction of the torque limit.
         residual_penalty: training-only cost ``w·dt·‖a‖²`` on the residual (see
             :class:`~agents.residual.ResidualParallelEnv`).
+        residual_gate: ε of :func:`agents.residual.error_gate` (None: no gate).
         gain_bounds: ``{gain: ratio}`` for gain tuning (None: the defaults).
         expert, expert_kwargs: the classical expert (residual, gains, bc).
         net_arch: hidden layer sizes of actor and critic.
@@ -104,6 +105,7 @@ class TrainConfig:
     layout: str | None = None
     residual_scale: float = 0.1
     residual_penalty: float = 0.0
+    residual_gate: float | None = None
     gain_bounds: dict[str, float] | None = None
     expert: str = "fntsmc"
     expert_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -139,6 +141,9 @@ class TrainConfig:
             raise ValueError(f"residual_scale: must be a finite number > 0, got {self.residual_scale!r}")
         if not (np.isfinite(self.residual_penalty) and self.residual_penalty >= 0):
             raise ValueError(f"residual_penalty: must be a finite number >= 0, got {self.residual_penalty!r}")
+        if self.residual_gate is not None and not (np.isfinite(self.residual_gate)
+                                                   and self.residual_gate > 0):
+            raise ValueError(f"residual_gate: must be None or a number > 0, got {self.residual_gate!r}")
         if self.dagger_rounds < 0:
             raise ValueError(f"dagger_rounds: must be >= 0, got {self.dagger_rounds}")
         if self.policy_id is None:
@@ -208,14 +213,15 @@ def make_vec_env_for(cfg: TrainConfig):
 
         def make_res():
             return ResidualParallelEnv(scen, cfg.residual_scale, cfg.expert, cfg.expert_kwargs,
-                                       penalty=cfg.residual_penalty)
+                                       penalty=cfg.residual_penalty, gate=cfg.residual_gate)
 
         d = OBS_DIM + EXPERT_FEATURES
         if cfg.layout == "shared":
             from agents.residual_vec import ResidualVecEnv
 
             venv = ResidualVecEnv(scen, cfg.n_envs, cfg.residual_scale, cfg.expert,
-                                  cfg.expert_kwargs, penalty=cfg.residual_penalty)
+                                  cfg.expert_kwargs, penalty=cfg.residual_penalty,
+                                  gate=cfg.residual_gate)
             dims = (d, 3)
         else:
             venv = DummyVecEnv([lambda: CentralizedParallel(make_res())] * cfg.n_envs)

@@ -212,6 +212,30 @@ def test_residual_torque_is_expert_plus_scaled_residual():
         np.testing.assert_allclose(inf[ag]["residual_torque"], 0.1 * a * lim)
 
 
+def test_residual_gate_scales_residual_and_removes_steady_state_bias():
+    from agents.residual import error_gate
+
+    env = ResidualParallelEnv("paper2022", scale=0.1, gate=0.1)
+    obs, _ = env.reset(seed=0)
+    lim = env.scenario.torque_limit
+    raw = np.stack([obs[a][:21] for a in env.possible_agents])
+    g = np.tanh((np.linalg.norm(raw[:, 0:3], axis=1) + np.linalg.norm(raw[:, 4:7], axis=1)) / 0.1)
+    np.testing.assert_allclose(error_gate(raw, 0.1)[:, 0], g)
+    a = np.array([0.5, -1.0, 0.25])
+    _, _, _, _, inf = env.step({ag: a for ag in env.agents})
+    for k, ag in enumerate(env.possible_agents):
+        np.testing.assert_allclose(inf[ag]["residual_torque"], 0.1 * g[k] * a * lim)
+    # a constant residual (a bias) no longer turns into a steady-state error
+    def const(x):
+        return np.full((x.shape[0], 3), 0.3)
+
+    final = {}
+    for gate in (None, 0.1):
+        pol = ResidualPolicy(make_expert("fntsmc"), const, 0.1, gate=gate)
+        final[gate] = run_episode("paper2022", pol, seed=3, horizon=20.0).attitude_error_deg[-1].max()
+    assert final[None] > 1.0 and final[0.1] < 0.01
+
+
 def test_residual_penalty_is_subtracted_from_reward():
     a = np.array([0.5, -1.0, 0.25])
     rewards = []
