@@ -7,7 +7,9 @@
 so the zero policy scores 0 and the entry's reference expert (``SuiteEntry.expert``:
 ``fntsmc``; ``fntsmc-quadrotor`` on the quadrotor entry) scores 1; higher is better and
 > 1 beats the expert. The leaderboard's **score** is the mean over the suite's core
-entries. The references are taken from the result files given (policy ids ``zero`` and
+entries. Because the zero policy's ITAE is ~200× the expert's, every working controller
+lands in 0.9–1.0 on this linear scale; the **log-score** applies the same normalisation to
+``ln ITAE`` and separates them. The references are taken from the result files given (policy ids ``zero`` and
 the experts); without them the normalised columns show "–".
 
 Robustness curves use the suite's sweep entries (``SuiteEntry.sweep``): success rate and
@@ -27,7 +29,7 @@ from uav_attitude_env.evaluation.runner import RESULT_FORMAT
 from uav_attitude_env.evaluation.suite import SUITES
 
 __all__ = ["ResultFileError", "load_result", "load_results", "normalised_scores",
-           "markdown_table", "write_leaderboard"]
+           "markdown_table", "score_table", "write_leaderboard"]
 
 #: raw metrics shown per entry
 RAW_METRICS = ("success", "settling_time", "itae", "steady_state_error_deg", "peak_torque",
@@ -110,9 +112,12 @@ def _entry_meta(results: list[dict]) -> list[dict[str, Any]]:
     return list(seen.values())
 
 
-def normalised_scores(results: list[dict], metric: str = "itae",
-                      zero_id: str = "zero") -> dict[str, dict[str, float | None]]:
-    """``{policy_id: {entry: score, ..., "score": mean over core entries}}``."""
+def normalised_scores(results: list[dict], metric: str = "itae", zero_id: str = "zero",
+                      log: bool = False) -> dict[str, dict[str, float | None]]:
+    """``{policy_id: {entry: score, ..., "score": mean over core entries}}``.
+
+    With ``log=True`` the score is computed on ``ln(metric)`` (see module docstring).
+    """
     by_id = {r["policy"]["policy_id"]: r for r in results}
     meta = _entry_meta(results)
     out: dict[str, dict[str, float | None]] = {}
@@ -123,6 +128,8 @@ def normalised_scores(results: list[dict], metric: str = "itae",
             z = _mean(by_id[zero_id], en, metric) if zero_id in by_id else None
             x = _mean(by_id[m["expert"]], en, metric) if m["expert"] in by_id else None
             v = _mean(r, en, metric)
+            if log and None not in (z, x, v):
+                z, x, v = (math.log(max(a, 1e-12)) for a in (z, x, v))
             row[en] = None if None in (z, x, v) or z == x else (z - v) / (z - x)
         core = [row[m["name"]] for m in meta if m["core"]]
         row["score"] = None if not core or None in core else sum(core) / len(core)
@@ -141,21 +148,46 @@ def _fmt(v: float | None, metric: str = "") -> str:
     return f"{v:.3g}" if 1e-2 <= a < 1e4 else f"{v:.2e}"
 
 
+def _score(v: float | None) -> str:
+    return "–" if v is None else f"{v:.3f}"
+
+
+def _order(results: list[dict], scores: dict) -> list[dict]:
+    def key(r):
+        v = scores[r["policy"]["policy_id"]]["score"]
+        return -(v if v is not None else -math.inf)
+
+    return sorted(results, key=key)
+
+
 def markdown_table(results: list[dict], metric: str = "itae") -> str:
-    """The headline table: normalised score, core success rate and per-entry scores."""
+    """The headline table: normalised scores (linear and log), success per core entry."""
     scores = normalised_scores(results, metric)
+    logs = normalised_scores(results, metric, log=True)
     meta = [m for m in _entry_meta(results) if m["core"]]
-    order = sorted(results, key=lambda r: -(scores[r["policy"]["policy_id"]]["score"]
-                                            if scores[r["policy"]["policy_id"]]["score"] is not None
-                                            else -math.inf))
-    head = ["policy", "score", "success"] + [m["name"] for m in meta]
+    head = ["policy", "score", "log-score", "success"] + [m["name"] for m in meta]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for r in order:
+    for r in _order(results, logs):
         pid = r["policy"]["policy_id"]
         succ = [_mean(r, m["name"], "success") for m in meta]
         succ_v = None if None in succ else sum(succ) / len(succ)
-        cells = [f"`{pid}`", _fmt(scores[pid]["score"]), _fmt(succ_v, "success")]
-        cells += [_fmt(scores[pid][m["name"]]) for m in meta]
+        cells = [f"`{pid}`", _score(scores[pid]["score"]), _score(logs[pid]["score"]),
+                 _fmt(succ_v, "success")]
+        cells += [_fmt(v, "success") for v in succ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def score_table(results: list[dict], metric: str = "itae", log: bool = False) -> str:
+    """Normalised score per core entry (linear or log)."""
+    scores = normalised_scores(results, metric, log=log)
+    meta = [m for m in _entry_meta(results) if m["core"]]
+    head = ["policy", "score"] + [m["name"] for m in meta]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in _order(results, scores):
+        pid = r["policy"]["policy_id"]
+        cells = [f"`{pid}`", _score(scores[pid]["score"])]
+        cells += [_score(scores[pid][m["name"]]) for m in meta]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -203,7 +235,7 @@ def _plots(results: list[dict], out: Path) -> list[str]:
     meta = [m for m in _entry_meta(results) if m["core"]]
     pids = [r["policy"]["policy_id"] for r in results]
     for metric, log in (("itae", True), ("success", False), ("steady_state_error_deg", True)):
-        fig, ax = plt.subplots(figsize=(11, 4))
+        fig, ax = plt.subplots(figsize=(12, 4))
         w = 0.8 / max(1, len(results))
         x = np.arange(len(meta))
         for j, r in enumerate(results):
@@ -218,7 +250,7 @@ def _plots(results: list[dict], out: Path) -> list[str]:
         ax.set_ylabel(f"{metric} [{METRIC_INFO[metric][0]}]")
         if log:
             ax.set_yscale("log")
-        ax.legend(fontsize=7, ncol=min(4, len(results)))
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
         ax.set_title(f"{metric} per scenario (mean, 95 % bootstrap CI over test seeds)")
         fig.tight_layout()
         name = f"bars_{metric}.png"
@@ -248,6 +280,11 @@ def _plots(results: list[dict], out: Path) -> list[str]:
     return files
 
 
+def _n_seeds(results: list[dict]) -> str:
+    ns = {len(e["seeds"]) for r in results for e in r["entries"].values()}
+    return "/".join(str(n) for n in sorted(ns))
+
+
 def write_leaderboard(paths: list[str | Path], out: str | Path, metric: str = "itae",
                       plots: bool = True) -> dict[str, Path]:
     """Validate ``paths`` and write ``leaderboard.md``, ``index.html`` and PNGs to ``out``."""
@@ -269,11 +306,19 @@ def write_leaderboard(paths: list[str | Path], out: str | Path, metric: str = "i
                 cells.append("–" if su is None else f"{_fmt(su, 'success')} / {_fmt(it)}")
             lines.append("| " + " | ".join(cells) + " |")
         sweep_md.append("\n".join(lines))
-    intro = (f"Suite `{s['name']}` (hash `{s['hash'][:16]}`), split `{s['split']}`. "
-             f"**score** = mean over core scenarios of the normalised {metric.upper()} "
-             f"(zero policy = 0, expert = 1); **success** = fraction of core episodes that "
-             "did not diverge and kept every follower within 1° over the final window.")
+    intro = (f"Suite `{s['name']}` (hash `{s['hash'][:16]}`), split `{s['split']}`, "
+             f"mean over {_n_seeds(results)} test seeds per scenario. "
+             f"**score** = mean over the core scenarios of the normalised mean {metric.upper()} "
+             f"(zero policy = 0, reference expert = 1, D4RL style); **log-score** = the same on "
+             f"ln {metric.upper()}; **success** = fraction of episodes that did not diverge and "
+             "kept every follower within 1° over the final window (last 5 s; last 2.5 s for "
+             "the 5 s quadrotor episodes), overall and per core scenario. "
+             f"{metric.upper()} rewards fast convergence only: read control energy, chatter and "
+             "saturation in the raw tables alongside it.")
     md = "\n\n".join([f"# Leaderboard (suite {s['name']})", intro, table,
+                      f"## Normalised {metric.upper()} per scenario", score_table(results, metric),
+                      f"## Normalised ln {metric.upper()} per scenario",
+                      score_table(results, metric, log=True),
                       "## Robustness sweeps", *sweep_md,
                       "## Raw metrics (mean [95 % CI])", _raw_tables(results)]) + "\n"
     paths_out = {"markdown": out / "leaderboard.md"}
