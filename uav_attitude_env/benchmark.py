@@ -14,9 +14,10 @@ second) of :class:`~uav_attitude_env.vector.BatchedCoopAttitude` for B ∈ {1, 6
 same physics (:func:`numpy_rk4_step`, timed in the same process; physics only, no
 observations/rewards) and the ratio to it.
 
-Every configuration is timed ``--repeats`` times for about ``--seconds`` each; the best and
-the median are printed (the machine is shared, so the best is the cleanest estimate).
-Everything runs on one core (numba kernels are serial).
+Every configuration is timed ``--repeats`` times for about ``--seconds`` each; printed are
+the best and the median wall time and, in brackets, the best CPU time of this process
+(``time.process_time``), which on a shared machine is the closest estimate of one
+dedicated core. Everything runs on one core (the numba kernels are serial).
 """
 
 from __future__ import annotations
@@ -24,11 +25,12 @@ from __future__ import annotations
 import argparse
 import time
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["register", "numpy_rk4_step", "time_call", "bench_single", "bench_batch_size",
+__all__ = ["register", "numpy_rk4_step", "Timing", "time_call", "bench_single", "bench_batch_size",
            "bench_batched", "bench_rollouts"]
 
 
@@ -37,21 +39,31 @@ __all__ = ["register", "numpy_rk4_step", "time_call", "bench_single", "bench_bat
 # --------------------------------------------------------------------------------------
 
 
-def time_call(fn: Callable[[], object], seconds: float = 0.5, repeats: int = 3
-              ) -> tuple[float, float]:
-    """Seconds per call of ``fn``: ``(best, median)`` over ``repeats`` runs of ~``seconds``."""
+class Timing(NamedTuple):
+    """Seconds per call: best and median wall time over the runs, and the best CPU time
+    (``time.process_time``: what this process itself used; less sensitive to other load
+    on a shared machine)."""
+
+    best: float
+    median: float
+    cpu: float
+
+
+def time_call(fn: Callable[[], object], seconds: float = 0.5, repeats: int = 3) -> Timing:
+    """Time ``fn``: ``repeats`` runs of about ``seconds`` each, after a warm-up call."""
     fn()  # warm-up (compilation, caches)
-    n, t0 = 1, time.perf_counter()
+    t0 = time.perf_counter()
     fn()
     dt = time.perf_counter() - t0
     n = max(1, int(seconds / max(dt, 1e-7)))
-    per = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         for _ in range(n):
             fn()
-        per.append((time.perf_counter() - t0) / n)
-    return min(per), float(np.median(per))
+        wall.append((time.perf_counter() - t0) / n)
+        cpu.append((time.process_time() - c0) / n)
+    return Timing(min(wall), float(np.median(wall)), min(cpu))
 
 
 # --------------------------------------------------------------------------------------
@@ -134,7 +146,7 @@ def _rows_of(core) -> dict[str, NDArray]:
 
 def bench_single(scenario: str = "paper2022", seconds: float = 0.5, repeats: int = 3
                  ) -> dict[str, tuple[float, float]]:
-    """Seconds per call ``(best, median)`` of the single-env ParallelEnv step and bare steps."""
+    """:class:`Timing` of the single-env ParallelEnv step and of bare physics steps."""
     from uav_attitude_env import simulator as sim
     from uav_attitude_env.env import CoopAttitudeParallelEnv
     from uav_attitude_env.vector import BatchedCoopAttitude
@@ -197,7 +209,7 @@ def _expert_loop(scenario: str, B: int) -> Callable[[], None] | None:
 
 def bench_batch_size(B: int, scenario: str = "paper2022", seconds: float = 0.5,
                      repeats: int = 3, expert: bool = True) -> dict[str, object]:
-    """Seconds per batched step ``(best, median)``: zero actions, expert, numpy RK4, kernel."""
+    """:class:`Timing` per batched step: zero actions, expert, numpy RK4 and the RK4 kernel."""
     from uav_attitude_env.vector import BatchedCoopAttitude
 
     core = BatchedCoopAttitude(scenario, B)
@@ -250,9 +262,8 @@ def bench_rollouts(n: int = 16, scenario: str = "paper2022", steps: int = 500,
     return {"run_episode": t1 - t0, "rollout_batched": t2 - t1}
 
 
-def _fmt_rate(B: int, N: int, per: tuple[float, float]) -> str:
-    best, med = per
-    return f"{B * N / best / 1e6:7.2f}M ({B * N / med / 1e6:5.2f}M)"
+def _fmt_rate(B: int, N: int, t: Timing) -> str:
+    return f"{B * N / t.best / 1e6:6.2f}M ({B * N / t.median / 1e6:5.2f}M) [{B * N / t.cpu / 1e6:5.2f}M]"
 
 
 def _cli(args: argparse.Namespace) -> int:
@@ -262,27 +273,31 @@ def _cli(args: argparse.Namespace) -> int:
           f"best (median) of {args.repeats} runs of ~{args.seconds:.2f} s")
     if not args.batched:
         out = bench_single(args.scenario, args.seconds, args.repeats)
-        print(f"\n{args.scenario}, 4 followers, zero actions")
-        best, med = out["parallel_env.step"]
-        print(f"  ParallelEnv.step            {1 / best:10,.0f} steps/s   "
-              f"{best * 1e6:7.1f} µs/step  (median {med * 1e6:.1f} µs)")
+        print(f"\n{args.scenario}, 4 followers, zero actions: best wall (median wall) "
+              "[best CPU time]")
+        t = out["parallel_env.step"]
+        print(f"  ParallelEnv.step            {1 / t.best:10,.0f} steps/s   "
+              f"{t.best * 1e6:7.1f} µs/step  ({t.median * 1e6:.1f}) [{t.cpu * 1e6:.1f}]")
         for name in ("simulator.step (B=1)", "RK4 kernel (4 bodies)", "numpy RK4 (4 bodies)"):
-            best, med = out[name]
-            print(f"  {name:26s}  {best * 1e6:9.2f} µs/step  (median {med * 1e6:.2f} µs)")
+            t = out[name]
+            print(f"  {name:26s}  {t.best * 1e6:9.2f} µs/step  ({t.median * 1e6:.2f}) "
+                  f"[{t.cpu * 1e6:.2f}]")
         return 0
     sizes = [int(s) for s in args.sizes.split(",")]
     rows = bench_batched(sizes, args.scenario, args.seconds, args.repeats, not args.no_expert)
-    print(f"\n{args.scenario}, N = {rows[0]['N']}: agent-steps/s = B·N / (s per batched step)")
-    print(f"{'B':>6}  {'env, zero actions':>20}  {'env + expert':>20}  "
-          f"{'numpy RK4 (physics)':>20}  {'RK4 kernel':>20}  {'zero/numpy':>10}  "
-          f"{'max|Δ| np vs numba':>18}")
+    print(f"\n{args.scenario}, N = {rows[0]['N']}: agent-steps/s = B·N / (s per batched step), "
+          "best wall (median wall) [best CPU time]")
+    w = 29
+    print(f"{'B':>6}  {'env, zero actions':>{w}}  {'env + expert':>{w}}  "
+          f"{'numpy RK4 (physics only)':>{w}}  {'numba RK4 kernel':>{w}}  {'zero/numpy':>10}  "
+          f"{'max|Δ| np-numba':>15}")
     for r in rows:
         B, N = r["B"], r["N"]
-        exp = _fmt_rate(B, N, r["expert"]) if "expert" in r else "n/a".rjust(20)
-        ratio = r["numpy"][0] / r["zero"][0]
-        print(f"{B:>6}  {_fmt_rate(B, N, r['zero']):>20}  {exp:>20}  "
-              f"{_fmt_rate(B, N, r['numpy']):>20}  {_fmt_rate(B, N, r['kernel']):>20}  "
-              f"{ratio:>10.2f}  {r['max_diff']:>18.1e}")
+        exp = _fmt_rate(B, N, r["expert"]) if "expert" in r else "n/a"
+        ratio = r["numpy"].cpu / r["zero"].cpu
+        print(f"{B:>6}  {_fmt_rate(B, N, r['zero']):>{w}}  {exp:>{w}}  "
+              f"{_fmt_rate(B, N, r['numpy']):>{w}}  {_fmt_rate(B, N, r['kernel']):>{w}}  "
+              f"{ratio:>10.2f}  {r['max_diff']:>15.1e}")
     if args.rollouts:
         t = bench_rollouts(args.rollouts, args.scenario)
         print(f"\n{args.rollouts} fntsmc episodes of 500 steps: run_episode loop "
@@ -290,7 +305,8 @@ def _cli(args: argparse.Namespace) -> int:
               f"(x{t['run_episode'] / t['rollout_batched']:.1f})")
     print("\n'env' columns are full batched env steps (validation, RK4 of followers and "
           "leader, observations,\nrewards, termination, auto-reset); 'numpy RK4' and "
-          "'RK4 kernel' are the follower physics only.")
+          "'RK4 kernel' are the follower physics only;\nzero/numpy = env speed over numpy "
+          "physics speed, both in CPU time.")
     return 0
 
 
