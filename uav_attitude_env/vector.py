@@ -53,9 +53,13 @@ replaced in place.
 **Bad input.** A batch action of the wrong shape or with NaN/inf raises ``ValueError``
 naming the environment index and the agent.
 
-Performance (numbers from ``uav-attitude benchmark --batched``): on one core the core
-steps about 2-3 million agent-steps/s at B = 1024, N = 4 with zero actions; see the
-benchmark module for the numpy-vs-numba comparison.
+Performance (``uav-attitude benchmark --batched``, paper2022, N = 4, one core of the
+2-core development VM, best CPU time): about 2.5 M agent-steps/s at B = 1024 with zero
+actions (0.2 M at B = 1, 2.0 M at B = 64, 2.4 M at B = 8192) and about 1.4 M with the
+FNTSMC+NDO expert in the loop. More sinusoid terms cost more (``randomized`` has 3 per
+axis: about 1.0 M). Scenarios with disturbance or sensor noise loop over the
+environments' generators every step (exact per-env streams), which costs ~1 µs per env.
+Resets run Python per environment (scenario sampling), once per episode.
 """
 
 from __future__ import annotations
