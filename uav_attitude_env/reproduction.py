@@ -404,8 +404,9 @@ def make_figures(traces: dict[str, dict[str, np.ndarray]], out: Path, scenario: 
     ax.set_title(f"{scenario}: same settling with and without the NDO (seed 0)")
     ax.legend(fontsize=7)
     save(fig, "claim_fntsmc_vs_rfc")
-    # Fig. 5: true vs estimated lumped disturbance
-    tr = traces.get("fntsmc-faithful") or traces.get("fntsmc")
+    # Fig. 5: true vs estimated lumped disturbance (sat expert: with sgn, ΔM itself chatters
+    # because it contains u, erratum 20)
+    tr = traces.get("fntsmc") or traces.get("fntsmc-faithful")
     if tr is not None and tr.get("dM_hat") is not None:
         n = tr["dM"].shape[1]
         tk = tr["t"][:-1]
@@ -418,7 +419,7 @@ def make_figures(traces: dict[str, dict[str, np.ndarray]], out: Path, scenario: 
             axs[i].set_ylabel(f"UAV {i + 1} [N·m]")
             axs[i].set_ylim(np.percentile(tr["dM"][:, i], [0.5, 99.5]) * np.array([1.3, 1.3]))
         axs[0].legend(ncol=6, fontsize=6)
-        axs[0].set_title(f"{scenario}: true (solid) vs estimated (dashed) lumped disturbance, O2")
+        axs[0].set_title(f"{scenario}: true (solid) vs estimated (dashed) lumped disturbance, C/sat/O2")
         axs[-1].set_xlabel("t [s]")
         save(fig, "fig5_lumped_disturbance")
     # claim 1: "finite-time NDO" — observer error on a log scale
