@@ -32,11 +32,17 @@ def _generate(args) -> int:
     if "minari" in fmts:  # fail before generating if the scenario cannot be exported
         from uav_attitude_env.data.minari_export import gym_env_spec
 
-        gym_env_spec(args.scenario, overrides)
-    rep = generate_native(args.policy, args.scenario, args.episodes, out / "native",
-                          overrides=overrides, seed_start=args.seed_start, workers=args.workers,
-                          progress=not args.no_progress, allow_test_seeds=args.allow_test_seeds,
-                          batch=args.batch)
+        try:
+            gym_env_spec(args.scenario, overrides)
+        except ValueError as e:
+            raise SystemExit(f"uav-attitude generate-data: error: {e}") from None
+    try:
+        rep = generate_native(args.policy, args.scenario, args.episodes, out / "native",
+                              overrides=overrides, seed_start=args.seed_start,
+                              workers=args.workers, progress=not args.no_progress,
+                              allow_test_seeds=args.allow_test_seeds, batch=args.batch)
+    except (ValueError, TypeError, RuntimeError) as e:
+        raise SystemExit(f"uav-attitude generate-data: error: {e}") from None
     print(f"native: {rep.episodes} episodes in {rep.path} ({rep.generated} generated now, "
           f"{rep.transitions} joint transitions in {rep.wall_time_s:.2f} s = "
           f"{rep.transitions_per_s:,.0f} joint transitions/s, workers={args.workers}, "

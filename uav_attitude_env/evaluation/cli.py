@@ -8,9 +8,12 @@ from pathlib import Path
 def _evaluate(args) -> int:
     from uav_attitude_env.evaluation.runner import evaluate, write_result
 
-    res = evaluate(args.policy, args.suite, split=args.split, workers=args.workers,
-                   entries=args.entries or None, progress=not args.no_progress,
-                   batch=args.batch)
+    try:
+        res = evaluate(args.policy, args.suite, split=args.split, workers=args.workers,
+                       entries=args.entries or None, progress=not args.no_progress,
+                       batch=args.batch)
+    except (ValueError, TypeError, RuntimeError) as e:  # bad POLICY/suite/split: no traceback
+        raise SystemExit(f"uav-attitude evaluate: error: {e}") from None
     path = write_result(res, args.out)
     n, w = res["run"]["episodes"], res["run"]["wall_time_s"]
     print(f"{res['policy']['policy_id']}: {n} episodes in {w:.1f} s; wrote {path}")
@@ -18,10 +21,13 @@ def _evaluate(args) -> int:
 
 
 def _leaderboard(args) -> int:
-    from uav_attitude_env.evaluation.leaderboard import write_leaderboard
+    from uav_attitude_env.evaluation.leaderboard import ResultFileError, write_leaderboard
 
-    out = write_leaderboard([Path(p) for p in args.results], args.out, metric=args.metric,
-                            plots=not args.no_plots)
+    try:
+        out = write_leaderboard([Path(p) for p in args.results], args.out, metric=args.metric,
+                                plots=not args.no_plots)
+    except ResultFileError as e:
+        raise SystemExit(f"uav-attitude leaderboard: error: {e}") from None
     for k, p in out.items():
         print(f"wrote {k}: {p}")
     return 0
