@@ -100,6 +100,18 @@ def test_test_seeds_refused_inside_training_context():
     assert SUITE_V1.seeds("paper2022", split="test")  # guard lifted on exit
 
 
+def test_training_context_reaches_child_processes():
+    import subprocess
+    import sys
+
+    code = ("from uav_attitude_env.evaluation.suite import SUITE_V1; "
+            "SUITE_V1.seeds('paper2022', split='test')")
+    with training_context():
+        p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode != 0 and "TestSeedAccessError" in p.stderr
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
 # ---------------------------------------------------------------------- bad input
 def test_unknown_policy_name():
     with pytest.raises(ValueError, match="unknown policy 'no-such-policy'"):
