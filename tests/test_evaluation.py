@@ -200,6 +200,12 @@ def test_batched_evaluation_is_bit_identical(pol, results):
     assert r["entries"] == ref["entries"]
 
 
+def test_spawned_workers_give_the_same_numbers(results):
+    # the start method used for saved agents (torch in the parent must not be forked)
+    r = evaluate("zero", TINY, split="test", workers=2, progress=False, start_method="spawn")
+    assert r["entries"] == results["zero"][0]["entries"]
+
+
 def test_bootstrap_ci_is_seeded_and_brackets_the_mean():
     v = np.random.default_rng(3).normal(size=20)
     a, b = bootstrap_ci(v, seed=7), bootstrap_ci(v, seed=7)

@@ -9,7 +9,6 @@ generated.
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -18,7 +17,12 @@ from pathlib import Path
 from typing import Any
 
 from uav_attitude_env.data.native import load_dataset, write_episode, write_meta
-from uav_attitude_env.evaluation.runner import PolicyFactory, resolve_policy, to_jsonable
+from uav_attitude_env.evaluation.runner import (
+    PolicyFactory,
+    mp_context,
+    resolve_policy,
+    to_jsonable,
+)
 from uav_attitude_env.evaluation.suite import SUITE_V1, build_scenario
 
 __all__ = ["GenerationReport", "generate_native"]
@@ -188,7 +192,7 @@ def generate_native(
                     if bar is not None:
                         bar.update()
         else:
-            ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else None)
+            ctx = mp_context(factory)
             with ProcessPoolExecutor(int(workers), mp_context=ctx, initializer=_init,
                                      initargs=args) as pool:
                 for f in as_completed([pool.submit(_run_task, task) for task in tasks]):

@@ -352,9 +352,17 @@ def _run_task(task: tuple[int, list[int]]) -> list[tuple[int, int, dict[str, flo
     return _run_batch(ei, seeds)
 
 
-def _fork_context():
+def mp_context(factory: PolicyFactory, start_method: str | None = None):
+    """Process start method for workers.
+
+    ``fork`` (fast, and it can carry unpicklable in-memory policies) unless the policy is a
+    saved agent: torch may already run threads in the parent, and forking those can
+    deadlock, so agents use ``spawn``. ``start_method`` forces a method.
+    """
     methods = mp.get_all_start_methods()
-    return mp.get_context("fork" if "fork" in methods else None)
+    if start_method is None:
+        start_method = "spawn" if factory.kind == "agent" or "fork" not in methods else "fork"
+    return mp.get_context(start_method)
 
 
 def evaluate(
@@ -369,6 +377,7 @@ def evaluate(
     bootstrap_resamples: int = 2000,
     bootstrap_seed: int = 0,
     batch: int = 1,
+    start_method: str | None = None,
 ) -> dict[str, Any]:
     """Run ``policy`` on every (entry, seed) of a split and aggregate the metrics.
 
@@ -384,6 +393,7 @@ def evaluate(
         batch: seeds of one entry simulated together in a batched env
             (:func:`uav_attitude_env.vector.rollout_batched`, bit-identical to
             ``run_episode``, several times faster); 1 uses ``run_episode``.
+        start_method: worker start method (default: see :func:`mp_context`).
 
     Returns:
         The result dict (what :func:`write_result` writes).
@@ -421,7 +431,8 @@ def evaluate(
                     if bar is not None:
                         bar.update()
         else:
-            with ProcessPoolExecutor(max_workers=int(workers), mp_context=_fork_context(),
+            with ProcessPoolExecutor(max_workers=int(workers),
+                                     mp_context=mp_context(factory, start_method),
                                      initializer=_init_worker,
                                      initargs=(s, factory, max_steps)) as pool:
                 futs = [pool.submit(_run_task, task) for task in tasks]
