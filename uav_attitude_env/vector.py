@@ -58,7 +58,7 @@ Performance (``uav-attitude benchmark --batched``, paper2022, N = 4, one core of
 actions (0.2 M at B = 1, 2.0 M at B = 64, 2.4 M at B = 8192) and about 1.4 M with the
 FNTSMC+NDO expert in the loop. More sinusoid terms cost more (``randomized`` has 3 per
 axis: about 1.0 M). Scenarios with disturbance or sensor noise loop over the
-environments' generators every step (exact per-env streams), which costs ~1 µs per env.
+environments' generators every step (exact per-env streams), about 1 µs per env each.
 Resets run Python per environment (scenario sampling), once per episode.
 """
 
@@ -461,13 +461,13 @@ class BatchedCoopAttitude:
         if not noise.active:
             return None
         B, N = self.num_envs, self.num_followers
-        na = np.zeros((B, N, 3))
-        nr = np.zeros((B, N, 3))
+        # the single env draws normal(0, σ_att, (N,3)) then normal(0, σ_rate, (N,3)); one
+        # standard_normal(6N) per env is the same stream, and normal(0, σ) is exactly
+        # 0.0 + σ·z in numpy, so the scaling is done for all envs at once
+        Z = np.zeros((B, 2 * N, 3))
         for b in idx:
-            rng = self._rngs[b]
-            na[b] = rng.normal(0.0, noise.attitude_std, (N, 3))
-            nr[b] = rng.normal(0.0, noise.rate_std, (N, 3))
-        return na, nr
+            self._rngs[b].standard_normal(out=Z[b])
+        return 0.0 + noise.attitude_std * Z[:, :N], 0.0 + noise.rate_std * Z[:, N:]
 
     def _observe_rows(self, idx: NDArray) -> NDArray[np.float32]:
         """float32 observations of envs ``idx`` at their current state (reset path)."""
@@ -597,11 +597,11 @@ class BatchedCoopAttitude:
                          torque.reshape(B * N, 3), saturated.reshape(B * N))
         p = self._params
         noise = None
-        if p.noise_std.max() > 0:
-            noise = np.zeros((B, N, 3))
-            for b in range(B):
-                if p.noise_std[b] > 0:
-                    noise[b] = self._rngs[b].normal(0.0, p.noise_std[b], (N, 3))
+        if p.noise_std.max() > 0:  # held torque noise, normal(0, σ, (N,3)) = 0.0 + σ·z
+            Z = np.zeros((B, N, 3))
+            for b in np.flatnonzero(p.noise_std > 0):
+                self._rngs[b].standard_normal(out=Z[b])
+            noise = 0.0 + p.noise_std[:, None, None] * Z
         state, res = sim.step(p, self._state, torque, noise)
         obs = res.obs
         sn = self._sensor_noise(np.arange(B))
