@@ -268,3 +268,16 @@ def test_metrics_reproduce_spec_reference_numbers():
     r = {k: v["mean"] for k, v in rfc["metrics"].items()}
     assert r["settling_time"] == pytest.approx(4.72, abs=0.05)
     assert r["steady_state_error_q"] == pytest.approx(3.7e-3, rel=0.05)
+
+
+def test_committed_v1_results_match_the_current_suite():
+    """results/v1/*.json must carry the current v1 hash (else run results/v1/regenerate.sh)."""
+    from pathlib import Path
+
+    files = sorted((Path(__file__).parent.parent / "results" / "v1").glob("*.json"))
+    if not files:
+        pytest.skip("no committed results/v1")
+    res = lb.load_results(files)  # raises naming the file on a hash mismatch
+    ids = {r["policy"]["policy_id"] for r in res}
+    assert {"zero", "random", "pd", "rfc-a", "fntsmc"} <= ids
+    assert all(r["suite"]["complete"] and r["suite"]["split"] == "test" for r in res)

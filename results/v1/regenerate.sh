@@ -1,0 +1,9 @@
+#!/bin/bash
+# Recompute the committed suite-v1 results and the leaderboard (about 4 min on 2 cores).
+# Needed whenever the suite hash changes (suite definition or scenario defaults).
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+for p in zero random pd pd-ndo rfc-a rfc-b fntsmc fntsmc-faithful fntsmc-quadrotor; do
+  uav-attitude evaluate "$p" --suite v1 --out "results/v1/$p.json" --workers 2 --batch 10 --no-progress
+done
+uav-attitude leaderboard results/v1/*.json --out results/v1
