@@ -181,8 +181,8 @@ class FNTSMC(Policy):
         }
 
     # ------------------------------------------------------------------ batch API
-    def reset_batch(self, nominals: NominalModel | Sequence[NominalModel], B: int | None = None,
-                    seeds: Sequence[int | None] | None = None) -> None:
+    def reset_batch(self, nominals: NominalModel | Sequence[NominalModel],
+                    B: int | None = None) -> None:
         """Start B episodes: one nominal model per environment (or one broadcast to ``B``).
 
         Precomputes (L+B)⁻¹ and the scaled gains once; observer states are initialised
