@@ -55,8 +55,9 @@ naming the environment index and the agent.
 
 Performance (``uav-attitude benchmark --batched``, paper2022, N = 4, one core of the
 2-core development VM, best CPU time): about 2.5 M agent-steps/s at B = 1024 with zero
-actions (0.2 M at B = 1, 2.0 M at B = 64, 2.4 M at B = 8192) and about 1.4 M with the
-FNTSMC+NDO expert in the loop. More sinusoid terms cost more (``randomized`` has 3 per
+actions (0.2 M at B = 1, 2.0 M at B = 64, 2.0-2.4 M at B = 8192) and about 1.3-1.5 M
+with the FNTSMC+NDO expert in the loop; :func:`rollout_batched` runs 64 expert episodes
+about 24x faster than a loop of ``run_episode``. More sinusoid terms cost more (``randomized`` has 3 per
 axis: about 1.0 M). Scenarios with disturbance or sensor noise loop over the
 environments' generators every step (exact per-env streams), about 1 µs per env each.
 Resets run Python per environment (scenario sampling), once per episode.
