@@ -20,7 +20,7 @@ environment. It has three layers:
 Helpers for evaluation and data generation:
 
 * :func:`rollout_batched` — one episode per seed, all seeds in one batch, with any batch
-  policy (:class:`BatchPolicy`: ``reset_batch(nominals, B, seeds)`` + ``act_batch(obs)``,
+  policy (:class:`BatchPolicy`: ``reset_batch(nominals, B)`` + ``act_batch(obs)``,
   which :class:`baselines.fntsmc.FNTSMC` implements); returns a :class:`BatchedRollout`
   with returns, lengths, end flags, final errors and optionally per-step arrays.
 * :class:`PerEnvPolicies` — adapts B ordinary :class:`~uav_attitude_env.policy.Policy`
@@ -65,6 +65,7 @@ Resets run Python per environment (scenario sampling), once per episode.
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -797,9 +798,9 @@ def _flat_actions(actions: Any, B: int, N: int) -> Any:
 class BatchPolicy(Protocol):
     """What :func:`rollout_batched` needs (``baselines.fntsmc.FNTSMC`` implements it)."""
 
-    def reset_batch(self, nominals: Sequence[NominalModel], B: int | None = None,
-                    seeds: Sequence[int | None] | None = None) -> None:
-        """Start B episodes with these nominal models."""
+    def reset_batch(self, nominals: Sequence[NominalModel], B: int | None = None) -> None:
+        """Start B episodes with these nominal models (one per env). A policy whose
+        ``reset_batch`` also takes ``seeds=`` gets the episodes' reset seeds."""
 
     def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
         """Torques ``(B, N, 3)`` N·m, body frame, for observations ``(B, N, 21)``."""
@@ -928,7 +929,10 @@ def rollout_batched(
     obs, info = env.reset(seed=seed_list)
     obs0 = obs.copy()
     scenarios = list(env.scenarios)
-    policy.reset_batch(env.nominal_models(), B, seed_list)
+    if "seeds" in inspect.signature(policy.reset_batch).parameters:
+        policy.reset_batch(env.nominal_models(), B, seeds=seed_list)
+    else:
+        policy.reset_batch(env.nominal_models(), B)
     N = env.num_followers
     steps = env.family.num_steps if max_steps is None else min(max_steps, env.family.num_steps)
     lim = env._lim[:, None, :]
