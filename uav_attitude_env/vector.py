@@ -929,7 +929,8 @@ def rollout_batched(
     obs, info = env.reset(seed=seed_list)
     obs0 = obs.copy()
     scenarios = list(env.scenarios)
-    if "seeds" in inspect.signature(policy.reset_batch).parameters:
+    params = inspect.signature(policy.reset_batch).parameters
+    if "seeds" in params or any(q.kind is q.VAR_KEYWORD for q in params.values()):
         policy.reset_batch(env.nominal_models(), B, seeds=seed_list)
     else:
         policy.reset_batch(env.nominal_models(), B)
