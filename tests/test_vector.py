@@ -405,3 +405,26 @@ def test_benchmark_command_runs(capsys):
     assert "agent-steps/s" in capsys.readouterr().out
     assert main(["benchmark", "--seconds", "0.01", "--repeats", "1"]) == 0
     assert "µs/step" in capsys.readouterr().out
+
+
+def test_make_vec_uses_the_batched_env():
+    """``gymnasium.make_vec(id, vectorization_mode="vector_entry_point")`` gives the batched env,
+    and its first step equals B single ``gymnasium.make`` envs."""
+    import gymnasium as gym
+
+    import uav_attitude_env  # noqa: F401  (registers the ids)
+    from uav_attitude_env.vector import CoopAttitudeVectorEnv
+
+    venv = gym.make_vec("uav_attitude_env/CoopAttitude-v0", num_envs=3,
+                        vectorization_mode="vector_entry_point")
+    assert isinstance(venv, CoopAttitudeVectorEnv)
+    obs, _ = venv.reset(seed=7)
+    act = np.full((3, 12), 0.25, np.float32)
+    obs1, rew, *_ = venv.step(act)
+    for b in range(3):
+        env = gym.make("uav_attitude_env/CoopAttitude-v0").unwrapped
+        o0, _ = env.reset(seed=7 + b)
+        np.testing.assert_array_equal(o0, obs[b])
+        o1, r1, *_ = env.step(act[b])
+        np.testing.assert_array_equal(o1, obs1[b])
+        assert r1 == rew[b]

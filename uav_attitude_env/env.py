@@ -12,13 +12,13 @@ from typing import Any
 
 import gymnasium
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from uav_attitude_env import quaternion as quat
 from uav_attitude_env import simulator as sim
 from uav_attitude_env.scenario import NominalModel, Scenario, make_scenario
+from uav_attitude_env.task import _first_nonfinite, _scale_clip_rows
 
 __all__ = ["CoopAttitudeParallelEnv", "ActionMode"]
 
@@ -189,6 +189,7 @@ class CoopAttitudeParallelEnv(ParallelEnv):
             if options.get("angular_velocity") is not None:
                 W0 = _check_array(options["angular_velocity"], (n, 3), "options['angular_velocity']")
         self._params = sim.episode_params([self.scenario])
+        self._lim_rows = np.ascontiguousarray(np.broadcast_to(self.scenario.torque_limit, (n, 3)))
         w = self.scenario.reward_weights
         self._wvec = np.array([w.attitude, w.rate, w.disagreement])
         self._state = sim.initial_state([self.scenario], Q0[None], W0[None])
@@ -230,15 +231,14 @@ class CoopAttitudeParallelEnv(ParallelEnv):
         try:  # fast path: one array conversion for all agents
             raw = np.array([actions[a] for a in agents], dtype=np.float64)
             ok = raw.shape == (len(agents), 3) and len(actions) == len(agents)
-            ok = ok and _all_finite(raw)
+            ok = ok and _first_nonfinite(raw) < 0
         except (KeyError, ValueError, TypeError):
             ok = False
         if not ok:
             raw = self._diagnose_actions(actions)
         torque = np.empty_like(raw)
         saturated = np.empty(raw.shape[0], dtype=np.bool_)
-        _scale_clip(raw, self.scenario.torque_limit, self.action_mode == "normalized", torque,
-                    saturated)
+        _scale_clip_rows(raw, self._lim_rows, self.action_mode == "normalized", torque, saturated)
         return torque, saturated
 
     def _diagnose_actions(self, actions: dict[str, Any]) -> NDArray:
@@ -344,31 +344,6 @@ class CoopAttitudeParallelEnv(ParallelEnv):
 
             plt.close(self._fig)
             self._fig = None
-
-
-@njit(cache=True)
-def _all_finite(x):
-    for v in x.flat:
-        if not np.isfinite(v):
-            return False
-    return True
-
-
-@njit(cache=True)
-def _scale_clip(raw, lim, normalized, torque, saturated):
-    """torque = clip(raw·lim or raw, ±lim); saturated[i] = some axis of agent i was clipped."""
-    for i in range(raw.shape[0]):
-        sat = False
-        for a in range(3):
-            v = raw[i, a] * lim[a] if normalized else raw[i, a]
-            if v > lim[a]:
-                sat = sat or v > lim[a] * (1 + 1e-9)
-                v = lim[a]
-            elif v < -lim[a]:
-                sat = sat or v < -lim[a] * (1 + 1e-9)
-                v = -lim[a]
-            torque[i, a] = v
-        saturated[i] = sat
 
 
 def _check_array(x, shape: tuple[int, ...], name: str) -> NDArray[np.float64]:

@@ -34,6 +34,7 @@ from uav_attitude_env.quaternion import _qangle, _qconjmul, _qrot
 
 __all__ = ["OBS_DIM", "OBS_SLICES", "REWARD_TERMS", "features"]
 
+
 OBS_DIM = 21
 #: Named slices of the per-follower observation vector.
 OBS_SLICES: dict[str, slice] = {
@@ -105,3 +106,37 @@ def features(Q, W, Qd, wd, wdd, A, b):
     cost = np.empty((B, N, 3))
     _features_rows(Q, W, Qd, wd, wdd, A, b, obs, cost)
     return obs, cost
+
+
+# Action processing shared by the single and the batched env.
+
+
+@njit(cache=True)
+def _first_nonfinite(x):
+    """Flat index of the first NaN/inf entry of ``x``, or -1."""
+    flat = x.reshape(-1)
+    for k in range(flat.shape[0]):
+        if not np.isfinite(flat[k]):
+            return k
+    return -1
+
+
+@njit(cache=True)
+def _scale_clip_rows(raw, lim, normalized, torque, saturated):
+    """torque = clip(raw·lim or raw, ±lim) per row; saturated[m]: an axis was clipped.
+
+    ``raw``/``torque`` ``(M, 3)``, ``lim`` ``(M, 3)`` N·m (the env's per-axis limit).
+    """
+    for m in range(raw.shape[0]):
+        sat = False
+        for a in range(3):
+            lo = lim[m, a]
+            v = raw[m, a] * lo if normalized else raw[m, a]
+            if v > lo:
+                sat = sat or v > lo * (1 + 1e-9)
+                v = lo
+            elif v < -lo:
+                sat = sat or v < -lo * (1 + 1e-9)
+                v = -lo
+            torque[m, a] = v
+        saturated[m] = sat

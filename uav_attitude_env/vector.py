@@ -82,7 +82,7 @@ from uav_attitude_env import quaternion as quat
 from uav_attitude_env import simulator as sim
 from uav_attitude_env.env import CoopAttitudeParallelEnv
 from uav_attitude_env.scenario import NominalModel, Scenario
-from uav_attitude_env.task import OBS_DIM, features
+from uav_attitude_env.task import OBS_DIM, _first_nonfinite, _scale_clip_rows, features
 
 __all__ = [
     "BatchStep",
@@ -114,37 +114,6 @@ def batch_seeds(seed: SeedArg, num_envs: int) -> list[int | None]:
 # --------------------------------------------------------------------------------------
 # Compiled shell kernels (all arithmetic mirrors CoopAttitudeParallelEnv.step exactly)
 # --------------------------------------------------------------------------------------
-
-
-@njit(cache=True)
-def _first_nonfinite(x):
-    """Flat index of the first NaN/inf entry of ``x``, or -1."""
-    flat = x.reshape(-1)
-    for k in range(flat.shape[0]):
-        if not np.isfinite(flat[k]):
-            return k
-    return -1
-
-
-@njit(cache=True)
-def _scale_clip_rows(raw, lim, normalized, torque, saturated):
-    """torque = clip(raw·lim or raw, ±lim) per row; saturated[m]: an axis was clipped.
-
-    ``raw``/``torque`` ``(M, 3)``, ``lim`` ``(M, 3)`` N·m (the env's per-axis limit).
-    """
-    for m in range(raw.shape[0]):
-        sat = False
-        for a in range(3):
-            lo = lim[m, a]
-            v = raw[m, a] * lo if normalized else raw[m, a]
-            if v > lo:
-                sat = sat or v > lo * (1 + 1e-9)
-                v = lo
-            elif v < -lo:
-                sat = sat or v < -lo * (1 + 1e-9)
-                v = -lo
-            torque[m, a] = v
-        saturated[m] = sat
 
 
 @njit(cache=True)
