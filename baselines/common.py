@@ -282,11 +282,13 @@ def _observer_update(kind, jwe, f, ua, dmh, og, dt, p1, p2):
 
 
 @njit(cache=True)
-def _fntsmc_rows(obs, Js, A, db, Minv, lim, dt, kin, reach, phi, og, law, okind, smode,
+def _fntsmc_rows(obs, Js, nptr, nidx, nw, db, Minv, lim, dt, kin, reach, phi, og, law, okind, smode,
                  init, p1, p2, v, U, S, Sig, DMH):
     """One control step of B environments; writes U, S, Σ, ΔM̂ ``(B, N, 3)`` in place.
 
-    obs ``(B,N,21)`` f64; Js ``(B,N,3,3)``; A, Minv ``(B,N,N)``; db ``(B,N)``; lim
+    obs ``(B,N,21)`` f64; Js ``(B,N,3,3)``; in-neighbours of i in CSR form: ``nidx[e, m]``,
+    weights ``nw[e, m]`` for ``nptr[e, i] ≤ m < nptr[e, i+1]`` (O(N + E) per step);
+    Minv ``(B,N,N)``; db ``(B,N)``; lim
     ``(B,3)``; kin ``(B,4)`` = k1,k2,r,g; reach ``(B,3,3)`` rows Z, β, α; phi ``(B,)``;
     og ``(B,7)`` = n1,n2,n3,nm,l1,l2,l3; init ``(B,)`` bool (cleared here); p1, p2
     observer states and v (law J memory) ``(B,N,3)``, updated in place.
@@ -313,10 +315,8 @@ def _fntsmc_rows(obs, Js, A, db, Minv, lim, dt, kin, reach, phi, og, law, okind,
         for i in range(N):
             for a in range(3):
                 acc = db[e, i] * Sig[e, i, a]
-                for j in range(N):
-                    aij = A[e, i, j]
-                    if aij != 0.0:
-                        acc -= aij * Sig[e, j, a]
+                for m in range(nptr[e, i], nptr[e, i + 1]):
+                    acc -= nw[e, m] * Sig[e, nidx[e, m], a]
                 S[e, i, a] = acc
         # reaching law on S (C, J) or on σ (D)
         for i in range(N):
@@ -339,10 +339,8 @@ def _fntsmc_rows(obs, Js, A, db, Minv, lim, dt, kin, reach, phi, og, law, okind,
             for i in range(N):
                 for a in range(3):
                     acc = Wr[i, a]
-                    for j in range(N):
-                        aij = A[e, i, j]
-                        if aij != 0.0:
-                            acc += aij * v[e, j, a]
+                    for m in range(nptr[e, i], nptr[e, i + 1]):
+                        acc += nw[e, m] * v[e, nidx[e, m], a]
                     Vn[i, a] = acc / db[e, i]
             for i in range(N):
                 for a in range(3):
@@ -397,6 +395,7 @@ class NominalBatch:
         A: ``(B, N, N)`` adjacency (``a_ij > 0``: i receives from j).
         db: ``(B, N)`` in-degree plus pinning, ``dᵢ + bᵢ`` = diag(L + B).
         Minv: ``(B, N, N)`` ``(L + B)⁻¹``, computed once per nominal model (law C).
+        nptr, nidx, nw: in-neighbour lists (CSR, padded to the largest edge count).
         lim: ``(B, 3)`` per-axis torque limit, N·m.
         dt: control period, s (common to the batch).
         scale: ``(B,)`` inertia scale c = mean eigenvalue of J* / 20 kg·m².
@@ -411,6 +410,9 @@ class NominalBatch:
     lim: NDArray
     dt: float
     scale: NDArray
+    nptr: NDArray
+    nidx: NDArray
+    nw: NDArray
 
 
 def inertia_scale(nominal: NominalModel, reference: float | None = REFERENCE_INERTIA) -> float:
@@ -443,6 +445,15 @@ def pack_nominals(nominals: NominalModel | Sequence[NominalModel], B: int | None
         raise ValueError("nominals: all models of a batch need the same num_followers and control_dt")
     c = np.ascontiguousarray
     A = np.stack([np.asarray(m.adjacency, float) for m in nominals])
+    E = max(int(np.count_nonzero(a)) for a in A)
+    nptr = np.zeros((len(A), N + 1), np.int64)
+    nidx = np.zeros((len(A), max(E, 1)), np.int64)
+    nw = np.zeros((len(A), max(E, 1)))
+    for e, a in enumerate(A):
+        rows, cols = np.nonzero(a)  # row-major order: grouped by receiving agent i
+        nptr[e, 1:] = np.cumsum(np.bincount(rows, minlength=N))
+        nidx[e, :len(cols)] = cols
+        nw[e, :len(cols)] = a[rows, cols]
     b = np.stack([np.asarray(m.pinning, float) for m in nominals])
     db = A.sum(axis=2) + b
     M = -A.copy()
@@ -459,6 +470,7 @@ def pack_nominals(nominals: NominalModel | Sequence[NominalModel], B: int | None
         lim=c(np.stack([np.asarray(m.torque_limit, float) for m in nominals])),
         dt=dt,
         scale=np.array([inertia_scale(m, reference) for m in nominals]),
+        nptr=nptr, nidx=nidx, nw=nw,
     )
 
 

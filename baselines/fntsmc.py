@@ -234,8 +234,8 @@ class FNTSMC(Policy):
         o = np.ascontiguousarray(obs, dtype=np.float64)
         if o.shape != (nb.B, nb.N, 21):
             raise ValueError(f"obs: expected shape {(nb.B, nb.N, 21)}, got {o.shape}")
-        _fntsmc_rows(o, nb.Js, nb.A, nb.db, nb.Minv, nb.lim, nb.dt, self._kin, self._reach,
-                     self._phi, self._og, self._lawk, self._okind, self._smode, self._init,
+        _fntsmc_rows(o, nb.Js, nb.nptr, nb.nidx, nb.nw, nb.db, nb.Minv, nb.lim, nb.dt,
+                     self._kin, self._reach, self._phi, self._og, self._lawk, self._okind, self._smode, self._init,
                      self._p1, self._p2, self._v, self._U, self._S, self._Sig, self._DMH)
         return self._U.copy()
 
