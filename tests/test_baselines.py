@@ -176,3 +176,33 @@ def test_reproduction_metrics_on_closed_forms():
     assert m["hf"] == pytest.approx(A / np.sqrt(2) * np.sqrt(2 / 6), rel=2e-3)
     assert m["tv"] == pytest.approx(4 * A * f * 2 / 6, rel=2e-3)
     assert m["obs_raw"] == pytest.approx(0.01) and m["obs_avg"] == pytest.approx(0.01)
+
+
+def test_reproduce_command_writes_table_and_figures(tmp_path):
+    from uav_attitude_env.cli import main
+
+    rc = main(["reproduce", "paper2022", "--out", str(tmp_path), "--seeds", "0", "--dts", "0.01",
+               "--controllers", "fntsmc,fntsmc-faithful,rfc-a", "--horizon", "6", "--jobs", "1"])
+    assert rc == 0
+    data = json.loads((tmp_path / "table.json").read_text())
+    assert {r["controller"] for r in data["rows"]} == {"fntsmc", "fntsmc-faithful", "rfc-a"}
+    assert "| paper2022 | fntsmc |" in (tmp_path / "table.md").read_text()
+    for fig in ("fig1_quaternion_errors", "fig5_lumped_disturbance", "fig6_control_torques",
+                "claim_fntsmc_vs_rfc", "claim_observer_not_finite_time"):
+        assert (tmp_path / f"paper2022_{fig}.png").stat().st_size > 1000
+
+
+@pytest.mark.slow
+def test_reproduction_matches_spec_table():
+    """Full-length SPEC (c) rows at 1 ms: times within 2 %, errors within 10x, peak within 2 %."""
+    from uav_attitude_env.reproduction import SPEC_REFERENCE, run_job, summarise
+
+    ctrls = ("fntsmc", "fntsmc-faithful", "rfc-a", "rfc-b")
+    res = [run_job({"scenario": "paper2022", "controller": c, "seed": s, "dt": 0.001})
+           for c in ctrls for s in range(5)]
+    for row in summarise(res):
+        ref = SPEC_REFERENCE[("paper2022", row["controller"], 0.001)]
+        assert row["ts"]["mean"] == pytest.approx(ref["ts"], rel=0.02)
+        assert row["ts2"]["mean"] == pytest.approx(ref["ts2"], rel=0.02)
+        assert 0.1 < row["ss"]["mean"] / ref["ss"] < 10
+        assert row["peak"]["mean"] == pytest.approx(ref["peak"], rel=0.02)
