@@ -97,6 +97,10 @@ class QuaternionPD(Policy):
                  self._init, self._p1, self._p2, self._U, self._DMH)
         return self._U.copy()
 
+    def internals_batch(self) -> dict[str, NDArray[np.float64]]:
+        """``{"dM_hat": (B, N, 3)}`` N·m when an observer is used, else ``{}``."""
+        return {"dM_hat": self._DMH.copy()} if self.observer else {}
+
     def reset(self, seed: int | None = None, nominal: NominalModel | None = None) -> None:
         super().reset(seed, nominal)
         if self.nominal is None:
