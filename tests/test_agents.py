@@ -120,6 +120,8 @@ def test_resume_continues_step_count(tmp_path):
     header = rows[0].split(",")
     steps = [float(r.split(",")[header.index("time/total_timesteps")]) for r in rows[1:]]
     assert min(steps) > first  # the count goes on from the checkpoint
+    tr = run_episode("paper2022", load_policy(ck), seed=0, max_steps=3)  # a checkpoint loads too
+    assert tr.torque.shape == (3, 4, 3)
 
 
 def test_resume_bc_continues(tmp_path):
