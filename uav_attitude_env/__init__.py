@@ -16,6 +16,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 import gymnasium
 
+from uav_attitude_env import _jit_cache  # noqa: F401  (before any kernel is defined)
 from uav_attitude_env.env import CoopAttitudeParallelEnv
 from uav_attitude_env.scenario import Scenario, list_scenarios, make_scenario
 
