@@ -37,6 +37,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from uav_attitude_env.policy import Policy
 from uav_attitude_env.scenario import NominalModel
 
 __all__ = [
@@ -508,3 +509,41 @@ def check_gain(name: str, value, *, positive: bool = True, vector: bool = False,
     if upper is not None and np.any(a >= upper):
         raise ValueError(f"gain {name!r}: must be < {upper}, got {value!r}")
     return a.copy() if vector else float(a)
+
+
+def _agent_index(name: str) -> int:
+    try:
+        return int(str(name).rsplit("_", 1)[1])
+    except (IndexError, ValueError):
+        raise ValueError(f"agent name {name!r} is not of the form 'follower_<i>'") from None
+
+
+class BatchFirstPolicy(Policy):
+    """A policy whose math is ``reset_batch``/``act_batch`` on ``(B, N, ...)`` arrays.
+
+    :meth:`reset` and :meth:`act` are the single-environment (B = 1) wrappers required by
+    :class:`~uav_attitude_env.policy.Policy`. Subclasses set ``self._nb = None`` in
+    ``__init__`` and implement ``reset_batch(nominals)`` and ``act_batch(obs)``.
+    """
+
+    _nb: NominalBatch | None = None
+
+    def reset_batch(self, nominals, B: int | None = None) -> None:
+        raise NotImplementedError
+
+    def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
+        raise NotImplementedError
+
+    def reset(self, seed: int | None = None, nominal: NominalModel | None = None) -> None:
+        super().reset(seed, nominal)
+        if self.nominal is None:
+            raise ValueError(f"{type(self).__name__}.reset: no nominal model (pass nominal=...)")
+        self.reset_batch(self.nominal)
+
+    def act(self, observations: dict[str, NDArray]) -> dict[str, NDArray[np.float64]]:
+        """Joint torques ``{agent: (3,) N·m}``; agents in ``follower_i`` row order."""
+        if self._nb is None:
+            self.reset()
+        agents = sorted(observations, key=_agent_index)
+        U = self.act_batch(np.stack([observations[a] for a in agents])[None])[0]
+        return {a: U[k] for k, a in enumerate(agents)}

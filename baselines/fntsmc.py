@@ -42,12 +42,12 @@ from numpy.typing import NDArray
 from baselines.common import (
     OBSERVERS,
     REFERENCE_INERTIA,
+    BatchFirstPolicy,
     NominalBatch,
     _fntsmc_rows,
     check_gain,
     pack_nominals,
 )
-from uav_attitude_env.policy import Policy
 from uav_attitude_env.scenario import NominalModel
 
 __all__ = ["FNTSMCGains", "FNTSMC", "LAWS"]
@@ -122,7 +122,7 @@ class FNTSMCGains:
 # --------------------------------------------------------------------------------------
 
 
-class FNTSMC(Policy):
+class FNTSMC(BatchFirstPolicy):
     """FNTSMC + NDO expert (SPEC §B.4-B.7), batch-first.
 
     Args:
@@ -244,28 +244,6 @@ class FNTSMC(Policy):
         return {"s": self._S.copy(), "sigma": self._Sig.copy(), "dM_hat": self._DMH.copy()}
 
     # ------------------------------------------------------------------ Policy API
-    def reset(self, seed: int | None = None, nominal: NominalModel | None = None) -> None:
-        super().reset(seed, nominal)
-        if self.nominal is None:
-            raise ValueError("FNTSMC.reset: no nominal model (pass nominal=...)")
-        self.reset_batch(self.nominal)
-
-    def act(self, observations: dict[str, NDArray]) -> dict[str, NDArray[np.float64]]:
-        """Joint torques ``{agent: (3,) N·m}``; agents in ``follower_i`` row order."""
-        if self._nb is None:
-            self.reset()
-        agents = sorted(observations, key=_agent_index)
-        obs = np.stack([observations[a] for a in agents])[None]
-        U = self.act_batch(obs)[0]
-        return {a: U[k] for k, a in enumerate(agents)}
-
     def internals(self) -> dict[str, NDArray[np.float64]]:
         """``{"s", "sigma", "dM_hat"}``, each ``(N, 3)``, of the last :meth:`act` call."""
         return {"s": self._S[0].copy(), "sigma": self._Sig[0].copy(), "dM_hat": self._DMH[0].copy()}
-
-
-def _agent_index(name: str) -> int:
-    try:
-        return int(str(name).rsplit("_", 1)[1])
-    except (IndexError, ValueError):
-        raise ValueError(f"agent name {name!r} is not of the form 'follower_<i>'") from None

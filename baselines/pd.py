@@ -17,19 +17,19 @@ from numpy.typing import NDArray
 from baselines.common import (
     OBSERVERS,
     REFERENCE_INERTIA,
+    BatchFirstPolicy,
     NominalBatch,
     _pd_rows,
     check_gain,
     pack_nominals,
 )
-from baselines.fntsmc import FNTSMCGains, _agent_index
-from uav_attitude_env.policy import Policy
+from baselines.fntsmc import FNTSMCGains
 from uav_attitude_env.scenario import NominalModel
 
 __all__ = ["QuaternionPD"]
 
 
-class QuaternionPD(Policy):
+class QuaternionPD(BatchFirstPolicy):
     """Quaternion PD ``u = −K_p q̃ − K_d ω̃ (− ΔM̂)`` per follower (SPEC §B.8).
 
     Args:
@@ -100,19 +100,6 @@ class QuaternionPD(Policy):
     def internals_batch(self) -> dict[str, NDArray[np.float64]]:
         """``{"dM_hat": (B, N, 3)}`` N·m when an observer is used, else ``{}``."""
         return {"dM_hat": self._DMH.copy()} if self.observer else {}
-
-    def reset(self, seed: int | None = None, nominal: NominalModel | None = None) -> None:
-        super().reset(seed, nominal)
-        if self.nominal is None:
-            raise ValueError("QuaternionPD.reset: no nominal model (pass nominal=...)")
-        self.reset_batch(self.nominal)
-
-    def act(self, observations: dict[str, NDArray]) -> dict[str, NDArray[np.float64]]:
-        if self._nb is None:
-            self.reset()
-        agents = sorted(observations, key=_agent_index)
-        U = self.act_batch(np.stack([observations[a] for a in agents])[None])[0]
-        return {a: U[k] for k, a in enumerate(agents)}
 
     def internals(self) -> dict[str, NDArray[np.float64]]:
         """``{"dM_hat": (N, 3)}`` when an observer is used, else ``{}``."""

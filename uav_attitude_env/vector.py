@@ -80,7 +80,7 @@ from numpy.typing import NDArray
 from uav_attitude_env import dynamics as _dyn
 from uav_attitude_env import quaternion as quat
 from uav_attitude_env import simulator as sim
-from uav_attitude_env.env import CoopAttitudeParallelEnv
+from uav_attitude_env.env import CoopAttitudeParallelEnv, _check_array
 from uav_attitude_env.scenario import NominalModel, Scenario
 from uav_attitude_env.task import OBS_DIM, _first_nonfinite, _scale_clip_rows, features
 
@@ -606,15 +606,6 @@ class BatchedCoopAttitude:
                 self._finished[idx] = True
         self._obs = out.obs
         return out
-
-
-def _check_array(x, shape: tuple[int, ...], name: str) -> NDArray[np.float64]:
-    a = np.asarray(x, dtype=np.float64)
-    if a.shape != shape:
-        raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name}: contains NaN or inf")
-    return a
 
 
 # --------------------------------------------------------------------------------------
