@@ -167,7 +167,10 @@ def constant_disturbance(bias, scale: float = 1.0, noise_std: float = 0.0) -> Di
     return DisturbanceModel("constant", z, z, z, b, scale, noise_std)
 
 
-def no_disturbance(num_followers: int, noise_std: float = 0.0) -> DisturbanceModel:
-    """No deterministic disturbance (optionally only held Gaussian noise)."""
+def no_disturbance(num_followers: int, scale: float = 1.0, noise_std: float = 0.0) -> DisturbanceModel:
+    """No deterministic disturbance (optionally only held Gaussian noise).
+
+    ``scale`` is accepted for a uniform signature; it multiplies zero.
+    """
     z = np.zeros((num_followers, 3, 1))
-    return DisturbanceModel("none", z, z, z, np.zeros((num_followers, 3)), 1.0, noise_std)
+    return DisturbanceModel("none", z, z, z, np.zeros((num_followers, 3)), scale, noise_std)
