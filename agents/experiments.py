@@ -25,19 +25,24 @@ _TRAIN = {"horizon": 10.0}
 
 #: name -> TrainConfig keyword arguments (``out`` and budget filled in by the driver)
 RUNS: dict[str, dict[str, Any]] = {
+    # residual on the expert: ±10 N·m authority, gated near the target, small magnitude cost
     "residual": dict(algo="ppo", mode="residual", scenario="paper2022", scenario_overrides=_TRAIN,
-                     timesteps=1_000_000, n_envs=16, residual_scale=0.1, residual_penalty=0.3,
+                     timesteps=3_000_000, n_envs=16, residual_scale=0.1, residual_penalty=0.3,
                      residual_gate=0.1, net_arch=[64, 64],
                      algo_kwargs={"n_steps": 128, "batch_size": 1024, "n_epochs": 5}),
+    # per-step gain scheduling; small exploration noise (std 0.37) and lr 1e-3 (with std 1
+    # and lr 3e-4 the deterministic policy got worse than the base gains)
     "gains": dict(algo="ppo", mode="gains", scenario="paper2022", scenario_overrides=_TRAIN,
-                  timesteps=100_000, n_envs=4, net_arch=[64, 64],
-                  algo_kwargs={"n_steps": 256, "batch_size": 256, "n_epochs": 5}),
+                  timesteps=200_000, n_envs=8, net_arch=[64, 64], log_std_init=-1.0,
+                  algo_kwargs={"n_steps": 256, "batch_size": 512, "n_epochs": 10,
+                               "gamma": 0.995, "learning_rate": 1e-3}),
     "shared": dict(algo="ppo", mode="shared", scenario="paper2022", scenario_overrides=_TRAIN,
-                   timesteps=3_000_000, n_envs=32, net_arch=[64, 64], log_std_init=-1.0,
+                   timesteps=8_000_000, n_envs=32, net_arch=[64, 64], log_std_init=-1.0,
                    algo_kwargs={"n_steps": 256, "batch_size": 4096, "n_epochs": 5}),
     "centralized": dict(algo="ppo", mode="centralized", scenario="paper2022",
                         scenario_overrides=_TRAIN, timesteps=500_000, n_envs=8, net_arch=[64, 64],
-                        log_std_init=-1.0, algo_kwargs={"n_steps": 256, "batch_size": 512, "n_epochs": 5}),
+                        log_std_init=-1.0,
+                        algo_kwargs={"n_steps": 256, "batch_size": 512, "n_epochs": 5}),
     "bc": dict(algo="ppo", mode="bc", scenario="paper2022", scenario_overrides={"horizon": 20.0},
                timesteps=6_000, n_envs=1, net_arch=[256, 256], bc_episodes=20, bc_lr=1e-3,
                bc_batch_size=256, dagger_rounds=2),
@@ -45,7 +50,8 @@ RUNS: dict[str, dict[str, Any]] = {
 
 #: suite-v1 entries the agents are scored on (all N = 4; centralised agents are tied to N)
 EVAL_ENTRIES = ("paper2022", "paper2022-tv", "inertia-30", "disturbance-x3", "saturation-15",
-                "sensor-noise")
+                "sensor-noise", "sweep-inertia-0", "sweep-inertia-10", "sweep-inertia-20",
+                "sweep-inertia-45")
 
 
 def train_runs(out: Path, names: list[str], budget: float = 1.0, progress: bool = False) -> None:
