@@ -132,3 +132,38 @@ def results_table(files: dict[str, str | Path], entries: list[str],
                 cells.append("–" if m is None else fmt.format(m["mean"]))
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def paired_comparison(make_a: Any, make_b: Any, entry: str = "paper2022", suite: str = "v1",
+                      split: str = "test", metrics: tuple[str, ...] = ("settling_time", "itae",
+                                                                       "control_energy", "chatter",
+                                                                       "steady_state_error_deg"),
+                      ) -> dict[str, dict[str, float]]:
+    """Per-seed paired differences ``a − b`` of episode metrics on one suite entry.
+
+    ``make_a``/``make_b`` build fresh policies. Returns ``{metric: {"mean_a", "mean_b",
+    "mean_diff", "wins_a", "n"}}`` where ``wins_a`` counts seeds with ``a < b`` (all these
+    metrics are lower-is-better).
+    """
+    from uav_attitude_env.env import CoopAttitudeParallelEnv
+    from uav_attitude_env.evaluation.metrics import episode_metrics
+    from uav_attitude_env.evaluation.suite import get_suite
+    from uav_attitude_env.rollout import run_episode
+
+    s = get_suite(suite)
+    e = s.entry(entry)
+    scen = e.build()
+    rows = []
+    for seed in s.seeds(entry, split=split):
+        ma = episode_metrics(run_episode(CoopAttitudeParallelEnv(scen), make_a(), seed=seed),
+                             dict(s.metric_params))
+        mb = episode_metrics(run_episode(CoopAttitudeParallelEnv(scen), make_b(), seed=seed),
+                             dict(s.metric_params))
+        rows.append((ma, mb))
+    out: dict[str, dict[str, float]] = {}
+    for m in metrics:
+        a = np.array([r[0][m] for r in rows])
+        b = np.array([r[1][m] for r in rows])
+        out[m] = {"mean_a": float(a.mean()), "mean_b": float(b.mean()),
+                  "mean_diff": float((a - b).mean()), "wins_a": int((a < b).sum()), "n": len(a)}
+    return out

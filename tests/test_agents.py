@@ -124,6 +124,19 @@ def test_resume_continues_step_count(tmp_path):
     assert tr.torque.shape == (3, 4, 3)
 
 
+def test_learning_curve_report_reads_all_segments(tmp_path):
+    from agents.report import plot_learning_curves, read_progress
+
+    cfg = _cfg(tmp_path, "shared")
+    train(cfg, progress=False)
+    train(_cfg(tmp_path, "shared", timesteps=1024), resume=True, progress=False)
+    prog = read_progress(cfg.out)
+    steps = prog["time/total_timesteps"]
+    assert steps.max() >= 1024 and np.all(np.diff(steps) >= 0)
+    png = plot_learning_curves({"shared": cfg.out}, tmp_path / "lc.png", {"expert": -1.0})
+    assert png.stat().st_size > 1000
+
+
 def test_resume_bc_continues(tmp_path):
     cfg = _cfg(tmp_path, "bc", timesteps=100, checkpoint_freq=50)
     train(cfg, progress=False)
