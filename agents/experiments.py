@@ -98,8 +98,11 @@ def main(argv: list[str] | None = None) -> int:
         train_runs(out, names, args.budget, args.progress)
     if args.evaluate:
         evaluate_runs(out, names, args.workers)
-    (out / "experiments.json").write_text(json.dumps({"runs": {n: RUNS[n] for n in names},
-                                                      "budget": args.budget}, indent=2))
+    rec = out / "experiments.json"
+    old = json.loads(rec.read_text()) if rec.exists() else {"runs": {}}
+    if not args.no_train:
+        old["runs"].update({n: {**RUNS[n], "budget": args.budget} for n in names})
+    rec.write_text(json.dumps(old, indent=2))
     return 0
 
 

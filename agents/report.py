@@ -75,7 +75,7 @@ def plot_learning_curves(runs: dict[str, str | Path], out_png: str | Path,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 4.5))
+    fig, (ax, zx, bx) = plt.subplots(1, 3, figsize=(17, 4.8))
     for label, d in runs.items():
         cfg = json.loads((Path(d) / "config.json").read_text())
         prog = read_progress(d)
@@ -90,18 +90,27 @@ def plot_learning_curves(runs: dict[str, str | Path], out_png: str | Path,
             continue
         per, summed = _run_scale(cfg, num_followers)
         m = np.isfinite(prog["rollout/ep_rew_mean"])
-        ax.plot(prog["time/total_timesteps"][m] / per, prog["rollout/ep_rew_mean"][m] / summed,
-                label=label)
+        x = prog["time/total_timesteps"][m] / per
+        y = prog["rollout/ep_rew_mean"][m] / summed
+        ax.plot(x, y, label=label)
+        if cfg["mode"] in ("residual", "gains"):
+            zx.plot(x, y, label=label)
     for label, v in (references or {}).items():
-        ax.axhline(v, ls=":", color="k" if "expert" in label else "grey", label=label)
-    ax.set_xlabel("joint control steps (all followers advance together)")
-    ax.set_ylabel("episode return per follower (train episodes)")
+        for a in (ax, zx):
+            a.axhline(v, ls=":", color="k" if "expert" in label else "grey", label=label)
+    for a in (ax, zx):
+        a.set_xlabel("joint control steps (all followers advance together)")
+        a.set_ylabel("episode return per follower (training episodes)")
+        a.legend(fontsize=7)
     ax.set_yscale("symlog", linthresh=1.0)
-    ax.legend(fontsize=7)
     ax.set_title(title or "RL learning curves")
+    exp = [v for k, v in (references or {}).items() if "expert" in k]
+    if exp:
+        zx.set_ylim(exp[0] * 1.25, exp[0] * 0.55)
+    zx.set_title("expert-based agents (zoom, linear)")
     bx.set_xlabel("gradient steps")
     bx.set_ylabel("MSE of normalised torque")
-    bx.set_title("behaviour cloning")
+    bx.set_title("behaviour cloning (+ DAgger data at the phase ends)")
     if bx.lines:
         bx.legend(fontsize=7)
     fig.tight_layout()
