@@ -176,3 +176,38 @@ def paired_comparison(make_a: Any, make_b: Any, entry: str = "paper2022", suite:
         out[m] = {"mean_a": float(a.mean()), "mean_b": float(b.mean()),
                   "mean_diff": float((a - b).mean()), "wins_a": int((a < b).sum()), "n": len(a)}
     return out
+
+
+def plot_metric_bars(files: dict[str, str | Path], entries: list[str], metrics: list[str],
+                     out_png: str | Path, log: tuple[str, ...] = ()) -> Path:
+    """Grouped bars (mean with 95 % CI) of ``metrics`` per suite entry, one bar per policy."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    loaded = {k: json.loads(Path(v).read_text()) for k, v in files.items()}
+    fig, axs = plt.subplots(len(metrics), 1, figsize=(12, 2.8 * len(metrics)), squeeze=False)
+    w = 0.8 / max(1, len(loaded))
+    x = np.arange(len(entries))
+    for ax, metric in zip(axs[:, 0], metrics):
+        for j, (name, res) in enumerate(loaded.items()):
+            mean, lo, hi = [], [], []
+            for e in entries:
+                m = res["entries"].get(e, {}).get("metrics", {}).get(metric)
+                mean.append(np.nan if m is None else m["mean"])
+                lo.append(np.nan if m is None else m["mean"] - m["ci95"][0])
+                hi.append(np.nan if m is None else m["ci95"][1] - m["mean"])
+            ax.bar(x + (j - (len(loaded) - 1) / 2) * w, mean, w, yerr=[lo, hi], label=name,
+                   capsize=2)
+        ax.set_xticks(x, entries, fontsize=8)
+        ax.set_ylabel(metric)
+        if metric in log:
+            ax.set_yscale("log")
+    axs[0, 0].legend(fontsize=7, ncol=len(loaded), loc="lower right", bbox_to_anchor=(1.0, 1.0))
+    fig.tight_layout()
+    out_png = Path(out_png)
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, dpi=100)
+    plt.close(fig)
+    return out_png
