@@ -358,25 +358,26 @@ def test_load_policy_errors(tmp_path):
 # ----------------------------------------------------------------------------- learning
 @pytest.mark.slow
 def test_short_residual_and_ppo_runs_beat_zero_policy(tmp_path):
-    """A short residual run keeps the expert's quality; a short shared-PPO run beats zero."""
+    """Short runs with the configs of agents.experiments: the residual agent keeps the
+    expert's return (within 5 %) and shared PPO beats the zero policy on paper2022."""
+    from agents.experiments import RUNS
     from uav_attitude_env.policy import ZeroPolicy
 
     seeds = (0, 1, 2)
-    ret = {}
-    for name, pol in [("zero", ZeroPolicy())]:
-        ret[name] = np.mean([run_episode("paper2022", pol, seed=s, horizon=10.0).rewards.sum()
-                             for s in seeds])
-    res = _cfg(tmp_path, "residual", timesteps=40_000, n_envs=4,
-               scenario_overrides={"horizon": 10.0},
-               algo_kwargs={"n_steps": 256, "batch_size": 256, "n_epochs": 5}, net_arch=[64, 64])
+
+    def ret(make):
+        return np.mean([run_episode("paper2022", make(), seed=s, horizon=10.0).rewards.sum(0).mean()
+                        for s in seeds])
+
+    r_zero = ret(ZeroPolicy)
+    r_expert = ret(lambda: make_baseline("fntsmc"))
+    res = TrainConfig(**{**RUNS["residual"], "timesteps": 1_000_000, "out": str(tmp_path / "res"),
+                         "checkpoint_freq": 1_000_000})
     train(res, progress=False)
-    sh = _cfg(tmp_path, "shared", timesteps=200_000, n_envs=8,
-              scenario_overrides={"horizon": 10.0},
-              algo_kwargs={"n_steps": 256, "batch_size": 512, "n_epochs": 5}, net_arch=[64, 64])
+    sh = TrainConfig(**{**RUNS["shared"], "timesteps": 3_000_000, "out": str(tmp_path / "sh"),
+                        "checkpoint_freq": 3_000_000})
     train(sh, progress=False)
-    for name, out in (("residual", res.out), ("shared", sh.out)):
-        pol = load_policy(out)
-        ret[name] = np.mean([run_episode("paper2022", pol, seed=s, horizon=10.0).rewards.sum()
-                             for s in seeds])
-    assert ret["residual"] > ret["zero"]
-    assert ret["shared"] > ret["zero"]
+    r_res = ret(lambda: load_policy(res.out))
+    r_sh = ret(lambda: load_policy(sh.out))
+    assert r_res > r_zero and r_res >= 1.05 * r_expert  # returns are negative
+    assert r_sh > r_zero
