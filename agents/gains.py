@@ -14,8 +14,7 @@ reproduces the expert bit for bit.
 **Schedule: per step.** Gains are applied at every control step before the expert acts
 (gain scheduling), and the observer state is carried over unchanged (it does not depend
 on the surface or reaching gains). This is the finer of the two choices the issue
-allows; a per-episode choice is the special case of a constant action. The closest
-research code (adaptive-gain SMC tuned by RL) tunes per step as well.
+allows; a per-episode choice is the special case of a constant action.
 
 The training env is :class:`GainEnv`, a centralised Gymnasium env (one team-wide gain
 vector per step; observation = the followers' observations concatenated), and
