@@ -43,6 +43,12 @@ RUNS: dict[str, dict[str, Any]] = {
                         scenario_overrides=_TRAIN, timesteps=500_000, n_envs=8, net_arch=[64, 64],
                         log_std_init=-1.0,
                         algo_kwargs={"n_steps": 256, "batch_size": 512, "n_epochs": 5}),
+    "centralized-sac": dict(algo="sac", mode="centralized", scenario="paper2022",
+                            scenario_overrides=_TRAIN, timesteps=120_000, n_envs=4,
+                            net_arch=[256, 256],
+                            algo_kwargs={"learning_starts": 2000, "buffer_size": 300_000,
+                                         "batch_size": 256, "train_freq": 1,
+                                         "gradient_steps": 1}),
     "bc": dict(algo="ppo", mode="bc", scenario="paper2022", scenario_overrides={"horizon": 20.0},
                timesteps=6_000, n_envs=1, net_arch=[256, 256], bc_episodes=20, bc_lr=1e-3,
                bc_batch_size=256, dagger_rounds=2),
@@ -63,7 +69,8 @@ def train_runs(out: Path, names: list[str], budget: float = 1.0, progress: bool 
         kw["timesteps"] = max(1, int(kw["timesteps"] * budget))
         kw["checkpoint_freq"] = max(1, kw["timesteps"] // 4)
         kw["out"] = str(out / name)
-        kw["policy_id"] = f"{name}-{kw['algo']}" if name != "bc" else "bc-dagger"
+        kw["policy_id"] = {"bc": "bc-dagger", "centralized-sac": "centralized-sac"}.get(
+            name, f"{name}-{kw['algo']}")
         t0 = time.time()
         train(TrainConfig(**kw), progress=progress)
         print(f"{name}: trained {kw['timesteps']} steps in {time.time() - t0:.0f} s", flush=True)
