@@ -44,6 +44,10 @@ DEFAULT_GAIN_BOUNDS: dict[str, float] = {"k1": 3.0, "k2": 3.0, "z": 3.0, "beta":
                                          "alpha": 3.0}
 
 
+#: gains whose change only touches the surface / reaching-law arrays of the expert
+_FAST_GAINS = frozenset({"k1", "k2", "z", "beta", "alpha", "phi"})
+
+
 class GainSchedule:
     """Maps actions to FNTSMC gains and applies them to a live expert.
 
@@ -73,26 +77,53 @@ class GainSchedule:
         self.log_ratio = np.log(np.array([bounds[k] for k in self.names], dtype=np.float64))
         self.bounds = bounds
         self.base = expert.gains
+        self.current: dict[str, Any] = {}
+        self._base_arrays: tuple | None = None
 
     @property
     def dim(self) -> int:
         return len(self.names)
 
+    def _mult(self, action: NDArray) -> NDArray[np.float64]:
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(self.dim), -1.0, 1.0)
+        return np.exp(a * self.log_ratio)
+
     def gains_for(self, action: NDArray) -> dict[str, Any]:
         """Gains (``{name: value}``) for an action in [−1, 1]^K."""
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(self.dim), -1.0, 1.0)
-        mult = np.exp(a * self.log_ratio)
-        return {k: getattr(self.base, k) * m for k, m in zip(self.names, mult)}
+        return {k: getattr(self.base, k) * m for k, m in zip(self.names, self._mult(action))}
 
     def apply(self, action: NDArray) -> None:
-        """Set the expert's gains for this step, keeping its observer and law-J memory."""
+        """Set the expert's gains for this step, keeping its observer and law-J memory.
+
+        ``expert.gains`` keeps the base gains; :attr:`current` holds the applied ones.
+        """
         e = self.expert
-        new = dataclasses.replace(self.base, **self.gains_for(action))
         if e._nb is None or e.nominal is None:
             raise RuntimeError("GainSchedule.apply before the expert was reset with a nominal model")
+        self.current = self.gains_for(action)
+        if set(self.names) <= _FAST_GAINS:
+            # The effective (scaled) surface and reaching-law gains are linear in each of
+            # these gains (similarity law of baselines.fntsmc), so scale the base arrays.
+            # A new episode (reset_batch → new NominalBatch) starts from the base gains,
+            # because this path never changes expert.gains: cache those arrays then.
+            if self._base_arrays is None or self._base_arrays[0] is not e._nb:
+                self._base_arrays = (e._nb, e._kin.copy(), e._reach.copy(), e._phi.copy())
+            _, kin, reach, phi = self._base_arrays
+            kin, reach, phi = kin.copy(), reach.copy(), phi.copy()
+            m = dict(zip(self.names, self._mult(action)))
+            for k, col in (("k1", 0), ("k2", 1)):
+                if k in m:
+                    kin[:, col] *= m[k]
+            for k, row in (("z", 0), ("beta", 1), ("alpha", 2)):
+                if k in m:
+                    reach[:, row, :] *= m[k]
+            if "phi" in m:
+                phi *= m["phi"]
+            e._kin, e._reach, e._phi = kin, reach, phi
+            return
         keep = {k: getattr(e, k).copy() for k in ("_p1", "_p2", "_v", "_init")}
-        e.gains = new
-        e.reset_batch(e.nominal)  # recomputes the scaled gain arrays; state restored below
+        e.gains = dataclasses.replace(self.base, **self.current)
+        e.reset_batch(e.nominal)  # recomputes every scaled gain array; state restored below
         for k, v in keep.items():
             setattr(e, k, v)
 

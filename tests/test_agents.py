@@ -15,7 +15,7 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
 
 from agents import load_policy  # noqa: E402
-from agents.gains import GainEnv, GainPolicy  # noqa: E402
+from agents.gains import GainEnv, GainPolicy, GainSchedule  # noqa: E402
 from agents.residual import (  # noqa: E402
     ResidualParallelEnv,
     ResidualPolicy,
@@ -210,7 +210,22 @@ def test_gain_action_changes_gains_within_bounds():
     _, _, _, _, info = env.step(np.array([1.0, -1.0], np.float32))
     assert info["gains"]["k1"] == pytest.approx(2.0)  # paper k1 = 1
     assert np.allclose(info["gains"]["beta"], 0.2 / 4.0)
-    assert env.expert.gains.k1 == pytest.approx(2.0)
+    assert env.schedule.current["k1"] == pytest.approx(2.0)
+    # the fast path (scaled arrays) gives the controller that the scaled gains define
+    from baselines import FNTSMC
+
+    ref = FNTSMC(env.par.nominal_model, k1=2.0, beta=0.05)
+    ref.reset(0, env.par.nominal_model)
+    e = make_expert("fntsmc")
+    e.reset(0, env.par.nominal_model)
+    sched = GainSchedule(e, {"k1": 2.0, "beta": 4.0})
+    obs, _ = env.par.reset(seed=1)
+    for _ in range(3):
+        sched.apply(np.array([1.0, -1.0]))
+        u, u_ref = e.act(obs), ref.act(obs)
+        for a in u:
+            np.testing.assert_allclose(u[a], u_ref[a], rtol=1e-12, atol=1e-12)
+        obs, *_ = env.par.step({a: np.clip(u[a] / 100.0, -1, 1) for a in u})
     with pytest.raises(ValueError, match="unknown gain"):
         GainEnv("paper2022", bounds={"kappa": 2.0})
 
