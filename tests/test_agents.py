@@ -82,6 +82,18 @@ def test_train_save_load_evaluate(tmp_path, mode, algo):
         assert np.all(np.abs(tr.actions) <= 1.0 + 1e-6)
 
 
+def test_evaluation_suite_scores_a_saved_agent(tmp_path):
+    from uav_attitude_env.evaluation.runner import evaluate
+
+    train(_cfg(tmp_path, "residual"), progress=False)
+    res = evaluate(str(tmp_path / "ppo-residual" / "model.zip"), "v1", split="train",
+                   entries=["paper2022"], progress=False, max_steps=10)
+    assert res["policy"]["policy_id"] == "ppo-residual"
+    m = res["entries"]["paper2022"]["metrics"]
+    assert m["peak_torque"]["n"] == len(res["entries"]["paper2022"]["seeds"])
+    assert m["peak_torque"]["mean"] > 0
+
+
 def test_shared_policy_runs_for_other_n(tmp_path):
     train(_cfg(tmp_path, "shared"), progress=False)
     pol = load_policy(tmp_path / "ppo-shared")
