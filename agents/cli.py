@@ -50,8 +50,9 @@ def _cli(args: argparse.Namespace) -> int:
         kw["gain_bounds"] = args.gain_bounds
     try:
         cfg = TrainConfig(**kw)
-        model = train(cfg, resume=args.resume, progress=not args.no_progress)
-    except (ValueError, FileNotFoundError) as e:
+        model = train(cfg, resume=args.resume, progress=not args.no_progress,
+                      overwrite=args.overwrite)
+    except (ValueError, FileNotFoundError, FileExistsError) as e:
         print(f"uav-attitude train: error: {e}", file=sys.stderr)
         return 2
     print(f"trained {cfg.algo}/{cfg.mode} for {int(model.num_timesteps)} steps -> "
@@ -97,5 +98,7 @@ def register(sub: Any) -> None:
     p.add_argument("--policy-id", default=None)
     p.add_argument("--resume", nargs="?", const="latest", default=None,
                    help="continue from OUT's latest checkpoint, or from the given one")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an earlier run in OUT (default: refuse)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cli)

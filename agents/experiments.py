@@ -72,7 +72,7 @@ def train_runs(out: Path, names: list[str], budget: float = 1.0, progress: bool 
         kw["policy_id"] = {"bc": "bc-dagger", "centralized-sac": "centralized-sac"}.get(
             name, f"{name}-{kw['algo']}")
         t0 = time.time()
-        train(TrainConfig(**kw), progress=progress)
+        train(TrainConfig(**kw), progress=progress, overwrite=True)
         print(f"{name}: trained {kw['timesteps']} steps in {time.time() - t0:.0f} s", flush=True)
 
 

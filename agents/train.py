@@ -408,7 +408,23 @@ def _check_resume_config(cfg: TrainConfig) -> None:
                              f"not {getattr(cfg, key)!r}")
 
 
-def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: bool = True):
+def _prepare_out(cfg: TrainConfig, overwrite: bool) -> None:
+    out = Path(cfg.out)
+    if not (out / "config.json").exists():
+        return
+    if not overwrite:
+        raise FileExistsError(f"{out} already holds a training run (config.json); use "
+                              "resume to continue it, overwrite to replace it, or another out")
+    import shutil
+
+    for name in ("checkpoints", "logs"):
+        shutil.rmtree(out / name, ignore_errors=True)
+    for name in ("model.zip", "config.json", "bc_summary.json"):
+        (out / name).unlink(missing_ok=True)
+
+
+def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: bool = True,
+          overwrite: bool = False):
     """Train (or resume) an agent; returns the SB3 model. See the module docstring.
 
     Args:
@@ -416,8 +432,11 @@ def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: b
         resume: None/False (new run), True/``"latest"`` (latest checkpoint in
             ``cfg.out``), or a checkpoint path.
         progress: show a tqdm progress bar.
+        overwrite: a new run may replace an earlier run in ``cfg.out`` (its checkpoints,
+            logs, model and config are deleted; a BC ``expert_data`` directory is kept).
 
     Raises:
+        FileExistsError: a new run into a directory that holds one, without ``overwrite``.
         FileNotFoundError: resume from a missing checkpoint.
         ValueError: a checkpoint whose spaces do not match the scenario/mode, a seed that
             is a suite test seed, or a bad config.
@@ -428,6 +447,8 @@ def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: b
     ckpt = _resolve_resume(cfg, resume)
     if ckpt is not None:
         _check_resume_config(cfg)
+    else:
+        _prepare_out(cfg, overwrite)
     with _training_context():
         if cfg.mode == "bc":
             from agents.bc import train_bc

@@ -343,6 +343,17 @@ def test_cli_rejects_unknown_algo_and_mode(tmp_path):
             main(["train", *args, "--out", str(tmp_path / "x")])
 
 
+def test_new_run_refuses_to_mix_with_an_old_one(tmp_path):
+    cfg = _cfg(tmp_path, "centralized")
+    train(cfg, progress=False)
+    with pytest.raises(FileExistsError, match="already holds a training run"):
+        train(cfg, progress=False)
+    train(_cfg(tmp_path, "centralized", timesteps=128, checkpoint_freq=64), progress=False,
+          overwrite=True)
+    names = sorted(p.name for p in (tmp_path / "ppo-centralized" / "checkpoints").iterdir())
+    assert names == ["model_128_steps.zip", "model_64_steps.zip"]  # old checkpoints removed
+
+
 def test_resume_from_missing_checkpoint(tmp_path):
     cfg = _cfg(tmp_path, "centralized")
     with pytest.raises(FileNotFoundError, match="no checkpoint found"):
