@@ -149,6 +149,27 @@ def test_learning_curve_report_reads_all_segments(tmp_path):
     assert png.stat().st_size > 1000
 
 
+def test_bc_from_a_native_dataset(tmp_path):
+    from uav_attitude_env.data.generate import generate_native
+
+    data = tmp_path / "data"
+    generate_native("fntsmc", "paper2022", 2, data, overrides=dict(SHORT), progress=False)
+    cfg = _cfg(tmp_path, "bc", timesteps=50, dataset=str(data))
+    train(cfg, progress=False)
+    saved = json.loads((tmp_path / "ppo-bc" / "config.json").read_text())
+    assert saved["dataset"] == str(data) and saved["dataset_transitions"] == 2 * 50
+    assert not (tmp_path / "ppo-bc" / "expert_data").exists()
+    # a dataset of another N does not fit the scenario
+    data3 = tmp_path / "data3"
+    generate_native("fntsmc", "paper2022", 1, data3, overrides={**SHORT, "num_followers": 3},
+                    progress=False)
+    with pytest.raises(ValueError, match="dataset .* expected \\(84,\\)"):
+        train(_cfg(tmp_path, "bc", out=str(tmp_path / "bc3"), dataset=str(data3)), progress=False)
+    with pytest.raises(FileNotFoundError, match="not a native dataset"):
+        train(_cfg(tmp_path, "bc", out=str(tmp_path / "bc4"), dataset=str(tmp_path)),
+              progress=False)
+
+
 def test_resume_bc_continues(tmp_path):
     cfg = _cfg(tmp_path, "bc", timesteps=100, checkpoint_freq=50)
     train(cfg, progress=False)
