@@ -357,7 +357,12 @@ def test_unknown_algo_mode_layout():
 
 
 def test_cli_rejects_unknown_algo_and_mode(tmp_path):
+    import agents.cli
+    import agents.train
     from uav_attitude_env.cli import main
+
+    assert agents.cli._MODES == agents.train.MODES  # the light CLI copy stays in sync
+    assert agents.cli._ALGOS == agents.train.ALGO_NAMES
 
     for args in (["--algo", "a2c"], ["--mode", "imitation"]):
         with pytest.raises(SystemExit):
