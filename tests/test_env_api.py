@@ -43,7 +43,7 @@ NAMES = list_scenarios()
 STEP_INFO_KEYS = {"attitude", "angular_velocity", "torque", "attitude_error_deg", "disturbance",
                   "lumped_disturbance", "saturated", "reward_terms", "t"}
 RESET_INFO_KEYS = {"attitude", "angular_velocity", "attitude_error_deg", "t"}
-REWARD_TERMS = {"attitude", "rate", "effort", "disagreement"}
+REWARD_TERMS = {"attitude", "rate", "effort", "disagreement", "divergence"}
 # PettingZoo's api tests call reset(options={"options": 1}); the env ignores unknown option
 # keys with this warning (it raises for malformed known keys).
 EXPECTED_OPTIONS_WARNING = "ignoring unknown key(s) ['options']"
@@ -399,6 +399,34 @@ def test_termination_on_divergence():
     env.reset(seed=0)
     _, _, term, _, _ = env.step(_zeros(env))
     assert not any(term.values())
+
+
+def test_divergence_is_charged_the_rest_of_the_horizon():
+    """On the diverging step each follower pays w_div·π²·(horizon − t) on top of the step
+    cost, so ending early can never beat staying at a 180° error (closed form)."""
+    from uav_attitude_env.scenario import RewardWeights
+
+    W = np.zeros((4, 3))
+    W[2] = [0.0, 12.0, 0.0]  # above max_rate = 10 rad/s
+    for wdiv in (1.0, 0.0, 2.5):
+        w = RewardWeights(divergence=wdiv)
+        env = U.parallel_env("paper2022", reward_weights=w, horizon=5.0)
+        env.reset(seed=0, options={"angular_velocity": W})
+        _, rew, term, _, infos = env.step(_zeros(env))
+        assert all(term.values())
+        dt = env.scenario.control_dt
+        charge = np.pi**2 * (5.0 - dt)
+        for a in env.possible_agents:
+            rt = infos[a]["reward_terms"]
+            assert rt["divergence"] == pytest.approx(charge, rel=1e-12)
+            step_cost = dt * (w.attitude * rt["attitude"] + w.rate * rt["rate"]
+                              + w.effort * rt["effort"] + w.disagreement * rt["disagreement"])
+            assert rew[a] == pytest.approx(-step_cost - wdiv * charge, rel=1e-12)
+    # no charge on an ordinary step
+    env = U.parallel_env("paper2022")
+    env.reset(seed=0)
+    _, _, _, _, infos = env.step(_zeros(env))
+    assert all(infos[a]["reward_terms"]["divergence"] == 0.0 for a in env.possible_agents)
 
 
 def test_termination_on_non_finite_state():

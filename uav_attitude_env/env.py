@@ -18,7 +18,7 @@ from pettingzoo import ParallelEnv
 from uav_attitude_env import quaternion as quat
 from uav_attitude_env import simulator as sim
 from uav_attitude_env.scenario import NominalModel, Scenario, make_scenario
-from uav_attitude_env.task import _first_nonfinite, _scale_clip_rows
+from uav_attitude_env.task import _first_nonfinite, _scale_clip_rows, _shell_rows
 
 __all__ = ["CoopAttitudeParallelEnv", "ActionMode"]
 
@@ -65,7 +65,9 @@ class CoopAttitudeParallelEnv(ParallelEnv):
     **Rewards.** ``r_i = −control_dt · Σ_k w_k c_k`` with named costs (weights in
     ``scenario.reward_weights``): ``attitude = θ_i²`` (rad², error angle),
     ``rate = ‖ω̃_i‖²``, ``effort = ‖u_i/u_max‖²``, ``disagreement = Σ_j a_ij θ_ij²``.
-    The unweighted terms are in ``infos[agent]["reward_terms"]``.
+    The unweighted terms are in ``infos[agent]["reward_terms"]``. On the step an episode
+    diverges, each follower is also charged ``w_divergence · π² · (horizon − t)`` (term
+    ``divergence``): the attitude cost of a 180° error for the rest of the horizon.
 
     **Starting state.** ``scenario.initial_state`` (SPEC §B.9: ZYX Euler angles uniform in
     ±60°, rates uniform in ±0.1 rad/s for ``paper2022``), hemisphere chosen so
@@ -190,11 +192,12 @@ class CoopAttitudeParallelEnv(ParallelEnv):
                 W0 = _check_array(options["angular_velocity"], (n, 3), "options['angular_velocity']")
         self._params = sim.episode_params([self.scenario])
         self._lim_rows = np.ascontiguousarray(np.broadcast_to(self.scenario.torque_limit, (n, 3)))
+        self._lim1 = self.scenario.torque_limit[None].copy()
         w = self.scenario.reward_weights
         self._wvec = np.array([w.attitude, w.rate, w.disagreement])
         self._state = sim.initial_state([self.scenario], Q0[None], W0[None])
         self.agents = list(self.possible_agents)
-        obs, _ = self._observe()
+        obs = self._observe()
         self._history = [self._error_deg(self._state)] if self.render_mode else []
         infos = {
             a: {
@@ -208,20 +211,22 @@ class CoopAttitudeParallelEnv(ParallelEnv):
         }
         return {a: obs[i] for i, a in enumerate(self.agents)}, infos
 
-    def _observe(self, obs=None, cost=None):
-        """float32 observations of the current state (noisy if sensor noise is on)."""
-        p, s = self._params, self._state
+    def _measured_obs(self, obs: NDArray) -> NDArray:
+        """Observations ``(1, N, 21)`` float64 of the measured state (sensor noise, if any)."""
         noise = self.scenario.sensor_noise
-        if obs is None:
-            obs, cost = sim.observe(p, s)
-        if noise.active:
-            Qm = quat.multiply(s.Q, quat.exp_rotvec(self._rng.normal(0.0, noise.attitude_std, s.W.shape)))
-            Wm = s.W + self._rng.normal(0.0, noise.rate_std, s.W.shape)
-            obs, _ = sim.observe(p, s, Qm, Wm)
-        obs32 = obs[0].astype(np.float32)
+        if not noise.active:
+            return obs
+        p, s = self._params, self._state
+        Qm = quat.multiply(s.Q, quat.exp_rotvec(self._rng.normal(0.0, noise.attitude_std, s.W.shape)))
+        Wm = s.W + self._rng.normal(0.0, noise.rate_std, s.W.shape)
+        return sim.observe(p, s, Qm, Wm)[0]
+
+    def _observe(self) -> NDArray[np.float32]:
+        """float32 observations ``(N, 21)`` of the current state, clipped to the space."""
+        obs32 = self._measured_obs(sim.observe(self._params, self._state)[0])[0].astype(np.float32)
         np.minimum(obs32, self._obs_high, out=obs32)
         np.maximum(obs32, -self._obs_high, out=obs32)
-        return obs32, cost
+        return obs32
 
     def torque_from_actions(self, actions: dict[str, Any]) -> tuple[NDArray, NDArray]:
         """Validate an action dict and return ``(torque (N,3) N·m, saturated (N,) bool)``."""
@@ -271,21 +276,24 @@ class CoopAttitudeParallelEnv(ParallelEnv):
             noise = self._rng.normal(0.0, p.noise_std[0], (1, self.num_followers, 3))
         self._state, res = sim.step(p, s, torque[None], noise)
         s = self._state
-        obs, cost = self._observe(res.obs, res.cost)
+        obs64 = self._measured_obs(res.obs)
+        n = self.num_followers
+        obs32 = np.empty((1, n, 21), dtype=np.float32)
+        reward, effort, err = np.empty((1, n)), np.empty((1, n)), np.empty((1, n))
+        team, div = np.empty(1), np.empty(1)
+        term, trunc = np.empty(1, dtype=np.bool_), np.empty(1, dtype=np.bool_)
         w = scen.reward_weights
-        tn = torque / scen.torque_limit
-        effort = (tn * tn).sum(axis=1)
-        c = cost[0]
-        reward = (c @ self._wvec + w.effort * effort) * -scen.control_dt
-        # NaN propagates through max/sum, so "not <=" also catches non-finite states
-        diverged = not (np.abs(s.W).max() <= scen.max_rate and np.isfinite(s.Q.sum()))
-        truncated = bool(s.k[0] >= scen.num_steps) and not diverged
-        err_deg = np.sqrt(c[:, 0]) * (180.0 / np.pi)
+        _shell_rows(obs64, res.cost, res.cost @ self._wvec, torque[None], self._lim1, s.Q, s.W,
+                    s.k, w.effort, w.divergence, scen.control_dt, scen.max_rate, scen.num_steps,
+                    self._obs_high, obs32, reward, effort, err, team, term, trunc, div)
+        obs, c, reward, effort, err_deg = obs32[0], res.cost[0], reward[0], effort[0], err[0]
+        diverged, truncated = bool(term[0]), bool(trunc[0])
         if self.render_mode:
             self._history.append(err_deg)
         t = float(s.t[0])
         agents = self.agents
         cl, el, dl, sl = c.tolist(), effort.tolist(), err_deg.tolist(), saturated.tolist()
+        dv = float(div[0])
         infos = {}
         for i, a in enumerate(agents):
             ci = cl[i]
@@ -298,7 +306,7 @@ class CoopAttitudeParallelEnv(ParallelEnv):
                 "lumped_disturbance": res.lumped[0, i],
                 "saturated": sl[i],
                 "reward_terms": {"attitude": ci[0], "rate": ci[1], "effort": el[i],
-                                 "disagreement": ci[2]},
+                                 "disagreement": ci[2], "divergence": dv},
                 "t": t,
             }
         observations = {a: obs[i] for i, a in enumerate(agents)}

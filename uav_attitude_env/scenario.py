@@ -163,12 +163,15 @@ class RewardWeights:
     Terms per follower i: ``attitude = θ_i²`` (rad², error angle to the leader),
     ``rate = ‖ω̃_i‖²`` (rad²/s²), ``effort = ‖u_i / u_max‖²`` (dimensionless),
     ``disagreement = Σ_j a_ij θ_ij²`` (rad², relative angle to in-neighbours).
+    ``divergence`` weights the one-off charge ``π²·(horizon − t)`` (rad²·s) on the step an
+    episode diverges: the attitude cost of a 180° error for the rest of the horizon.
     """
 
     attitude: float = 1.0
     rate: float = 0.1
     effort: float = 0.01
     disagreement: float = 0.1
+    divergence: float = 1.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

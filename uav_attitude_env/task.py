@@ -22,7 +22,9 @@ index    meaning                                              frame         unit
 Reward terms (costs ≥ 0) of follower *i*, weighted by :class:`RewardWeights` and combined
 as ``r_i = −control_dt · Σ_k w_k c_k`` so that returns do not depend on the control rate:
 ``attitude = θ_i²``, ``rate = ‖ω̃_i‖²``, ``effort = ‖u_i / u_max‖²``,
-``disagreement = Σ_j a_ij θ_ij²``.
+``disagreement = Σ_j a_ij θ_ij²``. On divergence each follower is also charged
+``w_divergence · π² · (horizon − t)``, the attitude cost of a 180° error for the rest of the
+episode, so that ending an episode early never pays.
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ OBS_SLICES: dict[str, slice] = {
     "pinning": slice(19, 20),
     "in_degree": slice(20, 21),
 }
-REWARD_TERMS = ("attitude", "rate", "effort", "disagreement")
+REWARD_TERMS = ("attitude", "rate", "effort", "disagreement", "divergence")
 
 
 @njit(cache=True)
@@ -140,3 +142,56 @@ def _scale_clip_rows(raw, lim, normalized, torque, saturated):
                 v = -lo
             torque[m, a] = v
         saturated[m] = sat
+
+
+@njit(cache=True)
+def _shell_rows(obs, cost, cw, torque, lim, Q, W, k, we, wdiv, dt, max_rate, num_steps, hi,
+                obs32, reward, effort, err_deg, team, terminated, truncated, divergence):
+    """Rewards, effort, error angle, team reward, end flags and float32 observations.
+
+    The one implementation of the task's step outputs, for the single and the batched env.
+    Shapes: obs ``(B,N,21)``, cost ``(B,N,3)``, cw = cost @ w ``(B,N)``, torque ``(B,N,3)``,
+    lim ``(B,3)``, Q ``(B,N,4)``, W ``(B,N,3)``, k ``(B,)``, hi ``(21,)`` float32.
+
+    Termination: a non-finite state or any |ω| component above ``max_rate``. A diverged
+    episode is charged ``divergence = π²·(horizon − t)`` (rad²·s), the attitude cost of a
+    180° error for the rest of the horizon, times ``wdiv``; without it, ending an episode
+    early would pay under per-step costs.
+    """
+    B, N = obs.shape[0], obs.shape[1]
+    deg = 180.0 / np.pi
+    for e in range(B):
+        ok = True
+        for i in range(N):
+            for a in range(3):
+                # NaN fails "<=", so this also catches non-finite rates
+                if not (abs(W[e, i, a]) <= max_rate):
+                    ok = False
+            for a in range(4):
+                if not np.isfinite(Q[e, i, a]):
+                    ok = False
+        terminated[e] = not ok
+        truncated[e] = ok and k[e] >= num_steps
+        divergence[e] = 0.0 if ok else np.pi * np.pi * max(num_steps - k[e], 0) * dt
+        s = 0.0
+        for i in range(N):
+            t0 = torque[e, i, 0] / lim[e, 0]
+            t1 = torque[e, i, 1] / lim[e, 1]
+            t2 = torque[e, i, 2] / lim[e, 2]
+            ef = t0 * t0 + t1 * t1 + t2 * t2
+            effort[e, i] = ef
+            r = (cw[e, i] + we * ef) * -dt
+            if not ok:
+                r -= wdiv * divergence[e]
+            reward[e, i] = r
+            s += r
+            err_deg[e, i] = np.sqrt(cost[e, i, 0]) * deg
+            for j in range(obs.shape[2]):
+                v = np.float32(obs[e, i, j])
+                h = hi[j]
+                if v > h:
+                    v = h
+                elif v < -h:
+                    v = -h
+                obs32[e, i, j] = v
+        team[e] = s

@@ -74,7 +74,6 @@ import gymnasium
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
-from numba import njit
 from numpy.typing import NDArray
 
 from uav_attitude_env import dynamics as _dyn
@@ -82,7 +81,13 @@ from uav_attitude_env import quaternion as quat
 from uav_attitude_env import simulator as sim
 from uav_attitude_env.env import CoopAttitudeParallelEnv, _check_array
 from uav_attitude_env.scenario import NominalModel, Scenario
-from uav_attitude_env.task import OBS_DIM, _first_nonfinite, _scale_clip_rows, features
+from uav_attitude_env.task import (
+    OBS_DIM,
+    _first_nonfinite,
+    _scale_clip_rows,
+    _shell_rows,
+    features,
+)
 
 __all__ = [
     "BatchStep",
@@ -114,50 +119,6 @@ def batch_seeds(seed: SeedArg, num_envs: int) -> list[int | None]:
 # --------------------------------------------------------------------------------------
 # Compiled shell kernels (all arithmetic mirrors CoopAttitudeParallelEnv.step exactly)
 # --------------------------------------------------------------------------------------
-
-
-@njit(cache=True)
-def _shell_rows(obs, cost, cw, torque, lim, Q, W, k, we, dt, max_rate, num_steps, hi,
-                obs32, reward, effort, err_deg, team, terminated, truncated):
-    """Rewards, effort, error angle, team reward, end flags and float32 observations.
-
-    Shapes: obs ``(B,N,21)``, cost ``(B,N,3)``, cw = cost @ w ``(B,N)``, torque ``(B,N,3)``,
-    lim ``(B,3)``, Q ``(B,N,4)``, W ``(B,N,3)``, k ``(B,)``, hi ``(21,)`` float32.
-    """
-    B, N = obs.shape[0], obs.shape[1]
-    deg = 180.0 / np.pi
-    for e in range(B):
-        ok = True
-        for i in range(N):
-            for a in range(3):
-                # NaN fails "<=", so this also catches non-finite rates
-                if not (abs(W[e, i, a]) <= max_rate):
-                    ok = False
-            for a in range(4):
-                if not np.isfinite(Q[e, i, a]):
-                    ok = False
-        terminated[e] = not ok
-        truncated[e] = ok and k[e] >= num_steps
-        s = 0.0
-        for i in range(N):
-            t0 = torque[e, i, 0] / lim[e, 0]
-            t1 = torque[e, i, 1] / lim[e, 1]
-            t2 = torque[e, i, 2] / lim[e, 2]
-            ef = t0 * t0 + t1 * t1 + t2 * t2
-            effort[e, i] = ef
-            r = (cw[e, i] + we * ef) * -dt
-            reward[e, i] = r
-            s += r
-            err_deg[e, i] = np.sqrt(cost[e, i, 0]) * deg
-            for j in range(obs.shape[2]):
-                v = np.float32(obs[e, i, j])
-                h = hi[j]
-                if v > h:
-                    v = h
-                elif v < -h:
-                    v = -h
-                obs32[e, i, j] = v
-        team[e] = s
 
 
 def _clip32(obs: NDArray, hi: NDArray[np.float32]) -> NDArray[np.float32]:
@@ -195,6 +156,7 @@ class BatchStep:
         effort: ``(B, N)`` unweighted effort term ``‖u/u_max‖²``.
         attitude_error_deg: ``(B, N)`` error angle to the leader at the step end, deg.
         t: ``(B,)`` time at the step end, s.
+        divergence: ``(B,)`` the divergence charge ``π²·(horizon − t)`` (0 unless diverged).
     """
 
     obs: NDArray[np.float32]
@@ -213,6 +175,7 @@ class BatchStep:
     effort: NDArray[np.float64]
     attitude_error_deg: NDArray[np.float64]
     t: NDArray[np.float64]
+    divergence: NDArray[np.float64]
 
     @property
     def done(self) -> NDArray[np.bool_]:
@@ -223,7 +186,8 @@ class BatchStep:
         """Unweighted reward terms, each ``(B, N)`` (the single env's ``reward_terms``)."""
         c = self.cost
         return {"attitude": c[..., 0], "rate": c[..., 1], "effort": self.effort,
-                "disagreement": c[..., 2]}
+                "disagreement": c[..., 2],
+                "divergence": np.repeat(self.divergence[:, None], c.shape[1], axis=1)}
 
 
 class BatchedCoopAttitude:
@@ -275,6 +239,7 @@ class BatchedCoopAttitude:
         w = self.family.reward_weights
         self._wvec = np.array([w.attitude, w.rate, w.disagreement])
         self._we = float(w.effort)
+        self._wdiv = float(w.divergence)
         self._rngs: list[np.random.Generator | None] = [None] * B
         self.episode_seeds: list[int | None] = [None] * B
         self.episode_index = np.zeros(B, dtype=np.int64)
@@ -588,11 +553,12 @@ class BatchedCoopAttitude:
         term = np.empty(B, dtype=np.bool_)
         trunc = np.empty(B, dtype=np.bool_)
         fam = self.family
+        div = np.empty(B)
         _shell_rows(obs, res.cost, cw, torque, self._lim, state.Q, state.W, state.k, self._we,
-                    fam.control_dt, fam.max_rate, fam.num_steps, self.obs_high, obs32, reward,
-                    effort, err, team, term, trunc)
+                    self._wdiv, fam.control_dt, fam.max_rate, fam.num_steps, self.obs_high, obs32,
+                    reward, effort, err, team, term, trunc, div)
         out = BatchStep(obs32, reward, team, term, trunc, obs32, state.Q, state.W, torque,
-                        saturated, res.disturbance, res.lumped, res.cost, effort, err, state.t)
+                        saturated, res.disturbance, res.lumped, res.cost, effort, err, state.t, div)
         done = term | trunc
         self._state = state
         if done.any():
