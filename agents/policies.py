@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from uav_attitude_env.policy import Policy
+from uav_attitude_env.policy import Policy, agent_index
 from uav_attitude_env.scenario import NominalModel
 from uav_attitude_env.task import OBS_DIM
 
@@ -55,10 +55,6 @@ def check_model_spaces(model: Any, obs_dim: int, act_dim: int, what: str) -> Non
         raise ValueError(
             f"model spaces do not match {what}: model has observation {osh} and action {ash}, "
             f"expected observation ({obs_dim},) and action ({act_dim},)")
-
-
-def _agent_index(name: str) -> int:
-    return int(str(name).rsplit("_", 1)[1])
 
 
 class SB3Policy(Policy):
@@ -96,7 +92,7 @@ class SB3Policy(Policy):
         return np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
 
     def act(self, observations: dict[str, NDArray]) -> dict[str, NDArray[np.float64]]:
-        agents = sorted(observations, key=_agent_index)
+        agents = sorted(observations, key=agent_index)
         obs = np.stack([np.asarray(observations[a], dtype=np.float32) for a in agents])
         n = len(agents)
         if self.layout == "centralized":

@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from uav_attitude_env.policy import Policy
+from uav_attitude_env.policy import Policy, agent_index
 from uav_attitude_env.scenario import NominalModel
 
 __all__ = [
@@ -511,13 +511,6 @@ def check_gain(name: str, value, *, positive: bool = True, vector: bool = False,
     return a.copy() if vector else float(a)
 
 
-def _agent_index(name: str) -> int:
-    try:
-        return int(str(name).rsplit("_", 1)[1])
-    except (IndexError, ValueError):
-        raise ValueError(f"agent name {name!r} is not of the form 'follower_<i>'") from None
-
-
 class BatchFirstPolicy(Policy):
     """A policy whose math is ``reset_batch``/``act_batch`` on ``(B, N, ...)`` arrays.
 
@@ -544,6 +537,6 @@ class BatchFirstPolicy(Policy):
         """Joint torques ``{agent: (3,) N·m}``; agents in ``follower_i`` row order."""
         if self._nb is None:
             self.reset()
-        agents = sorted(observations, key=_agent_index)
+        agents = sorted(observations, key=agent_index)
         U = self.act_batch(np.stack([observations[a] for a in agents])[None])[0]
         return {a: U[k] for k, a in enumerate(agents)}

@@ -19,7 +19,15 @@ from numpy.typing import NDArray
 
 from uav_attitude_env.scenario import NominalModel
 
-__all__ = ["Policy", "torques_to_actions", "ZeroPolicy", "RandomPolicy"]
+__all__ = ["Policy", "torques_to_actions", "agent_index", "ZeroPolicy", "RandomPolicy"]
+
+
+def agent_index(name: str) -> int:
+    """Row index of an agent id ``"follower_<i>"`` (ids at the API, integers inside)."""
+    try:
+        return int(str(name).rsplit("_", 1)[1])
+    except (IndexError, ValueError):
+        raise ValueError(f"agent name {name!r} is not of the form 'follower_<i>'") from None
 
 
 class Policy:
