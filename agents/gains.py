@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 
 from agents.residual import make_expert
 from uav_attitude_env.env import CoopAttitudeParallelEnv
-from uav_attitude_env.gym_env import stack_infos
+from uav_attitude_env.gym_env import centralize_step, stack_infos
 from uav_attitude_env.policy import Policy, torques_to_actions
 from uav_attitude_env.scenario import NominalModel, Scenario
 
@@ -172,16 +172,12 @@ class GainEnv(gymnasium.Env):
         self.schedule.apply(a)
         u = self.expert.act(self._obs)
         lim = self.par.scenario.torque_limit
-        obs, rew, term, trunc, infos = self.par.step(torques_to_actions(u, lim, self.par.action_mode))
-        ag = self.par.possible_agents
-        info = stack_infos(infos, ag)
-        info["agent_rewards"] = np.array([rew[x] for x in ag])
+        res = self.par.step(torques_to_actions(u, lim, self.par.action_mode))
+        self._obs = res[0]
+        o, r, te, tr, info = centralize_step(res, self.par.possible_agents,
+                                             self.observation_space.shape)
         info["gains"] = self.schedule.gains_for(a)
-        self._obs = obs
-        o = (np.concatenate([obs[x] for x in ag]) if obs
-             else np.zeros(self.observation_space.shape, np.float32))
-        return o, float(sum(rew.values())), bool(any(term.values())), \
-            bool(any(trunc.values())), info
+        return o, r, te, tr, info
 
     def render(self):
         return self.par.render()

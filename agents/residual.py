@@ -43,7 +43,7 @@ from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from uav_attitude_env.env import CoopAttitudeParallelEnv
-from uav_attitude_env.gym_env import stack_infos
+from uav_attitude_env.gym_env import centralize_step, stack_infos
 from uav_attitude_env.policy import Policy, torques_to_actions
 from uav_attitude_env.scenario import NominalModel, Scenario
 
@@ -321,13 +321,7 @@ class CentralizedParallel(gymnasium.Env):
         if a.shape != (d * n,):
             raise ValueError(f"action: expected shape ({d * n},), got {a.shape}")
         acts = {ag: a[d * i:d * i + d] for i, ag in enumerate(self._agents)}
-        obs, rew, term, trunc, infos = self.par.step(acts)
-        info = stack_infos(infos, self._agents)
-        info["agent_rewards"] = np.array([rew[ag] for ag in self._agents])
-        o = (np.concatenate([obs[ag] for ag in self._agents]) if obs
-             else np.zeros(self.observation_space.shape, np.float32))
-        return o, float(sum(rew.values())), bool(any(term.values())), \
-            bool(any(trunc.values())), info
+        return centralize_step(self.par.step(acts), self._agents, self.observation_space.shape)
 
     def render(self):
         return self.par.render()

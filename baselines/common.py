@@ -527,6 +527,16 @@ class BatchFirstPolicy(Policy):
     def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
         raise NotImplementedError
 
+    def _checked_obs(self, obs: NDArray) -> tuple[NominalBatch, NDArray[np.float64]]:
+        """The packed nominal batch and ``obs`` as contiguous float64 ``(B, N, 21)``."""
+        nb = self._nb
+        if nb is None:
+            raise RuntimeError("act_batch() before reset_batch()/reset() with a nominal model")
+        o = np.ascontiguousarray(obs, dtype=np.float64)
+        if o.shape != (nb.B, nb.N, 21):
+            raise ValueError(f"obs: expected shape {(nb.B, nb.N, 21)}, got {o.shape}")
+        return nb, o
+
     def reset(self, seed: int | None = None, nominal: NominalModel | None = None) -> None:
         super().reset(seed, nominal)
         if self.nominal is None:

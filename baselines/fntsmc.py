@@ -228,12 +228,7 @@ class FNTSMC(BatchFirstPolicy):
 
     def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
         """Torques ``(B, N, 3)`` N·m (body frame, unclipped) for observations ``(B, N, 21)``."""
-        nb = self._nb
-        if nb is None:
-            raise RuntimeError("act_batch() before reset_batch()/reset() with a nominal model")
-        o = np.ascontiguousarray(obs, dtype=np.float64)
-        if o.shape != (nb.B, nb.N, 21):
-            raise ValueError(f"obs: expected shape {(nb.B, nb.N, 21)}, got {o.shape}")
+        nb, o = self._checked_obs(obs)
         _fntsmc_rows(o, nb.Js, nb.nptr, nb.nidx, nb.nw, nb.db, nb.Minv, nb.lim, nb.dt,
                      self._kin, self._reach, self._phi, self._og, self._lawk, self._okind, self._smode, self._init,
                      self._p1, self._p2, self._v, self._U, self._S, self._Sig, self._DMH)

@@ -87,12 +87,7 @@ class QuaternionPD(BatchFirstPolicy):
 
     def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
         """Torques ``(B, N, 3)`` N·m for observations ``(B, N, 21)``."""
-        nb = self._nb
-        if nb is None:
-            raise RuntimeError("act_batch() before reset_batch()/reset() with a nominal model")
-        o = np.ascontiguousarray(obs, dtype=np.float64)
-        if o.shape != (nb.B, nb.N, 21):
-            raise ValueError(f"obs: expected shape {(nb.B, nb.N, 21)}, got {o.shape}")
+        nb, o = self._checked_obs(obs)
         _pd_rows(o, nb.Js, nb.lim, nb.dt, self._kp, self._kd, self._og, self._okind,
                  self._init, self._p1, self._p2, self._U, self._DMH)
         return self._U.copy()

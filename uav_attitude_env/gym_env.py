@@ -16,7 +16,7 @@ import numpy as np
 from uav_attitude_env.env import CoopAttitudeParallelEnv
 from uav_attitude_env.scenario import Scenario
 
-__all__ = ["CoopAttitudeEnv", "stack_infos"]
+__all__ = ["CoopAttitudeEnv", "stack_infos", "centralize_step"]
 
 
 def stack_infos(infos: dict[str, dict], agents: list[str]) -> dict[str, Any]:
@@ -31,6 +31,20 @@ def stack_infos(infos: dict[str, dict], agents: list[str]) -> dict[str, Any]:
         else:
             out[key] = np.array([infos[a][key] for a in agents])
     return out
+
+
+def centralize_step(result: tuple, agents: list[str], obs_shape: tuple[int, ...]):
+    """Turn a ParallelEnv ``step`` result into the centralised Gymnasium 5-tuple.
+
+    Observations are concatenated in agent order (zeros once the episode is over and the
+    env returns no agents), the reward is the team sum, ``terminated``/``truncated`` are
+    "any agent", and ``info`` is :func:`stack_infos` plus ``agent_rewards``.
+    """
+    obs, rew, term, trunc, infos = result
+    info = stack_infos(infos, agents)
+    info["agent_rewards"] = np.array([rew[a] for a in agents])
+    o = np.concatenate([obs[a] for a in agents]) if obs else np.zeros(obs_shape, np.float32)
+    return o, float(sum(rew.values())), bool(any(term.values())), bool(any(trunc.values())), info
 
 
 class CoopAttitudeEnv(gymnasium.Env):
@@ -80,16 +94,7 @@ class CoopAttitudeEnv(gymnasium.Env):
         if a.shape != (3 * n,):
             raise ValueError(f"action: expected shape ({3 * n},), got {a.shape}")
         acts = {ag: a[3 * i:3 * i + 3] for i, ag in enumerate(self.agents)}
-        obs, rew, term, trunc, infos = self.par.step(acts)
-        info = stack_infos(infos, self.agents)
-        info["agent_rewards"] = np.array([rew[ag] for ag in self.agents])
-        return (
-            np.concatenate([obs[ag] for ag in self.agents]),
-            float(sum(rew.values())),
-            bool(any(term.values())),
-            bool(any(trunc.values())),
-            info,
-        )
+        return centralize_step(self.par.step(acts), self.agents, self.observation_space.shape)
 
     def render(self):
         return self.par.render()
