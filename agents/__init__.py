@@ -22,6 +22,6 @@ __all__ = ["load_policy"]
 
 def load_policy(path: str | Path) -> Policy:
     """Load a trained agent as a Policy (see :func:`agents.policies.load_policy`)."""
-    from agents.policies import load_policy as _load
+    from uav_attitude_env.agents.policies import load_policy as _load
 
     return _load(path)

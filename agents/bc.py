@@ -35,9 +35,9 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from uav_attitude_env.agents.policies import SB3Policy, check_model_spaces, load_model
+from uav_attitude_env.agents.residual import make_expert, sync_applied_torque
 
-from agents.policies import SB3Policy, check_model_spaces, load_model
-from agents.residual import make_expert, sync_applied_torque
 from uav_attitude_env.policy import Policy
 from uav_attitude_env.scenario import NominalModel
 from uav_attitude_env.task import OBS_DIM
@@ -150,7 +150,8 @@ def fit(model: Any, X: NDArray, Y: NDArray, steps: int, start: int, cfg: Any,
 
 
 def _dagger_round(model: Any, cfg: Any, rnd: int) -> tuple[NDArray, NDArray]:
-    from agents.train import _scenario_obj
+    from uav_attitude_env.agents.train import _scenario_obj
+
     from uav_attitude_env.rollout import run_episode
 
     scen = _scenario_obj(cfg)
@@ -168,8 +169,7 @@ def _dagger_round(model: Any, cfg: Any, rnd: int) -> tuple[NDArray, NDArray]:
 def train_bc(cfg: Any, ckpt: Path | None = None, progress: bool = True) -> Any:
     """Behaviour cloning run for ``cfg`` (``mode="bc"``); returns the SB3 model."""
     from stable_baselines3.common.logger import configure
-
-    from agents.train import (
+    from uav_attitude_env.agents.train import (
         _check_seeds,
         _new_model,
         _scenario_obj,

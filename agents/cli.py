@@ -27,7 +27,7 @@ def _json_arg(text: str) -> dict[str, Any]:
 
 
 def _cli(args: argparse.Namespace) -> int:
-    from agents.train import TrainConfig, train
+    from uav_attitude_env.agents.train import TrainConfig, train
 
     overrides = dict(args.overrides or {})
     if args.horizon is not None:

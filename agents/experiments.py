@@ -62,7 +62,7 @@ EVAL_ENTRIES = ("paper2022", "paper2022-tv", "inertia-30", "disturbance-x3", "sa
 
 def train_runs(out: Path, names: list[str], budget: float = 1.0, progress: bool = False) -> None:
     """Train the named runs into ``out/<name>`` (timesteps × ``budget``)."""
-    from agents.train import TrainConfig, train
+    from uav_attitude_env.agents.train import TrainConfig, train
 
     for name in names:
         kw = dict(RUNS[name])

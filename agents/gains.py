@@ -30,8 +30,8 @@ from typing import Any
 import gymnasium
 import numpy as np
 from numpy.typing import NDArray
+from uav_attitude_env.agents.residual import make_expert
 
-from agents.residual import make_expert
 from uav_attitude_env.env import CoopAttitudeParallelEnv
 from uav_attitude_env.gym_env import centralize_step, stack_infos
 from uav_attitude_env.policy import Policy, torques_to_actions
@@ -57,7 +57,7 @@ class GainSchedule:
     """
 
     def __init__(self, expert: Policy, bounds: dict[str, float] | None = None) -> None:
-        from baselines import FNTSMC, FNTSMCGains
+        from uav_attitude_env.baselines import FNTSMC, FNTSMCGains
 
         if not isinstance(expert, FNTSMC):
             raise ValueError(f"gain tuning needs an FNTSMC expert, got "

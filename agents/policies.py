@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_attitude_env.policy import Policy, agent_index
+from uav_attitude_env.registry import UnrecognizedAgent
 from uav_attitude_env.scenario import NominalModel
 from uav_attitude_env.task import OBS_DIM
 
@@ -116,7 +117,7 @@ def resolve_agent_path(path: str | Path) -> tuple[Path, Path]:
     """``(model.zip, config.json)`` of an agent directory, model file or checkpoint file.
 
     Raises:
-        FileNotFoundError: naming the missing file.
+        UnrecognizedAgent: (a ``ValueError``) naming the missing file.
     """
     p = Path(path)
     if p.is_dir():
@@ -127,9 +128,9 @@ def resolve_agent_path(path: str | Path) -> tuple[Path, Path]:
         if not cfg.exists() and model.parent.name == "checkpoints":
             cfg = model.parent.parent / "config.json"
     if not model.exists():
-        raise FileNotFoundError(f"agent model not found: {model}")
+        raise UnrecognizedAgent(f"no agent model at {model}")
     if not cfg.exists():
-        raise FileNotFoundError(f"agent config not found: {cfg} (saved beside model.zip by "
+        raise UnrecognizedAgent(f"no agent config {cfg} (saved beside model.zip by "
                                 "'uav-attitude train')")
     return model, cfg
 
@@ -166,7 +167,7 @@ def load_policy(path: str | Path) -> Policy:
     :class:`~agents.gains.GainPolicy`. The returned policy outputs torques in N·m.
 
     Raises:
-        FileNotFoundError: the model or its config is missing.
+        UnrecognizedAgent: the model or its config is missing (a ``ValueError``).
         ValueError: the config is malformed or names an unknown mode/algo.
     """
     model_path, cfg_path = resolve_agent_path(path)
@@ -184,7 +185,7 @@ def load_policy(path: str | Path) -> Policy:
     if mode in ("centralized", "shared", "bc"):
         return SB3Policy(model, layout, pid, cfg)
     if mode == "residual":
-        from agents.residual import EXPERT_FEATURES, ResidualPolicy, make_expert
+        from uav_attitude_env.agents.residual import EXPERT_FEATURES, ResidualPolicy, make_expert
 
         if layout == "shared":
             check_model_spaces(model, OBS_DIM + EXPERT_FEATURES, 3, "a shared residual policy")
@@ -193,8 +194,8 @@ def load_policy(path: str | Path) -> Policy:
         return ResidualPolicy(expert, predictor, float(cfg["residual_scale"]), layout, pid, cfg,
                               gate=cfg.get("residual_gate"))
     if mode == "gains":
-        from agents.gains import GainPolicy
-        from agents.residual import make_expert
+        from uav_attitude_env.agents.gains import GainPolicy
+        from uav_attitude_env.agents.residual import make_expert
         expert = make_expert(cfg.get("expert", "fntsmc"), None, **cfg.get("expert_kwargs", {}))
         return GainPolicy(expert, _predictor(model, "gain-tuning inputs"), cfg.get("gain_bounds"), pid, cfg)
     raise ValueError(f"agent config {cfg_path}: unknown mode {mode!r}")

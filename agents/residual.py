@@ -45,6 +45,7 @@ from pettingzoo import ParallelEnv
 from uav_attitude_env.env import CoopAttitudeParallelEnv
 from uav_attitude_env.gym_env import centralize_step, stack_infos
 from uav_attitude_env.policy import Policy, torques_to_actions
+from uav_attitude_env.registry import make_policy
 from uav_attitude_env.scenario import NominalModel, Scenario
 
 __all__ = [
@@ -65,16 +66,14 @@ EXPERT_FEATURES = 3
 
 def make_expert(name: str = "fntsmc", nominal: NominalModel | None = None,
                 **kwargs: Any) -> Policy:
-    """Build a classical expert from the baseline registry (``baselines.make_baseline``)."""
-    from baselines import make_baseline
-
-    return make_baseline(name, nominal, **kwargs)
+    """Build a classical expert from the policy registry (:func:`registry.make_policy`)."""
+    return make_policy(name, nominal, **kwargs)
 
 
 def _check_syncable(expert: Policy) -> None:
     if callable(getattr(expert, "observe_applied", None)):
         return
-    from baselines import FNTSMC, QuaternionPD
+    from uav_attitude_env.baselines import FNTSMC, QuaternionPD
 
     if not isinstance(expert, (FNTSMC, QuaternionPD)):
         raise ValueError(
@@ -177,7 +176,7 @@ class ResidualParallelEnv(ParallelEnv):
     Args:
         scenario: scenario name or :class:`Scenario`.
         scale: residual authority as a fraction of the torque limit, > 0.
-        expert: baseline name (``baselines.make_baseline``), default ``"fntsmc"``.
+        expert: registered policy name, default ``"fntsmc"``.
         expert_kwargs: options of the expert.
         penalty: weight of the residual-magnitude cost, >= 0.
         gate: ε of :func:`error_gate` (None: no gate); the residual torque becomes

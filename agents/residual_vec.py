@@ -23,8 +23,7 @@ import gymnasium
 import numpy as np
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvWrapper
-
-from agents.residual import (
+from uav_attitude_env.agents.residual import (
     EXPERT_FEATURES,
     check_residual_args,
     error_gate,
@@ -32,7 +31,8 @@ from agents.residual import (
     residual_features,
     sync_applied_torque,
 )
-from agents.vec_env import SharedPolicyVecEnv
+from uav_attitude_env.agents.vec_env import SharedPolicyVecEnv
+
 from uav_attitude_env.scenario import Scenario
 
 __all__ = ["ResidualVecEnv"]

@@ -44,8 +44,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from uav_attitude_env.agents.policies import ALGO_NAMES, algo_class, check_model_spaces, load_model
 
-from agents.policies import ALGO_NAMES, algo_class, check_model_spaces, load_model
 from uav_attitude_env.task import OBS_DIM
 
 __all__ = ["MODES", "LAYOUTS", "TrainConfig", "train", "make_vec_env_for", "latest_checkpoint",
@@ -204,12 +204,16 @@ def make_vec_env_for(cfg: TrainConfig):
         venv = DummyVecEnv([lambda: CoopAttitudeEnv(scen)] * cfg.n_envs)
         dims = (OBS_DIM * n, 3 * n)
     elif cfg.mode == "shared":
-        from agents.vec_env import SharedPolicyVecEnv
+        from uav_attitude_env.agents.vec_env import SharedPolicyVecEnv
 
         venv = SharedPolicyVecEnv(scen, cfg.n_envs)
         dims = (OBS_DIM, 3)
     elif cfg.mode == "residual":
-        from agents.residual import EXPERT_FEATURES, CentralizedParallel, ResidualParallelEnv
+        from uav_attitude_env.agents.residual import (
+            EXPERT_FEATURES,
+            CentralizedParallel,
+            ResidualParallelEnv,
+        )
 
         def make_res():
             return ResidualParallelEnv(scen, cfg.residual_scale, cfg.expert, cfg.expert_kwargs,
@@ -217,7 +221,7 @@ def make_vec_env_for(cfg: TrainConfig):
 
         d = OBS_DIM + EXPERT_FEATURES
         if cfg.layout == "shared":
-            from agents.residual_vec import ResidualVecEnv
+            from uav_attitude_env.agents.residual_vec import ResidualVecEnv
 
             venv = ResidualVecEnv(scen, cfg.n_envs, cfg.residual_scale, cfg.expert,
                                   cfg.expert_kwargs, penalty=cfg.residual_penalty,
@@ -227,7 +231,7 @@ def make_vec_env_for(cfg: TrainConfig):
             venv = DummyVecEnv([lambda: CentralizedParallel(make_res())] * cfg.n_envs)
             dims = (d * n, 3 * n)
     elif cfg.mode == "gains":
-        from agents.gains import GainEnv
+        from uav_attitude_env.agents.gains import GainEnv
 
         venv = DummyVecEnv([lambda: GainEnv(scen, cfg.gain_bounds, cfg.expert,
                                             cfg.expert_kwargs)] * cfg.n_envs)
@@ -381,7 +385,7 @@ def _write_config(cfg: TrainConfig, **meta: Any) -> None:
     out.mkdir(parents=True, exist_ok=True)
     d = {**cfg.to_dict(), "package_version": __version__, **meta}
     if "gain_bounds" in d and d["gain_bounds"] is None and cfg.mode == "gains":
-        from agents.gains import DEFAULT_GAIN_BOUNDS
+        from uav_attitude_env.agents.gains import DEFAULT_GAIN_BOUNDS
 
         d["gain_bounds"] = dict(DEFAULT_GAIN_BOUNDS)
     tmp = out / "config.json.tmp"
@@ -451,7 +455,7 @@ def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: b
         _prepare_out(cfg, overwrite)
     with _training_context():
         if cfg.mode == "bc":
-            from agents.bc import train_bc
+            from uav_attitude_env.agents.bc import train_bc
 
             return train_bc(cfg, ckpt, progress)
         from stable_baselines3.common.logger import configure

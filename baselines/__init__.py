@@ -1,7 +1,8 @@
 """Classical controllers: the FNTSMC+NDO expert and the comparison baselines.
 
-Every entry of :data:`BASELINES` is a factory ``f(nominal=None, **overrides) -> Policy``;
-use :func:`make_baseline`. All policies output physical torque (N·m) and implement the
+Every entry of :data:`BASELINES` is a factory ``f(nominal=None, **overrides) -> Policy``.
+The table is declared as the package's ``uav_attitude_env.policies`` entry point, so
+``uav_attitude_env.registry.make_policy(name)`` (and ``uav-attitude evaluate NAME``) finds it. All policies output physical torque (N·m) and implement the
 :class:`uav_attitude_env.policy.Policy` interface; the classical ones also have a
 batch-first ``reset_batch``/``act_batch`` pair.
 
@@ -26,13 +27,14 @@ from collections.abc import Callable
 from functools import partial
 from typing import Any
 
-from baselines.fntsmc import FNTSMC, FNTSMCGains
-from baselines.pd import QuaternionPD
-from baselines.rfc import rfc_a, rfc_b, rfc_c
+from uav_attitude_env.baselines.fntsmc import FNTSMC, FNTSMCGains
+from uav_attitude_env.baselines.pd import QuaternionPD
+from uav_attitude_env.baselines.rfc import rfc_a, rfc_b, rfc_c
+
 from uav_attitude_env.policy import Policy, RandomPolicy, ZeroPolicy
 from uav_attitude_env.scenario import NominalModel
 
-__all__ = ["BASELINES", "make_baseline", "list_baselines", "FNTSMC", "FNTSMCGains",
+__all__ = ["BASELINES", "FNTSMC", "FNTSMCGains",
            "QuaternionPD", "ZeroPolicy", "RandomPolicy"]
 
 
@@ -78,19 +80,3 @@ BASELINES: dict[str, Callable[..., Policy]] = {
     "zero": partial(_floor, ZeroPolicy),
     "random": partial(_floor, RandomPolicy),
 }
-
-
-def list_baselines() -> list[str]:
-    """Names accepted by :func:`make_baseline`."""
-    return sorted(BASELINES)
-
-
-def make_baseline(name: str, nominal: NominalModel | None = None, **overrides: Any) -> Policy:
-    """Build a baseline by name; ``overrides`` are passed to its constructor.
-
-    Raises:
-        ValueError: for an unknown name (listing the valid ones) or a bad option.
-    """
-    if name not in BASELINES:
-        raise ValueError(f"unknown baseline {name!r}; valid names are {list_baselines()}")
-    return BASELINES[name](nominal, **overrides)

@@ -13,8 +13,8 @@ import argparse
 import time
 
 import numpy as np
+from uav_attitude_env.baselines.fntsmc import FNTSMC
 
-from baselines.fntsmc import FNTSMC
 from uav_attitude_env.env import CoopAttitudeParallelEnv
 
 

@@ -38,8 +38,7 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-
-from baselines.common import (
+from uav_attitude_env.baselines.common import (
     OBSERVERS,
     REFERENCE_INERTIA,
     BatchFirstPolicy,
@@ -48,6 +47,7 @@ from baselines.common import (
     check_gain,
     pack_nominals,
 )
+
 from uav_attitude_env.scenario import NominalModel
 
 __all__ = ["FNTSMCGains", "FNTSMC", "LAWS"]

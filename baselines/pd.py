@@ -13,8 +13,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-
-from baselines.common import (
+from uav_attitude_env.baselines.common import (
     OBSERVERS,
     REFERENCE_INERTIA,
     BatchFirstPolicy,
@@ -23,7 +22,8 @@ from baselines.common import (
     check_gain,
     pack_nominals,
 )
-from baselines.fntsmc import FNTSMCGains
+from uav_attitude_env.baselines.fntsmc import FNTSMCGains
+
 from uav_attitude_env.scenario import NominalModel
 
 __all__ = ["QuaternionPD"]

@@ -14,7 +14,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from baselines.fntsmc import FNTSMC
+from uav_attitude_env.baselines.fntsmc import FNTSMC
+
 from uav_attitude_env.scenario import NominalModel
 
 __all__ = ["rfc_a", "rfc_b", "rfc_c", "RFC_VARIANTS"]

@@ -14,16 +14,17 @@ import pytest
 torch = pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
 
-from agents import load_policy  # noqa: E402
-from agents.gains import GainEnv, GainPolicy, GainSchedule  # noqa: E402
-from agents.residual import (  # noqa: E402
+from uav_attitude_env.agents import load_policy  # noqa: E402
+from uav_attitude_env.agents.gains import GainEnv, GainPolicy, GainSchedule  # noqa: E402
+from uav_attitude_env.agents.residual import (  # noqa: E402
     ResidualParallelEnv,
     ResidualPolicy,
     make_expert,
     sync_applied_torque,
 )
-from agents.train import TrainConfig, latest_checkpoint, train  # noqa: E402
-from baselines import make_baseline  # noqa: E402
+from uav_attitude_env.agents.train import TrainConfig, latest_checkpoint, train  # noqa: E402
+
+from uav_attitude_env.registry import make_policy  # noqa: E402
 from uav_attitude_env.rollout import run_episode  # noqa: E402
 
 torch.set_num_threads(1)
@@ -137,7 +138,7 @@ def test_resume_continues_step_count(tmp_path):
 
 
 def test_learning_curve_report_reads_all_segments(tmp_path):
-    from agents.report import plot_learning_curves, read_progress
+    from uav_attitude_env.agents.report import plot_learning_curves, read_progress
 
     cfg = _cfg(tmp_path, "shared")
     train(cfg, progress=False)
@@ -180,7 +181,7 @@ def test_resume_bc_continues(tmp_path):
 
 # ----------------------------------------------------------------------------- residual
 def _expert_traj(seed, steps, **kw):
-    return run_episode("paper2022", make_baseline("fntsmc"), seed=seed, max_steps=steps, **kw)
+    return run_episode("paper2022", make_policy("fntsmc"), seed=seed, max_steps=steps, **kw)
 
 
 def test_zero_residual_env_reproduces_expert_exactly():
@@ -206,7 +207,7 @@ def test_zero_residual_policy_reproduces_expert_exactly():
 
 
 def test_zero_residual_vec_env_reproduces_expert_exactly():
-    from agents.residual_vec import ResidualVecEnv
+    from uav_attitude_env.agents.residual_vec import ResidualVecEnv
 
     v = ResidualVecEnv("paper2022", 2, scale=0.1, **SHORT)
     v.seed(11)
@@ -245,7 +246,7 @@ def test_gain_action_changes_gains_within_bounds():
     assert np.allclose(info["gains"]["beta"], 0.2 / 4.0)
     assert env.schedule.current["k1"] == pytest.approx(2.0)
     # the fast path (scaled arrays) gives the controller that the scaled gains define
-    from baselines import FNTSMC
+    from uav_attitude_env.baselines import FNTSMC
 
     ref = FNTSMC(env.par.nominal_model, k1=2.0, beta=0.05)
     ref.reset(0, env.par.nominal_model)
@@ -276,7 +277,7 @@ def test_residual_torque_is_expert_plus_scaled_residual():
 
 
 def test_residual_gate_scales_residual_and_removes_steady_state_bias():
-    from agents.residual import error_gate
+    from uav_attitude_env.agents.residual import error_gate
 
     env = ResidualParallelEnv("paper2022", scale=0.1, gate=0.1)
     obs, _ = env.reset(seed=0)
@@ -308,7 +309,7 @@ def test_residual_penalty_is_subtracted_from_reward():
         _, r, *_ = env.step({ag: a for ag in env.agents})
         rewards.append(r["follower_0"])
     assert rewards[0] - rewards[1] == pytest.approx(2.0 * 0.01 * float(a @ a), rel=1e-9)
-    from agents.residual_vec import ResidualVecEnv
+    from uav_attitude_env.agents.residual_vec import ResidualVecEnv
 
     v = ResidualVecEnv("paper2022", 1, scale=0.1, penalty=2.0)
     v.seed(0)
@@ -327,7 +328,7 @@ def test_observer_tracks_lumped_disturbance_with_residual():
 
     e = make_expert("fntsmc")  # unsynced reference: the bias appears in the estimate
     e_sync = make_expert("fntsmc")
-    nom = make_baseline("fntsmc")
+    nom = make_policy("fntsmc")
     from uav_attitude_env.env import CoopAttitudeParallelEnv
 
     env = CoopAttitudeParallelEnv("paper2022")
@@ -407,12 +408,12 @@ def test_training_refuses_test_seeds(tmp_path):
 
 
 def test_load_policy_errors(tmp_path):
-    with pytest.raises(FileNotFoundError, match="agent model not found"):
+    with pytest.raises(ValueError, match="no agent model"):
         load_policy(tmp_path / "missing")
     d = tmp_path / "bad"
     d.mkdir()
     (d / "model.zip").write_bytes(b"")
-    with pytest.raises(FileNotFoundError, match="agent config not found"):
+    with pytest.raises(ValueError, match="no agent config"):
         load_policy(d)
     (d / "config.json").write_text("{not json")
     with pytest.raises(ValueError, match="not valid JSON"):
@@ -424,7 +425,8 @@ def test_load_policy_errors(tmp_path):
 def test_short_residual_and_ppo_runs_beat_zero_policy(tmp_path):
     """Short runs with the configs of agents.experiments: the residual agent keeps the
     expert's return (within 5 %) and shared PPO beats the zero policy on paper2022."""
-    from agents.experiments import RUNS
+    from uav_attitude_env.agents.experiments import RUNS
+
     from uav_attitude_env.policy import ZeroPolicy
 
     seeds = (0, 1, 2)
@@ -434,7 +436,7 @@ def test_short_residual_and_ppo_runs_beat_zero_policy(tmp_path):
                         for s in seeds])
 
     r_zero = ret(ZeroPolicy)
-    r_expert = ret(lambda: make_baseline("fntsmc"))
+    r_expert = ret(lambda: make_policy("fntsmc"))
     res = TrainConfig(**{**RUNS["residual"], "timesteps": 1_000_000, "out": str(tmp_path / "res"),
                          "checkpoint_freq": 1_000_000})
     train(res, progress=False)

@@ -6,13 +6,14 @@ import json
 
 import numpy as np
 import pytest
+from uav_attitude_env.baselines import BASELINES
+from uav_attitude_env.baselines.fntsmc import FNTSMC
+from uav_attitude_env.baselines.pd import QuaternionPD
 
-from baselines import BASELINES, make_baseline
-from baselines.fntsmc import FNTSMC
-from baselines.pd import QuaternionPD
 from uav_attitude_env import policy as upolicy
 from uav_attitude_env import quaternion as quat
 from uav_attitude_env.env import CoopAttitudeParallelEnv
+from uav_attitude_env.registry import make_policy
 from uav_attitude_env.rollout import run_episode
 
 REQUIRED = {"fntsmc", "fntsmc-faithful", "fntsmc-d", "fntsmc-j", "rfc-a", "rfc-b", "rfc-c",
@@ -21,17 +22,17 @@ REQUIRED = {"fntsmc", "fntsmc-faithful", "fntsmc-d", "fntsmc-j", "rfc-a", "rfc-b
 
 def test_registry_has_required_names_and_rejects_unknown():
     assert REQUIRED <= set(BASELINES)
-    with pytest.raises(ValueError, match="valid names") as e:
-        make_baseline("fntsmcx")
+    with pytest.raises(ValueError, match="registered policies are") as e:
+        make_policy("fntsmcx")
     assert "fntsmc" in str(e.value) and "rfc-a" in str(e.value)
-    assert make_baseline("zero").__class__ is upolicy.ZeroPolicy
-    assert make_baseline("random").__class__ is upolicy.RandomPolicy
+    assert make_policy("zero").__class__ is upolicy.ZeroPolicy
+    assert make_policy("random").__class__ is upolicy.RandomPolicy
     with pytest.raises(ValueError, match="no options"):
-        make_baseline("zero", beta=1.0)
+        make_policy("zero", beta=1.0)
 
 
 def test_configurations_match_spec_b8():
-    cfg = {n: make_baseline(n).config() for n in ("fntsmc", "fntsmc-faithful", "fntsmc-d",
+    cfg = {n: make_policy(n).config() for n in ("fntsmc", "fntsmc-faithful", "fntsmc-d",
                                                   "fntsmc-j", "rfc-a", "rfc-b", "rfc-c")}
     assert (cfg["fntsmc"]["law"], cfg["fntsmc"]["switching"], cfg["fntsmc"]["observer"]) == ("C", "sat", "O2")
     assert cfg["fntsmc"]["gains"]["phi"] == 0.05
@@ -45,14 +46,14 @@ def test_configurations_match_spec_b8():
         1.0, 0.3, 0.6, 20.0, 0.5, 0.5, 0.4, 0.01)
     assert g["z"] == [2.0] * 3 and g["alpha"] == [2.0] * 3
     for n in BASELINES:
-        json.dumps(make_baseline(n).config())
+        json.dumps(make_policy(n).config())
     with pytest.raises(ValueError, match="observer"):
-        make_baseline("rfc-a", observer="O2")
+        make_policy("rfc-a", observer="O2")
 
 
 @pytest.mark.parametrize("name", sorted(REQUIRED | {"fntsmc-o1", "fntsmc-o3"}))
 def test_every_baseline_runs_an_episode(name):
-    traj = run_episode("paper2022", make_baseline(name), seed=0, max_steps=50)
+    traj = run_episode("paper2022", make_policy(name), seed=0, max_steps=50)
     assert traj.torque.shape == (50, 4, 3)
     assert np.all(np.isfinite(traj.torque))
 
@@ -60,15 +61,15 @@ def test_every_baseline_runs_an_episode(name):
 def test_pd_is_the_closed_form_and_ndo_variant_compensates():
     env = CoopAttitudeParallelEnv("paper2022")
     obs, _ = env.reset(seed=4)
-    pd = make_baseline("pd")
+    pd = make_policy("pd")
     pd.reset(4, env.nominal_model)
     u = pd.act(obs)
     for a, o in obs.items():
         o = o.astype(np.float64)
         np.testing.assert_allclose(u[a], -40.0 * o[0:3] - 40.0 * o[4:7], rtol=1e-12)
     # PD alone keeps a disturbance-driven error (SPEC (c): ss 2.2e-2); PD + O2 removes it
-    t_pd = run_episode("paper2022", make_baseline("pd"), seed=0, horizon=25.0)
-    t_nd = run_episode("paper2022", make_baseline("pd-ndo"), seed=0, horizon=25.0)
+    t_pd = run_episode("paper2022", make_policy("pd"), seed=0, horizon=25.0)
+    t_nd = run_episode("paper2022", make_policy("pd-ndo"), seed=0, horizon=25.0)
 
     def ss(t):
         qe = quat.error(t.leader_attitude[:, None], t.attitude)
@@ -83,7 +84,7 @@ def test_pd_is_the_closed_form_and_ndo_variant_compensates():
 def test_rfc_without_observer_is_less_precise_than_expert():
     """SPEC (c): RFC-A ss ≈ 3.7e-3 vs FNTSMC ≈ 1e-6 (10 ms), same settling."""
     def ss(name):
-        t = run_episode("paper2022", make_baseline(name), seed=1, horizon=25.0)
+        t = run_episode("paper2022", make_policy(name), seed=1, horizon=25.0)
         qe = quat.error(t.leader_attitude[:, None], t.attitude)
         return np.linalg.norm(qe[..., :3], axis=-1)[t.t >= 20].max()
 
@@ -91,7 +92,7 @@ def test_rfc_without_observer_is_less_precise_than_expert():
 
 
 def test_saturation_is_reported_by_env_and_command_is_unclipped():
-    traj = run_episode("paper2022", make_baseline("fntsmc"), seed=0, max_steps=100,
+    traj = run_episode("paper2022", make_policy("fntsmc"), seed=0, max_steps=100,
                        torque_limit=np.full(3, 5.0))
     assert traj.saturated[:10].any()
     assert np.abs(traj.torque).max() <= 5.0 + 1e-9
@@ -116,7 +117,7 @@ def test_predict_adapter_and_internals_shapes():
 def test_random_policy_is_seeded():
     env = CoopAttitudeParallelEnv("paper2022")
     obs, _ = env.reset(seed=0)
-    a, b = make_baseline("random"), make_baseline("random")
+    a, b = make_policy("random"), make_policy("random")
     a.reset(7, env.nominal_model)
     b.reset(7, env.nominal_model)
     ua, ub = a.act(obs), b.act(obs)
@@ -139,7 +140,7 @@ def test_reset_envs_restarts_only_masked_episodes():
 
 
 def test_benchmark_runs():
-    from baselines.benchmark import time_act
+    from uav_attitude_env.baselines.benchmark import time_act
 
     assert time_act(4, reps=200) < 5000.0  # µs; the target (≤100 µs) is reported, not asserted
 

@@ -14,16 +14,15 @@ import pytest
 
 from uav_attitude_env.data.generate import generate_native
 from uav_attitude_env.data.native import EPISODE_KEYS, load_dataset
+from uav_attitude_env.registry import make_policy
 from uav_attitude_env.rollout import run_episode
 from uav_attitude_env.scenario import Scenario
-
-baselines = pytest.importorskip("baselines", reason="baselines/ package not present")
 
 SHORT = {"horizon": 1.0}  # 100 steps
 
 
 def _reference(seed, **overrides):
-    return run_episode("paper2022", baselines.make_baseline("fntsmc"), seed=seed,
+    return run_episode("paper2022", make_policy("fntsmc"), seed=seed,
                        **{**SHORT, **overrides})
 
 

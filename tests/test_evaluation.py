@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import importlib
 import json
 
 import numpy as np
 import pytest
 
 from uav_attitude_env.evaluation import leaderboard as lb
-from uav_attitude_env.evaluation.runner import bootstrap_ci, evaluate, resolve_policy, write_result
+from uav_attitude_env.evaluation.runner import bootstrap_ci, evaluate, write_result
 from uav_attitude_env.evaluation.suite import (
     SUITE_V1,
     Suite,
@@ -18,13 +17,7 @@ from uav_attitude_env.evaluation.suite import (
     build_scenario,
     training_context,
 )
-
-try:
-    importlib.import_module("baselines")
-    HAVE_BASELINES = True
-except ModuleNotFoundError:
-    HAVE_BASELINES = False
-needs_baselines = pytest.mark.skipif(not HAVE_BASELINES, reason="baselines/ package not present")
+from uav_attitude_env.registry import resolve_policy
 
 # short episodes: 10 s at 100 Hz; the expert settles in ~5 s
 TINY = Suite("tiny-test", (
@@ -37,7 +30,7 @@ TINY = Suite("tiny-test", (
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
     d = tmp_path_factory.mktemp("results")
-    pols = ["zero", "fntsmc", "rfc-a", "pd"] if HAVE_BASELINES else ["zero", "random"]
+    pols = ["zero", "fntsmc", "rfc-a", "pd"]
     out = {}
     for p in pols:
         r = evaluate(p, TINY, split="test", progress=False)
@@ -136,7 +129,7 @@ def test_import_path_and_object_policies():
     assert resolve_policy(ZeroPolicy()).describe()["kind"] == "object"
     with pytest.raises(TypeError, match="SUITE_V1.*not a Policy"):
         resolve_policy("uav_attitude_env.evaluation.suite:SUITE_V1")
-    with pytest.raises(TypeError, match="returned int, not a Policy"):
+    with pytest.raises(TypeError, match="returned int, not a uav_attitude_env.policy.Policy"):
         resolve_policy(lambda: 3)
 
 
@@ -145,13 +138,7 @@ def test_agent_file_errors(tmp_path):
         resolve_policy(str(tmp_path / "missing.zip"))
     f = tmp_path / "agent.zip"
     f.write_bytes(b"PK")
-    try:
-        has_loader = hasattr(importlib.import_module("agents"), "load_policy")
-    except ModuleNotFoundError:
-        has_loader = False
-    if has_loader:
-        pytest.skip("agents.load_policy exists; its own tests cover loading")
-    with pytest.raises(RuntimeError, match="load_policy"):
+    with pytest.raises(ValueError, match="not recognised by any loader.*config"):
         resolve_policy(str(f))
 
 
@@ -185,7 +172,7 @@ def test_corrupt_and_mismatched_result_files(results, tmp_path):
 
 # ---------------------------------------------------------------------- determinism
 def test_same_seeds_same_numbers_across_workers(results):
-    pol = "fntsmc" if HAVE_BASELINES else "random"
+    pol = "fntsmc"
     r1 = results[pol][0]
     r2 = evaluate(pol, TINY, split="test", workers=2, progress=False)
     assert r1["entries"] == r2["entries"]
@@ -193,7 +180,7 @@ def test_same_seeds_same_numbers_across_workers(results):
     assert r1["policy"]["policy_id"] == pol
 
 
-@pytest.mark.parametrize("pol", ["zero", "random"] + (["fntsmc", "pd-ndo"] if HAVE_BASELINES else []))
+@pytest.mark.parametrize("pol", ["zero", "random", "fntsmc", "pd-ndo"])
 def test_batched_evaluation_is_bit_identical(pol, results):
     ref = results[pol][0] if pol in results else evaluate(pol, TINY, split="test", progress=False)
     r = evaluate(pol, TINY, split="test", progress=False, batch=3)
@@ -223,14 +210,12 @@ def test_result_contents(results):
 
 
 # ---------------------------------------------------------------------- ordering
-@needs_baselines
 def test_expert_beats_rfc_a_on_steady_state_error(results):
     ex = results["fntsmc"][0]["entries"]["paper"]["per_seed"]["steady_state_error_deg"]
     rfc = results["rfc-a"][0]["entries"]["paper"]["per_seed"]["steady_state_error_deg"]
     assert all(a < b for a, b in zip(ex, rfc))
 
 
-@needs_baselines
 def test_every_baseline_beats_zero_on_itae(results):
     zero = results["zero"][0]["entries"]["paper"]["metrics"]["itae"]["mean"]
     for p in ("fntsmc", "rfc-a", "pd"):
@@ -238,7 +223,6 @@ def test_every_baseline_beats_zero_on_itae(results):
 
 
 # ---------------------------------------------------------------------- leaderboard
-@needs_baselines
 def test_leaderboard_normalisation_and_outputs(results, tmp_path):
     paths = [p for _, p in results.values()]
     out = lb.write_leaderboard(paths, tmp_path / "lb")
@@ -252,7 +236,6 @@ def test_leaderboard_normalisation_and_outputs(results, tmp_path):
     assert sc["pd"]["paper"] == pytest.approx((r["zero"] - r["pd"]) / (r["zero"] - r["fntsmc"]))
 
 
-@needs_baselines
 def test_metrics_reproduce_spec_reference_numbers():
     """SPEC (c), law C, sat, O2, dt = 1e-2, 30 s, seeds 0-4 (an independent reference
     simulation): ts 4.67 s, peak|u| 39.9 N·m, HF 0.008 N·m, obs RMS 0.0119 N·m; RFC-A:

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from uav_attitude_env.baselines.common import h_fun, h_prime, sliding_terms
+from uav_attitude_env.baselines.fntsmc import FNTSMC, FNTSMCGains
 
-from baselines.common import h_fun, h_prime, sliding_terms
-from baselines.fntsmc import FNTSMC, FNTSMCGains
 from uav_attitude_env import quaternion as quat
 from uav_attitude_env import simulator as sim
 from uav_attitude_env.disturbances import paper_disturbance
@@ -190,10 +190,10 @@ def test_settling_time_matches_spec():
 
 
 def test_expert_converges_on_quadrotor_with_time_scale():
-    from baselines import make_baseline
+    from uav_attitude_env.registry import make_policy
 
     for seed in (0, 1):
-        traj = run_episode("quadrotor", make_baseline("fntsmc-quadrotor"), seed=seed)
+        traj = run_episode("quadrotor", make_policy("fntsmc-quadrotor"), seed=seed)
         assert not traj.terminated
         assert _qerr_norm(traj)[-1].max() < 1e-4
         assert not traj.saturated.any()

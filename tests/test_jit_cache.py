@@ -28,11 +28,21 @@ def test_user_cache_dir_is_respected(tmp_path):
 def test_hash_changes_with_the_sources(tmp_path, monkeypatch):
     pkg = tmp_path / "uav_attitude_env"
     pkg.mkdir()
-    (tmp_path / "baselines").mkdir()
     (pkg / "a.py").write_text("x = 1\n")
-    fake = pkg / "_jit_cache.py"
-    fake.write_text("")
-    monkeypatch.setattr(_jit_cache, "__file__", str(fake))
+    ext = tmp_path / "baselines"
+    ext.mkdir()
+    (ext / "b.py").write_text("y = 1\n")
+    monkeypatch.setattr(_jit_cache, "_source_dirs", lambda: [pkg, ext])
     h1 = _jit_cache.source_hash()
     (pkg / "a.py").write_text("x = 2\n")
-    assert _jit_cache.source_hash() != h1
+    h2 = _jit_cache.source_hash()
+    (ext / "b.py").write_text("y = 2\n")
+    assert len({h1, h2, _jit_cache.source_hash()}) == 3
+
+
+def test_source_dirs_include_the_baselines_subpackage():
+    import uav_attitude_env.baselines as b
+
+    dirs = _jit_cache._source_dirs()
+    assert any(d == os.path.dirname(os.path.realpath(b.__file__)) or
+               os.path.realpath(b.__file__).startswith(str(d)) for d in map(str, dirs))

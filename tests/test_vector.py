@@ -17,6 +17,7 @@ from uav_attitude_env import simulator as sim
 from uav_attitude_env.env import CoopAttitudeParallelEnv
 from uav_attitude_env.gym_env import CoopAttitudeEnv
 from uav_attitude_env.policy import Policy
+from uav_attitude_env.registry import make_policy
 from uav_attitude_env.rollout import run_episode
 from uav_attitude_env.scenario import SensorNoise, make_scenario
 from uav_attitude_env.vector import (
@@ -276,7 +277,7 @@ def test_vector_env_matches_sync_vector_env():
 
 def test_sb3_vec_env_truncation_and_seeding():
     pytest.importorskip("stable_baselines3")
-    from agents.vec_env import SharedPolicyVecEnv
+    from uav_attitude_env.agents.vec_env import SharedPolicyVecEnv
 
     v = SharedPolicyVecEnv("paper2022", num_envs=2, horizon=0.03)
     assert v.num_envs == 8
@@ -318,8 +319,7 @@ def test_sb3_ppo_learns_a_few_steps():
     pytest.importorskip("stable_baselines3")
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor
-
-    from agents.vec_env import SharedPolicyVecEnv
+    from uav_attitude_env.agents.vec_env import SharedPolicyVecEnv
 
     venv = VecMonitor(SharedPolicyVecEnv("randomized", num_envs=2, horizon=0.2))
     model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
@@ -366,11 +366,10 @@ def test_rollout_batched_matches_run_episode(policy):
 
 
 def test_rollout_batched_with_expert_matches_run_episode():
-    baselines = pytest.importorskip("baselines")
     seeds = [3, 4]
-    res = rollout_batched("paper2022", baselines.make_baseline("fntsmc"), seeds, max_steps=40)
+    res = rollout_batched("paper2022", make_policy("fntsmc"), seeds, max_steps=40)
     for b, s in enumerate(seeds):
-        tr = run_episode("paper2022", baselines.make_baseline("fntsmc"), seed=s, max_steps=40)
+        tr = run_episode("paper2022", make_policy("fntsmc"), seed=s, max_steps=40)
         np.testing.assert_array_equal(res.returns[b], np.add.accumulate(tr.rewards)[-1])
         np.testing.assert_array_equal(res.final_attitude_error_deg[b], tr.attitude_error_deg[-1])
 

@@ -185,12 +185,12 @@ def _kernel_call(r: dict[str, NDArray]) -> Callable[[], None]:
 def _expert_loop(scenario: str, B: int) -> Callable[[], None] | None:
     """One batched env step with the FNTSMC+NDO expert acting (None if unavailable)."""
     try:
-        from baselines import make_baseline
+        from uav_attitude_env.registry import make_policy
     except ImportError:
         return None
     from uav_attitude_env.vector import BatchedCoopAttitude
 
-    pol = make_baseline("fntsmc")
+    pol = make_policy("fntsmc")
     core = BatchedCoopAttitude(scenario, B)
     obs, _ = core.reset(seed=0)
     pol.reset_batch(core.nominal_models(), B)
@@ -246,17 +246,17 @@ def bench_rollouts(n: int = 16, scenario: str = "paper2022", steps: int = 500,
                    policy: str = "fntsmc") -> dict[str, float]:
     """Wall time (s) of ``n`` expert episodes of ``steps`` steps: ``run_episode`` one by one
     vs one :func:`~uav_attitude_env.vector.rollout_batched` call (same results)."""
-    from baselines import make_baseline
+    from uav_attitude_env.registry import make_policy
     from uav_attitude_env.rollout import run_episode
     from uav_attitude_env.vector import rollout_batched
 
     seeds = list(range(n))
-    rollout_batched(scenario, make_baseline(policy), seeds[:2], max_steps=2)  # warm-up
+    rollout_batched(scenario, make_policy(policy), seeds[:2], max_steps=2)  # warm-up
     t0 = time.perf_counter()
     for s in seeds:
-        run_episode(scenario, make_baseline(policy), seed=s, max_steps=steps)
+        run_episode(scenario, make_policy(policy), seed=s, max_steps=steps)
     t1 = time.perf_counter()
-    rollout_batched(scenario, make_baseline(policy), seeds, max_steps=steps,
+    rollout_batched(scenario, make_policy(policy), seeds, max_steps=steps,
                     record=("attitude_error_deg", "torque"))
     t2 = time.perf_counter()
     return {"run_episode": t1 - t0, "rollout_batched": t2 - t1}

@@ -3,7 +3,9 @@
 Each command lives in its own module, which exposes ``register(subparsers)``; that
 function adds an ``argparse`` sub-parser and sets ``func`` to the handler. Modules are
 imported only to register, so they must keep heavy imports (torch, SB3, minari) inside
-the handler.
+the handler. Commands of other packages (``train`` from ``uav_attitude_env.agents``) are
+declared in the ``uav_attitude_env.commands`` entry-point group
+(:mod:`uav_attitude_env.registry`).
 """
 
 from __future__ import annotations
@@ -12,6 +14,8 @@ import argparse
 import importlib
 import sys
 
+from uav_attitude_env.registry import command_registrars
+
 #: (module path) of every command provider, in help order.
 COMMAND_MODULES = (
     "uav_attitude_env.rollout",
@@ -19,7 +23,6 @@ COMMAND_MODULES = (
     "uav_attitude_env.reproduction",
     "uav_attitude_env.evaluation.cli",
     "uav_attitude_env.data.cli",
-    "agents.cli",
 )
 
 
@@ -29,13 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     for mod in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(mod)
-        except ModuleNotFoundError as e:  # optional part not installed / not present
-            if e.name and mod.startswith(e.name):
-                continue
-            raise
-        module.register(sub)
+        importlib.import_module(mod).register(sub)
+    for _name, register in command_registrars():
+        register(sub)
     return parser
 
 

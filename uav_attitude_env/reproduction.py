@@ -170,14 +170,14 @@ def metrics(traj, window: float = 0.1, ss_from: float = 20.0, obs_from: float = 
 
 def run_job(job: dict[str, Any]) -> dict[str, Any]:
     """Run one episode ``{scenario, controller, seed, dt, trace, horizon}`` → metrics (+ traces)."""
-    from baselines import make_baseline
     from uav_attitude_env import quaternion as quat
+    from uav_attitude_env.registry import make_policy
     from uav_attitude_env.rollout import run_episode
 
     overrides: dict[str, Any] = {"control_dt": job["dt"]}
     if job.get("horizon"):
         overrides["horizon"] = job["horizon"]
-    pol = make_baseline(job["controller"])
+    pol = make_policy(job["controller"])
     traj = run_episode(job["scenario"], pol, seed=job["seed"], **overrides)
     out = {k: job[k] for k in ("scenario", "controller", "seed", "dt")}
     if getattr(pol, "observer", "none") is None:  # RFC / PD floor: ΔM̂ ≡ 0 is not an estimate

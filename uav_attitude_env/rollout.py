@@ -174,15 +174,9 @@ def plot_trajectory(traj: Trajectory, path: str | Path, title: str = "") -> Path
 
 
 def _cli(args) -> int:
-    from uav_attitude_env.policy import ZeroPolicy
+    from uav_attitude_env.registry import make_policy
 
-    policy: Policy
-    if args.policy == "zero":
-        policy = ZeroPolicy()
-    else:
-        from baselines import make_baseline
-
-        policy = make_baseline(args.policy)
+    policy = make_policy(args.policy)
     overrides = {"control_dt": args.dt} if args.dt else {}
     traj = run_episode(args.scenario, policy, seed=args.seed, **overrides)
     out = Path(args.out)

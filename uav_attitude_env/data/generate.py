@@ -17,13 +17,10 @@ from pathlib import Path
 from typing import Any
 
 from uav_attitude_env.data.native import load_dataset, write_episode, write_meta
-from uav_attitude_env.evaluation.runner import (
-    PolicyFactory,
-    mp_context,
-    resolve_policy,
-    to_jsonable,
-)
+from uav_attitude_env.evaluation.runner import mp_context
 from uav_attitude_env.evaluation.suite import SUITE_V1, build_scenario
+from uav_attitude_env.io import to_jsonable
+from uav_attitude_env.registry import PolicySpec, resolve_policy
 
 __all__ = ["GenerationReport", "generate_native"]
 
@@ -55,7 +52,7 @@ class GenerationReport:
 _W: dict[str, Any] = {}
 
 
-def _init(scenario_name: str, overrides: dict, factory: PolicyFactory, out: str,
+def _init(scenario_name: str, overrides: dict, factory: PolicySpec, out: str,
           policy_desc: dict, version: str) -> None:
     _W.clear()
     _W.update(family=build_scenario(scenario_name, overrides), factory=factory, out=out,

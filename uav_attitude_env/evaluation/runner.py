@@ -2,11 +2,11 @@
 
 POLICY specs (:func:`resolve_policy`):
 
-* a baseline name (``fntsmc``, ``rfc-a``, ``pd``, ``zero``, ``random`` …, see
-  ``baselines.BASELINES``);
+* a registered policy name (``fntsmc``, ``rfc-a``, ``pd``, ``zero``, ``random`` …, see
+  :mod:`uav_attitude_env.registry`);
 * an import path ``package.module:attr`` where ``attr`` is a :class:`Policy` subclass, a
   :class:`Policy` instance or a factory returning one (called with no arguments);
-* a saved agent file (``.zip``), loaded with ``agents.load_policy(path)``.
+* a saved agent, loaded by an installed agent loader (:func:`registry.load_agent`).
 
 Every episode gets a fresh policy from the factory, reset with the episode seed, so the
 numbers do not depend on how episodes are scheduled across worker processes.
@@ -14,17 +14,11 @@ numbers do not depend on how episodes are scheduled across worker processes.
 
 from __future__ import annotations
 
-import copy
-import importlib
-import json
 import multiprocessing as mp
-import os
-import re
 import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -32,173 +26,19 @@ import numpy as np
 
 from uav_attitude_env.evaluation.metrics import episode_metrics
 from uav_attitude_env.evaluation.suite import Suite, check_split_allowed, get_suite
+from uav_attitude_env.io import to_jsonable, write_json
 from uav_attitude_env.policy import Policy
+from uav_attitude_env.registry import PolicySpec, resolve_policy
 
 __all__ = [
     "RESULT_FORMAT",
-    "PolicyFactory",
-    "resolve_policy",
     "bootstrap_ci",
     "evaluate",
     "write_result",
-    "to_jsonable",
 ]
 
 #: ``format`` field of result files.
 RESULT_FORMAT = "uav-attitude-eval-result/1"
-
-_IMPORT_PATH = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*$")
-
-
-def to_jsonable(x: Any) -> Any:
-    """numpy scalars/arrays, tuples and nested containers → plain JSON types."""
-    if isinstance(x, dict):
-        return {str(k): to_jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [to_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return to_jsonable(x.tolist())
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    if x is None or isinstance(x, (str, int, float, bool)):
-        return x
-    return repr(x)
-
-
-# ======================================================================================
-# Policy resolution
-# ======================================================================================
-
-
-@dataclass(frozen=True)
-class PolicyFactory:
-    """Picklable recipe for fresh policies: ``factory()`` → a new :class:`Policy`.
-
-    Attributes:
-        spec: what the user gave (baseline name, import path or file path).
-        kind: ``"baseline"``, ``"import"``, ``"agent"`` or ``"object"``.
-        obj: for ``kind="object"``, a :class:`Policy` instance (deep-copied per call) or a
-            zero-argument callable returning one.
-    """
-
-    spec: str
-    kind: str
-    obj: Any = None
-
-    def __call__(self) -> Policy:
-        if self.kind == "baseline":
-            return _make_baseline(self.spec)
-        if self.kind == "agent":
-            return _load_agent(self.spec)
-        target = self.obj if self.kind == "object" else _import_attr(self.spec)
-        return _instantiate(target, self.spec)
-
-    def describe(self) -> dict[str, Any]:
-        """``{"spec", "kind", "policy_id", "config"}`` of a freshly built policy."""
-        p = self()
-        return {"spec": self.spec, "kind": self.kind,
-                "policy_id": str(getattr(p, "policy_id", type(p).__name__)),
-                "config": to_jsonable(p.config() if hasattr(p, "config") else {})}
-
-
-def _baseline_names() -> list[str]:
-    try:
-        from baselines import list_baselines
-    except ModuleNotFoundError:
-        return ["random", "zero"]
-    return list_baselines()
-
-
-def _make_baseline(name: str) -> Policy:
-    try:
-        from baselines import make_baseline
-    except ModuleNotFoundError:
-        from uav_attitude_env.policy import RandomPolicy, ZeroPolicy
-
-        floors = {"zero": ZeroPolicy, "random": RandomPolicy}
-        return floors[name]()
-    return make_baseline(name)
-
-
-def _import_attr(spec: str) -> Any:
-    if not _IMPORT_PATH.match(spec):
-        raise ValueError(
-            f"malformed import path {spec!r}: expected 'package.module:attribute' "
-            "(one colon, Python identifiers separated by dots)")
-    mod_name, attr = spec.split(":")
-    try:
-        obj: Any = importlib.import_module(mod_name)
-    except ModuleNotFoundError as e:
-        raise ValueError(f"import path {spec!r}: cannot import module {mod_name!r} ({e})") from None
-    for part in attr.split("."):
-        if not hasattr(obj, part):
-            raise ValueError(f"import path {spec!r}: module {mod_name!r} has no attribute {attr!r}")
-        obj = getattr(obj, part)
-    return obj
-
-
-def _instantiate(target: Any, spec: str) -> Policy:
-    if isinstance(target, Policy):
-        return copy.deepcopy(target)
-    if isinstance(target, type) and issubclass(target, Policy):
-        return target()
-    if callable(target):
-        p = target()
-        if not isinstance(p, Policy) and not (hasattr(p, "act") and hasattr(p, "reset")):
-            raise TypeError(f"policy {spec!r}: the factory returned {type(p).__name__}, "
-                            "not a Policy (needs reset(seed, nominal) and act(obs))")
-        return p
-    raise TypeError(f"policy {spec!r}: {type(target).__name__} is not a Policy class, "
-                    "instance or factory")
-
-
-def _load_agent(path: str) -> Policy:
-    try:
-        agents = importlib.import_module("agents")
-    except ModuleNotFoundError:
-        agents = None
-    loader = getattr(agents, "load_policy", None)
-    if loader is None:
-        raise RuntimeError(
-            f"policy file {path!r}: loading saved agents needs agents.load_policy(path), "
-            "which this installation does not provide (the agents package is missing or "
-            "has no load_policy)")
-    return loader(path)
-
-
-def resolve_policy(policy: str | Policy | Callable[[], Policy]) -> PolicyFactory:
-    """Turn a POLICY argument into a :class:`PolicyFactory` (validated: built once).
-
-    Raises:
-        ValueError: unknown baseline name / malformed or unresolvable import path /
-            missing file, each naming the problem.
-    """
-    if isinstance(policy, PolicyFactory):
-        return policy
-    if not isinstance(policy, str):
-        if not (isinstance(policy, Policy) or callable(policy)):
-            raise TypeError(f"policy: expected a name, import path, Policy or factory, "
-                            f"got {type(policy).__name__}")
-        spec = getattr(policy, "policy_id", None) or getattr(policy, "__name__", "object")
-        fac = PolicyFactory(str(spec), "object", policy)
-    elif ":" in policy and not os.path.exists(policy):
-        fac = PolicyFactory(policy, "import")
-    elif policy.endswith(".zip") or os.path.sep in policy or os.path.exists(policy):
-        if not os.path.exists(policy):
-            raise ValueError(f"policy file {policy!r} does not exist")
-        fac = PolicyFactory(policy, "agent")
-    else:
-        names = _baseline_names()
-        if policy not in names:
-            raise ValueError(
-                f"unknown policy {policy!r}: not a baseline name (valid: {names}), not an "
-                "import path 'module:attr' and not an existing agent file")
-        fac = PolicyFactory(policy, "baseline")
-    fac()  # fail early, in the parent process, with the message above
-    return fac
-
 
 # ======================================================================================
 # Statistics
@@ -237,7 +77,7 @@ def bootstrap_ci(values: Sequence[float], n_resamples: int = 2000, level: float 
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(suite: Suite, factory: PolicyFactory, max_steps: int | None) -> None:
+def _init_worker(suite: Suite, factory: PolicySpec, max_steps: int | None) -> None:
     _WORKER.clear()
     _WORKER.update(suite=suite, factory=factory, max_steps=max_steps, scen={})
 
@@ -352,7 +192,7 @@ def _run_task(task: tuple[int, list[int]]) -> list[tuple[int, int, dict[str, flo
     return _run_batch(ei, seeds)
 
 
-def mp_context(factory: PolicyFactory, start_method: str | None = None):
+def mp_context(factory: PolicySpec, start_method: str | None = None):
     """Process start method for workers.
 
     ``fork`` (fast, and it can carry unpicklable in-memory policies) unless the policy is a
@@ -366,7 +206,7 @@ def mp_context(factory: PolicyFactory, start_method: str | None = None):
 
 
 def evaluate(
-    policy: str | Policy | Callable[[], Policy] | PolicyFactory,
+    policy: str | Policy | Callable[[], Policy] | PolicySpec,
     suite: str | Suite = "v1",
     *,
     split: str,
@@ -482,10 +322,5 @@ def evaluate(
 
 
 def write_result(result: dict[str, Any], path: str | Path) -> Path:
-    """Write a result dict as JSON (atomically: temp file, then ``os.replace``)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(result, indent=1, allow_nan=False, ensure_ascii=False) + "\n")
-    os.replace(tmp, path)
-    return path
+    """Write a result dict as strict JSON, atomically (:func:`uav_attitude_env.io.write_json`)."""
+    return write_json(path, result)
