@@ -39,7 +39,6 @@ from uav_attitude_env.agents.policies import SB3Policy, check_model_spaces, load
 from uav_attitude_env.agents.residual import make_expert, sync_applied_torque
 
 from uav_attitude_env.policy import Policy
-from uav_attitude_env.scenario import NominalModel
 from uav_attitude_env.task import OBS_DIM
 
 __all__ = ["dataset_arrays", "expert_dataset", "DaggerLabeller", "fit", "train_bc"]
@@ -93,21 +92,20 @@ class DaggerLabeller(Policy):
         self.learner, self.expert = learner, expert
         self.labels: list[NDArray] = []
 
-    def reset(self, seed: int | None = None, nominal: NominalModel | None = None) -> None:
-        super().reset(seed, nominal)
-        self.learner.reset(seed, nominal)
-        self.expert.reset(seed, nominal)
+    def reset_batch(self, nominals, seeds=None) -> None:
+        nominals = list(nominals)
+        self.learner.reset_batch(nominals, seeds)
+        self.expert.reset_batch(nominals, seeds)
+        self._lim = np.stack([np.asarray(n.torque_limit, dtype=np.float64)
+                              for n in nominals])[:, None, :]
         self.labels = []
 
-    def act(self, observations: dict[str, NDArray]) -> dict[str, NDArray[np.float64]]:
-        agents = sorted(observations, key=lambda s: int(s.rsplit("_", 1)[1]))
-        ue = self.expert.act(observations)
-        ul = self.learner.act(observations)
-        lim = np.asarray(self.nominal.torque_limit, dtype=np.float64)
-        ue_a = np.stack([ue[a] for a in agents])
-        ul_a = np.stack([ul[a] for a in agents])
-        sync_applied_torque(self.expert, np.clip(ul_a, -lim, lim), np.clip(ue_a, -lim, lim))
-        self.labels.append(np.clip(ue_a / lim, -1.0, 1.0).astype(np.float32))
+    def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
+        ue = self.expert.act_batch(obs)
+        ul = self.learner.act_batch(obs)
+        lim = self._lim
+        sync_applied_torque(self.expert, np.clip(ul, -lim, lim), np.clip(ue, -lim, lim))
+        self.labels.append(np.clip(ue / lim, -1.0, 1.0).astype(np.float32))
         return ul
 
 

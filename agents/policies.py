@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from uav_attitude_env.policy import Policy, agent_index
+from uav_attitude_env.policy import Policy
 from uav_attitude_env.registry import UnrecognizedAgent
 from uav_attitude_env.scenario import NominalModel
 from uav_attitude_env.task import OBS_DIM
@@ -80,34 +80,35 @@ class SB3Policy(Policy):
         if layout == "shared":
             check_model_spaces(model, OBS_DIM, 3, "a shared (per-follower) policy")
 
-    def reset(self, seed: int | None = None, nominal: NominalModel | None = None) -> None:
-        super().reset(seed, nominal)
-        if self.nominal is not None and self.layout == "centralized":
-            n = self.nominal.num_followers
+    def reset_batch(self, nominals, seeds=None) -> None:
+        nominals = list(nominals)
+        n = nominals[0].num_followers
+        if self.layout == "centralized":
             check_model_spaces(self.model, OBS_DIM * n, 3 * n,
                                f"a scenario with {n} followers (centralized layout)")
+        self._lim = np.stack([np.asarray(m.torque_limit, dtype=np.float64)
+                              for m in nominals])[:, None, :]
+
+    def reset_envs(self, mask, nominals=None, seeds=None) -> None:
+        if nominals is not None:
+            for k, b in enumerate(np.flatnonzero(np.asarray(mask, dtype=bool))):
+                self._lim[b, 0] = np.asarray(list(nominals)[k].torque_limit, dtype=np.float64)
 
     def predict_normalized(self, x: NDArray) -> NDArray[np.float64]:
         """Deterministic normalised actions in [−1, 1] for model inputs ``x``."""
         a, _ = self.model.predict(np.asarray(x, dtype=np.float32), deterministic=True)
         return np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
 
-    def act(self, observations: dict[str, NDArray]) -> dict[str, NDArray[np.float64]]:
-        agents = sorted(observations, key=agent_index)
-        obs = np.stack([np.asarray(observations[a], dtype=np.float32) for a in agents])
-        n = len(agents)
+    def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
+        obs = np.asarray(obs, dtype=np.float32)
+        B, N = obs.shape[:2]
         if self.layout == "centralized":
-            check_model_spaces(self.model, OBS_DIM * n, 3 * n,
-                               f"observations of {n} followers (centralized layout)")
-            a = self.predict_normalized(obs.reshape(-1)).reshape(n, 3)
+            check_model_spaces(self.model, OBS_DIM * N, 3 * N,
+                               f"observations of {N} followers (centralized layout)")
+            a = self.predict_normalized(obs.reshape(B, -1))
         else:
-            a = self.predict_normalized(obs).reshape(n, 3)
-        lim = (np.asarray(self.nominal.torque_limit, dtype=np.float64) if self.nominal is not None
-               else None)
-        if lim is None:
-            raise RuntimeError(f"{self.policy_id}: act() before reset() with a nominal model")
-        u = a * lim
-        return {ag: u[k] for k, ag in enumerate(agents)}
+            a = self.predict_normalized(obs.reshape(B * N, -1))
+        return a.reshape(B, N, 3) * self._lim
 
     def config(self) -> dict[str, Any]:
         return {"policy": self.policy_id, "layout": self.layout, **self._config}

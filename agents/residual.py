@@ -10,20 +10,20 @@ authority as a fraction of the per-axis torque limit (default 0.1, i.e. ±10 N·
 
 **Observer sync.** The expert's disturbance observer integrates the torque that is
 actually applied (``clip(u, ±u_max)``). The expert's own ``act`` integrates
-``clip(u_expert)``, so after every step the wrapper corrects the observer state by the
-difference between the applied torque and the expert's own clipped torque
-(:func:`sync_applied_torque`). The observer update is linear in the applied torque and
-nothing else in the step depends on it, so the correction is exact (up to rounding). A
-residual of exactly zero leaves the expert untouched, so the wrapper then reproduces the
-expert bit for bit (tested against :func:`~uav_attitude_env.rollout.run_episode`).
+``clip(u_expert)``, so after every step the wrapper passes the difference to the expert's
+public ``correct_applied_torque`` (:func:`sync_applied_torque`), which is exact for the
+observers (docs/controller.md §3). A residual of exactly zero leaves the expert untouched,
+so the wrapper then reproduces the expert bit for bit (tested against
+:func:`~uav_attitude_env.rollout.run_episode`).
 
 Two forms share this logic:
 
 * :class:`ResidualParallelEnv` – a PettingZoo ``ParallelEnv`` whose per-follower
   observation is the env's 21 entries plus the expert's normalised torque
   ``clip(u_expert,ᵢ / u_max, −1, 1)`` (24 float32) and whose action is the residual
-  ``aᵢ``. It is trained with parameter sharing (one VecEnv slot per follower) or
-  centralised through :class:`CentralizedParallel`.
+  ``aᵢ``. It is trained centralised through
+  :class:`~uav_attitude_env.gym_env.CentralizedEnv`; parameter sharing uses the batched
+  :class:`~uav_attitude_env.agents.residual_vec.ResidualVecEnv`.
 * :class:`ResidualPolicy` – the :class:`~uav_attitude_env.policy.Policy` used for
   evaluation: it runs the expert, asks the learned model for the residual and keeps the
   observer in sync the same way.
@@ -33,7 +33,6 @@ No torch here: the learned part is any callable ``features -> residual``.
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -43,7 +42,6 @@ from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from uav_attitude_env.env import CoopAttitudeParallelEnv
-from uav_attitude_env.gym_env import centralize_step, stack_infos
 from uav_attitude_env.policy import Policy, torques_to_actions
 from uav_attitude_env.registry import make_policy
 from uav_attitude_env.scenario import NominalModel, Scenario
@@ -56,7 +54,6 @@ __all__ = [
     "error_gate",
     "check_residual_args",
     "ResidualParallelEnv",
-    "CentralizedParallel",
     "ResidualPolicy",
 ]
 
@@ -70,58 +67,21 @@ def make_expert(name: str = "fntsmc", nominal: NominalModel | None = None,
     return make_policy(name, nominal, **kwargs)
 
 
-def _check_syncable(expert: Policy) -> None:
-    if callable(getattr(expert, "observe_applied", None)):
-        return
-    from uav_attitude_env.baselines import FNTSMC, QuaternionPD
-
-    if not isinstance(expert, (FNTSMC, QuaternionPD)):
-        raise ValueError(
-            f"expert {getattr(expert, 'policy_id', type(expert).__name__)!r}: cannot keep its "
-            "observer in sync with the applied torque (supported: the FNTSMC/PD baselines, or "
-            "any policy with an observe_applied(applied, own) method)")
-
-
 def sync_applied_torque(expert: Policy, applied: NDArray, own: NDArray) -> None:
-    """Correct the expert's observer for a step where ``applied`` differed from its own torque.
+    """Tell the expert that ``applied`` torque was applied where it commanded ``own``.
 
     Args:
-        expert: a batch-first baseline after its ``act``/``act_batch`` of this step.
+        expert: a policy after its ``act``/``act_batch`` of this step.
         applied: ``(N, 3)`` or ``(B, N, 3)`` torque actually applied, N·m (already clipped).
-        own: same shape, the expert's own torque clipped to the limit (what its ``act``
-            integrated), N·m.
+        own: same shape, the expert's own torque clipped to the limit, N·m.
 
-    The observers of :mod:`baselines.common` step their integrator ``p₁`` by
-    ``dt·(−n₁)(f + u + ΔM̂)`` (O1/O2) or ``dt·(f + u + ΔM̂)`` (O3) and nothing else in the
-    update depends on ``u``; adding the same term with ``u_applied − u_own`` is therefore
-    the update the observer would have made with the applied torque. Where the two agree
-    nothing is touched, so a zero residual is bit-exact.
+    Calls ``expert.correct_applied_torque(applied − own)`` (part of the Policy protocol;
+    the classical controllers correct their observer exactly, stateless policies ignore
+    it). Where the two agree nothing is touched, so a zero residual is bit-exact.
     """
-    applied = np.asarray(applied, dtype=np.float64)
-    own = np.asarray(own, dtype=np.float64)
-    delta = applied - own
-    if not np.any(delta):
-        return
-    hook = getattr(expert, "observe_applied", None)
-    if callable(hook):
-        hook(applied, own)
-        return
-    _check_syncable(expert)
-    kind = int(expert._okind)
-    if kind == 0:
-        return
-    p1 = expert._p1
-    if delta.ndim == 2:
-        delta = delta[None]
-    if delta.shape != p1.shape:
-        raise ValueError(f"applied torque: expected shape {p1.shape[1:]} or {p1.shape}, "
-                         f"got {applied.shape}")
-    dt = float(expert._nb.dt)
-    if kind == 3:
-        p1 += dt * delta
-    else:
-        n1 = np.asarray(expert._og)[:, 0][:, None, None]
-        p1 += dt * (-n1 * delta)
+    delta = np.asarray(applied, dtype=np.float64) - np.asarray(own, dtype=np.float64)
+    if np.any(delta):
+        expert.correct_applied_torque(delta if delta.ndim == 3 else delta[None])
 
 
 def residual_features(obs: NDArray, expert_torque: NDArray, torque_limit: NDArray) -> NDArray:
@@ -151,10 +111,6 @@ def check_residual_args(scale: float, penalty: float = 0.0, gate: float | None =
         raise ValueError(f"residual penalty: must be a finite number >= 0, got {penalty!r}")
     if gate is not None and not (np.isfinite(gate) and gate > 0):
         raise ValueError(f"residual gate: must be None or a finite number > 0, got {gate!r}")
-
-
-def _index(name: str) -> int:
-    return int(str(name).rsplit("_", 1)[1])
 
 
 class ResidualParallelEnv(ParallelEnv):
@@ -200,25 +156,25 @@ class ResidualParallelEnv(ParallelEnv):
         self.expert_name = expert
         self.expert_kwargs = dict(expert_kwargs or {})
         self.expert = make_expert(expert, self.base.nominal_model, **self.expert_kwargs)
-        _check_syncable(self.expert)
         self.render_mode = render_mode
         self.possible_agents = list(self.base.possible_agents)
         self.agents: list[str] = []
-        hi = np.concatenate([self.base._obs_high, np.ones(EXPERT_FEATURES, np.float32)])
-        self._obs_space = gymnasium.spaces.Box(-hi, hi, dtype=np.float32)
-        self._act_space = gymnasium.spaces.Box(-1.0, 1.0, (3,), np.float32)
+        base_box = self.base.observation_space(self.possible_agents[0])
+        hi = np.concatenate([base_box.high, np.ones(EXPERT_FEATURES, np.float32)])
+        box = gymnasium.spaces.Box(-hi, hi, dtype=np.float32)
+        act = gymnasium.spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self.observation_spaces = {a: box for a in self.possible_agents}
+        self.action_spaces = {a: act for a in self.possible_agents}
         self.state_space = self.base.state_space
         self._u_exp: NDArray | None = None
 
-    @functools.cache  # noqa: B019 - spaces must be the same object
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
-        self.base._check_agent(agent)
-        return self._obs_space
+        self.base.observation_space(agent)  # raises naming an unknown agent
+        return self.observation_spaces[agent]
 
-    @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> gymnasium.spaces.Box:
-        self.base._check_agent(agent)
-        return self._act_space
+        self.base.action_space(agent)
+        return self.action_spaces[agent]
 
     @property
     def nominal_model(self) -> NominalModel:
@@ -240,6 +196,9 @@ class ResidualParallelEnv(ParallelEnv):
         obs, infos = self.base.reset(seed=seed, options=options)
         self.expert.reset(seed=seed, nominal=self.base.nominal_model)
         self.agents = list(self.base.agents)
+        for i in infos.values():
+            i["expert_torque"] = np.zeros(3)
+            i["residual_torque"] = np.zeros(3)
         return self._expert_step(obs), infos
 
     def step(self, actions: dict[str, Any]):
@@ -260,14 +219,14 @@ class ResidualParallelEnv(ParallelEnv):
         r_torque = self.scale * res * lim
         u = u_exp + r_torque
         sync_applied_torque(self.expert, np.clip(u, -lim, lim), np.clip(u_exp, -lim, lim))
-        env_act = torques_to_actions({a: u[k] for k, a in enumerate(self.agents)}, lim,
-                                     self.base.action_mode)
-        obs, rew, term, trunc, infos = self.base.step(env_act)
+        env_act = torques_to_actions(u, lim, self.base.action_mode)
+        obs, rew, term, trunc, infos = self.base.step(
+            {a: env_act[k] for k, a in enumerate(self.agents)})
         if self.penalty > 0:
             cost = self.penalty * self.scenario.control_dt * np.sum(res * res, axis=1)
             rew = {a: rew[a] - float(cost[k]) for k, a in enumerate(self.possible_agents)}
         for k, a in enumerate(self.possible_agents):
-            infos[a]["expert_torque"] = u_exp[k]
+            infos[a]["expert_torque"] = u_exp[k].copy()
             infos[a]["residual_torque"] = r_torque[k]
         self.agents = list(self.base.agents)
         feats = self._expert_step(obs) if self.agents else {}
@@ -283,59 +242,14 @@ class ResidualParallelEnv(ParallelEnv):
         self.base.close()
 
 
-class CentralizedParallel(gymnasium.Env):
-    """Centralised Gymnasium view of a ParallelEnv: concatenated obs/actions, team reward.
-
-    Same conventions as :class:`~uav_attitude_env.gym_env.CoopAttitudeEnv` (agents in
-    ``possible_agents`` order, ``info`` stacked per agent, ``info["agent_rewards"]``).
-    """
-
-    metadata = {"render_modes": ["rgb_array"]}
-
-    def __init__(self, par: ParallelEnv) -> None:
-        self.par = par
-        self.render_mode = getattr(par, "render_mode", None)
-        ag = list(par.possible_agents)
-        self._agents = ag
-        osp, asp = par.observation_space(ag[0]), par.action_space(ag[0])
-        n = len(ag)
-        self._odim, self._adim = osp.shape[0], asp.shape[0]
-        self._started = False
-        self.observation_space = gymnasium.spaces.Box(
-            np.tile(osp.low, n), np.tile(osp.high, n), dtype=np.float32)
-        self.action_space = gymnasium.spaces.Box(
-            np.tile(asp.low, n), np.tile(asp.high, n), dtype=np.float32)
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        if seed is None and not self._started:  # first reset unseeded: draw from np_random
-            seed = int(self.np_random.integers(2**31))
-        self._started = True
-        obs, infos = self.par.reset(seed=seed, options=options)
-        return np.concatenate([obs[a] for a in self._agents]), stack_infos(infos, self._agents)
-
-    def step(self, action):
-        a = np.asarray(action, dtype=np.float64)
-        n, d = len(self._agents), self._adim
-        if a.shape != (d * n,):
-            raise ValueError(f"action: expected shape ({d * n},), got {a.shape}")
-        acts = {ag: a[d * i:d * i + d] for i, ag in enumerate(self._agents)}
-        return centralize_step(self.par.step(acts), self._agents, self.observation_space.shape)
-
-    def render(self):
-        return self.par.render()
-
-    def close(self) -> None:
-        self.par.close()
-
-
 class ResidualPolicy(Policy):
-    """Expert + learned residual as a :class:`Policy` (torques in N·m).
+    """Expert + learned residual as a :class:`Policy` (torques in N·m), batch-first.
 
     Args:
         expert: the classical expert (built with ``make_expert``).
         predictor: maps features to residuals in [−1, 1]: for ``layout="shared"`` a
-            ``(N, 24)`` array to ``(N, 3)``; for ``"centralized"`` ``(24N,)`` to ``(3N,)``.
+            ``(M, 24)`` array of follower rows to ``(M, 3)``; for ``"centralized"``
+            ``(B, 24N)`` to ``(B, 3N)``.
         scale: residual authority (fraction of the torque limit).
         layout: ``"shared"`` or ``"centralized"``.
         gate: ε of :func:`error_gate`, or None.
@@ -351,7 +265,6 @@ class ResidualPolicy(Policy):
         self.gate = None if gate is None else float(gate)
         if layout not in ("shared", "centralized"):
             raise ValueError(f"layout: {layout!r} not in ['centralized', 'shared']")
-        _check_syncable(expert)
         self.expert = expert
         self.predictor = predictor
         self.scale = float(scale)
@@ -359,31 +272,38 @@ class ResidualPolicy(Policy):
         self.policy_id = policy_id
         self._config = dict(config or {})
 
-    def reset(self, seed: int | None = None, nominal: NominalModel | None = None) -> None:
-        super().reset(seed, nominal)
-        self.expert.reset(seed=seed, nominal=self.nominal)
+    def reset_batch(self, nominals, seeds=None) -> None:
+        nominals = list(nominals)
+        self.expert.reset_batch(nominals, seeds)
+        self._lim = np.stack([np.asarray(n.torque_limit, dtype=np.float64)
+                              for n in nominals])[:, None, :]
 
-    def act(self, observations: dict[str, NDArray]) -> dict[str, NDArray[np.float64]]:
-        agents = sorted(observations, key=_index)
-        u = self.expert.act(observations)
-        u_exp = np.stack([u[a] for a in agents])
-        lim = np.asarray(self.nominal.torque_limit, dtype=np.float64)
-        feats = residual_features(np.stack([observations[a] for a in agents]), u_exp, lim)
-        n = len(agents)
+    def reset_envs(self, mask, nominals=None, seeds=None) -> None:
+        self.expert.reset_envs(mask, nominals, seeds)
+        if nominals is not None:
+            idx = np.flatnonzero(np.asarray(mask, dtype=bool))
+            for k, b in enumerate(idx):
+                self._lim[b, 0] = np.asarray(list(nominals)[k].torque_limit, dtype=np.float64)
+
+    def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
+        obs = np.asarray(obs)
+        B, N = obs.shape[:2]
+        u_exp = np.asarray(self.expert.act_batch(obs), dtype=np.float64)
+        lim = self._lim
+        feats = residual_features(obs, u_exp, lim)
         if self.layout == "shared":
-            res = np.asarray(self.predictor(feats), dtype=np.float64).reshape(n, 3)
+            res = self.predictor(feats.reshape(B * N, -1))
         else:
-            res = np.asarray(self.predictor(feats.reshape(-1)), dtype=np.float64).reshape(n, 3)
-        res = np.clip(res, -1.0, 1.0)
+            res = self.predictor(feats.reshape(B, -1))
+        res = np.clip(np.asarray(res, dtype=np.float64).reshape(B, N, 3), -1.0, 1.0)
         if self.gate is not None:
-            res = res * error_gate(np.stack([observations[a] for a in agents]), self.gate)
+            res = res * error_gate(obs, self.gate)
         out = u_exp + self.scale * res * lim
         sync_applied_torque(self.expert, np.clip(out, -lim, lim), np.clip(u_exp, -lim, lim))
-        return {a: out[k] for k, a in enumerate(agents)}
+        return out
 
-    def internals(self) -> dict[str, NDArray]:
-        f = getattr(self.expert, "internals", None)
-        return f() if callable(f) else {}
+    def internals_batch(self) -> dict[str, NDArray]:
+        return self.expert.internals_batch()
 
     def config(self) -> dict[str, Any]:
         return {"policy": self.policy_id, "residual_scale": self.scale, "layout": self.layout,

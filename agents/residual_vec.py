@@ -67,8 +67,6 @@ class ResidualVecEnv(VecEnvWrapper):
         self.B, self.N = venv.num_batch_envs, venv.num_followers
         self.scale = float(scale)
         self.expert = make_expert(expert, None, **dict(expert_kwargs or {}))
-        if not hasattr(self.expert, "act_batch"):
-            raise ValueError(f"expert {expert!r}: needs the batch API (reset_batch/act_batch)")
         self._u: NDArray | None = None
         self._lim = np.ones((self.B, 1, 3))
         self._res = np.zeros((self.B, self.N, 3))
@@ -78,15 +76,11 @@ class ResidualVecEnv(VecEnvWrapper):
         noms = self.core.nominal_models()
         if mask is None or mask.all():
             self.expert.reset_batch(noms)
-        elif self.core.family.randomization is None:
-            self.expert.reset_envs(mask)  # same nominal model for every episode
-        else:  # new graph/nominal for the finished envs: repack, keep the others' state
-            e = self.expert
-            keep = {k: getattr(e, k).copy() for k in ("_p1", "_p2", "_v", "_init")}
-            e.reset_batch(noms)
-            for k, v in keep.items():
-                getattr(e, k)[~mask] = v[~mask]
-        self._lim = np.stack([np.asarray(m.torque_limit, dtype=np.float64) for m in noms])[:, None, :]
+        else:  # a randomized family draws a new graph / J* for the finished envs
+            new = (None if self.core.family.randomization is None
+                   else [noms[b] for b in np.flatnonzero(mask)])
+            self.expert.reset_envs(mask, new)
+        self._lim = self.core.torque_limits[:, None, :]
 
     def _features(self, obs: NDArray) -> NDArray[np.float32]:
         o = np.asarray(obs).reshape(self.B, self.N, -1)

@@ -209,11 +209,9 @@ def make_vec_env_for(cfg: TrainConfig):
         venv = SharedPolicyVecEnv(scen, cfg.n_envs)
         dims = (OBS_DIM, 3)
     elif cfg.mode == "residual":
-        from uav_attitude_env.agents.residual import (
-            EXPERT_FEATURES,
-            CentralizedParallel,
-            ResidualParallelEnv,
-        )
+        from uav_attitude_env.agents.residual import EXPERT_FEATURES, ResidualParallelEnv
+
+        from uav_attitude_env.gym_env import CentralizedEnv
 
         def make_res():
             return ResidualParallelEnv(scen, cfg.residual_scale, cfg.expert, cfg.expert_kwargs,
@@ -228,7 +226,7 @@ def make_vec_env_for(cfg: TrainConfig):
                                   gate=cfg.residual_gate)
             dims = (d, 3)
         else:
-            venv = DummyVecEnv([lambda: CentralizedParallel(make_res())] * cfg.n_envs)
+            venv = DummyVecEnv([lambda: CentralizedEnv(make_res())] * cfg.n_envs)
             dims = (d * n, 3 * n)
     elif cfg.mode == "gains":
         from uav_attitude_env.agents.gains import GainEnv

@@ -38,8 +38,8 @@ import numpy as np
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
+from uav_attitude_env.batched import BatchedCoopAttitude
 from uav_attitude_env.scenario import Scenario
-from uav_attitude_env.vector import BatchedCoopAttitude
 
 __all__ = ["SharedPolicyVecEnv"]
 

@@ -4,9 +4,9 @@ Everything here works on arrays shaped ``(B, N, ...)``: ``B`` environments of ``
 followers. The per-agent terms are rebuilt from the observation (SPEC §B.3-B.5) and the
 nominal inertia only; no truth field is ever read.
 
-Observation layout (``uav_attitude_env.task.OBS_SLICES``): ``0:4`` Q̃ᵢ = Q_d*⊙Qᵢ,
-``4:7`` ω̃ᵢ (body, rad/s), ``7:10`` R(Q̃ᵢ)ω_d (body, rad/s), ``10:13`` R(Q̃ᵢ)ω̇_d (body,
-rad/s²). The body rate is ωᵢ = ω̃ᵢ + R(Q̃ᵢ)ω_d.
+Observation entries read (offsets from ``uav_attitude_env.task.OBS_SLICES``): Q̃ᵢ = Q_d*⊙Qᵢ
+(``attitude_error``), ω̃ᵢ (``rate_error``, body, rad/s), R(Q̃ᵢ)ω_d (``leader_rate``, body,
+rad/s), R(Q̃ᵢ)ω̇_d (``leader_acceleration``, body, rad/s²). The body rate is ωᵢ = ω̃ᵢ + R(Q̃ᵢ)ω_d.
 
 Observers (SPEC §B.6, paper eqs. (14)-(16) as corrected by erratum 22):
 
@@ -37,8 +37,9 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from uav_attitude_env.policy import Policy, agent_index
+from uav_attitude_env.policy import Policy
 from uav_attitude_env.scenario import NominalModel
+from uav_attitude_env.task import OBS_DIM, OBS_SLICES
 
 __all__ = [
     "OBSERVERS",
@@ -49,10 +50,17 @@ __all__ = [
     "h_prime",
     "sliding_terms",
     "check_gain",
+    "ObserverPolicy",
 ]
 
 #: observer name -> kernel code (0 = no observer, ΔM̂ ≡ 0)
 OBSERVERS: dict[str | None, int] = {None: 0, "none": 0, "O1": 1, "O2": 2, "O3": 3}
+
+# observation offsets (numba freezes these module globals into the kernels)
+_QA = OBS_SLICES["attitude_error"].start
+_WE = OBS_SLICES["rate_error"].start
+_WD = OBS_SLICES["leader_rate"].start
+_AD = OBS_SLICES["leader_acceleration"].start
 
 #: inertia at which the paper's gains are specified (J* = 20 I kg·m², SPEC §B.9)
 REFERENCE_INERTIA = 20.0
@@ -160,10 +168,10 @@ def _agent_terms(o, Js, k1, k2, r, g, sig_out, f_out, x_out, jwe_out):
     fᵢ  = −ω×(J*ω) + J*[ω̃×(Rω_d) − Rω̇_d]                       (ω̃ channel of eq. (12))
     xᵢ  = fᵢ + J*[(k₁ + k₂h′(q̃))∘q̃̇],  q̃̇ = ½(q̃₀ω̃ + q̃×ω̃)     (eq. (12), erratum 19)
     """
-    qx, qy, qz, q0 = o[0], o[1], o[2], o[3]
-    ex, ey, ez = o[4], o[5], o[6]
-    dx, dy, dz = o[7], o[8], o[9]
-    ax, ay, az = o[10], o[11], o[12]
+    qx, qy, qz, q0 = o[_QA], o[_QA + 1], o[_QA + 2], o[_QA + 3]
+    ex, ey, ez = o[_WE], o[_WE + 1], o[_WE + 2]
+    dx, dy, dz = o[_WD], o[_WD + 1], o[_WD + 2]
+    ax, ay, az = o[_AD], o[_AD + 1], o[_AD + 2]
     wx, wy, wz = ex + dx, ey + dy, ez + dz
     # q̃̇ = ½ E(Q̃) ω̃, eq. (5)
     pdx = 0.5 * (q0 * ex + qy * ez - qz * ey)
@@ -373,7 +381,7 @@ def _pd_rows(obs, Js, lim, dt, kp, kd, og, okind, init, p1, p2, U, DMH):
                 _observer_init(okind, jwe, og[e, 0], p1[e, i], p2[e, i])
             _observer_output(okind, jwe, og[e], p1[e, i], p2[e, i], DMH[e, i])
             for a in range(3):
-                u = -kp[e] * o[a] - kd[e] * o[4 + a] - DMH[e, i, a]
+                u = -kp[e] * o[_QA + a] - kd[e] * o[_WE + a] - DMH[e, i, a]
                 U[e, i, a] = u
                 lo = lim[e, a]
                 ua[a] = lo if u > lo else (-lo if u < -lo else u)
@@ -426,7 +434,7 @@ def inertia_scale(nominal: NominalModel, reference: float | None = REFERENCE_INE
 
 def pack_nominals(nominals: NominalModel | Sequence[NominalModel], B: int | None = None,
                   reference: float | None = REFERENCE_INERTIA) -> NominalBatch:
-    """Stack one nominal model per environment (or broadcast one to ``B``).
+    """Stack one nominal model per environment (or broadcast one model to ``B``).
 
     Raises:
         ValueError: if the models disagree on N or control_dt, or ``L + B`` is singular.
@@ -511,21 +519,91 @@ def check_gain(name: str, value, *, positive: bool = True, vector: bool = False,
     return a.copy() if vector else float(a)
 
 
-class BatchFirstPolicy(Policy):
-    """A policy whose math is ``reset_batch``/``act_batch`` on ``(B, N, ...)`` arrays.
+class ObserverPolicy(Policy):
+    """Base of the batch-first classical controllers (FNTSMC, PD): nominal packing, the
+    observation check and the disturbance-observer state shared by both.
 
-    :meth:`reset` and :meth:`act` are the single-environment (B = 1) wrappers required by
-    :class:`~uav_attitude_env.policy.Policy`. Subclasses set ``self._nb = None`` in
-    ``__init__`` and implement ``reset_batch(nominals)`` and ``act_batch(obs)``.
+    Subclasses implement ``_setup(nb)`` (gain arrays for a packed nominal batch) and
+    ``act_batch``. The observer state is ``_p1``, ``_p2`` (``(B, N, 3)``) with kernel code
+    ``_okind`` and gains ``_og (B, 7)``; ``_init[b]`` makes the next step initialise env b.
     """
 
-    _nb: NominalBatch | None = None
+    observer: str | None = None
 
-    def reset_batch(self, nominals, B: int | None = None) -> None:
+    def __init__(self, nominal: NominalModel | None = None) -> None:
+        super().__init__(nominal)
+        self._nb: NominalBatch | None = None
+        self._nominals: list[NominalModel] = []
+
+    # ------------------------------------------------------------------ batch API
+    def _setup(self, nb: NominalBatch) -> None:
         raise NotImplementedError
 
-    def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
-        raise NotImplementedError
+    def reset_batch(self, nominals: Sequence[NominalModel],
+                    seeds: Sequence[int | None] | None = None) -> None:
+        """Start B episodes, one nominal model per environment (the controllers are
+        deterministic: ``seeds`` are accepted and unused). Precomputes (L+B)⁻¹ and the
+        scaled gains; observer states start from the first observation (ΔM̂(0) = 0)."""
+        noms = list(nominals)
+        nb = pack_nominals(noms, reference=self.reference_inertia)
+        self._setup(nb)
+        self._nb = nb
+        self._nominals = noms
+        B, N = nb.B, nb.N
+        self._p1 = np.zeros((B, N, 3))
+        self._p2 = np.zeros((B, N, 3))
+        self._v = np.zeros((B, N, 3))
+        self._init = np.ones(B, dtype=np.bool_)
+        self._U = np.zeros((B, N, 3))
+        self._DMH = np.zeros((B, N, 3))
+
+    def reset_envs(self, mask: NDArray, nominals: Sequence[NominalModel] | None = None,
+                   seeds: Sequence[int | None] | None = None) -> None:
+        """Restart the episodes where ``mask (B,)`` is True; ``nominals`` (one per restarted
+        env) replace their models (a new graph or J*), the other envs keep their state."""
+        m = np.asarray(mask, dtype=bool)
+        idx = np.flatnonzero(m)
+        if nominals is not None:
+            noms = list(nominals)
+            if len(noms) != len(idx):
+                raise ValueError(f"nominals: got {len(noms)} models for {len(idx)} restarted envs")
+            keep = {k: getattr(self, k).copy() for k in ("_p1", "_p2", "_v", "_init")}
+            new = list(self._nominals)
+            for k, b in enumerate(idx):
+                new[b] = noms[k]
+            self.reset_batch(new)
+            for k, v in keep.items():
+                getattr(self, k)[~m] = v[~m]
+        self._init |= m
+        self._p1[m] = 0.0
+        self._p2[m] = 0.0
+        self._v[m] = 0.0
+
+    def correct_applied_torque(self, delta: NDArray) -> None:
+        """Correct the observer for a step where the applied torque differed from this
+        controller's own clipped command by ``delta (B, N, 3)`` (or ``(N, 3)``) N·m.
+
+        The observers step their integrator ``p₁`` by ``dt·(−n₁)(f + u + ΔM̂)`` (O1/O2) or
+        ``dt·(f + u + ΔM̂)`` (O3), and nothing else in the update depends on ``u``
+        (docs/controller.md §3): adding the same term with ``delta`` is exactly the update
+        the observer would have made with the applied torque. A zero ``delta`` changes
+        nothing, bit for bit.
+        """
+        if self._nb is None:
+            raise RuntimeError("correct_applied_torque() before reset_batch()")
+        d = np.asarray(delta, dtype=np.float64)
+        if d.ndim == 2:
+            d = d[None]
+        if d.shape != self._p1.shape:
+            raise ValueError(f"delta: expected shape {self._p1.shape[1:]} or {self._p1.shape}, "
+                             f"got {np.shape(delta)}")
+        if self._okind == 0 or not np.any(d):
+            return
+        dt = float(self._nb.dt)
+        if self._okind == 3:
+            self._p1 += dt * d
+        else:
+            self._p1 += dt * (-self._og[:, 0][:, None, None] * d)
 
     def _checked_obs(self, obs: NDArray) -> tuple[NominalBatch, NDArray[np.float64]]:
         """The packed nominal batch and ``obs`` as contiguous float64 ``(B, N, 21)``."""
@@ -533,20 +611,6 @@ class BatchFirstPolicy(Policy):
         if nb is None:
             raise RuntimeError("act_batch() before reset_batch()/reset() with a nominal model")
         o = np.ascontiguousarray(obs, dtype=np.float64)
-        if o.shape != (nb.B, nb.N, 21):
-            raise ValueError(f"obs: expected shape {(nb.B, nb.N, 21)}, got {o.shape}")
+        if o.shape != (nb.B, nb.N, OBS_DIM):
+            raise ValueError(f"obs: expected shape {(nb.B, nb.N, OBS_DIM)}, got {o.shape}")
         return nb, o
-
-    def reset(self, seed: int | None = None, nominal: NominalModel | None = None) -> None:
-        super().reset(seed, nominal)
-        if self.nominal is None:
-            raise ValueError(f"{type(self).__name__}.reset: no nominal model (pass nominal=...)")
-        self.reset_batch(self.nominal)
-
-    def act(self, observations: dict[str, NDArray]) -> dict[str, NDArray[np.float64]]:
-        """Joint torques ``{agent: (3,) N·m}``; agents in ``follower_i`` row order."""
-        if self._nb is None:
-            self.reset()
-        agents = sorted(observations, key=agent_index)
-        U = self.act_batch(np.stack([observations[a] for a in agents])[None])[0]
-        return {a: U[k] for k, a in enumerate(agents)}

@@ -32,7 +32,6 @@ For ``quadrotor`` (J* ≈ 1.7e-5 kg·m², 5 s episodes) use ``time_scale=4``
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -41,11 +40,10 @@ from numpy.typing import NDArray
 from uav_attitude_env.baselines.common import (
     OBSERVERS,
     REFERENCE_INERTIA,
-    BatchFirstPolicy,
     NominalBatch,
+    ObserverPolicy,
     _fntsmc_rows,
     check_gain,
-    pack_nominals,
 )
 
 from uav_attitude_env.scenario import NominalModel
@@ -122,8 +120,8 @@ class FNTSMCGains:
 # --------------------------------------------------------------------------------------
 
 
-class FNTSMC(BatchFirstPolicy):
-    """FNTSMC + NDO expert (SPEC §B.4-B.7), batch-first.
+class FNTSMC(ObserverPolicy):
+    """FNTSMC + NDO expert (docs/spec.md §B.4-B.7), batch-first.
 
     Args:
         nominal: the controller's model knowledge (graph, J*, dt, torque limit); may be
@@ -141,6 +139,9 @@ class FNTSMC(BatchFirstPolicy):
     """
 
     policy_id = "fntsmc"
+    #: gains :meth:`set_gain_multipliers` can schedule (surface and reaching law; the
+    #: observer gains are not schedulable so the NDO stays a valid estimator)
+    SCHEDULABLE_GAINS = ("k1", "k2", "z", "beta", "alpha", "phi")
 
     def __init__(self, nominal: NominalModel | None = None, *, law: Law = "C",
                  observer: str | None = "O2", faithful: bool = False,
@@ -169,8 +170,9 @@ class FNTSMC(BatchFirstPolicy):
         self.faithful = bool(faithful)
         if policy_id is not None:
             self.policy_id = policy_id
-        self._nb: NominalBatch | None = None
-        self._last: dict[str, NDArray] = {}
+        self._okind = OBSERVERS[self.observer]
+        self._smode = _SWITCHING["sgn" if self.faithful else "sat"]
+        self._lawk = LAWS[self.law]
 
     # ------------------------------------------------------------------ config
     def config(self) -> dict[str, Any]:
@@ -181,64 +183,70 @@ class FNTSMC(BatchFirstPolicy):
         }
 
     # ------------------------------------------------------------------ batch API
-    def reset_batch(self, nominals: NominalModel | Sequence[NominalModel],
-                    B: int | None = None) -> None:
-        """Start B episodes: one nominal model per environment (or one broadcast to ``B``).
-
-        Precomputes (L+B)⁻¹ and the scaled gains once; observer states are initialised
-        from the first observation of each environment (ΔM̂(0) = 0).
-        """
-        nb = pack_nominals(nominals, B, self.reference_inertia)
+    def _setup(self, nb: NominalBatch) -> None:
         if self.law == "J":
             M = nb.A / nb.db[:, :, None]
             rho = max(float(np.max(np.abs(np.linalg.eigvals(m)))) for m in M)
             if rho >= 1.0:
                 raise ValueError(f"law 'J': Jacobi iteration diverges, ρ((D+B)⁻¹A) = {rho:.3f} ≥ 1")
-        self._nb = nb
-        Bn, N = nb.B, nb.N
         eff = [self.gains.effective(float(c), self.time_scale) for c in nb.scale]
-        self._kin = np.array([[e["k1"], e["k2"], e["r"], e["g"]] for e in eff])
-        self._reach = np.array([[e["z"], e["beta"], e["alpha"]] for e in eff])
-        self._phi = np.array([e["phi"] for e in eff])
-        if self.observer == "O1":
-            self._og = np.array([[e["n1"], 0.0, 0.0, self.gains.nm, e["l1"], e["l2"], e["l3"]]
-                                 for e in eff])
-        else:
-            self._og = np.array([[e["n1"], e["n2"], e["n3"], self.gains.nm, e["l1"], e["l2"],
-                                  e["l3"]] for e in eff])
-        self._p1 = np.zeros((Bn, N, 3))
-        self._p2 = np.zeros((Bn, N, 3))
-        self._v = np.zeros((Bn, N, 3))
-        self._init = np.ones(Bn, dtype=np.bool_)
-        self._U = np.zeros((Bn, N, 3))
-        self._S = np.zeros((Bn, N, 3))
-        self._Sig = np.zeros((Bn, N, 3))
-        self._DMH = np.zeros((Bn, N, 3))
-        self._okind = OBSERVERS[self.observer]
-        self._smode = _SWITCHING["sgn" if self.faithful else "sat"]
-        self._lawk = LAWS[self.law]
+        self._kin0 = np.array([[e["k1"], e["k2"], e["r"], e["g"]] for e in eff])
+        self._reach0 = np.array([[e["z"], e["beta"], e["alpha"]] for e in eff])
+        self._phi0 = np.array([e["phi"] for e in eff])
+        self._kin, self._reach, self._phi = self._kin0, self._reach0, self._phi0
+        n2 = self.observer != "O1"
+        self._og = np.array([[e["n1"], e["n2"] if n2 else 0.0, e["n3"] if n2 else 0.0,
+                              self.gains.nm, e["l1"], e["l2"], e["l3"]] for e in eff])
+        self._S = np.zeros((nb.B, nb.N, 3))
+        self._Sig = np.zeros((nb.B, nb.N, 3))
 
-    def reset_envs(self, mask: NDArray) -> None:
-        """Restart the episodes where ``mask (B,)`` is True (same nominal models)."""
-        m = np.asarray(mask, dtype=bool)
-        self._init |= m
-        self._p1[m] = 0.0
-        self._p2[m] = 0.0
-        self._v[m] = 0.0
+    def set_gain_multipliers(self, multipliers: dict[str, Any] | None) -> None:
+        """Scale the gains used from the next :meth:`act_batch` on (gain scheduling).
+
+        Args:
+            multipliers: ``{gain: factor}`` for gains in :attr:`SCHEDULABLE_GAINS`, each a
+                scalar or one factor per env ``(B,)``; the effective gain is the base gain
+                (:attr:`gains`, scaled for J* and the time scale) times the factor. ``None``
+                or ``{}`` restores the base gains. The observer state and law-J memory are
+                untouched (they do not depend on these gains).
+
+        The effective surface and reaching-law gains are linear in each of these gains
+        (similarity law of the module docstring), so scaling the base arrays is exact.
+        """
+        if self._nb is None:
+            raise RuntimeError("set_gain_multipliers() before reset_batch()")
+        mult = dict(multipliers or {})
+        bad = sorted(set(mult) - set(self.SCHEDULABLE_GAINS))
+        if bad:
+            raise ValueError(f"set_gain_multipliers: gain(s) {bad} cannot be scheduled; "
+                             f"schedulable are {list(self.SCHEDULABLE_GAINS)}")
+        B = self._nb.B
+        f = {}
+        for k, v in mult.items():
+            a = np.broadcast_to(np.asarray(v, dtype=np.float64), (B,))
+            if not np.all(np.isfinite(a)) or np.any(a <= 0):
+                raise ValueError(f"set_gain_multipliers: {k!r} factors must be finite and > 0")
+            f[k] = a
+        kin, reach, phi = self._kin0.copy(), self._reach0.copy(), self._phi0.copy()
+        for k, col in (("k1", 0), ("k2", 1)):
+            if k in f:
+                kin[:, col] *= f[k]
+        for k, row in (("z", 0), ("beta", 1), ("alpha", 2)):
+            if k in f:
+                reach[:, row, :] *= f[k][:, None]
+        if "phi" in f:
+            phi *= f["phi"]
+        self._kin, self._reach, self._phi = kin, reach, phi
 
     def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
         """Torques ``(B, N, 3)`` N·m (body frame, unclipped) for observations ``(B, N, 21)``."""
         nb, o = self._checked_obs(obs)
         _fntsmc_rows(o, nb.Js, nb.nptr, nb.nidx, nb.nw, nb.db, nb.Minv, nb.lim, nb.dt,
-                     self._kin, self._reach, self._phi, self._og, self._lawk, self._okind, self._smode, self._init,
-                     self._p1, self._p2, self._v, self._U, self._S, self._Sig, self._DMH)
+                     self._kin, self._reach, self._phi, self._og, self._lawk, self._okind,
+                     self._smode, self._init, self._p1, self._p2, self._v, self._U, self._S,
+                     self._Sig, self._DMH)
         return self._U.copy()
 
     def internals_batch(self) -> dict[str, NDArray[np.float64]]:
         """Last step's S, Σ = J*s* (N·m·s) and ΔM̂ (N·m), each ``(B, N, 3)``."""
         return {"s": self._S.copy(), "sigma": self._Sig.copy(), "dM_hat": self._DMH.copy()}
-
-    # ------------------------------------------------------------------ Policy API
-    def internals(self) -> dict[str, NDArray[np.float64]]:
-        """``{"s", "sigma", "dM_hat"}``, each ``(N, 3)``, of the last :meth:`act` call."""
-        return {"s": self._S[0].copy(), "sigma": self._Sig[0].copy(), "dM_hat": self._DMH[0].copy()}

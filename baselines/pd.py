@@ -8,7 +8,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -16,11 +15,10 @@ from numpy.typing import NDArray
 from uav_attitude_env.baselines.common import (
     OBSERVERS,
     REFERENCE_INERTIA,
-    BatchFirstPolicy,
     NominalBatch,
+    ObserverPolicy,
     _pd_rows,
     check_gain,
-    pack_nominals,
 )
 from uav_attitude_env.baselines.fntsmc import FNTSMCGains
 
@@ -29,15 +27,16 @@ from uav_attitude_env.scenario import NominalModel
 __all__ = ["QuaternionPD"]
 
 
-class QuaternionPD(BatchFirstPolicy):
-    """Quaternion PD ``u = −K_p q̃ − K_d ω̃ (− ΔM̂)`` per follower (SPEC §B.8).
+class QuaternionPD(ObserverPolicy):
+    """Quaternion PD ``u = −K_p q̃ − K_d ω̃ (− ΔM̂)`` per follower (docs/spec.md §B.8).
 
     Args:
         nominal: controller model knowledge.
         kp, kd: gains at the paper's scale, N·m and N·m·s.
         observer: None (PD floor) or ``"O1"``/``"O2"``/``"O3"`` (adds −ΔM̂).
-        observer_gains: :class:`~baselines.fntsmc.FNTSMCGains` supplying n1, n2, n3, nm, Ld.
-        time_scale, reference_inertia: as for :class:`~baselines.fntsmc.FNTSMC`.
+        observer_gains: :class:`~uav_attitude_env.baselines.fntsmc.FNTSMCGains` supplying
+            n1, n2, n3, nm, Ld.
+        time_scale, reference_inertia: as for :class:`~uav_attitude_env.baselines.fntsmc.FNTSMC`.
     """
 
     policy_id = "pd"
@@ -58,32 +57,21 @@ class QuaternionPD(BatchFirstPolicy):
         self.reference_inertia = reference_inertia
         if policy_id is not None:
             self.policy_id = policy_id
-        self._nb: NominalBatch | None = None
+        self._okind = OBSERVERS[self.observer]
 
     def config(self) -> dict[str, Any]:
         return {"policy": self.policy_id, "kp": self.kp, "kd": self.kd,
                 "observer": self.observer, "time_scale": self.time_scale,
                 "observer_gains": self.observer_gains.to_dict() if self.observer else None}
 
-    def reset_batch(self, nominals: NominalModel | Sequence[NominalModel],
-                    B: int | None = None) -> None:
-        """Start B episodes (see :meth:`baselines.fntsmc.FNTSMC.reset_batch`)."""
-        nb = pack_nominals(nominals, B, self.reference_inertia)
-        self._nb = nb
+    def _setup(self, nb: NominalBatch) -> None:
         lam = self.time_scale
         eff = [self.observer_gains.effective(float(c), lam) for c in nb.scale]
         self._kp = np.array([self.kp * c * lam**2 for c in nb.scale])
         self._kd = np.array([self.kd * c * lam for c in nb.scale])
-        n2 = 0.0 if self.observer == "O1" else None
-        self._og = np.array([[e["n1"], e["n2"] if n2 is None else 0.0,
-                              e["n3"] if n2 is None else 0.0, self.observer_gains.nm,
-                              e["l1"], e["l2"], e["l3"]] for e in eff])
-        self._okind = OBSERVERS[self.observer]
-        self._p1 = np.zeros((nb.B, nb.N, 3))
-        self._p2 = np.zeros((nb.B, nb.N, 3))
-        self._init = np.ones(nb.B, dtype=np.bool_)
-        self._U = np.zeros((nb.B, nb.N, 3))
-        self._DMH = np.zeros((nb.B, nb.N, 3))
+        n2 = self.observer != "O1"
+        self._og = np.array([[e["n1"], e["n2"] if n2 else 0.0, e["n3"] if n2 else 0.0,
+                              self.observer_gains.nm, e["l1"], e["l2"], e["l3"]] for e in eff])
 
     def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
         """Torques ``(B, N, 3)`` N·m for observations ``(B, N, 21)``."""
@@ -95,7 +83,3 @@ class QuaternionPD(BatchFirstPolicy):
     def internals_batch(self) -> dict[str, NDArray[np.float64]]:
         """``{"dM_hat": (B, N, 3)}`` N·m when an observer is used, else ``{}``."""
         return {"dM_hat": self._DMH.copy()} if self.observer else {}
-
-    def internals(self) -> dict[str, NDArray[np.float64]]:
-        """``{"dM_hat": (N, 3)}`` when an observer is used, else ``{}``."""
-        return {"dM_hat": self._DMH[0].copy()} if self.observer else {}

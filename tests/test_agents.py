@@ -244,7 +244,6 @@ def test_gain_action_changes_gains_within_bounds():
     _, _, _, _, info = env.step(np.array([1.0, -1.0], np.float32))
     assert info["gains"]["k1"] == pytest.approx(2.0)  # paper k1 = 1
     assert np.allclose(info["gains"]["beta"], 0.2 / 4.0)
-    assert env.schedule.current["k1"] == pytest.approx(2.0)
     # the fast path (scaled arrays) gives the controller that the scaled gains define
     from uav_attitude_env.baselines import FNTSMC
 
@@ -262,6 +261,13 @@ def test_gain_action_changes_gains_within_bounds():
         obs, *_ = env.par.step({a: np.clip(u[a] / 100.0, -1, 1) for a in u})
     with pytest.raises(ValueError, match="unknown gain"):
         GainEnv("paper2022", bounds={"kappa": 2.0})
+    with pytest.raises(ValueError, match="cannot be scheduled"):
+        e.set_gain_multipliers({"n1": 2.0})  # the observer gains stay fixed
+    e.set_gain_multipliers(None)  # back to the base gains: the expert again, bit for bit
+    base = make_expert("fntsmc")
+    base.reset(0, env.par.nominal_model)
+    e.reset(0, env.par.nominal_model)
+    np.testing.assert_array_equal(e.act(obs)["follower_1"], base.act(obs)["follower_1"])
 
 
 def test_residual_torque_is_expert_plus_scaled_residual():

@@ -130,13 +130,23 @@ def test_reset_envs_restarts_only_masked_episodes():
     obs, _ = env.reset(seed=0)
     O = np.repeat(np.stack([obs[a] for a in env.possible_agents])[None], 2, axis=0)
     pol = FNTSMC()
-    pol.reset_batch(env.nominal_model, 2)
+    pol.reset_batch([env.nominal_model] * 2)
     for _ in range(5):
         pol.act_batch(O)
     pol.reset_envs(np.array([True, False]))
     pol.act_batch(O)
     dmh = pol.internals_batch()["dM_hat"]
     assert np.all(dmh[0] == 0.0) and np.any(dmh[1] != 0.0)
+    # a restarted env can get a new nominal model (a randomized family's next graph)
+    other = CoopAttitudeParallelEnv("randomized")
+    other.reset(seed=3)
+    before = pol.internals_batch()["dM_hat"][1].copy()
+    pol.reset_envs(np.array([True, False]), [other.nominal_model])
+    u = pol.act_batch(O)
+    fresh = FNTSMC()
+    fresh.reset_batch([other.nominal_model])
+    np.testing.assert_array_equal(u[0], fresh.act_batch(O[:1])[0])
+    assert np.any(pol.internals_batch()["dM_hat"][1] != before)  # env 1 went on
 
 
 def test_benchmark_runs():

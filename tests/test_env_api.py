@@ -40,10 +40,11 @@ from uav_attitude_env.scenario import (  # noqa: E402
 )
 
 NAMES = list_scenarios()
+REWARD_TERMS = {"attitude", "rate", "effort", "disagreement", "attitude_abs", "divergence"}
+# flat, and the same at reset and at every step (TorchRL/BenchMARL build specs from reset)
 STEP_INFO_KEYS = {"attitude", "angular_velocity", "torque", "attitude_error_deg", "disturbance",
-                  "lumped_disturbance", "saturated", "reward_terms", "t"}
-RESET_INFO_KEYS = {"attitude", "angular_velocity", "attitude_error_deg", "t"}
-REWARD_TERMS = {"attitude", "rate", "effort", "disagreement", "divergence"}
+                  "lumped_disturbance", "saturated", "t"} | {f"reward/{k}" for k in REWARD_TERMS}
+RESET_INFO_KEYS = STEP_INFO_KEYS
 # PettingZoo's api tests call reset(options={"options": 1}); the env ignores unknown option
 # keys with this warning (it raises for malformed known keys).
 EXPECTED_OPTIONS_WARNING = "ignoring unknown key(s) ['options']"
@@ -314,7 +315,8 @@ def test_reset_options_override_and_validation():
     np.testing.assert_allclose(infos["follower_3"]["angular_velocity"], W[3])
     bad = [
         ({"attitude": Q[:3]}, r"options\['attitude'\]: expected shape \(4, 4\)"),
-        ({"attitude": 2 * Q}, r"options\['attitude'\]: rows must be unit quaternions"),
+        ({"attitude": 2 * Q}, r"options\['attitude'\]: agent 'follower_0': not a unit quaternion"),
+        ({"attitude": "up"}, r"options\['attitude'\]: not a numeric array"),
         ({"attitude": np.full((4, 4), np.nan)}, r"options\['attitude'\]: contains NaN"),
         ({"angular_velocity": W[:, :2]}, r"options\['angular_velocity'\]: expected shape"),
         ({"angular_velocity": np.full((4, 3), np.inf)}, r"options\['angular_velocity'\].*inf"),
@@ -324,6 +326,8 @@ def test_reset_options_override_and_validation():
             env.reset(seed=0, options=opts)
     with pytest.warns(UserWarning, match=r"ignoring unknown key\(s\) \['atitude'\]"):
         env.reset(seed=0, options={"atitude": Q})
+    with pytest.raises(TypeError, match="reset options: expected a dict or None, got list"):
+        env.reset(seed=0, options=[Q])
 
 
 # ====================================================================== bad actions
@@ -332,15 +336,15 @@ def test_bad_actions_raise_naming_the_agent():
     env.reset(seed=0)
     good = _zeros(env)
     cases = [
-        ({**good, "follower_2": np.array([np.nan, 0, 0])}, r"actions\['follower_2'\].*NaN"),
-        ({**good, "follower_1": np.array([0, np.inf, 0])}, r"actions\['follower_1'\].*inf"),
-        ({**good, "follower_3": np.zeros(4)}, r"actions\['follower_3'\]: expected shape \(3,\)"),
-        ({**good, "follower_0": np.zeros((1, 3))}, r"actions\['follower_0'\]: expected shape"),
-        ({**good, "follower_0": "up"}, r"actions\['follower_0'\]"),
+        ({**good, "follower_2": np.array([np.nan, 0, 0])}, r"agent 'follower_2'.*NaN"),
+        ({**good, "follower_1": np.array([0, np.inf, 0])}, r"agent 'follower_1'.*inf"),
+        ({**good, "follower_3": np.zeros(4)}, r"agent 'follower_3': expected shape \(3,\)"),
+        ({**good, "follower_0": np.zeros((1, 3))}, r"agent 'follower_0': expected shape"),
+        ({**good, "follower_0": "up"}, r"agent 'follower_0': not a numeric"),
         ({**good, "follower_9": np.zeros(3)}, r"unknown agent 'follower_9'"),
         ({**good, "leader": np.zeros(3)}, r"unknown agent 'leader'"),
         ({a: v for a, v in good.items() if a != "follower_1"},
-         r"missing action for live agent 'follower_1'"),
+         r"agent 'follower_1': missing action"),
         ([np.zeros(3)] * 4, r"actions: expected a dict"),
     ]
     for acts, match in cases:
@@ -402,8 +406,9 @@ def test_termination_on_divergence():
 
 
 def test_divergence_is_charged_the_rest_of_the_horizon():
-    """On the diverging step each follower pays w_div·π²·(horizon − t) on top of the step
-    cost, so ending early can never beat staying at a 180° error (closed form)."""
+    """On the diverging step each follower pays w_div·π²·(horizon − t), t the start of that
+    step, instead of the step's costs: ending early can never beat staying at a 180° error
+    (closed form), and the reward is finite whatever the state."""
     from uav_attitude_env.scenario import RewardWeights
 
     W = np.zeros((4, 3))
@@ -412,21 +417,23 @@ def test_divergence_is_charged_the_rest_of_the_horizon():
         w = RewardWeights(divergence=wdiv)
         env = U.parallel_env("paper2022", reward_weights=w, horizon=5.0)
         env.reset(seed=0, options={"angular_velocity": W})
-        _, rew, term, _, infos = env.step(_zeros(env))
+        for _ in range(3):  # two ordinary steps, then push follower 2 over the limit
+            acts = _zeros(env)
+            acts["follower_2"] = np.array([0.0, 1.0, 0.0])
+            _, rew, term, _, infos = env.step(acts)
+            if all(term.values()):
+                break
         assert all(term.values())
-        dt = env.scenario.control_dt
-        charge = np.pi**2 * (5.0 - dt)
+        t_start = infos["follower_0"]["t"] - env.scenario.control_dt
+        charge = np.pi**2 * (5.0 - t_start)
         for a in env.possible_agents:
-            rt = infos[a]["reward_terms"]
-            assert rt["divergence"] == pytest.approx(charge, rel=1e-12)
-            step_cost = dt * (w.attitude * rt["attitude"] + w.rate * rt["rate"]
-                              + w.effort * rt["effort"] + w.disagreement * rt["disagreement"])
-            assert rew[a] == pytest.approx(-step_cost - wdiv * charge, rel=1e-12)
+            assert infos[a]["reward/divergence"] == pytest.approx(charge, rel=1e-12)
+            assert rew[a] == pytest.approx(-wdiv * charge, rel=1e-12, abs=0)
     # no charge on an ordinary step
     env = U.parallel_env("paper2022")
     env.reset(seed=0)
     _, _, _, _, infos = env.step(_zeros(env))
-    assert all(infos[a]["reward_terms"]["divergence"] == 0.0 for a in env.possible_agents)
+    assert all(infos[a]["reward/divergence"] == 0.0 for a in env.possible_agents)
 
 
 def test_termination_on_non_finite_state():
@@ -515,7 +522,7 @@ def test_infos_carry_documented_ground_truth():
     env = U.parallel_env("paper2022")
     obs, infos = env.reset(seed=0)
     for a in env.agents:
-        assert set(infos[a]) >= RESET_INFO_KEYS
+        assert set(infos[a]) == RESET_INFO_KEYS
     J = 0.5 * (PAPER_INERTIA + np.swapaxes(PAPER_INERTIA, 1, 2))  # erratum 7, independently
     Js = 20.0 * np.eye(3)
     w = env.family.reward_weights
@@ -529,7 +536,7 @@ def test_infos_carry_documented_ground_truth():
         d_ref = _spec_d(t0)
         for i, a in enumerate(env.agents):
             inf = infos[a]
-            assert set(inf) >= STEP_INFO_KEYS and set(inf["reward_terms"]) == REWARD_TERMS
+            assert set(inf) == STEP_INFO_KEYS
             assert inf["t"] == pytest.approx(0.01 * k)
             np.testing.assert_allclose(inf["torque"], acts[a].astype(float) * lim, rtol=1e-15)
             np.testing.assert_allclose(inf["disturbance"], d_ref[i], atol=1e-14)
@@ -543,13 +550,15 @@ def test_infos_carry_documented_ground_truth():
             ang = Rotation.from_quat(q).magnitude()  # Q_d = identity
             assert inf["attitude_error_deg"] == pytest.approx(np.rad2deg(ang), abs=1e-9)
             # reward = −dt Σ w_k c_k from the echoed terms; the terms are as documented
-            rt = inf["reward_terms"]
+            rt = {k: inf[f"reward/{k}"] for k in REWARD_TERMS}
             assert rt["attitude"] == pytest.approx(ang**2, abs=1e-12)
             assert rt["rate"] == pytest.approx(float(np.sum(inf["angular_velocity"] ** 2)),
                                                rel=1e-12)
             assert rt["effort"] == pytest.approx(float(np.sum((ui / lim) ** 2)), rel=1e-12)
+            assert rt["attitude_abs"] == pytest.approx(ang, abs=1e-12)
             r = -0.01 * (w.attitude * rt["attitude"] + w.rate * rt["rate"]
-                         + w.effort * rt["effort"] + w.disagreement * rt["disagreement"])
+                         + w.effort * rt["effort"] + w.disagreement * rt["disagreement"]
+                         + w.attitude_abs * rt["attitude_abs"])
             assert rew[a] == pytest.approx(r, rel=1e-12, abs=1e-15)
         prev_w = np.array([infos[a]["angular_velocity"] for a in env.agents])
 
@@ -566,7 +575,7 @@ def test_torque_clipping_and_saturated_flag():
     np.testing.assert_array_equal(infos["follower_1"]["torque"], [50.0, 50.0, -50.0])
     np.testing.assert_array_equal(infos["follower_2"]["torque"], [100.0, -100.0, 0.0])
     assert [infos[a]["saturated"] for a in env.agents] == [True, False, False, False]
-    assert infos["follower_0"]["reward_terms"]["effort"] == pytest.approx(2.25)
+    assert infos["follower_0"]["reward/effort"] == pytest.approx(2.25)
 
 
 def test_action_mode_torque():

@@ -124,8 +124,8 @@ def test_jacobi_iteration_converges_to_centralised_law():
     O = np.stack([obs[a] for a in env.possible_agents])[None]
     pc = FNTSMC(law="C", observer=None)
     pj = FNTSMC(law="J", observer=None)
-    pc.reset_batch(nom)
-    pj.reset_batch(nom)
+    pc.reset_batch([nom])
+    pj.reset_batch([nom])
     uc = pc.act_batch(O)[0]
     # independent law (C): U = −X + solve(L+B, w), w from numpy on S = (L+B)Σ
     t = sliding_terms(O, nom.nominal_inertia)

@@ -58,8 +58,8 @@ def shadowing_dir(tmp_path):
     for name in ("agents", "baselines"):
         d = tmp_path / name
         d.mkdir()
-        (d / "__init__.py").write_text("raise ImportError('the local %s folder was imported')\n"
-                                       % name)
+        (d / "__init__.py").write_text(f"raise ImportError('the local {name} folder was "
+                                       "imported')\n")
         (d / "policies.py").write_text("raise ImportError('shadowed')\n")
     return tmp_path
 
@@ -68,14 +68,16 @@ def test_local_agents_and_baselines_folders_do_not_shadow(shadowing_dir, tmp_pat
     """Scripts, `python -m` and the CLI run from a directory with local `agents/` and
     `baselines/` packages still use the project's own."""
     script = shadowing_dir / "run.py"
-    script.write_text(textwrap.dedent("""
-        from uav_attitude_env.registry import make_policy, load_agent
+    root = os.path.dirname(os.path.dirname(os.path.abspath(registry.__file__)))
+    script.write_text(textwrap.dedent(f"""
+        from uav_attitude_env.registry import make_policy
         from uav_attitude_env.rollout import run_episode
         import uav_attitude_env.agents as a, uav_attitude_env.baselines as b
-        assert "site-packages" in a.__file__ or a.__file__.startswith(%r), a.__file__
+        for m in (a, b):
+            assert "site-packages" in m.__file__ or m.__file__.startswith({root!r}), m.__file__
         tr = run_episode("paper2022", make_policy("fntsmc"), seed=0, max_steps=5)
         print("ok", tr.num_steps)
-    """ % os.path.dirname(os.path.dirname(os.path.abspath(registry.__file__)))))
+    """))
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     r = subprocess.run([sys.executable, str(script)], cwd=shadowing_dir, env=env,
                        capture_output=True, text=True)

@@ -1,8 +1,8 @@
-"""Batched envs (uav_attitude_env.vector, agents.vec_env) against independent references.
+"""Batched envs (uav_attitude_env.batched, .vector_env, agents.vec_env) against references.
 
 The reference for every number is the single env: B ``CoopAttitudeParallelEnv`` objects
 seeded ``seed + b`` (and, for the Gymnasium form, ``gymnasium.vector.SyncVectorEnv`` over
-``CoopAttitudeEnv`` in SAME_STEP mode).
+``CoopAttitudeEnv`` in the same autoreset mode).
 """
 
 from __future__ import annotations
@@ -20,12 +20,9 @@ from uav_attitude_env.policy import Policy
 from uav_attitude_env.registry import make_policy
 from uav_attitude_env.rollout import run_episode
 from uav_attitude_env.scenario import SensorNoise, make_scenario
-from uav_attitude_env.vector import (
-    BatchedCoopAttitude,
-    CoopAttitudeVectorEnv,
-    PerEnvPolicies,
-    rollout_batched,
-)
+from uav_attitude_env.batched import BatchedCoopAttitude
+from uav_attitude_env.rollout import rollout_batched
+from uav_attitude_env.vector_env import CoopAttitudeVectorEnv
 
 
 def _noisy_randomized(**kw):
@@ -79,8 +76,8 @@ def test_batch_matches_single_envs_bit_for_bit(case):
                              ("saturated", r.saturated),
                              ("attitude_error_deg", r.attitude_error_deg)):
                 np.testing.assert_array_equal(val[b], _stack(inf, ags, key), err_msg=key)
-            for k, v in r.reward_terms().items():
-                assert v[b].tolist() == [inf[a]["reward_terms"][k] for a in ags], k
+            for k, v in r.reward_info().items():
+                assert v[b].tolist() == [inf[a][k] for a in ags], k
             assert r.t[b] == inf[ags[0]]["t"]
             if te[ags[0]] or tr[ags[0]]:
                 ends += 1
@@ -245,18 +242,19 @@ def _assert_same_tree(x, y, path="infos"):
         np.testing.assert_array_equal(x, y, err_msg=path)
 
 
-def test_vector_env_matches_sync_vector_env():
+@pytest.mark.parametrize("mode", [gymnasium.vector.AutoresetMode.NEXT_STEP,
+                                  gymnasium.vector.AutoresetMode.SAME_STEP])
+def test_vector_env_matches_sync_vector_env(mode):
     B, ov = 3, {"horizon": 0.05, "max_rate": 0.5}
     ref = gymnasium.vector.SyncVectorEnv(
-        [lambda: CoopAttitudeEnv("randomized", **ov) for _ in range(B)],
-        autoreset_mode=gymnasium.vector.AutoresetMode.SAME_STEP)
-    venv = CoopAttitudeVectorEnv("randomized", B, **ov)
+        [lambda: CoopAttitudeEnv("randomized", **ov) for _ in range(B)], autoreset_mode=mode)
+    venv = CoopAttitudeVectorEnv("randomized", B, autoreset_mode=mode, **ov)
     single = CoopAttitudeEnv("randomized", **ov)
     assert venv.single_observation_space == single.observation_space
     assert venv.single_action_space == single.action_space
     assert venv.observation_space == ref.observation_space
     assert venv.action_space == ref.action_space
-    assert venv.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.SAME_STEP
+    assert venv.metadata["autoreset_mode"] == mode
     o1, i1 = ref.reset(seed=5)
     o2, i2 = venv.reset(seed=5)
     np.testing.assert_array_equal(o1, o2)
@@ -286,7 +284,6 @@ def test_sb3_vec_env_truncation_and_seeding():
     ref = BatchedCoopAttitude("paper2022", 2, horizon=0.03)
     o_ref, _ = ref.reset(seed=5)
     np.testing.assert_array_equal(obs, o_ref.reshape(8, 21))
-    assert v._seeds == [None] * 8  # seeds apply to the next reset only
     z = np.zeros((8, 3))
     for _ in range(3):
         obs, rew, dones, infos = v.step(z)
@@ -295,6 +292,8 @@ def test_sb3_vec_env_truncation_and_seeding():
         np.testing.assert_array_equal(rew, r.reward.reshape(-1).astype(np.float32))
         np.testing.assert_array_equal(obs, r.obs.reshape(8, 21))
     assert dones.all()
+    o_next = v.reset()  # seeds applied to one reset only: the generators continue
+    assert not np.array_equal(o_next, o_ref.reshape(8, 21))
     for s in range(8):
         assert infos[s]["TimeLimit.truncated"] is True
         np.testing.assert_array_equal(infos[s]["terminal_observation"],
@@ -338,8 +337,8 @@ class _PD(Policy):
         return out
 
 
-class _PDBatch:
-    def reset_batch(self, nominals, B=None, seeds=None):
+class _PDBatch(Policy):
+    def reset_batch(self, nominals, seeds=None):
         pass
 
     def act_batch(self, obs):
@@ -349,20 +348,20 @@ class _PDBatch:
 
 @pytest.mark.parametrize("policy", ["batch", "per-env"])
 def test_rollout_batched_matches_run_episode(policy):
+    """A vectorised policy and a single-env policy (one copy per env, the protocol's
+    default) give the same episodes as B = 1 rollouts, and the max_rate=0.6 case ends
+    episodes at different steps."""
     seeds = [0, 1, 2]
     ov = {"horizon": 0.3}
-    pol = _PDBatch() if policy == "batch" else PerEnvPolicies([_PD() for _ in seeds])
-    res = rollout_batched("randomized", pol, seeds, record=("attitude_error_deg", "torque"),
-                          **ov)
+    pol = _PDBatch() if policy == "batch" else _PD()
+    res = rollout_batched("randomized", pol, seeds, record=("attitude_error_deg", "torque",
+                                                            "rewards"), **ov)
     for b, s in enumerate(seeds):
         tr = run_episode("randomized", _PD(), seed=s, **ov)
-        # returns are accumulated step by step (add.accumulate has the same order)
-        np.testing.assert_array_equal(res.returns[b], np.add.accumulate(tr.rewards)[-1])
-        assert res.length[b] == tr.num_steps and res.truncated[b] == tr.truncated
-        np.testing.assert_array_equal(res.final_attitude_error_deg[b], tr.attitude_error_deg[-1])
-        np.testing.assert_array_equal(res.records["attitude_error_deg"][:, b],
-                                      tr.attitude_error_deg)
-        np.testing.assert_array_equal(res.records["torque"][:, b], tr.torque)
+        assert res[b].num_steps == tr.num_steps and res[b].truncated == tr.truncated
+        for k in ("attitude_error_deg", "torque", "rewards"):
+            np.testing.assert_array_equal(getattr(res[b], k), getattr(tr, k), err_msg=k)
+        assert res[b].observations is None  # not recorded
 
 
 def test_rollout_batched_with_expert_matches_run_episode():
@@ -370,8 +369,24 @@ def test_rollout_batched_with_expert_matches_run_episode():
     res = rollout_batched("paper2022", make_policy("fntsmc"), seeds, max_steps=40)
     for b, s in enumerate(seeds):
         tr = run_episode("paper2022", make_policy("fntsmc"), seed=s, max_steps=40)
-        np.testing.assert_array_equal(res.returns[b], np.add.accumulate(tr.rewards)[-1])
-        np.testing.assert_array_equal(res.final_attitude_error_deg[b], tr.attitude_error_deg[-1])
+        for k in ("rewards", "attitude_error_deg", "observations", "torque"):
+            np.testing.assert_array_equal(getattr(res[b], k), getattr(tr, k), err_msg=k)
+        for k, v in tr.internals.items():
+            np.testing.assert_array_equal(res[b].internals[k], v, err_msg=k)
+
+
+def test_rollout_ends_each_episode_at_its_own_step():
+    """Envs that diverge at different steps stop recording there (the others go on)."""
+    ov = {"horizon": 0.3, "max_rate": 0.3}
+    seeds = [0, 1, 2, 3]
+    pol = _PDBatch()
+    res = rollout_batched("randomized", pol, seeds, **ov)
+    lengths = [tr.num_steps for tr in res]
+    for tr, s in zip(res, seeds):
+        ref = run_episode("randomized", _PDBatch(), seed=s, **ov)
+        assert tr.num_steps == ref.num_steps and tr.terminated == ref.terminated
+        np.testing.assert_array_equal(tr.attitude, ref.attitude)
+    assert len(set(lengths)) > 1 or all(tr.truncated for tr in res)
 
 
 def test_benchmark_numpy_reference_is_the_same_physics():
@@ -412,8 +427,6 @@ def test_make_vec_uses_the_batched_env():
     import gymnasium as gym
 
     import uav_attitude_env  # noqa: F401  (registers the ids)
-    from uav_attitude_env.vector import CoopAttitudeVectorEnv
-
     venv = gym.make_vec("uav_attitude_env/CoopAttitude-v0", num_envs=3,
                         vectorization_mode="vector_entry_point")
     assert isinstance(venv, CoopAttitudeVectorEnv)

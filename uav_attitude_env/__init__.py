@@ -55,6 +55,6 @@ for _id, _scen in GYM_IDS.items():
     if _id not in gymnasium.registry:
         gymnasium.register(
             id=_id, entry_point="uav_attitude_env.gym_env:CoopAttitudeEnv",
-            vector_entry_point="uav_attitude_env.vector:CoopAttitudeVectorEnv",
+            vector_entry_point="uav_attitude_env.vector_env:CoopAttitudeVectorEnv",
             kwargs={"scenario": _scen},
         )

@@ -22,7 +22,6 @@ dedicated core. Everything runs on one core (the numba kernels are serial).
 
 from __future__ import annotations
 
-import argparse
 import time
 from collections.abc import Callable
 from typing import NamedTuple
@@ -30,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["register", "numpy_rk4_step", "Timing", "time_call", "bench_single", "bench_batch_size",
+__all__ = ["numpy_rk4_step", "Timing", "time_call", "bench_single", "bench_batch_size",
            "bench_batched", "bench_rollouts"]
 
 
@@ -148,8 +147,8 @@ def bench_single(scenario: str = "paper2022", seconds: float = 0.5, repeats: int
                  ) -> dict[str, tuple[float, float]]:
     """:class:`Timing` of the single-env ParallelEnv step and of bare physics steps."""
     from uav_attitude_env import simulator as sim
+    from uav_attitude_env.batched import BatchedCoopAttitude
     from uav_attitude_env.env import CoopAttitudeParallelEnv
-    from uav_attitude_env.vector import BatchedCoopAttitude
 
     env = CoopAttitudeParallelEnv(scenario)
     env.reset(seed=0)
@@ -182,19 +181,16 @@ def _kernel_call(r: dict[str, NDArray]) -> Callable[[], None]:
                                           r["bias"])
 
 
-def _expert_loop(scenario: str, B: int) -> Callable[[], None] | None:
-    """One batched env step with the FNTSMC+NDO expert acting (None if unavailable)."""
-    try:
-        from uav_attitude_env.registry import make_policy
-    except ImportError:
-        return None
-    from uav_attitude_env.vector import BatchedCoopAttitude
+def _expert_loop(scenario: str, B: int) -> Callable[[], None]:
+    """One batched env step with the FNTSMC+NDO expert acting."""
+    from uav_attitude_env.batched import BatchedCoopAttitude
+    from uav_attitude_env.registry import make_policy
 
     pol = make_policy("fntsmc")
     core = BatchedCoopAttitude(scenario, B)
     obs, _ = core.reset(seed=0)
-    pol.reset_batch(core.nominal_models(), B)
-    lim = core._lim[:, None, :]
+    pol.reset_batch(core.nominal_models())
+    lim = core.torque_limits[:, None, :]
     state = {"obs": obs}
 
     def step() -> None:
@@ -210,7 +206,7 @@ def _expert_loop(scenario: str, B: int) -> Callable[[], None] | None:
 def bench_batch_size(B: int, scenario: str = "paper2022", seconds: float = 0.5,
                      repeats: int = 3, expert: bool = True) -> dict[str, object]:
     """:class:`Timing` per batched step: zero actions, expert, numpy RK4 and the RK4 kernel."""
-    from uav_attitude_env.vector import BatchedCoopAttitude
+    from uav_attitude_env.batched import BatchedCoopAttitude
 
     core = BatchedCoopAttitude(scenario, B)
     core.reset(seed=0)
@@ -218,9 +214,8 @@ def bench_batch_size(B: int, scenario: str = "paper2022", seconds: float = 0.5,
     zero = np.zeros((B, N, 3), dtype=np.float32)
     res: dict[str, object] = {"B": B, "N": N}
     res["zero"] = time_call(lambda: core.step(zero), seconds, repeats)
-    loop = _expert_loop(scenario, B) if expert else None
-    if loop is not None:
-        res["expert"] = time_call(loop, seconds, repeats)
+    if expert:
+        res["expert"] = time_call(_expert_loop(scenario, B), seconds, repeats)
     r = _rows_of(core)
     res["numpy"] = time_call(lambda: numpy_rk4_step(**r), seconds, repeats)
     res["kernel"] = time_call(_kernel_call(r), seconds, repeats)
@@ -247,8 +242,7 @@ def bench_rollouts(n: int = 16, scenario: str = "paper2022", steps: int = 500,
     """Wall time (s) of ``n`` expert episodes of ``steps`` steps: ``run_episode`` one by one
     vs one :func:`~uav_attitude_env.vector.rollout_batched` call (same results)."""
     from uav_attitude_env.registry import make_policy
-    from uav_attitude_env.rollout import run_episode
-    from uav_attitude_env.vector import rollout_batched
+    from uav_attitude_env.rollout import rollout_batched, run_episode
 
     seeds = list(range(n))
     rollout_batched(scenario, make_policy(policy), seeds[:2], max_steps=2)  # warm-up
@@ -260,67 +254,3 @@ def bench_rollouts(n: int = 16, scenario: str = "paper2022", steps: int = 500,
                     record=("attitude_error_deg", "torque"))
     t2 = time.perf_counter()
     return {"run_episode": t1 - t0, "rollout_batched": t2 - t1}
-
-
-def _fmt_rate(B: int, N: int, t: Timing) -> str:
-    return f"{B * N / t.best / 1e6:6.2f}M ({B * N / t.median / 1e6:5.2f}M) [{B * N / t.cpu / 1e6:5.2f}M]"
-
-
-def _cli(args: argparse.Namespace) -> int:
-    import numba
-
-    print(f"numpy {np.__version__}, numba {numba.__version__}; one core, serial kernels; "
-          f"best (median) of {args.repeats} runs of ~{args.seconds:.2f} s")
-    if not args.batched:
-        out = bench_single(args.scenario, args.seconds, args.repeats)
-        print(f"\n{args.scenario}, 4 followers, zero actions: best wall (median wall) "
-              "[best CPU time]")
-        t = out["parallel_env.step"]
-        print(f"  ParallelEnv.step            {1 / t.best:10,.0f} steps/s   "
-              f"{t.best * 1e6:7.1f} µs/step  ({t.median * 1e6:.1f}) [{t.cpu * 1e6:.1f}]")
-        for name in ("simulator.step (B=1)", "RK4 kernel (4 bodies)", "numpy RK4 (4 bodies)"):
-            t = out[name]
-            print(f"  {name:26s}  {t.best * 1e6:9.2f} µs/step  ({t.median * 1e6:.2f}) "
-                  f"[{t.cpu * 1e6:.2f}]")
-        return 0
-    sizes = [int(s) for s in args.sizes.split(",")]
-    rows = bench_batched(sizes, args.scenario, args.seconds, args.repeats, not args.no_expert)
-    print(f"\n{args.scenario}, N = {rows[0]['N']}: agent-steps/s = B·N / (s per batched step), "
-          "best wall (median wall) [best CPU time]")
-    w = 29
-    print(f"{'B':>6}  {'env, zero actions':>{w}}  {'env + expert':>{w}}  "
-          f"{'numpy RK4 (physics only)':>{w}}  {'numba RK4 kernel':>{w}}  {'zero/numpy':>10}  "
-          f"{'max|Δ| np-numba':>15}")
-    for r in rows:
-        B, N = r["B"], r["N"]
-        exp = _fmt_rate(B, N, r["expert"]) if "expert" in r else "n/a"
-        ratio = r["numpy"].cpu / r["zero"].cpu
-        print(f"{B:>6}  {_fmt_rate(B, N, r['zero']):>{w}}  {exp:>{w}}  "
-              f"{_fmt_rate(B, N, r['numpy']):>{w}}  {_fmt_rate(B, N, r['kernel']):>{w}}  "
-              f"{ratio:>10.2f}  {r['max_diff']:>15.1e}")
-    if args.rollouts:
-        t = bench_rollouts(args.rollouts, args.scenario)
-        print(f"\n{args.rollouts} fntsmc episodes of 500 steps: run_episode loop "
-              f"{t['run_episode']:.2f} s, rollout_batched {t['rollout_batched']:.2f} s "
-              f"(x{t['run_episode'] / t['rollout_batched']:.1f})")
-    print("\n'env' columns are full batched env steps (validation, RK4 of followers and "
-          "leader, observations,\nrewards, termination, auto-reset); 'numpy RK4' and "
-          "'RK4 kernel' are the follower physics only;\nzero/numpy = env speed over numpy "
-          "physics speed, both in CPU time.")
-    return 0
-
-
-def register(sub) -> None:
-    """Add the ``benchmark`` sub-command."""
-    p = sub.add_parser("benchmark", help="print simulation speed (single env, or --batched)")
-    p.add_argument("--batched", action="store_true",
-                   help="batched env: agent-steps/s for several batch sizes")
-    p.add_argument("--sizes", default="1,64,1024,8192", help="batch sizes for --batched")
-    p.add_argument("--scenario", default="paper2022")
-    p.add_argument("--seconds", type=float, default=0.5, help="approx. seconds per timing run")
-    p.add_argument("--repeats", type=int, default=3, help="timing runs per configuration")
-    p.add_argument("--no-expert", action="store_true", help="skip the expert-in-the-loop column")
-    p.add_argument("--rollouts", type=int, default=0, metavar="N",
-                   help="with --batched: also time N expert episodes, run_episode vs "
-                        "rollout_batched")
-    p.set_defaults(func=_cli)

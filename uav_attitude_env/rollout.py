@@ -1,12 +1,16 @@
-"""Run a policy for one episode and record the trajectory as arrays.
+"""Roll a policy out and record trajectories: the project's one rollout loop.
 
-This is the single rollout loop of the project: reproduction, evaluation and data
-generation all call :func:`run_episode`. The ``rollout`` CLI command runs the paper
-scenario and writes a plot.
+:func:`rollout_batched` runs one episode per seed, all seeds in one batched env
+(:class:`~uav_attitude_env.batched.BatchedCoopAttitude`), with any
+:class:`~uav_attitude_env.policy.Policy`; :func:`run_episode` is the same loop with one
+seed. Evaluation, data generation and the reproduction all use them. Torques (N·m) are
+turned into env actions by :func:`~uav_attitude_env.policy.torques_to_actions`, so a
+batch of B episodes equals B single-env episodes bit for bit.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -14,49 +18,106 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from uav_attitude_env.batched import BatchedCoopAttitude, batch_seeds
 from uav_attitude_env.env import CoopAttitudeParallelEnv
 from uav_attitude_env.policy import Policy, torques_to_actions
 from uav_attitude_env.scenario import Scenario
 
-__all__ = ["Trajectory", "run_episode", "register"]
+__all__ = ["Trajectory", "run_episode", "rollout_batched", "RECORDABLE", "plot_trajectory"]
+
+#: per-step quantities a rollout can record (Trajectory field names)
+RECORDABLE = ("attitude", "angular_velocity", "attitude_error_deg", "observations",
+              "leader_attitude", "actions", "torque", "rewards", "lumped_disturbance",
+              "disturbance", "saturated", "reward_terms", "internals")
+#: state-like records have T+1 rows (the first at t = 0)
+_STATE_LIKE = ("attitude", "angular_velocity", "attitude_error_deg", "observations",
+               "leader_attitude")
 
 
 @dataclass
 class Trajectory:
     """One episode, T control steps, N followers. Times in s, angles in deg, torques N·m.
 
-    ``t``, ``attitude``, ``angular_velocity``, ``attitude_error_deg`` and ``observations``
-    have T+1 rows (including the initial state); per-step quantities (``torque``,
-    ``actions``, ``rewards``, ``lumped_disturbance``, ``disturbance``, ``saturated``,
-    ``reward_terms``, ``internals``) have T rows.
+    ``t``, ``attitude``, ``angular_velocity``, ``attitude_error_deg``, ``observations``
+    and ``leader_attitude`` have T+1 rows (including the initial state); per-step
+    quantities (``actions``, ``torque``, ``rewards``, ``lumped_disturbance``,
+    ``disturbance``, ``saturated``, ``reward_terms``, ``internals``) have T rows. Fields
+    that were not recorded are None (``reward_terms``/``internals``: empty).
     """
 
     seed: int | None
     scenario: Scenario
     t: NDArray
-    attitude: NDArray  # (T+1, N, 4)
-    angular_velocity: NDArray  # (T+1, N, 3)
-    attitude_error_deg: NDArray  # (T+1, N)
-    observations: NDArray  # (T+1, N, 21) float32
-    actions: NDArray  # (T, N, 3) env actions as passed to step
-    torque: NDArray  # (T, N, 3) applied
-    rewards: NDArray  # (T, N)
-    lumped_disturbance: NDArray  # (T, N, 3)
-    disturbance: NDArray  # (T, N, 3)
-    saturated: NDArray  # (T, N) bool
-    reward_terms: dict[str, NDArray]  # name -> (T, N)
     terminated: bool
     truncated: bool
-    leader_attitude: NDArray  # (T+1, 4)
+    attitude: NDArray | None = None  # (T+1, N, 4)
+    angular_velocity: NDArray | None = None  # (T+1, N, 3)
+    attitude_error_deg: NDArray | None = None  # (T+1, N)
+    observations: NDArray | None = None  # (T+1, N, D) float32
+    leader_attitude: NDArray | None = None  # (T+1, 4)
+    actions: NDArray | None = None  # (T, N, 3) env actions as passed to step
+    torque: NDArray | None = None  # (T, N, 3) applied
+    rewards: NDArray | None = None  # (T, N)
+    lumped_disturbance: NDArray | None = None  # (T, N, 3)
+    disturbance: NDArray | None = None  # (T, N, 3)
+    saturated: NDArray | None = None  # (T, N) bool
+    reward_terms: dict[str, NDArray] = field(default_factory=dict)  # name -> (T, N)
     internals: dict[str, NDArray] = field(default_factory=dict)  # name -> (T, N, ...)
 
     @property
     def num_steps(self) -> int:
-        return int(self.torque.shape[0])
+        return int(len(self.t) - 1)
 
     @property
     def dt(self) -> float:
         return self.scenario.control_dt
+
+    @property
+    def returns(self) -> NDArray:
+        """``(N,)`` undiscounted per-agent returns (needs ``rewards``)."""
+        return self.rewards.sum(axis=0)
+
+
+def rollout_batched(
+    scenario: str | Scenario | BatchedCoopAttitude,
+    policy: Policy,
+    seeds: Sequence[int | None] | int,
+    num_envs: int | None = None,
+    max_steps: int | None = None,
+    record: Sequence[str] = RECORDABLE,
+    options: dict | None = None,
+    **overrides: Any,
+) -> list[Trajectory]:
+    """Roll out ``policy`` for one episode per seed, all in one batch.
+
+    Args:
+        scenario: scenario name / :class:`Scenario` (with ``overrides``), or a
+            :class:`BatchedCoopAttitude` (its ``num_envs`` must equal ``len(seeds)``).
+        policy: any :class:`Policy`; it is reset with the episodes' nominal models and seeds.
+        seeds: one seed per episode, or an int ``s`` with ``num_envs`` (seeds ``s + b``).
+        num_envs: B when ``seeds`` is an int.
+        max_steps: stop after this many steps (not counted as truncation).
+        record: names from :data:`RECORDABLE` to keep (memory ``T·B·…``).
+        options: reset options of the batch (``(B, N, 4)`` attitudes …).
+
+    Returns:
+        One :class:`Trajectory` per seed, in order.
+    """
+    if isinstance(seeds, (int, np.integer)):
+        if num_envs is None:
+            raise ValueError("rollout_batched: num_envs is required when seeds is an int")
+        seed_list = batch_seeds(int(seeds), num_envs)
+    else:
+        seed_list = batch_seeds(list(seeds), len(list(seeds)))
+    B = len(seed_list)
+    if isinstance(scenario, BatchedCoopAttitude):
+        env = scenario
+        if env.num_envs != B:
+            raise ValueError(f"rollout_batched: env has {env.num_envs} envs for {B} seeds")
+    else:
+        env = BatchedCoopAttitude(scenario, B, autoreset=False, **overrides)
+    obs, info = env.reset(seed=seed_list, options=options)
+    return _loop(env, policy, seed_list, obs, info, max_steps, record)
 
 
 def run_episode(
@@ -65,84 +126,99 @@ def run_episode(
     seed: int | None = None,
     options: dict | None = None,
     max_steps: int | None = None,
+    record: Sequence[str] = RECORDABLE,
     **overrides: Any,
 ) -> Trajectory:
-    """Roll out ``policy`` (torques in N·m) in ``env`` for one episode.
+    """Roll out ``policy`` (torques in N·m) for one episode: :func:`rollout_batched` with B = 1.
 
     Args:
-        env: an env, or a scenario name / :class:`Scenario` (with ``overrides``).
+        env: an env (it is reset with ``seed``/``options`` and stepped to the end of the
+            episode), or a scenario name / :class:`Scenario` (with ``overrides``).
         policy: any :class:`Policy`; it is reset with ``seed`` and the episode's nominal model.
         seed: reset seed of the environment (and the policy).
-        options: reset options (initial state override).
+        options: reset options (initial state override, ``(N, 4)`` / ``(N, 3)``).
         max_steps: stop early after this many steps (not counted as truncation).
-
-    If the policy has an ``internals()`` method returning a dict of ``(N, ...)`` arrays
-    (the expert's ``s_i``, ``σ_i``, ``ΔM̂_i``), they are recorded per step.
+        record: see :func:`rollout_batched`.
     """
     if not isinstance(env, CoopAttitudeParallelEnv):
         env = CoopAttitudeParallelEnv(env, **overrides)
-    obs, infos = env.reset(seed=seed, options=options)
-    policy.reset(seed=seed, nominal=env.nominal_model)
-    agents = list(env.possible_agents)
-    lim = env.scenario.torque_limit
-    steps = env.scenario.num_steps if max_steps is None else min(max_steps, env.scenario.num_steps)
-    n = len(agents)
-    s = env._state
-    att = [s.Q[0].copy()]
-    rate = [s.W[0].copy()]
-    qd = [s.Qd[0].copy()]
-    err = [np.array([infos[a]["attitude_error_deg"] for a in agents])]
-    obs_l = [np.stack([obs[a] for a in agents])]
-    acts, torque, rew, lumped, dist, sat = [], [], [], [], [], []
+    obs_d, _ = env.reset(seed=seed, options=options)
+    obs = np.stack([obs_d[a] for a in env.possible_agents])[None]
+    return _loop(env.core, policy, [seed], obs, env.core.state_info(), max_steps, record)[0]
+
+
+def _loop(env: BatchedCoopAttitude, policy: Policy, seeds: list[int | None], obs: NDArray,
+          info: dict[str, NDArray], max_steps: int | None, record: Sequence[str]
+          ) -> list[Trajectory]:
+    bad = set(record) - set(RECORDABLE)
+    if bad:
+        raise ValueError(f"record: unknown name(s) {sorted(bad)}; valid are {list(RECORDABLE)}")
+    if not isinstance(policy, Policy):
+        raise TypeError(f"policy: expected a uav_attitude_env.policy.Policy, got "
+                        f"{type(policy).__name__}")
+    B = env.num_envs
+    scenarios = list(env.scenarios)
+    policy.reset_batch(env.nominal_models(), seeds)
+    steps = env.family.num_steps if max_steps is None else min(max_steps, env.family.num_steps)
+    lim = env.torque_limits[:, None, :]
+    mode = env.action_mode
+    length = np.zeros(B, dtype=np.int64)
+    term = np.zeros(B, dtype=bool)
+    trunc = np.zeros(B, dtype=bool)
+    live = np.ones(B, dtype=bool)
+    rec = set(record)
+    series: dict[str, list] = {k: [] for k in rec - {"reward_terms", "internals"}}
+    first = {"attitude": info["attitude"], "angular_velocity": info["angular_velocity"],
+             "attitude_error_deg": info["attitude_error_deg"], "observations": obs,
+             "leader_attitude": info["leader_attitude"]}
+    for k in series:
+        if k in _STATE_LIKE:
+            series[k].append(np.array(first[k], copy=True))
     terms: dict[str, list] = {}
-    internals: dict[str, list] = {}
-    getint = getattr(policy, "internals", None)
-    term = trunc = False
+    ints: dict[str, list] = {}
     for _ in range(steps):
-        u = policy.act(obs)
-        if callable(getint):
-            for k, v in getint().items():
-                internals.setdefault(k, []).append(np.array(v, copy=True))
-        a = torques_to_actions(u, lim, env.action_mode)
-        obs, r, te, tr, infos = env.step(a)
-        acts.append(np.stack([a[x] for x in agents]))
-        torque.append(np.stack([infos[x]["torque"] for x in agents]))
-        rew.append([r[x] for x in agents])
-        lumped.append(np.stack([infos[x]["lumped_disturbance"] for x in agents]))
-        dist.append(np.stack([infos[x]["disturbance"] for x in agents]))
-        sat.append([infos[x]["saturated"] for x in agents])
-        for k in infos[agents[0]]["reward_terms"]:
-            terms.setdefault(k, []).append([infos[x]["reward_terms"][k] for x in agents])
-        s = env._state
-        att.append(s.Q[0].copy())
-        rate.append(s.W[0].copy())
-        qd.append(s.Qd[0].copy())
-        err.append(np.array([infos[x]["attitude_error_deg"] for x in agents]))
-        obs_l.append(np.stack([obs[x] for x in agents]) if obs else np.full_like(obs_l[-1], np.nan))
-        term, trunc = any(te.values()), any(tr.values())
-        if term or trunc:
+        u = np.asarray(policy.act_batch(obs), dtype=np.float64)
+        if "internals" in rec:
+            for k, v in policy.internals_batch().items():
+                ints.setdefault(k, []).append(np.array(v, copy=True))
+        act = torques_to_actions(u, lim, mode)
+        r = env.step(act, mask=None if live.all() else live)
+        length[live] += 1
+        term |= r.terminated & live
+        trunc |= r.truncated & live
+        step_vals = {"attitude": r.attitude, "angular_velocity": r.angular_velocity,
+                     "attitude_error_deg": r.attitude_error_deg, "observations": r.final_obs,
+                     "actions": act, "torque": r.torque, "rewards": r.reward,
+                     "lumped_disturbance": r.lumped_disturbance,
+                     "disturbance": r.disturbance, "saturated": r.saturated,
+                     "leader_attitude": r.leader_attitude}
+        for k, lst in series.items():
+            lst.append(np.array(step_vals[k], copy=True))
+        if "reward_terms" in rec:
+            for k, v in r.reward_info().items():
+                terms.setdefault(k.split("/", 1)[1], []).append(np.array(v, copy=True))
+        live &= ~r.done
+        if not live.any():
             break
-    T = len(torque)
-    return Trajectory(
-        seed=seed,
-        scenario=env.scenario,
-        t=np.arange(T + 1) * env.scenario.control_dt,
-        attitude=np.array(att),
-        angular_velocity=np.array(rate),
-        attitude_error_deg=np.array(err),
-        observations=np.array(obs_l, dtype=np.float32),
-        actions=np.array(acts, dtype=np.float32).reshape(T, n, 3),
-        torque=np.array(torque).reshape(T, n, 3),
-        rewards=np.array(rew, dtype=np.float64).reshape(T, n),
-        lumped_disturbance=np.array(lumped).reshape(T, n, 3),
-        disturbance=np.array(dist).reshape(T, n, 3),
-        saturated=np.array(sat, dtype=bool).reshape(T, n),
-        reward_terms={k: np.array(v) for k, v in terms.items()},
-        terminated=bool(term),
-        truncated=bool(trunc),
-        leader_attitude=np.array(qd),
-        internals={k: np.array(v) for k, v in internals.items()},
-    )
+        obs = r.obs
+    stacked = {k: np.stack(v) for k, v in series.items()}
+    terms_s = {k: np.stack(v) for k, v in terms.items()}
+    ints_s = {k: np.stack(v) for k, v in ints.items()}
+    out = []
+    for b, seed in enumerate(seeds):
+        T = int(length[b])
+        sc = scenarios[b]
+        kw = {k: v[:T + 1, b] if k in _STATE_LIKE else v[:T, b] for k, v in stacked.items()}
+        if "observations" in kw:
+            kw["observations"] = kw["observations"].astype(np.float32)
+        if "actions" in kw:
+            kw["actions"] = kw["actions"].astype(np.float32)
+        out.append(Trajectory(
+            seed=seed, scenario=sc, t=np.arange(T + 1) * sc.control_dt,
+            terminated=bool(term[b]), truncated=bool(trunc[b]),
+            reward_terms={k: v[:T, b] for k, v in terms_s.items()},
+            internals={k: v[:T, b] for k, v in ints_s.items()}, **kw))
+    return out
 
 
 def plot_trajectory(traj: Trajectory, path: str | Path, title: str = "") -> Path:
@@ -152,13 +228,16 @@ def plot_trajectory(traj: Trajectory, path: str | Path, title: str = "") -> Path
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from uav_attitude_env.task import OBS_SLICES
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig, axs = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
     n = traj.attitude.shape[1]
-    rate_err = traj.observations[:, :, 4:7]
+    rate_err = traj.observations[:, :, OBS_SLICES["rate_error"]]
     for i in range(n):
-        axs[0].semilogy(traj.t, np.maximum(traj.attitude_error_deg[:, i], 1e-6), label=f"follower_{i}")
+        axs[0].semilogy(traj.t, np.maximum(traj.attitude_error_deg[:, i], 1e-6),
+                        label=f"follower_{i}")
         axs[1].plot(traj.t, np.linalg.norm(rate_err[:, i], axis=-1))
         axs[2].plot(traj.t[1:], np.linalg.norm(traj.torque[:, i], axis=-1))
     axs[0].set_ylabel("attitude error [deg]")
@@ -171,28 +250,3 @@ def plot_trajectory(traj: Trajectory, path: str | Path, title: str = "") -> Path
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
-
-
-def _cli(args) -> int:
-    from uav_attitude_env.registry import make_policy
-
-    policy = make_policy(args.policy)
-    overrides = {"control_dt": args.dt} if args.dt else {}
-    traj = run_episode(args.scenario, policy, seed=args.seed, **overrides)
-    out = Path(args.out)
-    png = plot_trajectory(traj, out / f"rollout_{args.scenario}_{args.policy}_seed{args.seed}.png")
-    final = traj.attitude_error_deg[-1]
-    print(f"{args.scenario} / {args.policy} / seed {args.seed}: {traj.num_steps} steps, "
-          f"final attitude error [deg] = {np.array2string(final, precision=4)}")
-    print(f"wrote {png}")
-    return 0
-
-
-def register(sub) -> None:
-    p = sub.add_parser("rollout", help="roll out one episode and write a plot")
-    p.add_argument("--scenario", default="paper2022")
-    p.add_argument("--policy", default="fntsmc", help="baseline name (see baselines.BASELINES)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--dt", type=float, default=None, help="override control_dt (s)")
-    p.add_argument("--out", default="out")
-    p.set_defaults(func=_cli)

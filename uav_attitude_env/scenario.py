@@ -25,10 +25,12 @@ from uav_attitude_env import graph as _graph
 from uav_attitude_env import quaternion as quat
 from uav_attitude_env.disturbances import (
     DisturbanceModel,
+    no_disturbance,
     paper_disturbance,
     random_sinusoid_disturbance,
 )
 from uav_attitude_env.dynamics import SinusoidParams
+from uav_attitude_env.task import RewardWeights
 
 __all__ = [
     "Scenario",
@@ -154,30 +156,6 @@ class InitialStateSpec:
         Q = quat.from_euler_zyx(rad[:, 0], rad[:, 1], rad[:, 2])
         W = rng.uniform(-self.max_rate, self.max_rate, (n, 3))
         return Q, W
-
-
-@dataclass(frozen=True)
-class RewardWeights:
-    """Weights of the named reward terms (all costs, reward = −dt·Σ wₖ·termₖ).
-
-    Terms per follower i: ``attitude = θ_i²`` (rad², error angle to the leader),
-    ``rate = ‖ω̃_i‖²`` (rad²/s²), ``effort = ‖u_i / u_max‖²`` (dimensionless),
-    ``disagreement = Σ_j a_ij θ_ij²`` (rad², relative angle to in-neighbours).
-    ``divergence`` weights the one-off charge ``π²·(horizon − t)`` (rad²·s) on the step an
-    episode diverges: the attitude cost of a 180° error for the rest of the horizon.
-    """
-
-    attitude: float = 1.0
-    rate: float = 0.1
-    effort: float = 0.01
-    disagreement: float = 0.1
-    divergence: float = 1.0
-
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"reward_weights.{f.name}: must be finite and >= 0, got {v}")
 
 
 @dataclass(frozen=True)
@@ -559,12 +537,49 @@ def quadrotor(num_followers: int = 4, **fields) -> Scenario:
     return Scenario(**base)
 
 
+#: Episode length of the ladder rungs, s. The expert needs up to 5.1 s to bring every
+#: follower within 1° on the paper's initial states; with the suite's 5 s success window a
+#: 10 s rung would fail it on 15 % of seeds, 12 s does not.
+LADDER_HORIZON = 12.0
+
+
+def ladder_1(num_followers: int = 1, **fields) -> Scenario:
+    """Rung 1: one follower (the paper's J₁, J* = 20 I), no disturbance, small initial
+    errors (ZYX angles ±30°, rates ±0.05 rad/s), 12 s. Learn to stabilise one body."""
+    fields.setdefault("name", "ladder-1")
+    fields.setdefault("disturbance", no_disturbance(num_followers))
+    fields.setdefault("initial_state", InitialStateSpec(30.0, 0.05))
+    fields.setdefault("horizon", LADDER_HORIZON)
+    return paper2022(num_followers, **fields)
+
+
+def ladder_2(num_followers: int = 4, **fields) -> Scenario:
+    """Rung 2: adds the team: four followers on the paper's graph with the paper's
+    initial states (±60°, ±0.1 rad/s) and the disagreement term, still no disturbance, 12 s."""
+    fields.setdefault("name", "ladder-2")
+    fields.setdefault("disturbance", no_disturbance(num_followers))
+    fields.setdefault("horizon", LADDER_HORIZON)
+    return paper2022(num_followers, **fields)
+
+
+def ladder_3(num_followers: int = 4, **fields) -> Scenario:
+    """Rung 3: adds the paper's disturbance torques (up to 0.8 N·m, unobserved), which a
+    memoryless policy can only reject by stiffness near the target, 12 s. The next rung is
+    ``paper2022`` itself (20 s in the suite: precision held for longer)."""
+    fields.setdefault("name", "ladder-3")
+    fields.setdefault("horizon", LADDER_HORIZON)
+    return paper2022(num_followers, **fields)
+
+
 #: The named-scenario table. Builders take ``num_followers`` and any Scenario field.
 SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "paper2022": paper2022,
     "paper2022-tv": paper2022_tv,
     "randomized": randomized,
     "quadrotor": quadrotor,
+    "ladder-1": ladder_1,
+    "ladder-2": ladder_2,
+    "ladder-3": ladder_3,
 }
 
 

@@ -22,10 +22,10 @@ from numpy.typing import NDArray
 from uav_attitude_env import dynamics as _dyn
 from uav_attitude_env.quaternion import _conjmul_rows
 from uav_attitude_env.scenario import Scenario
-from uav_attitude_env.task import OBS_DIM, _features_rows, features
+from uav_attitude_env.task import DEFAULT_TASK, Task, _features_rows, features
 
-__all__ = ["EpisodeParams", "SimState", "StepResult", "episode_params", "initial_state", "step",
-           "observe", "leader_rates"]
+__all__ = ["EpisodeParams", "SimState", "StepResult", "episode_params", "replace_episodes",
+           "initial_state", "step", "observe", "leader_rates"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,6 +125,30 @@ def episode_params(scenarios: list[Scenario]) -> EpisodeParams:
     )
 
 
+def replace_episodes(p: EpisodeParams, idx: NDArray, scens: list[Scenario],
+                     all_scenarios: list[Scenario]) -> EpisodeParams:
+    """Constants with episodes ``idx`` replaced by ``scens`` (in place when they fit).
+
+    ``all_scenarios`` is the full list after the replacement; it is repacked instead when
+    a new episode has more sinusoid terms than the packed arrays hold.
+    """
+    N = p.N
+    one = episode_params(scens)
+    if one.amp.shape[-1] > p.amp.shape[-1] or one.lamp.shape[-1] > p.lamp.shape[-1]:
+        return episode_params(all_scenarios)
+    K, Kl = p.amp.shape[-1], p.lamp.shape[-1]
+    rows = (np.asarray(idx)[:, None] * N + np.arange(N)).ravel()
+    p.J[rows], p.Jinv[rows], p.Js[rows] = one.J, one.Jinv, one.Js
+    for name in ("amp", "freq", "phase"):
+        getattr(p, name)[rows] = _pad_last(getattr(one, name), K)
+    p.bias[rows] = one.bias
+    p.noise_std[idx] = one.noise_std
+    for name in ("lamp", "lfreq", "lphase"):
+        getattr(p, name)[idx] = _pad_last(getattr(one, name), Kl)
+    p.loffset[idx], p.A[idx], p.b[idx] = one.loffset, one.A, one.b
+    return p
+
+
 def initial_state(scenarios: list[Scenario], Q0: NDArray, W0: NDArray) -> SimState:
     """State at t = 0 from ``Q0 (B,N,4)``, ``W0 (B,N,3)``.
 
@@ -150,10 +174,12 @@ def leader_rates(p: EpisodeParams, t: NDArray) -> tuple[NDArray, NDArray]:
     return out[:, :3], out[:, 3:]
 
 
-def observe(p: EpisodeParams, s: SimState, Q: NDArray | None = None, W: NDArray | None = None):
+def observe(p: EpisodeParams, s: SimState, Q: NDArray | None = None, W: NDArray | None = None,
+            task: Task = DEFAULT_TASK):
     """Observations and costs of the state (optionally of measured ``Q``/``W`` instead)."""
     wd, wdd = leader_rates(p, s.t)
-    return features(s.Q if Q is None else Q, s.W if W is None else W, s.Qd, wd, wdd, p.A, p.b)
+    return features(s.Q if Q is None else Q, s.W if W is None else W, s.Qd, wd, wdd, p.A, p.b,
+                    task)
 
 
 @njit(cache=True)
@@ -189,6 +215,7 @@ def step(
     s: SimState,
     torque: NDArray,
     noise: NDArray | None = None,
+    task: Task = DEFAULT_TASK,
 ) -> tuple[SimState, StepResult]:
     """Advance B episodes by one control period with ``torque (B,N,3)`` N·m held.
 
@@ -197,6 +224,9 @@ def step(
         s: current state (not modified).
         torque: applied (already clipped) torque, body frame, N·m.
         noise: optional held disturbance-noise sample ``(B,N,3)`` N·m, added to ``d``.
+        task: sets the observation and cost widths; the compiled columns are written here,
+            the effort column and extension columns by the env (``task._outputs_rows``,
+            ``Task.fill_extensions``).
 
     Returns:
         The new state and a :class:`StepResult`. Observations in the result are of the
@@ -210,8 +240,8 @@ def step(
     Qd = s.Qd.copy()
     d = np.empty((B, N, 3))
     lumped = np.empty((B, N, 3))
-    obs = np.empty((B, N, OBS_DIM))
-    cost = np.empty((B, N, 3))
+    obs = np.empty((B, N, task.obs_dim))
+    cost = np.empty((B, N, len(task.step_terms)))
     k = s.k + 1
     t1 = k * p.control_dt  # t_k = k·dt, not accumulated, so long episodes do not drift
     _step_rows(Q, W, Qd, s.t, U, bias, p.J, p.Jinv, p.Js, p.amp, p.freq, p.phase, p.lamp,

@@ -59,52 +59,21 @@ def _init(scenario_name: str, overrides: dict, factory: PolicySpec, out: str,
               policy=policy_desc, version=version)
 
 
-def _batch(items: list[tuple[int, int]]) -> list[tuple[int, int]]:
-    """Roll out several seeds in one batched env (:func:`vector.rollout_batched`)."""
-    from types import SimpleNamespace
-
-    import numpy as np
-
+def _run_task(items: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """Roll out several (index, seed) episodes in one batched env and write each one."""
     from uav_attitude_env.data.native import episode_arrays
-    from uav_attitude_env.evaluation.runner import batch_recorder
-    from uav_attitude_env.vector import rollout_batched
+    from uav_attitude_env.rollout import rollout_batched
 
     seeds = [s for _, s in items]
-    rec = batch_recorder(_W["factory"], len(seeds))
-    r = rollout_batched(_W["family"], rec, seeds, record=(
-        "obs", "reward", "torque", "lumped_disturbance", "attitude_error_deg"))
-    u = np.stack(rec.u)
-    ints = {k: np.stack(v) for k, v in rec.internals.items()}
+    trajs = rollout_batched(_W["family"], _W["factory"](), seeds, record=(
+        "observations", "actions", "rewards", "torque", "lumped_disturbance",
+        "attitude_error_deg", "internals"))
     out = []
-    for b, (index, seed) in enumerate(items):
-        T = int(r.length[b])
-        scen = r.scenarios[b]
-        lim = np.asarray(scen.torque_limit, dtype=np.float64)
-        traj = SimpleNamespace(
-            observations=r.records["obs"][:T + 1, b],
-            actions=(u[:T, b] / lim).astype(np.float32),  # as torques_to_actions does
-            rewards=r.records["reward"][:T, b],
-            torque=r.records["torque"][:T, b],
-            lumped_disturbance=r.records["lumped_disturbance"][:T, b],
-            attitude_error_deg=r.records["attitude_error_deg"][:T + 1, b],
-            internals={k: v[:T, b] for k, v in ints.items()},
-            terminated=bool(r.terminated[b]), truncated=bool(r.truncated[b]))
-        write_episode(_W["out"], index, episode_arrays(traj), seed, scen, _W["policy"],
+    for (index, seed), traj in zip(items, trajs):
+        write_episode(_W["out"], index, episode_arrays(traj), seed, traj.scenario, _W["policy"],
                       _W["version"])
-        out.append((index, T))
+        out.append((index, traj.num_steps))
     return out
-
-
-def _one(index: int, seed: int) -> tuple[int, int]:
-    from uav_attitude_env.data.native import episode_arrays
-    from uav_attitude_env.env import CoopAttitudeParallelEnv
-    from uav_attitude_env.rollout import run_episode
-
-    env = CoopAttitudeParallelEnv(_W["family"])
-    traj = run_episode(env, _W["factory"](), seed=seed)
-    write_episode(_W["out"], index, episode_arrays(traj), seed, traj.scenario, _W["policy"],
-                  _W["version"])
-    return index, traj.num_steps
 
 
 def generate_native(
@@ -133,8 +102,8 @@ def generate_native(
         allow_test_seeds: permit seeds that are test seeds of suite v1 (refused by
             default: datasets are training data).
         batch: episodes simulated together in one batched env per task
-            (:func:`uav_attitude_env.vector.rollout_batched`, bit-identical to
-            ``run_episode``); 1 uses ``run_episode``.
+            (:func:`uav_attitude_env.rollout.rollout_batched`; bit-identical to one at a
+            time).
 
     Raises:
         ValueError: a seed is a v1 test seed, or ``out`` holds a different dataset.
@@ -205,7 +174,3 @@ def generate_native(
     return GenerationReport(out, n, len(todo), steps, wall)
 
 
-def _run_task(task: list[tuple[int, int]]) -> list[tuple[int, int]]:
-    if len(task) == 1:
-        return [_one(*task[0])]
-    return _batch(task)

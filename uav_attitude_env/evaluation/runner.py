@@ -82,114 +82,25 @@ def _init_worker(suite: Suite, factory: PolicySpec, max_steps: int | None) -> No
     _WORKER.update(suite=suite, factory=factory, max_steps=max_steps, scen={})
 
 
-def _run_one(entry_index: int, seed: int) -> tuple[int, int, dict[str, float]]:
-    from uav_attitude_env.env import CoopAttitudeParallelEnv
-    from uav_attitude_env.rollout import run_episode
-
-    suite: Suite = _WORKER["suite"]
-    entry = suite.entries[entry_index]
-    cache = _WORKER["scen"]
-    if entry_index not in cache:
-        cache[entry_index] = entry.build()
-    env = CoopAttitudeParallelEnv(cache[entry_index])
-    traj = run_episode(env, _WORKER["factory"](), seed=seed, max_steps=_WORKER["max_steps"])
-    return entry_index, seed, episode_metrics(traj, dict(suite.metric_params))
-
-
-class RecordingBatchPolicy:
-    """Batch-policy wrapper keeping the torques and internals of every ``act_batch`` call.
-
-    Wraps a policy with ``reset_batch``/``act_batch`` (internals from ``internals_batch()``)
-    or a :class:`uav_attitude_env.vector.PerEnvPolicies` over ``per_env`` policies
-    (internals from each one's ``internals()``). ``u`` and ``internals`` are lists over
-    steps of ``(B, N, ...)`` arrays.
-    """
-
-    def __init__(self, inner: Any, per_env: list | None = None) -> None:
-        self.inner, self.per_env = inner, per_env
-        self.u: list = []
-        self.internals: dict[str, list] = {}
-
-    def reset_batch(self, nominals, B=None, seeds=None) -> None:
-        import inspect
-
-        params = inspect.signature(self.inner.reset_batch).parameters
-        if "seeds" in params or any(p.kind is p.VAR_KEYWORD for p in params.values()):
-            self.inner.reset_batch(nominals, B, seeds=seeds)
-        else:  # deterministic batch policies without a seed argument
-            self.inner.reset_batch(nominals, B)
-        self.u, self.internals = [], {}
-
-    def act_batch(self, obs):
-        u = np.asarray(self.inner.act_batch(obs), dtype=np.float64)
-        self.u.append(u.copy())
-        if self.per_env is not None:
-            ints = [p.internals() if hasattr(p, "internals") else {} for p in self.per_env]
-            got = {k: np.stack([d[k] for d in ints]) for k in (ints[0] if ints else {})
-                   if all(k in d for d in ints)}
-        elif hasattr(self.inner, "internals_batch"):
-            got = self.inner.internals_batch()
-        else:
-            got = {}
-        for k, v in got.items():
-            self.internals.setdefault(k, []).append(np.array(v, copy=True))
-        return u
-
-
-def batch_recorder(factory: Callable[[], Any], n: int) -> RecordingBatchPolicy:
-    """A :class:`RecordingBatchPolicy` for ``n`` episodes of policies from ``factory``."""
-    from uav_attitude_env.vector import PerEnvPolicies
-
-    pol = factory()
-    batched = hasattr(pol, "reset_batch") and hasattr(pol, "act_batch")
-    # internals() without internals_batch() only describes env 0: then go per env
-    if batched and (hasattr(pol, "internals_batch") or not hasattr(pol, "internals")):
-        return RecordingBatchPolicy(pol)
-    pols = [pol] + [factory() for _ in range(n - 1)]
-    return RecordingBatchPolicy(PerEnvPolicies(pols), pols)
-
-
-#: what :func:`episode_metrics` needs, recorded by the batched rollout
-_BATCH_RECORD = ("attitude_error_deg", "torque", "reward", "attitude", "angular_velocity",
-                 "lumped_disturbance", "saturated")
-
-
-def _run_batch(entry_index: int, seeds: list[int]) -> list[tuple[int, int, dict[str, float]]]:
-    """Several seeds of one entry in one batched env (bit-identical to :func:`_run_one`)."""
-    from types import SimpleNamespace
-
-    from uav_attitude_env.vector import rollout_batched
-
-    suite: Suite = _WORKER["suite"]
-    cache = _WORKER["scen"]
-    if entry_index not in cache:
-        cache[entry_index] = suite.entries[entry_index].build()
-    rec = batch_recorder(_WORKER["factory"], len(seeds))
-    r = rollout_batched(cache[entry_index], rec, list(seeds), max_steps=_WORKER["max_steps"],
-                        record=_BATCH_RECORD)
-    ints = {k: np.stack(v) for k, v in rec.internals.items()}
-    out = []
-    for b, seed in enumerate(seeds):
-        T = int(r.length[b])
-        sc = r.scenarios[b]
-        g = r.records
-        traj = SimpleNamespace(
-            t=np.arange(T + 1) * sc.control_dt, scenario=sc,
-            attitude_error_deg=g["attitude_error_deg"][:T + 1, b],
-            attitude=g["attitude"][:T + 1, b], angular_velocity=g["angular_velocity"][:T + 1, b],
-            torque=g["torque"][:T, b], saturated=g["saturated"][:T, b],
-            rewards=g["reward"][:T, b], lumped_disturbance=g["lumped_disturbance"][:T, b],
-            internals={k: v[:T, b] for k, v in ints.items()},
-            terminated=bool(r.terminated[b]), truncated=bool(r.truncated[b]))
-        out.append((entry_index, seed, episode_metrics(traj, dict(suite.metric_params))))
-    return out
+#: what :func:`episode_metrics` needs from a rollout
+METRIC_RECORD = ("attitude_error_deg", "torque", "rewards", "attitude", "angular_velocity",
+                 "lumped_disturbance", "saturated", "internals")
 
 
 def _run_task(task: tuple[int, list[int]]) -> list[tuple[int, int, dict[str, float]]]:
+    """The seeds of one entry in one batched rollout (each episode bit-identical to a
+    single-env one, so the numbers do not depend on the batching)."""
+    from uav_attitude_env.rollout import rollout_batched
+
     ei, seeds = task
-    if len(seeds) == 1:
-        return [_run_one(ei, seeds[0])]
-    return _run_batch(ei, seeds)
+    suite: Suite = _WORKER["suite"]
+    cache = _WORKER["scen"]
+    if ei not in cache:
+        cache[ei] = suite.entries[ei].build()
+    trajs = rollout_batched(cache[ei], _WORKER["factory"](), list(seeds),
+                            max_steps=_WORKER["max_steps"], record=METRIC_RECORD)
+    return [(ei, sd, episode_metrics(tr, dict(suite.metric_params)))
+            for sd, tr in zip(seeds, trajs)]
 
 
 def mp_context(factory: PolicySpec, start_method: str | None = None):
@@ -231,8 +142,8 @@ def evaluate(
         max_steps: cut episodes short (tests only; recorded in the result).
         bootstrap_resamples, bootstrap_seed: the CI's resampling.
         batch: seeds of one entry simulated together in a batched env
-            (:func:`uav_attitude_env.vector.rollout_batched`, bit-identical to
-            ``run_episode``, several times faster); 1 uses ``run_episode``.
+            (:func:`uav_attitude_env.rollout.rollout_batched`; bit-identical to one at a
+            time, several times faster).
         start_method: worker start method (default: see :func:`mp_context`).
 
     Returns:

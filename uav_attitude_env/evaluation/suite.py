@@ -308,6 +308,12 @@ def _v1_entries() -> list[SuiteEntry]:
     add("quadrotor", "quadrotor", {},
         description="Crazyflie-class quadrotors: J ≈ 1.7e-5 kg·m², 500 Hz control, 5 s",
         expert="fntsmc-quadrotor")  # the paper gains are too slow at this scale
+    # the difficulty ladder for learning from scratch (not in the normalised score): each
+    # rung adds one difficulty, ending at the paper2022 entry (scenario docstrings)
+    for rung, what in ((1, "one follower, no disturbance, ±30° initial errors, 12 s"),
+                       (2, "four followers on the paper's graph, ±60°, no disturbance, 12 s"),
+                       (3, "ladder-2 plus the paper's disturbance torques, 12 s")):
+        add(f"ladder-{rung}", f"ladder-{rung}", {}, core=False, description=f"ladder rung {rung}: {what}")
     # robustness curves (not in the normalised score)
     for s in (2.0, 5.0, 10.0):
         add(f"sweep-disturbance-x{s:g}", "paper2022", {"horizon": _H, "disturbance": {"scale": s}},
@@ -323,7 +329,8 @@ def _v1_entries() -> list[SuiteEntry]:
 SUITE_V1 = Suite(
     "v1",
     tuple(_v1_entries()),
-    description="uav-attitude-env evaluation suite v1: 8 core conditions + 7 robustness-sweep points",
+    description="uav-attitude-env evaluation suite v1: 8 core conditions, 3 ladder rungs, 7 "
+                "robustness-sweep points",
 )
 
 #: Registered suites by name.

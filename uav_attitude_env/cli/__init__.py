@@ -18,11 +18,11 @@ from uav_attitude_env.registry import command_registrars
 
 #: (module path) of every command provider, in help order.
 COMMAND_MODULES = (
-    "uav_attitude_env.rollout",
-    "uav_attitude_env.benchmark",
-    "uav_attitude_env.reproduction",
-    "uav_attitude_env.evaluation.cli",
-    "uav_attitude_env.data.cli",
+    "uav_attitude_env.cli.rollout",
+    "uav_attitude_env.cli.benchmark",
+    "uav_attitude_env.cli.reproduce",
+    "uav_attitude_env.cli.evaluate",
+    "uav_attitude_env.cli.data",
 )
 
 
