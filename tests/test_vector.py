@@ -14,14 +14,13 @@ import numpy as np
 import pytest
 
 from uav_attitude_env import simulator as sim
+from uav_attitude_env.batched import BatchedCoopAttitude
 from uav_attitude_env.env import CoopAttitudeParallelEnv
 from uav_attitude_env.gym_env import CoopAttitudeEnv
 from uav_attitude_env.policy import Policy
 from uav_attitude_env.registry import make_policy
-from uav_attitude_env.rollout import run_episode
+from uav_attitude_env.rollout import rollout_batched, run_episode
 from uav_attitude_env.scenario import SensorNoise, make_scenario
-from uav_attitude_env.batched import BatchedCoopAttitude
-from uav_attitude_env.rollout import rollout_batched
 from uav_attitude_env.vector_env import CoopAttitudeVectorEnv
 
 
