@@ -43,8 +43,20 @@ def test_list_and_make_every_scenario():
     for name in list_scenarios():
         s = make_scenario(name)
         assert isinstance(s, Scenario)
-        assert s.num_followers == 4
+        assert s.num_followers == (1 if name == "ladder-1" else 4)
         assert s.num_steps == round(s.horizon / s.control_dt)
+
+
+def test_ladder_rungs_add_one_difficulty_each():
+    """ladder-1 → 2 adds followers and the paper's initial states, 2 → 3 the disturbance,
+    3 → paper2022 only the horizon."""
+    l1, l2, l3, p = (make_scenario(n) for n in ("ladder-1", "ladder-2", "ladder-3", "paper2022"))
+    assert (l1.num_followers, l2.num_followers) == (1, 4)
+    assert l1.initial_state.max_euler_deg < l2.initial_state.max_euler_deg
+    assert l1.disturbance.kind == l2.disturbance.kind == "none"
+    assert l3.disturbance.to_dict() == p.disturbance.to_dict()
+    assert l3.to_dict() == p.replace(name="ladder-3", horizon=l3.horizon).to_dict()
+    assert l1.horizon == l2.horizon == l3.horizon == 12.0
 
 
 def test_unknown_name_lists_valid_ones():

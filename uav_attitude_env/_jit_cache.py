@@ -1,7 +1,7 @@
 """Numba on-disk cache keyed by the package sources.
 
 Numba's ``cache=True`` only checks the file that *defines* a kernel. Our fused kernels
-inline helpers from other modules (``simulator._step_rows`` inlines ``dynamics`` and
+inline helpers from other modules (``simulator.step_rows`` inlines ``dynamics`` and
 ``task`` kernels), so after editing a helper the cached fused kernel would silently run the
 old code. We therefore point numba's cache at a directory named after a hash of all
 package sources (``uav_attitude_env`` with its ``baselines`` subpackage, wherever that is

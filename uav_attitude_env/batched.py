@@ -11,7 +11,7 @@ Arrays in, arrays out: actions ``(B, N, 3)``, observations ``(B, N, D)`` float32
 for :data:`~uav_attitude_env.task.DEFAULT_TASK`), rewards ``(B, N)``, flags ``(B,)``.
 One step is one validation kernel, one :func:`simulator.step` over all ``B·N`` rows and
 one compiled kernel for rewards, termination and observation clipping
-(:func:`task._outputs_rows`): no Python loop over environments or agents in the hot path
+(:func:`task.outputs_rows`): no Python loop over environments or agents in the hot path
 (environments loop only where each one's own generator must draw: disturbance or sensor
 noise when the scenario has it, and resets).
 
@@ -60,9 +60,9 @@ from uav_attitude_env.task import (
     Task,
     TaskContext,
     _first_nonfinite,
-    _outputs_rows,
-    _scale_clip_rows,
+    actions_rows,
     features,
+    outputs_rows,
     reward_info,
 )
 
@@ -136,7 +136,7 @@ def _numeric(x: Any) -> bool:
 
 @njit(cache=True, error_model="numpy")
 def _obs32_rows(obs, hi, obs32):
-    """float32 observations clipped to ``±hi`` (the reset path of ``_outputs_rows``)."""
+    """float32 observations clipped to ``±hi`` (the reset path of ``outputs_rows``)."""
     for e in range(obs.shape[0]):
         for i in range(obs.shape[1]):
             for j in range(obs.shape[2]):
@@ -147,6 +147,19 @@ def _obs32_rows(obs, hi, obs32):
                 elif v < -h:
                     v = -h
                 obs32[e, i, j] = v
+
+
+@njit(cache=True, error_model="numpy")
+def _fused_step(Q0, W0, Qd0, t, k0, U, bias, J, Jinv, Js, amp, freq, phase, lamp, lfreq,
+                lphase, loffset, A, b, dt, nsub, Q, W, Qd, k, t1, d, lumped, obs, cost,
+                w, torque, lim, wdiv, max_rate, num_steps, hi, obs32, reward, err, team,
+                term, trunc, div):
+    """``simulator.step_rows`` then ``task.outputs_rows`` in one compiled call (the step of
+    a batch without sensor noise or extension terms); composes them, no new math."""
+    sim.step_rows(Q0, W0, Qd0, t, k0, U, bias, J, Jinv, Js, amp, freq, phase, lamp, lfreq,
+                  lphase, loffset, A, b, dt, nsub, Q, W, Qd, k, t1, d, lumped, obs, cost)
+    return outputs_rows(obs, cost, w, torque, lim, Q, W, k, wdiv, dt, max_rate, num_steps, hi,
+                        obs32, reward, err, team, term, trunc, div)
 
 
 @dataclass(eq=False)
@@ -288,8 +301,18 @@ class BatchedCoopAttitude:
         self._lim = np.empty((B, 3))
         self._lim_rows = np.empty((B * N, 3))
         self._finished = np.zeros(B, dtype=bool)
+        self._any_finished = False
         self._obs: NDArray[np.float32] | None = None
         self._row_scen: list[Scenario] = list(self.scenarios)
+        # per-step constants, looked up once
+        self._sensor = family.sensor_noise.active
+        self._ext = task.has_extensions
+        self._dist_noise = False
+        self._all = np.ones(B, dtype=bool)
+        self._all.setflags(write=False)
+        self._D, self._K = task.obs_dim, len(task.step_terms)
+        self._dt, self._max_rate, self._num_steps = (family.control_dt, family.max_rate,
+                                                     family.num_steps)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -399,6 +422,7 @@ class BatchedCoopAttitude:
                 self.episode_index[b] = 0
         obs = self._reset_rows(idx, Qo, Wo, full=self._state is None or len(idx) == B)
         self._finished[idx] = False
+        self._any_finished = bool(self._finished.any())
         if self._obs is None:
             self._obs = obs
         else:
@@ -453,13 +477,14 @@ class BatchedCoopAttitude:
                 self._lim[b] = sc.torque_limit
         self._row_scen = list(self.scenarios)
         self._lim_rows = np.ascontiguousarray(np.repeat(self._lim, N, axis=0))
+        self._dist_noise = bool(self._params.noise_std.max() > 0)
         return self._observe_rows(idx)
 
     def _sensor_noise(self, idx: NDArray) -> tuple[NDArray, NDArray] | None:
         """Per-env sensor-noise draws ``(B,N,3)`` ×2 for envs ``idx``: attitude (rad), rate."""
-        noise = self.family.sensor_noise
-        if not noise.active:
+        if not self._sensor:
             return None
+        noise = self.family.sensor_noise
         B, N = self.num_envs, self.num_followers
         # one standard_normal(2N·3) per env: N attitude rows then N rate rows, scaled for
         # all envs at once (normal(0, σ) is exactly 0.0 + σ·z in numpy)
@@ -494,7 +519,7 @@ class BatchedCoopAttitude:
         Q, W = np.ascontiguousarray(Q), np.ascontiguousarray(W)
         obs, _ = features(Q, W, s.Qd[idx], lr[:, :3].copy(), lr[:, 3:].copy(), p.A[idx],
                           p.b[idx], self.task)
-        if self.task.has_extensions:
+        if self._ext:
             ctx = TaskContext(Q, W, s.Qd[idx], lr[:, :3], lr[:, 3:], p.A[idx], p.b[idx],
                               np.zeros((len(idx), N, 3)), self._lim[idx], obs)
             self.task.fill_extensions(ctx, None, obs, np.zeros(obs.shape[:2] + (1,)))
@@ -504,30 +529,41 @@ class BatchedCoopAttitude:
         return out
 
     # ------------------------------------------------------------------ actions
-    def check_actions(self, actions: Any) -> NDArray[np.float64]:
+    def check_actions(self, actions: Any, finite: bool = True) -> NDArray[np.float64]:
         """Validate a batch action and return it as ``(B, N, 3)`` float64.
 
         Accepts an array ``(B, N, 3)``, or a length-B sequence of per-env ``(N, 3)`` arrays
         or per-env dicts ``{agent: (3,)}``. Raises ``ValueError`` naming the environment
-        index and the agent of the first bad entry (wrong shape, missing, unknown, NaN/inf).
+        index and the agent of the first bad entry (wrong shape, missing, unknown, NaN/inf;
+        ``finite=False`` leaves the NaN/inf check to the caller).
         """
         B, N = self.num_envs, self.num_followers
         a = None
-        try:
-            if (isinstance(actions, (list, tuple)) and len(actions) == B
-                    and all(isinstance(r, dict) and len(r) == N for r in actions)):
-                ags = self.possible_agents
-                a = np.array([[r[g] for g in ags] for r in actions], dtype=np.float64)
-            else:
+        if isinstance(actions, np.ndarray):
+            if actions.shape == (B, N, 3) and actions.dtype.kind in "fiu":
+                a = actions.astype(np.float64, copy=False)
+        elif isinstance(actions, (list, tuple)) and actions and isinstance(actions[0], dict):
+            ags = self.possible_agents
+            try:  # per-env dicts: exactly the agents, each a (3,) number array
+                if len(actions) == B and all(len(r) == N for r in actions):
+                    if B == 1:
+                        a = np.array([actions[0][g] for g in ags], dtype=np.float64)[None]
+                    else:
+                        a = np.array([[r[g] for g in ags] for r in actions], dtype=np.float64)
+            except (KeyError, TypeError, ValueError, AttributeError):
+                a = None
+        else:
+            try:
                 a = np.asarray(actions, dtype=np.float64)
-        except (KeyError, TypeError, ValueError):
-            a = None
+            except (TypeError, ValueError):
+                a = None
         if a is None or a.shape != (B, N, 3):  # slow path: name the first bad entry
             a = self._diagnose(actions)
-        k = _first_nonfinite(a)
-        if k >= 0:
-            e, i = divmod(k // 3, N)
-            raise ValueError(f"actions: {self._where(e, i)}: contains NaN or inf: {a[e, i]}")
+        if finite:
+            k = _first_nonfinite(a)
+            if k >= 0:
+                e, i = divmod(k // 3, N)
+                raise ValueError(f"actions: {self._where(e, i)}: contains NaN or inf: {a[e, i]}")
         return a
 
     def _diagnose(self, actions: Any) -> NDArray[np.float64]:
@@ -618,54 +654,68 @@ class BatchedCoopAttitude:
                 raise ValueError(f"mask: expected a boolean array of shape ({B},), got "
                                  f"{act.dtype} {act.shape}")
             live = self._finished & act
-        if live.any():
+        if self._any_finished and live.any():
             e = int(np.flatnonzero(live)[0])
             raise RuntimeError(f"step(): env {e} has finished its episode (autoreset=False); "
                                "call reset(mask=...) first")
-        raw = self.check_actions(actions)
         torque = np.empty((B, N, 3))
         saturated = np.empty((B, N), dtype=np.bool_)
-        _scale_clip_rows(raw.reshape(B * N, 3), self._lim_rows, self.action_mode == "normalized",
-                         torque.reshape(B * N, 3), saturated.reshape(B * N))
-        drawing = np.ones(B, dtype=bool) if act is None else act
+        raw = self.check_actions(actions, finite=False)
+        bad = actions_rows(raw.reshape(B * N, 3), self._lim_rows,
+                            self.action_mode == "normalized", torque.reshape(B * N, 3),
+                            saturated.reshape(B * N))
+        if bad >= 0:
+            e, i = divmod(bad // 3, N)
+            raise ValueError(f"actions: {self._where(e, i)}: contains NaN or inf: {raw[e, i]}")
+        drawing = self._all if act is None else act
         p = self._params
         noise = None
-        if p.noise_std.max() > 0:  # held torque noise, normal(0, σ, (N,3)) = 0.0 + σ·z
+        if self._dist_noise:  # held torque noise, normal(0, σ, (N,3)) = 0.0 + σ·z
             Z = np.zeros((B, N, 3))
             for b in np.flatnonzero((p.noise_std > 0) & drawing):
                 self._rngs[b].standard_normal(out=Z[b])
             noise = 0.0 + p.noise_std[:, None, None] * Z
         old = self._state
-        state, res = sim.step(p, old, torque, noise, self.task)
-        if act is not None and not act.all():
-            off = ~act
-            for name in ("t", "Q", "W", "Qd", "k"):
-                getattr(state, name)[off] = getattr(old, name)[off]
-        obs = res.obs
-        sn = self._sensor_noise(np.flatnonzero(drawing))
-        if sn is not None:
-            Qm = quat.multiply(state.Q, quat.exp_rotvec(sn[0]))
-            obs, _ = sim.observe(p, state, Qm, state.W + sn[1], self.task)
-        cost = res.cost
-        if self.task.has_extensions:
-            idx = np.arange(B)
-            Qm_, Wm_ = (state.Q, state.W) if sn is None else (Qm, state.W + sn[1])
-            self.task.fill_extensions(
-                self._context(Qm_, Wm_, state.Qd, state.t, idx, torque, obs),
-                self._context(state.Q, state.W, state.Qd, state.t, idx, torque, res.obs),
-                obs, cost)
-        obs32 = np.empty((B, N, self.task.obs_dim), dtype=np.float32)
-        reward = np.empty((B, N))
-        err = np.empty((B, N))
-        team = np.empty(B)
-        term = np.empty(B, dtype=np.bool_)
-        trunc = np.empty(B, dtype=np.bool_)
-        div = np.empty(B)
-        fam = self.family
-        _outputs_rows(obs, cost, self._w, torque, self._lim, state.Q, state.W, state.k,
-                      self._wdiv, fam.control_dt, fam.max_rate, fam.num_steps, self.obs_high,
-                      obs32, reward, err, team, term, trunc, div)
-        if act is not None and not act.all():
+        partial = act is not None and not act.all()
+        obs32 = np.empty((B, N, self._D), dtype=np.float32)
+        out64 = np.empty((4, B, N))  # reward, error angle, then team and divergence columns
+        reward, err = out64[0], out64[1]
+        team, div = out64[2, :, 0], out64[3, :, 0]
+        flags = np.empty((2, B), dtype=np.bool_)
+        term, trunc = flags[0], flags[1]
+        if not (self._sensor or self._ext or partial):  # one compiled call
+            state, res = sim.step_buffers(p, self.task)
+            ndone = _fused_step(old.Q, old.W, old.Qd, old.t, old.k, torque.reshape(B * N, 3),
+                                sim.bias_rows(p, noise), *p.kernel_args, state.Q, state.W,
+                                state.Qd, state.k, state.t, res.disturbance, res.lumped,
+                                res.obs, res.cost, self._w, torque, self._lim, self._wdiv,
+                                self._max_rate, self._num_steps, self.obs_high, obs32,
+                                reward, err, team, term, trunc, div)
+            cost = res.cost
+        else:
+            state, res = sim.step(p, old, torque, noise, self.task)
+            if partial:
+                off = ~act
+                for name in ("t", "Q", "W", "Qd", "k"):
+                    getattr(state, name)[off] = getattr(old, name)[off]
+            obs = res.obs
+            sn = self._sensor_noise(np.flatnonzero(drawing)) if self._sensor else None
+            if sn is not None:
+                Qm = quat.multiply(state.Q, quat.exp_rotvec(sn[0]))
+                obs, _ = sim.observe(p, state, Qm, state.W + sn[1], self.task)
+            cost = res.cost
+            if self._ext:
+                idx = np.arange(B)
+                Qm_, Wm_ = (state.Q, state.W) if sn is None else (Qm, state.W + sn[1])
+                self.task.fill_extensions(
+                    self._context(Qm_, Wm_, state.Qd, state.t, idx, torque, obs),
+                    self._context(state.Q, state.W, state.Qd, state.t, idx, torque, res.obs),
+                    obs, cost)
+            ndone = outputs_rows(obs, cost, self._w, torque, self._lim, state.Q, state.W,
+                                 state.k, self._wdiv, self._dt, self._max_rate,
+                                 self._num_steps, self.obs_high, obs32, reward, err, team,
+                                 term, trunc, div)
+        if partial:
             off = ~act
             obs32[off] = self._obs[off]
             reward[off] = 0.0
@@ -673,12 +723,13 @@ class BatchedCoopAttitude:
             term[off] = trunc[off] = False
             div[off] = 0.0
             cost[off] = 0.0
+            ndone = int(flags.any(axis=0).sum())
         out = BatchStep(obs32, reward, team, term, trunc, obs32, state.Q.copy(),
                         state.W.copy(), torque, saturated, res.disturbance, res.lumped, cost,
                         err, state.t.copy(), div, drawing, state.Qd.copy(), self.task)
-        done = term | trunc
         self._state = state
-        if done.any():
+        if ndone:
+            done = term | trunc
             idx = np.flatnonzero(done)
             if self.autoreset:
                 new = self._reset_rows(idx)
@@ -686,5 +737,6 @@ class BatchedCoopAttitude:
                 out.obs[idx] = new[idx]
             else:
                 self._finished[idx] = True
+                self._any_finished = True
         self._obs = out.obs.copy()
         return out

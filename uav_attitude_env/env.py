@@ -195,17 +195,16 @@ class CoopAttitudeParallelEnv(ParallelEnv):
         t, dv = float(r.t[0]), float(r.divergence[0])
         keys, dkey = self._term_keys, self._div_key
         infos = {}
-        for i, a in enumerate(agents):
-            d = {"attitude": Q[i], "angular_velocity": W[i], "torque": tq[i],
-                 "attitude_error_deg": err[i], "disturbance": dist[i],
-                 "lumped_disturbance": lump[i], "saturated": sat[i], "t": t}
-            d.update(zip(keys, costs[i]))
+        for a, q, w, u, d_, m_, e, s_, c in zip(agents, Q, W, tq, dist, lump, err, sat, costs):
+            d = {"attitude": q, "angular_velocity": w, "torque": u, "attitude_error_deg": e,
+                 "disturbance": d_, "lumped_disturbance": m_, "saturated": s_, "t": t}
+            d.update(zip(keys, c))
             d[dkey] = dv
             infos[a] = d
         if self.render_mode:
             self._history.append(r.attitude_error_deg[0])
         diverged, truncated = bool(r.terminated[0]), bool(r.truncated[0])
-        observations = {a: obs[i] for i, a in enumerate(agents)}
+        observations = dict(zip(agents, obs))
         rewards = dict(zip(agents, r.reward[0].tolist()))
         terminations = dict.fromkeys(agents, diverged)
         truncations = dict.fromkeys(agents, truncated)

@@ -25,7 +25,8 @@ from uav_attitude_env.scenario import Scenario
 from uav_attitude_env.task import DEFAULT_TASK, Task, _features_rows, features
 
 __all__ = ["EpisodeParams", "SimState", "StepResult", "episode_params", "replace_episodes",
-           "initial_state", "step", "observe", "leader_rates"]
+           "initial_state", "step", "step_rows", "step_buffers", "bias_rows", "observe",
+           "leader_rates"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -50,6 +51,19 @@ class EpisodeParams:
     b: NDArray  # (B, N)
     control_dt: float
     substeps: int
+
+    @property
+    def kernel_args(self) -> tuple:
+        """``(J, Jinv, Js, amp, freq, phase, lamp, lfreq, lphase, loffset, A, b, dt, nsub)``
+        in the order :func:`step_rows` takes them (the arrays are updated in place by
+        :func:`replace_episodes`, so the tuple stays valid for this object)."""
+        args = self.__dict__.get("_args")
+        if args is None:
+            args = (self.J, self.Jinv, self.Js, self.amp, self.freq, self.phase, self.lamp,
+                    self.lfreq, self.lphase, self.loffset, self.A, self.b, self.control_dt,
+                    self.substeps)
+            object.__setattr__(self, "_args", args)
+        return args
 
 
 @dataclass(eq=False)
@@ -183,12 +197,25 @@ def observe(p: EpisodeParams, s: SimState, Q: NDArray | None = None, W: NDArray 
 
 
 @njit(cache=True)
-def _step_rows(Q, W, Qd, t, U, bias, J, Jinv, Js, amp, freq, phase, lamp, lfreq, lphase,
-               loffset, A, b, dt, nsub, t1, d, lumped, obs, cost):
+def step_rows(Q0, W0, Qd0, t, k0, U, bias, J, Jinv, Js, amp, freq, phase, lamp, lfreq,
+               lphase, loffset, A, b, dt, nsub, Q, W, Qd, k, t1, d, lumped, obs, cost):
     """Fused control step over all rows: d(t_k), ΔM(t_k), RK4 of followers and leader,
-    then observations/costs at t_k + dt. Composes the module kernels; no new math."""
-    B, N = Q.shape[0], Q.shape[1]
+    then observations/costs at t_k + dt. Composes the module kernels; no new math.
+
+    Reads the state ``(Q0, W0, Qd0, t, k0)`` and writes the new one ``(Q, W, Qd, k, t1)``,
+    ``t1 = k·dt`` (not accumulated, so long episodes do not drift)."""
+    B, N = Q0.shape[0], Q0.shape[1]
     M = B * N
+    for e in range(B):
+        k[e] = k0[e] + 1
+        t1[e] = k[e] * dt
+        for a in range(4):
+            Qd[e, a] = Qd0[e, a]
+        for i in range(N):
+            for a in range(4):
+                Q[e, i, a] = Q0[e, i, a]
+            for a in range(3):
+                W[e, i, a] = W0[e, i, a]
     Qr = Q.reshape(M, 4)
     Wr = W.reshape(M, 3)
     t_rows = np.empty(M)
@@ -225,26 +252,30 @@ def step(
         torque: applied (already clipped) torque, body frame, N·m.
         noise: optional held disturbance-noise sample ``(B,N,3)`` N·m, added to ``d``.
         task: sets the observation and cost widths; the compiled columns are written here,
-            the effort column and extension columns by the env (``task._outputs_rows``,
+            the effort column and extension columns by the env (``task.outputs_rows``,
             ``Task.fill_extensions``).
 
     Returns:
         The new state and a :class:`StepResult`. Observations in the result are of the
         *true* state; environments apply sensor noise themselves.
     """
+    U = np.ascontiguousarray(torque, dtype=np.float64).reshape(p.B * p.N, 3)
+    new, res = step_buffers(p, task)
+    step_rows(s.Q, s.W, s.Qd, s.t, s.k, U, bias_rows(p, noise), *p.kernel_args, new.Q, new.W,
+               new.Qd, new.k, new.t, res.disturbance, res.lumped, res.obs, res.cost)
+    return new, res
+
+
+def bias_rows(p: EpisodeParams, noise: NDArray | None) -> NDArray:
+    """Constant disturbance ``(B·N, 3)`` N·m of the step: the bias plus held noise, if any."""
+    return p.bias if noise is None else p.bias + noise.reshape(p.B * p.N, 3)
+
+
+def step_buffers(p: EpisodeParams, task: Task = DEFAULT_TASK) -> tuple[SimState, StepResult]:
+    """Fresh (uninitialised) arrays for the state and result of one step of ``p``."""
     B, N = p.B, p.N
-    U = np.ascontiguousarray(torque, dtype=np.float64).reshape(B * N, 3)
-    bias = p.bias if noise is None else p.bias + noise.reshape(B * N, 3)
-    Q = s.Q.copy()
-    W = s.W.copy()
-    Qd = s.Qd.copy()
-    d = np.empty((B, N, 3))
-    lumped = np.empty((B, N, 3))
-    obs = np.empty((B, N, task.obs_dim))
-    cost = np.empty((B, N, len(task.step_terms)))
-    k = s.k + 1
-    t1 = k * p.control_dt  # t_k = k·dt, not accumulated, so long episodes do not drift
-    _step_rows(Q, W, Qd, s.t, U, bias, p.J, p.Jinv, p.Js, p.amp, p.freq, p.phase, p.lamp,
-               p.lfreq, p.lphase, p.loffset, p.A, p.b, p.control_dt, p.substeps, t1, d, lumped,
-               obs, cost)
-    return SimState(t1, Q, W, Qd, k), StepResult(obs, cost, d, lumped)
+    dl = np.empty((2, B, N, 3))  # d and ΔM
+    return (SimState(np.empty(B), np.empty((B, N, 4)), np.empty((B, N, 3)), np.empty((B, 4)),
+                     np.empty(B, dtype=np.int64)),
+            StepResult(np.empty((B, N, task.obs_dim)), np.empty((B, N, len(task.step_terms))),
+                       dl[0], dl[1]))

@@ -182,26 +182,32 @@ class Task:
                                  f"'terminal', got {t.kind!r}")
             if not (np.isfinite(t.weight) and t.weight >= 0):
                 raise ValueError(f"task: reward term {t.name!r}: weight must be finite >= 0")
+        # derived layout, computed once (the env reads these on every step)
+        slices, k = {}, 0
+        for e in self.observation:
+            slices[e.name] = slice(k, k + e.size)
+            k += e.size
+        object.__setattr__(self, "_slices", slices)
+        object.__setattr__(self, "_dim", k)
+        object.__setattr__(self, "_step", tuple(t for t in self.reward_terms if t.kind == "step"))
+        object.__setattr__(self, "_ext", any(e.compute is not None for e in self.observation)
+                           or any(t.compute is not None for t in self.reward_terms))
 
     # ------------------------------------------------------------------ layout
     @property
     def obs_dim(self) -> int:
         """Length of the per-follower observation vector."""
-        return sum(e.size for e in self.observation)
+        return self._dim
 
     @property
     def obs_slices(self) -> dict[str, slice]:
         """``{entry name: slice}`` into the observation vector."""
-        out, k = {}, 0
-        for e in self.observation:
-            out[e.name] = slice(k, k + e.size)
-            k += e.size
-        return out
+        return dict(self._slices)
 
     @property
     def step_terms(self) -> tuple[RewardTerm, ...]:
         """The per-step terms, in cost-column order."""
-        return tuple(t for t in self.reward_terms if t.kind == "step")
+        return self._step
 
     @property
     def term_names(self) -> tuple[str, ...]:
@@ -268,8 +274,8 @@ class Task:
 
     @property
     def has_extensions(self) -> bool:
-        return any(e.compute is not None for e in self.observation) or any(
-            t.compute is not None for t in self.reward_terms)
+        """True if some entry or term is computed by a Python ``compute`` function."""
+        return self._ext
 
 
 #: The benchmark's task. Observation of follower *i*: only what it may know in the
@@ -374,7 +380,7 @@ def _features_rows(Q, W, Qd, wd, wdd, A, b, obs, cost):
 
     Q ``(B,N,4)``, W ``(B,N,3)`` body rates, Qd ``(B,4)``, wd/wdd ``(B,3)`` leader frame,
     A ``(B,N,N)``, b ``(B,N)``. Writes the compiled entries and the attitude, rate,
-    disagreement and attitude_abs columns; effort is written by :func:`_outputs_rows`.
+    disagreement and attitude_abs columns; effort is written by :func:`outputs_rows`.
     """
     B, N = Q.shape[0], Q.shape[1]
     qe = np.empty(4)
@@ -465,9 +471,23 @@ def _scale_clip_rows(raw, lim, normalized, torque, saturated):
 
 
 @njit(cache=True, error_model="numpy")
-def _outputs_rows(obs, cost, w, torque, lim, Q, W, k, wdiv, dt, max_rate, num_steps, hi,
+def actions_rows(raw, lim, normalized, torque, saturated):
+    """Check and scale actions in one pass: returns the flat index of the first NaN/inf
+    entry of ``raw (M, 3)`` (nothing written then), else -1 after scaling and clipping
+    (``torque = clip(raw·lim or raw, ±lim)``, ``saturated[m]``: an axis was clipped)."""
+    flat = raw.reshape(-1)
+    for k in range(flat.shape[0]):
+        if not np.isfinite(flat[k]):
+            return k
+    _scale_clip_rows(raw, lim, normalized, torque, saturated)
+    return -1
+
+
+@njit(cache=True, error_model="numpy")
+def outputs_rows(obs, cost, w, torque, lim, Q, W, k, wdiv, dt, max_rate, num_steps, hi,
                   obs32, reward, err_deg, team, terminated, truncated, divergence):
-    """Effort column, end flags, rewards, error angle and float32 observations of a step.
+    """Effort column, end flags, rewards, error angle and float32 observations of a step;
+    returns the number of environments that ended.
 
     The one implementation of the task's step outputs, for every env form. Shapes: obs
     ``(B,N,D)`` f64, cost ``(B,N,K)`` (effort column written here), w ``(K,)``, torque
@@ -482,6 +502,7 @@ def _outputs_rows(obs, cost, w, torque, lim, Q, W, k, wdiv, dt, max_rate, num_st
     """
     B, N, K = cost.shape[0], cost.shape[1], cost.shape[2]
     deg = 180.0 / np.pi
+    ndone = 0
     for e in range(B):
         ok = True
         for i in range(N):
@@ -494,6 +515,8 @@ def _outputs_rows(obs, cost, w, torque, lim, Q, W, k, wdiv, dt, max_rate, num_st
                     ok = False
         terminated[e] = not ok
         truncated[e] = ok and k[e] >= num_steps
+        if terminated[e] or truncated[e]:
+            ndone += 1
         divergence[e] = 0.0 if ok else np.pi * np.pi * max(num_steps - k[e] + 1, 0) * dt
         s = 0.0
         for i in range(N):
@@ -526,6 +549,7 @@ def _outputs_rows(obs, cost, w, torque, lim, Q, W, k, wdiv, dt, max_rate, num_st
                     v = -h
                 obs32[e, i, j] = v
         team[e] = s
+    return ndone
 
 
 def reward_info(task: Task, cost: NDArray, divergence: NDArray) -> dict[str, NDArray]:
