@@ -155,9 +155,9 @@ def paired_comparison(make_a: Any, make_b: Any, entry: str = "paper2022", suite:
     metrics are lower-is-better).
     """
     from uav_attitude_env.env import CoopAttitudeParallelEnv
-    from uav_attitude_env.evaluation.metrics import episode_metrics
-    from uav_attitude_env.evaluation.suite import get_suite
+    from uav_attitude_env.metrics import episode_metrics
     from uav_attitude_env.rollout import run_episode
+    from uav_attitude_env.suites import get_suite
 
     s = get_suite(suite)
     e = s.entry(entry)

@@ -179,13 +179,9 @@ def load_config(out: str | Path) -> dict[str, Any]:
 def _scenario_obj(cfg: TrainConfig):
     """The training scenario; overrides are JSON as in suites (nested dicts replace
     dataclass fields, e.g. ``{"reward_weights": {"effort": 0.1}}``)."""
-    try:
-        from uav_attitude_env.evaluation.suite import build_scenario
-    except ImportError:
-        from uav_attitude_env.scenario import make_scenario
+    from uav_attitude_env.scenario import make_scenario
 
-        return make_scenario(cfg.scenario, **cfg.scenario_overrides)
-    return build_scenario(cfg.scenario, cfg.scenario_overrides)
+    return make_scenario(cfg.scenario, **cfg.scenario_overrides)
 
 
 def make_vec_env_for(cfg: TrainConfig):
@@ -241,7 +237,7 @@ def make_vec_env_for(cfg: TrainConfig):
 
 def _check_seeds(cfg: TrainConfig, n_slots: int) -> None:
     try:
-        from uav_attitude_env.evaluation.suite import SUITES
+        from uav_attitude_env.suites import SUITES
     except ImportError:  # evaluation not installed: nothing to guard
         return
     seeds = range(cfg.seed, cfg.seed + n_slots)
@@ -254,7 +250,7 @@ def _check_seeds(cfg: TrainConfig, n_slots: int) -> None:
 
 def _training_context():
     try:
-        from uav_attitude_env.evaluation.suite import training_context
+        from uav_attitude_env.suites import training_context
     except ImportError:
         import contextlib
 

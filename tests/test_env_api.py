@@ -437,16 +437,21 @@ def test_divergence_is_charged_the_rest_of_the_horizon():
 
 
 def test_termination_on_non_finite_state():
-    # A torque so large that the rate overflows float64 in one step, with max_rate out of
-    # the way so that only the non-finite check can fire. Bounds this large do not fit the
-    # float32 spaces: numpy warns (expected) when the env casts them to ±inf.
-    with pytest.warns(RuntimeWarning, match="overflow encountered in cast"):
-        env = U.parallel_env("paper2022", torque_limit=1e306, action_mode="torque",
-                             max_rate=1e300)
+    """A state that overflows float64 terminates the episode with a finite reward and
+    finite observations (the divergence charge replaces the non-finite step costs)."""
+    env = U.parallel_env("paper2022", torque_limit=1e9, action_mode="torque", max_rate=1e4,
+                         inertia=np.broadcast_to(1e-9 * np.eye(3), (4, 3, 3)),
+                         nominal_inertia=np.broadcast_to(1e-9 * np.eye(3), (4, 3, 3)))
     env.reset(seed=0)
-    _, _, term, _, infos = env.step({a: np.full(3, 1e306) for a in env.agents})
+    for _ in range(50):
+        obs, rew, term, _, infos = env.step({a: np.full(3, 1e9) for a in env.agents})
+        if all(term.values()):
+            break
     assert all(term.values())
-    assert not np.all(np.isfinite(infos["follower_0"]["angular_velocity"]))
+    assert all(np.isfinite(r) for r in rew.values())
+    assert all(np.all(np.isfinite(o)) for o in obs.values())
+    for a in env.possible_agents:
+        assert all(np.isfinite(infos[a][f"reward/{k}"]) for k in REWARD_TERMS)
 
 
 # ====================================================================== sensor noise

@@ -9,15 +9,15 @@ import pytest
 
 from uav_attitude_env.evaluation import leaderboard as lb
 from uav_attitude_env.evaluation.runner import bootstrap_ci, evaluate, write_result
-from uav_attitude_env.evaluation.suite import (
+from uav_attitude_env.registry import resolve_policy
+from uav_attitude_env.scenario import make_scenario
+from uav_attitude_env.suites import (
     SUITE_V1,
     Suite,
     SuiteEntry,
     TestSeedAccessError,
-    build_scenario,
     training_context,
 )
-from uav_attitude_env.registry import resolve_policy
 
 # short episodes: 10 s at 100 Hz; the expert settles in ~5 s
 TINY = Suite("tiny-test", (
@@ -64,13 +64,13 @@ def test_suite_hash_is_stable_and_sensitive():
                  description=SUITE_V1.description).hash != h
 
 
-def test_build_scenario_nested_overrides_and_errors():
-    s = build_scenario("paper2022", {"disturbance": {"scale": 3.0}, "horizon": 5.0})
+def test_make_scenario_nested_overrides_and_errors():
+    s = make_scenario("paper2022", disturbance={"scale": 3.0}, horizon=5.0)
     assert s.disturbance.scale == 3.0 and s.horizon == 5.0
     with pytest.raises(ValueError, match="bogus"):
-        build_scenario("paper2022", {"disturbance": {"bogus": 1}})
+        make_scenario("paper2022", disturbance={"bogus": 1})
     with pytest.raises(ValueError, match="horizont"):
-        build_scenario("paper2022", {"horizont": 1.0})
+        make_scenario("paper2022", horizont=1.0)
     with pytest.raises(ValueError, match="both splits"):
         SuiteEntry("x", "paper2022", {}, (1, 2), (2, 3))
 
@@ -97,7 +97,7 @@ def test_training_context_reaches_child_processes():
     import subprocess
     import sys
 
-    code = ("from uav_attitude_env.evaluation.suite import SUITE_V1; "
+    code = ("from uav_attitude_env.suites import SUITE_V1; "
             "SUITE_V1.seeds('paper2022', split='test')")
     with training_context():
         p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -128,7 +128,7 @@ def test_import_path_and_object_policies():
     assert resolve_policy("uav_attitude_env.policy:ZeroPolicy").describe()["policy_id"] == "zero"
     assert resolve_policy(ZeroPolicy()).describe()["kind"] == "object"
     with pytest.raises(TypeError, match="SUITE_V1.*not a Policy"):
-        resolve_policy("uav_attitude_env.evaluation.suite:SUITE_V1")
+        resolve_policy("uav_attitude_env.suites:SUITE_V1")
     with pytest.raises(TypeError, match="returned int, not a uav_attitude_env.policy.Policy"):
         resolve_policy(lambda: 3)
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from uav_attitude_env.evaluation import metrics as M
+from uav_attitude_env import metrics as M
 from uav_attitude_env.rollout import Trajectory
 from uav_attitude_env.scenario import make_scenario
 

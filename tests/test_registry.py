@@ -36,7 +36,8 @@ def test_core_imports_neither_baselines_nor_agents():
         import sys, json
         import uav_attitude_env
         from uav_attitude_env import env, gym_env, rollout, simulator, task, policy, registry
-        from uav_attitude_env.evaluation import metrics, suite, runner, leaderboard
+        from uav_attitude_env import metrics, suites
+        from uav_attitude_env.evaluation import runner, leaderboard
         from uav_attitude_env.data import native, generate
         from uav_attitude_env import reproduction, benchmark, cli
         cli.build_parser()

@@ -105,14 +105,25 @@ J4 = make_scenario("paper2022").inertia
         (dict(pinning=np.ones(3)), "pinning", "shape"),
         (dict(control_dt=0.0), "control_dt", "> 0"),
         (dict(control_dt=-0.01), "control_dt", "> 0"),
-        (dict(control_dt=float("nan")), "control_dt", "> 0"),
+        (dict(control_dt=float("nan")), "control_dt", "finite"),
+        (dict(control_dt=True), "control_dt", "must be a number, got True"),
+        (dict(control_dt=1e-9), "horizon / control_dt", "exceeds the bound"),
         (dict(horizon=0.0), "horizon", "> 0"),
         (dict(horizon=-1.0), "horizon", "> 0"),
         (dict(horizon=0.001), "horizon", "shorter than control_dt"),
         (dict(max_rate=0.0), "max_rate", "> 0"),
-        (dict(physics_substeps=0), "physics_substeps", "integer >= 1"),
-        (dict(physics_substeps=1.5), "physics_substeps", "integer >= 1"),
-        (dict(physics_substeps=True), "physics_substeps", "integer >= 1"),
+        (dict(physics_substeps=0), "physics_substeps", "in [1, 1000]"),
+        (dict(physics_substeps=10**9), "physics_substeps", "in [1, 1000]"),
+        (dict(physics_substeps=1.5), "physics_substeps", "must be an integer"),
+        (dict(physics_substeps=True), "physics_substeps", "must be an integer"),
+        (dict(num_followers=2.5), "num_followers", "must be an integer"),
+        (dict(num_followers=10**6), "num_followers", "in [1, 1024]"),
+        (dict(torque_limit=[1.0, 2.0]), "torque_limit", "a number or 3 numbers"),
+        (dict(torque_limit=1e100), "torque_limit", "<= 1e+09"),
+        (dict(max_rate=1e300), "max_rate", "<= 10000"),
+        (dict(sensor_noise={"rate_std": 1e30}), "sensor_noise.rate_std", "<= 10000"),
+        (dict(disturbance={"scale": float("inf")}), "DisturbanceModel.scale", "finite"),
+
         (dict(torque_limit=np.array([100.0, -1.0, 100.0])), "torque_limit", "> 0"),
         (dict(torque_limit=0.0), "torque_limit", "> 0"),
         (dict(torque_limit=np.array([100.0, np.nan, 100.0])), "torque_limit", "> 0"),
@@ -124,6 +135,14 @@ def test_validation_errors_name_the_field(overrides, field_name, extra):
         _bad(**overrides)
     msg = str(e.value)
     assert field_name in msg and extra in msg, msg
+
+
+def test_randomization_and_name_overrides():
+    with pytest.raises(ValueError, match="disturbance_terms: must be an integer"):
+        make_scenario("randomized", randomization={"disturbance_terms": 2.5})
+    assert make_scenario("paper2022", name="mine").name == "mine"  # name is a field too
+    with pytest.raises(ValueError, match="name: must be a non-empty string"):
+        make_scenario("paper2022", name="")
 
 
 def test_other_validation_errors():

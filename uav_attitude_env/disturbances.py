@@ -40,6 +40,10 @@ def _arr(x, name: str) -> NDArray[np.float64]:
     return a
 
 
+#: largest disturbance amplitude, bias or noise accepted, N·m
+MAX_TORQUE = 1e9
+
+
 @dataclass(frozen=True, eq=False)
 class DisturbanceModel:
     """Validated disturbance torque model for N followers.
@@ -80,10 +84,17 @@ class DisturbanceModel:
                 f"DisturbanceModel.bias: expected shape ({self.amplitude.shape[0]}, 3), "
                 f"got {self.bias.shape}"
             )
-        for name in ("scale", "noise_std"):
-            v = float(getattr(self, name))
-            if not np.isfinite(v) or v < 0:
-                raise ValueError(f"DisturbanceModel.{name}: must be finite and >= 0, got {v}")
+        if np.abs(self.amplitude).max(initial=0.0) > MAX_TORQUE or \
+                np.abs(self.bias).max(initial=0.0) > MAX_TORQUE:
+            raise ValueError(f"DisturbanceModel: amplitudes and bias must be <= {MAX_TORQUE:g} N·m")
+        for name, hi in (("scale", 1e6), ("noise_std", MAX_TORQUE)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise ValueError(f"DisturbanceModel.{name}: must be a number, got {v!r}")
+            v = float(v)
+            if not np.isfinite(v) or not 0 <= v <= hi:
+                raise ValueError(f"DisturbanceModel.{name}: must be finite and in [0, {hi:g}], "
+                                 f"got {v}")
             object.__setattr__(self, name, v)
 
     @property

@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -45,6 +46,41 @@ __all__ = [
     "make_scenario",
     "PAPER_INERTIA",
 ]
+
+
+#: Bounds on numeric inputs whose arithmetic could otherwise overflow, hang or leave the
+#: float32 spaces; each error names the field and its bound.
+MAX_FOLLOWERS = 1024
+MAX_SUBSTEPS = 1000
+MAX_STEPS_PER_EPISODE = 10_000_000
+MAX_RATE_LIMIT = 1e4  # rad/s: max_rate (the observation bound is 4·max_rate, float32)
+MAX_TORQUE_LIMIT = 1e9  # N·m
+INERTIA_RANGE = (1e-9, 1e9)  # kg·m², eigenvalues of J and J*
+MAX_NOISE = {"attitude_std": 10.0, "rate_std": 1e4}  # rad, rad/s
+
+
+def _check_int(v: Any, name: str, lo: int, hi: int) -> int:
+    """An integer (not a bool, not a float) in ``[lo, hi]``, or ``ValueError`` naming ``name``."""
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+        raise ValueError(f"{name}: must be an integer, got {v!r}")
+    if not lo <= int(v) <= hi:
+        raise ValueError(f"{name}: must lie in [{lo}, {hi}], got {v}")
+    return int(v)
+
+
+def _check_real(v: Any, name: str, lo: float | None = None, hi: float | None = None,
+                lo_open: bool = False) -> float:
+    """A finite real number (not a bool) within bounds, or ``ValueError`` naming ``name``."""
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name}: must be a number, got {v!r}")
+    v = float(v)
+    if not np.isfinite(v):
+        raise ValueError(f"{name}: must be finite, got {v}")
+    if lo is not None and (v <= lo if lo_open else v < lo):
+        raise ValueError(f"{name}: must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
+    if hi is not None and v > hi:
+        raise ValueError(f"{name}: must be <= {hi:g}, got {v:g}")
+    return v
 
 
 def _frozen_array(x, name: str, shape: tuple[int, ...] | None = None) -> NDArray[np.float64]:
@@ -142,10 +178,10 @@ class InitialStateSpec:
     max_rate: float = 0.1
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.max_euler_deg) and 0 <= self.max_euler_deg <= 180):
-            raise ValueError(f"initial_state.max_euler_deg: must be in [0, 180], got {self.max_euler_deg}")
-        if not (np.isfinite(self.max_rate) and self.max_rate >= 0):
-            raise ValueError(f"initial_state.max_rate: must be finite and >= 0, got {self.max_rate}")
+        object.__setattr__(self, "max_euler_deg", _check_real(
+            self.max_euler_deg, "initial_state.max_euler_deg", 0.0, 180.0))
+        object.__setattr__(self, "max_rate", _check_real(
+            self.max_rate, "initial_state.max_rate", 0.0, MAX_RATE_LIMIT))
 
     def sample(self, rng: np.random.Generator, n: int) -> tuple[NDArray, NDArray]:
         """Draw ``(Q (n,4), ω (n,3))`` exactly as SPEC §B.9 (seed 0 reproduces its table)."""
@@ -171,9 +207,8 @@ class SensorNoise:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"sensor_noise.{f.name}: must be finite and >= 0, got {v}")
+            object.__setattr__(self, f.name, _check_real(
+                getattr(self, f.name), f"sensor_noise.{f.name}", 0.0, MAX_NOISE[f.name]))
 
     @property
     def active(self) -> bool:
@@ -204,18 +239,25 @@ class Randomization:
     disturbance_bias: float = 0.0
 
     def __post_init__(self) -> None:
-        if not 0 <= self.inertia_uncertainty < 0.5:
+        u = _check_real(self.inertia_uncertainty, "randomization.inertia_uncertainty", 0.0)
+        if not u < 0.5:
             raise ValueError(
                 f"randomization.inertia_uncertainty: must lie in [0, 0.5) so that 0 < J* < 2J, "
-                f"got {self.inertia_uncertainty}"
-            )
+                f"got {u}")
+        object.__setattr__(self, "inertia_uncertainty", u)
         for n in ("edge_prob", "pin_prob"):
-            if not 0 <= getattr(self, n) <= 1:
-                raise ValueError(f"randomization.{n}: must lie in [0, 1], got {getattr(self, n)}")
-        if self.disturbance_amplitude < 0 or self.disturbance_bias < 0:
-            raise ValueError("randomization.disturbance_amplitude/bias: must be >= 0")
-        if int(self.disturbance_terms) < 1:
-            raise ValueError("randomization.disturbance_terms: must be >= 1")
+            object.__setattr__(self, n, _check_real(getattr(self, n), f"randomization.{n}", 0.0, 1.0))
+        for n in ("disturbance_amplitude", "disturbance_bias"):
+            object.__setattr__(self, n, _check_real(getattr(self, n), f"randomization.{n}", 0.0, 1e9))
+        object.__setattr__(self, "disturbance_terms", _check_int(
+            self.disturbance_terms, "randomization.disturbance_terms", 1, 100))
+        f = self.disturbance_frequency
+        if not isinstance(f, (tuple, list)) or len(f) != 2:
+            raise ValueError(f"randomization.disturbance_frequency: expected (low, high) rad/s, "
+                             f"got {f!r}")
+        lo = _check_real(f[0], "randomization.disturbance_frequency[0]", 0.0, 1e6)
+        hi = _check_real(f[1], "randomization.disturbance_frequency[1]", lo, 1e6)
+        object.__setattr__(self, "disturbance_frequency", (lo, hi))
 
 
 @dataclass(frozen=True, eq=False)
@@ -280,14 +322,20 @@ class Scenario:
     randomization: Randomization | None = None
 
     def __post_init__(self) -> None:
-        n = self.num_followers
-        if isinstance(n, bool) or int(n) != n or n < 1:
-            raise ValueError(f"num_followers: must be an integer >= 1, got {n!r}")
-        object.__setattr__(self, "num_followers", int(n))
+        n = _check_int(self.num_followers, "num_followers", 1, MAX_FOLLOWERS)
+        object.__setattr__(self, "num_followers", n)
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"name: must be a non-empty string, got {self.name!r}")
         J = _frozen_array(self.inertia, "inertia", (n, 3, 3))
         Js = _frozen_array(self.nominal_inertia, "nominal_inertia", (n, 3, 3))
         _check_spd(J, "inertia")
         _check_spd(Js, "nominal_inertia")
+        for name, M in (("inertia", J), ("nominal_inertia", Js)):
+            lam = np.linalg.eigvalsh(M)
+            lo, hi = INERTIA_RANGE
+            if lam.min() < lo or lam.max() > hi:
+                raise ValueError(f"{name}: eigenvalues must lie in [{lo:g}, {hi:g}] kg·m², got "
+                                 f"[{lam.min():.3g}, {lam.max():.3g}]")
         for i in range(n):
             lam = np.linalg.eigvalsh(2.0 * J[i] - Js[i])
             if lam[0] <= 0:
@@ -314,22 +362,31 @@ class Scenario:
                 raise ValueError(f"{name}: expected a {cls.__name__}, got {type(getattr(self, name)).__name__}")
         if self.randomization is not None and not isinstance(self.randomization, Randomization):
             raise ValueError("randomization: expected a Randomization or None")
-        for name in ("control_dt", "horizon", "max_rate"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float, np.floating, np.integer)) or not np.isfinite(v) or v <= 0:
-                raise ValueError(f"{name}: must be a finite number > 0, got {v!r}")
-            object.__setattr__(self, name, float(v))
-        s = self.physics_substeps
-        if isinstance(s, bool) or int(s) != s or s < 1:
-            raise ValueError(f"physics_substeps: must be an integer >= 1, got {s!r}")
-        object.__setattr__(self, "physics_substeps", int(s))
+        for name, hi in (("control_dt", None), ("horizon", None), ("max_rate", MAX_RATE_LIMIT)):
+            object.__setattr__(self, name, _check_real(getattr(self, name), name, 0.0, hi,
+                                                       lo_open=True))
+        object.__setattr__(self, "physics_substeps", _check_int(
+            self.physics_substeps, "physics_substeps", 1, MAX_SUBSTEPS))
         if self.horizon < self.control_dt:
             raise ValueError(f"horizon: {self.horizon} s is shorter than control_dt {self.control_dt} s")
-        tl = np.broadcast_to(np.asarray(self.torque_limit, dtype=np.float64), (3,)).copy()
-        if np.any(~(tl > 0)) or np.any(np.isnan(tl)):
+        steps = self.horizon / self.control_dt
+        if steps > MAX_STEPS_PER_EPISODE:
+            raise ValueError(f"horizon / control_dt: {steps:.3g} steps per episode exceeds the "
+                             f"bound {MAX_STEPS_PER_EPISODE} (horizon {self.horizon} s, "
+                             f"control_dt {self.control_dt} s)")
+        if isinstance(self.torque_limit, bool):
+            raise ValueError(f"torque_limit: must be a number or 3 numbers, got {self.torque_limit!r}")
+        try:
+            raw = np.asarray(self.torque_limit, dtype=np.float64)
+            tl = np.broadcast_to(raw, (3,)).copy()
+        except (TypeError, ValueError):
+            raise ValueError(f"torque_limit: must be a number or 3 numbers (N·m per axis), got "
+                             f"{self.torque_limit!r}") from None
+        if np.any(np.isnan(tl)) or np.any(~(tl > 0)):
             raise ValueError(f"torque_limit: must be > 0 per axis, got {tl}")
-        if np.any(~np.isfinite(tl)):
-            raise ValueError("torque_limit: must be finite (actions in [-1, 1] are scaled by it)")
+        if np.any(~(tl <= MAX_TORQUE_LIMIT)):
+            raise ValueError(f"torque_limit: must be finite and <= {MAX_TORQUE_LIMIT:g} N·m per "
+                             f"axis (actions in [-1, 1] are scaled by it), got {tl}")
         tl.setflags(write=False)
         object.__setattr__(self, "torque_limit", tl)
 
@@ -588,18 +645,54 @@ def list_scenarios() -> list[str]:
     return sorted(SCENARIOS)
 
 
-def make_scenario(name: str | Scenario, **overrides) -> Scenario:
-    """Build a named scenario, with field overrides (e.g. ``control_dt=0.001``).
+def make_scenario(scenario: str | Scenario, /, **overrides: Any) -> Scenario:
+    """Build a named scenario (or adapt a :class:`Scenario`) with field overrides.
 
-    ``num_followers`` rebuilds the N-dependent fields; every other key replaces a field.
-    Unknown names or keys raise ``ValueError`` listing the valid ones.
+    Plain values replace fields (``control_dt=0.001``, ``torque_limit=[15, 15, 15]``);
+    ``num_followers`` rebuilds the N-dependent fields of a named scenario; a dict for a
+    dataclass field replaces fields of that dataclass (``disturbance={"scale": 3.0}``,
+    ``sensor_noise={"attitude_std": 0.003}``, ``randomization={"inertia_uncertainty":
+    0.3}``), which is how suites store overrides as JSON.
+
+    Raises:
+        ValueError: unknown scenario, field or nested key, or an invalid value, each named.
     """
-    if isinstance(name, Scenario):
-        return name.replace(**overrides) if overrides else name
-    if name not in SCENARIOS:
-        raise ValueError(f"unknown scenario {name!r}; valid names are {list_scenarios()}")
-    valid = {f.name for f in dataclasses.fields(Scenario)} | set(
-        inspect.signature(SCENARIOS[name]).parameters
-    ) - {"fields"}
-    _check_keys(overrides, valid, f"make_scenario({name!r})")
-    return SCENARIOS[name](**overrides)
+    nested = {k: v for k, v in overrides.items() if isinstance(v, Mapping)}
+    plain = {k: v for k, v in overrides.items() if k not in nested}
+    if isinstance(scenario, Scenario):
+        if "num_followers" in plain and plain["num_followers"] != scenario.num_followers:
+            raise ValueError("num_followers: cannot change the number of followers of a "
+                             "Scenario object; build it by name")
+        plain.pop("num_followers", None)
+        _check_keys(overrides, {f.name for f in dataclasses.fields(Scenario)},
+                    "make_scenario(Scenario)")
+        scen = scenario.replace(**plain) if plain else scenario
+    else:
+        if not isinstance(scenario, str) or scenario not in SCENARIOS:
+            raise ValueError(f"unknown scenario {scenario!r}; valid names are {list_scenarios()}")
+        valid = ({f.name for f in dataclasses.fields(Scenario)}
+                 | set(inspect.signature(SCENARIOS[scenario]).parameters)) - {"fields"}
+        _check_keys(overrides, valid, f"make_scenario({scenario!r})")
+        if "num_followers" in plain:
+            plain["num_followers"] = _check_int(plain["num_followers"], "num_followers", 1,
+                                                MAX_FOLLOWERS)
+        try:
+            scen = SCENARIOS[scenario](**plain)
+        except (TypeError, IndexError) as e:  # a builder choking on a bad value
+            raise ValueError(f"make_scenario({scenario!r}): invalid override ({e})") from None
+    changes = {}
+    for key, sub in nested.items():
+        cur = getattr(scen, key, None)
+        if cur is None or not dataclasses.is_dataclass(cur):
+            raise ValueError(f"override {key!r}: not a dataclass field of scenario "
+                             f"{scen.name!r}; pass a value, not a dict")
+        valid = {f.name for f in dataclasses.fields(cur)}
+        unknown = sorted(set(sub) - valid)
+        if unknown:
+            raise ValueError(f"override {key!r}: unknown key(s) {unknown}; valid are {sorted(valid)}")
+        vals = {k: (tuple(v) if isinstance(v, list) else v) for k, v in sub.items()}
+        try:
+            changes[key] = dataclasses.replace(cur, **vals)
+        except TypeError as e:
+            raise ValueError(f"override {key!r}: {e}") from None
+    return scen.replace(**changes) if changes else scen

@@ -9,18 +9,18 @@ generated.
 
 from __future__ import annotations
 
-import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from uav_attitude_env.data.native import load_dataset, write_episode, write_meta
-from uav_attitude_env.evaluation.runner import mp_context
-from uav_attitude_env.evaluation.suite import SUITE_V1, build_scenario
+from uav_attitude_env.evaluation.runner import start_method_for
 from uav_attitude_env.io import to_jsonable
+from uav_attitude_env.parallel import run_tasks
 from uav_attitude_env.registry import PolicySpec, resolve_policy
+from uav_attitude_env.scenario import make_scenario
+from uav_attitude_env.suites import SUITE_V1
 
 __all__ = ["GenerationReport", "generate_native"]
 
@@ -49,31 +49,22 @@ class GenerationReport:
         return self.transitions / self.wall_time_s if self.wall_time_s > 0 else float("nan")
 
 
-_W: dict[str, Any] = {}
+#: what a dataset episode records
+DATA_RECORD = ("observations", "actions", "rewards", "torque", "lumped_disturbance",
+               "attitude_error_deg", "internals")
 
 
-def _init(scenario_name: str, overrides: dict, factory: PolicySpec, out: str,
-          policy_desc: dict, version: str) -> None:
-    _W.clear()
-    _W.update(family=build_scenario(scenario_name, overrides), factory=factory, out=out,
-              policy=policy_desc, version=version)
-
-
-def _run_task(items: list[tuple[int, int]]) -> list[tuple[int, int]]:
-    """Roll out several (index, seed) episodes in one batched env and write each one."""
+def episodes_task(context: tuple[Any, PolicySpec], items: list[tuple[int, int]]
+                  ) -> list[tuple[int, int, dict[str, Any], Any]]:
+    """Roll out several ``(index, seed)`` episodes in one batched env; returns
+    ``(index, seed, arrays, scenario)`` for the driver to write (any backend, any host)."""
     from uav_attitude_env.data.native import episode_arrays
     from uav_attitude_env.rollout import rollout_batched
 
-    seeds = [s for _, s in items]
-    trajs = rollout_batched(_W["family"], _W["factory"](), seeds, record=(
-        "observations", "actions", "rewards", "torque", "lumped_disturbance",
-        "attitude_error_deg", "internals"))
-    out = []
-    for (index, seed), traj in zip(items, trajs):
-        write_episode(_W["out"], index, episode_arrays(traj), seed, traj.scenario, _W["policy"],
-                      _W["version"])
-        out.append((index, traj.num_steps))
-    return out
+    family, factory = context
+    trajs = rollout_batched(family, factory(), [s for _, s in items], record=DATA_RECORD)
+    return [(index, seed, episode_arrays(tr), tr.scenario)
+            for (index, seed), tr in zip(items, trajs)]
 
 
 def generate_native(
@@ -88,6 +79,8 @@ def generate_native(
     progress: bool = True,
     allow_test_seeds: bool = False,
     batch: int = 1,
+    backend: str = "local",
+    address: str | None = None,
 ) -> GenerationReport:
     """Generate ``episodes`` episodes with seeds ``seed_start, seed_start+1, …`` into ``out``.
 
@@ -101,6 +94,9 @@ def generate_native(
         progress: tqdm progress bar on stderr.
         allow_test_seeds: permit seeds that are test seeds of suite v1 (refused by
             default: datasets are training data).
+        backend, address: the parallel backend (:func:`uav_attitude_env.parallel.run_tasks`);
+            episode files are written by this process as tasks complete, so a cluster's
+            workers need no access to ``out``.
         batch: episodes simulated together in one batched env per task
             (:func:`uav_attitude_env.rollout.rollout_batched`; bit-identical to one at a
             time).
@@ -121,7 +117,7 @@ def generate_native(
                 "allow_test_seeds=True / --allow-test-seeds deliberately)")
     factory = resolve_policy(policy)
     desc = factory.describe()
-    family = build_scenario(scenario, overrides)
+    family = make_scenario(scenario, **overrides)
     out = Path(out)
     meta = to_jsonable({
         "scenario_name": scenario, "overrides": overrides, "scenario": family.to_dict(),
@@ -140,35 +136,20 @@ def generate_native(
     todo = [(i, s) for i, s in enumerate(seeds) if i not in done]
     bs = max(1, int(batch))
     tasks = [todo[j:j + bs] for j in range(0, len(todo), bs)]
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=len(todo), desc=f"generate {desc['policy_id']} on {scenario}",
-                   unit="ep", file=sys.stderr)
     t0 = time.perf_counter()
-    steps = 0
-    args = (scenario, overrides, factory, str(out), desc, __version__)
-    try:
-        if workers <= 1:
-            _init(*args)
-            for task in tasks:
-                for _, n_steps in _run_task(task):
-                    steps += n_steps
-                    if bar is not None:
-                        bar.update()
-        else:
-            ctx = mp_context(factory)
-            with ProcessPoolExecutor(int(workers), mp_context=ctx, initializer=_init,
-                                     initargs=args) as pool:
-                for f in as_completed([pool.submit(_run_task, task) for task in tasks]):
-                    for _, n_steps in f.result():
-                        steps += n_steps
-                        if bar is not None:
-                            bar.update()
-    finally:
-        if bar is not None:
-            bar.close()
+
+    def write(_i: int, rows: list) -> int:  # in this process, as each task completes
+        for index, seed, arrays, scen in rows:
+            write_episode(out, index, arrays, seed, scen, desc, __version__)
+        return sum(int(arrays["rewards"].shape[0]) for _, _, arrays, _ in rows)
+
+    steps = sum(run_tasks(episodes_task, tasks, (family, factory), workers=workers,
+                          progress=progress, desc=f"generate {desc['policy_id']} on {scenario}",
+                          unit="ep", weight=len,
+                          describe=lambda t: f"episodes {[i for i, _ in t]} (seeds "
+                                             f"{[s for _, s in t]})",
+                          start_method=start_method_for(factory), backend=backend,
+                          address=address, on_result=write))
     wall = time.perf_counter() - t0
     n = load_dataset(out, warn=False).num_episodes
     return GenerationReport(out, n, len(todo), steps, wall)

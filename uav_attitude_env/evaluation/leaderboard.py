@@ -24,9 +24,9 @@ import math
 from pathlib import Path
 from typing import Any
 
-from uav_attitude_env.evaluation.metrics import METRIC_INFO
 from uav_attitude_env.evaluation.runner import RESULT_FORMAT
-from uav_attitude_env.evaluation.suite import SUITES
+from uav_attitude_env.metrics import METRIC_INFO
+from uav_attitude_env.suites import SUITES
 
 __all__ = ["ResultFileError", "load_result", "load_results", "normalised_scores",
            "markdown_table", "score_table", "write_leaderboard"]

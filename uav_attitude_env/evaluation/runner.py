@@ -14,21 +14,19 @@ numbers do not depend on how episodes are scheduled across worker processes.
 
 from __future__ import annotations
 
-import multiprocessing as mp
-import sys
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from uav_attitude_env.evaluation.metrics import episode_metrics
-from uav_attitude_env.evaluation.suite import Suite, check_split_allowed, get_suite
 from uav_attitude_env.io import to_jsonable, write_json
+from uav_attitude_env.metrics import episode_metrics
+from uav_attitude_env.parallel import run_tasks
 from uav_attitude_env.policy import Policy
 from uav_attitude_env.registry import PolicySpec, resolve_policy
+from uav_attitude_env.suites import Suite, check_split_allowed, get_suite
 
 __all__ = [
     "RESULT_FORMAT",
@@ -74,46 +72,35 @@ def bootstrap_ci(values: Sequence[float], n_resamples: int = 2000, level: float 
 # Episode execution
 # ======================================================================================
 
-_WORKER: dict[str, Any] = {}
-
-
-def _init_worker(suite: Suite, factory: PolicySpec, max_steps: int | None) -> None:
-    _WORKER.clear()
-    _WORKER.update(suite=suite, factory=factory, max_steps=max_steps, scen={})
-
-
 #: what :func:`episode_metrics` needs from a rollout
 METRIC_RECORD = ("attitude_error_deg", "torque", "rewards", "attitude", "angular_velocity",
                  "lumped_disturbance", "saturated", "internals")
 
+_SCENARIOS: dict[tuple[str, int], Any] = {}  # per-process cache of built entry scenarios
 
-def _run_task(task: tuple[int, list[int]]) -> list[tuple[int, int, dict[str, float]]]:
-    """The seeds of one entry in one batched rollout (each episode bit-identical to a
-    single-env one, so the numbers do not depend on the batching)."""
+
+def episodes_task(context: tuple[Suite, PolicySpec, int | None],
+                  task: tuple[int, list[int]]) -> list[tuple[int, int, dict[str, float]]]:
+    """The seeds of one entry in one batched rollout, as ``(entry, seed, metrics)`` rows
+    (each episode bit-identical to a single-env one: the numbers do not depend on batching,
+    workers or backend)."""
     from uav_attitude_env.rollout import rollout_batched
 
+    suite, factory, max_steps = context
     ei, seeds = task
-    suite: Suite = _WORKER["suite"]
-    cache = _WORKER["scen"]
-    if ei not in cache:
-        cache[ei] = suite.entries[ei].build()
-    trajs = rollout_batched(cache[ei], _WORKER["factory"](), list(seeds),
-                            max_steps=_WORKER["max_steps"], record=METRIC_RECORD)
+    key = (suite.hash, ei)
+    if key not in _SCENARIOS:
+        _SCENARIOS[key] = suite.entries[ei].build()
+    trajs = rollout_batched(_SCENARIOS[key], factory(), list(seeds), max_steps=max_steps,
+                            record=METRIC_RECORD)
     return [(ei, sd, episode_metrics(tr, dict(suite.metric_params)))
             for sd, tr in zip(seeds, trajs)]
 
 
-def mp_context(factory: PolicySpec, start_method: str | None = None):
-    """Process start method for workers.
-
-    ``fork`` (fast, and it can carry unpicklable in-memory policies) unless the policy is a
-    saved agent: torch may already run threads in the parent, and forking those can
-    deadlock, so agents use ``spawn``. ``start_method`` forces a method.
-    """
-    methods = mp.get_all_start_methods()
-    if start_method is None:
-        start_method = "spawn" if factory.kind == "agent" or "fork" not in methods else "fork"
-    return mp.get_context(start_method)
+def start_method_for(factory: PolicySpec) -> str | None:
+    """``spawn`` for saved agents (torch may already run threads in the parent, and forking
+    those can deadlock), else the default (fork: fast, carries in-memory policies)."""
+    return "spawn" if factory.kind == "agent" else None
 
 
 def evaluate(
@@ -129,6 +116,8 @@ def evaluate(
     bootstrap_seed: int = 0,
     batch: int = 1,
     start_method: str | None = None,
+    backend: str = "local",
+    address: str | None = None,
 ) -> dict[str, Any]:
     """Run ``policy`` on every (entry, seed) of a split and aggregate the metrics.
 
@@ -144,7 +133,8 @@ def evaluate(
         batch: seeds of one entry simulated together in a batched env
             (:func:`uav_attitude_env.rollout.rollout_batched`; bit-identical to one at a
             time, several times faster).
-        start_method: worker start method (default: see :func:`mp_context`).
+        start_method: worker start method (default: :func:`start_method_for`).
+        backend, address: the parallel backend (:func:`uav_attitude_env.parallel.run_tasks`).
 
     Returns:
         The result dict (what :func:`write_result` writes).
@@ -166,35 +156,13 @@ def evaluate(
         tasks += [(index[n], sd[j:j + bs]) for j in range(0, len(sd), bs)]
     n_episodes = sum(len(t[1]) for t in tasks)
     t0 = time.perf_counter()
-    results: dict[tuple[int, int], dict[str, float]] = {}
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=n_episodes, desc=f"evaluate {factory.spec} on {s.name}/{split}",
-                   unit="ep", file=sys.stderr)
-    try:
-        if workers <= 1:
-            _init_worker(s, factory, max_steps)
-            for task in tasks:
-                for ei, seed, m in _run_task(task):
-                    results[(ei, seed)] = m
-                    if bar is not None:
-                        bar.update()
-        else:
-            with ProcessPoolExecutor(max_workers=int(workers),
-                                     mp_context=mp_context(factory, start_method),
-                                     initializer=_init_worker,
-                                     initargs=(s, factory, max_steps)) as pool:
-                futs = [pool.submit(_run_task, task) for task in tasks]
-                for f in as_completed(futs):
-                    for ei, seed, m in f.result():
-                        results[(ei, seed)] = m
-                        if bar is not None:
-                            bar.update()
-    finally:
-        if bar is not None:
-            bar.close()
+    rows = run_tasks(episodes_task, tasks, (s, factory, max_steps), workers=workers,
+                     progress=progress, desc=f"evaluate {factory.spec} on {s.name}/{split}",
+                     unit="ep", weight=lambda t: len(t[1]),
+                     describe=lambda t: f"entry {s.entries[t[0]].name!r} seeds {t[1]}",
+                     start_method=start_method or start_method_for(factory),
+                     backend=backend, address=address)
+    results = {(ei, seed): m for chunk in rows for ei, seed, m in chunk}
     wall = time.perf_counter() - t0
 
     from uav_attitude_env import __version__

@@ -23,7 +23,6 @@ Training code should wrap itself in ``with training_context(): ...``.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import hashlib
 import json
 import os
@@ -31,7 +30,7 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from uav_attitude_env.evaluation.metrics import DEFAULT_PARAMS
+from uav_attitude_env.metrics import DEFAULT_PARAMS
 from uav_attitude_env.scenario import Scenario, make_scenario
 
 __all__ = [
@@ -41,7 +40,6 @@ __all__ = [
     "SUITES",
     "SUITE_V1",
     "get_suite",
-    "build_scenario",
     "training_context",
     "in_training_context",
     "check_split_allowed",
@@ -102,34 +100,6 @@ def _canonical(obj: Any) -> str:
                       allow_nan=False)
 
 
-def build_scenario(name: str, overrides: Mapping[str, Any] | None = None) -> Scenario:
-    """The scenario of a suite entry: ``make_scenario(name, **plain)`` then nested replaces.
-
-    Args:
-        name: a name of the scenario table.
-        overrides: JSON overrides (see module docstring).
-
-    Raises:
-        ValueError: unknown scenario, field or nested key (naming it).
-    """
-    overrides = dict(overrides or {})
-    nested = {k: v for k, v in overrides.items() if isinstance(v, Mapping)}
-    plain = {k: v for k, v in overrides.items() if k not in nested}
-    scen = make_scenario(name, **plain)
-    changes = {}
-    for key, sub in nested.items():
-        cur = getattr(scen, key, None)
-        if cur is None or not dataclasses.is_dataclass(cur):
-            raise ValueError(f"override {key!r}: not a dataclass field of scenario {name!r}")
-        valid = {f.name for f in dataclasses.fields(cur)}
-        unknown = sorted(set(sub) - valid)
-        if unknown:
-            raise ValueError(f"override {key!r}: unknown key(s) {unknown}; valid are {sorted(valid)}")
-        vals = {k: (tuple(v) if isinstance(v, list) else v) for k, v in sub.items()}
-        changes[key] = dataclasses.replace(cur, **vals)
-    return scen.replace(**changes) if changes else scen
-
-
 @dataclass(frozen=True)
 class SuiteEntry:
     """One evaluation condition.
@@ -171,7 +141,7 @@ class SuiteEntry:
 
     def build(self) -> Scenario:
         """The entry's :class:`Scenario` (a family if it has a randomization)."""
-        return build_scenario(self.scenario, self.overrides)
+        return make_scenario(self.scenario, **self.overrides)
 
     def definition(self) -> dict[str, Any]:
         """JSON-serialisable definition (without the resolved scenario)."""
