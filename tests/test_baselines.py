@@ -170,7 +170,7 @@ def test_reproduction_metrics_on_closed_forms():
     att[..., 0] = qv
     att[..., 3] = np.sqrt(1 - qv**2)
     tk = t[:-1]
-    A, f = 0.3, 50.0  # chatter: 5 whole periods per 0.1 s window
+    A, f = 0.3, 5 / (101 * dt)  # chatter: 5 whole periods per 101-sample (odd) average
     u = np.zeros((len(tk), n, 3))
     u[..., 0] = (A * np.sin(2 * np.pi * f * tk))[:, None] + 2.0
     dM = np.ones((len(tk), n, 3))

@@ -29,9 +29,11 @@ def _qerr_norm(traj) -> np.ndarray:
 
 
 def _settling_time(traj, thr: float = 0.01) -> float:
-    """Last time ‖q̃ᵢ‖ > thr, max over agents (SPEC (c) 'ts')."""
-    n = _qerr_norm(traj)
-    return max(float(traj.t[np.nonzero(n[:, i] > thr)[0][-1]]) for i in range(n.shape[1]))
+    """Last time ‖q̃ᵢ‖ > thr, max over agents (the reproduction's 'ts', the one definition
+    in uav_attitude_env.metrics)."""
+    from uav_attitude_env.metrics import settling_time
+
+    return settling_time(traj.t, _qerr_norm(traj), thr, censor=False)
 
 
 def _np_sigma(obs: np.ndarray, Js: np.ndarray, k1=1.0, k2=0.3, r=0.6, g=0.01) -> np.ndarray:

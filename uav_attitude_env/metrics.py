@@ -37,6 +37,8 @@ __all__ = [
     "peak_torque",
     "control_energy",
     "chatter_index",
+    "moving_average",
+    "total_variation",
     "saturation_fraction",
     "relative_angle_deg",
     "consensus_error",
@@ -108,18 +110,21 @@ def final_window(t: ArrayLike, window: float) -> NDArray[np.bool_]:
     return t >= t[-1] - w - 1e-9 * max(1.0, abs(t[-1]))
 
 
-def settling_time(t: ArrayLike, err: ArrayLike, threshold: float) -> float:
-    """Settling time of all followers, s: the last time any error exceeds ``threshold``.
+def settling_time(t: ArrayLike, err: ArrayLike, threshold: ArrayLike,
+                  censor: bool = True) -> float:
+    """Settling time of all followers, s: the last time any error exceeds its threshold.
 
-    ``t_s = max_i sup{t : e_i(t) > threshold}``, with ``e_i`` linearly interpolated
+    ``t_s = max_i sup{t : e_i(t) > threshold_i}``, with ``e_i`` linearly interpolated
     between samples (so ``t_s`` is the last downward crossing of the threshold). It is
-    0 if every error is within the threshold throughout, and it is censored at the
-    episode end ``t_T`` if some error is still above the threshold at the end.
+    0 if every error is within its threshold throughout. If some error is still above it
+    at the episode end, ``t_s`` is censored at ``t_T`` (``censor=True``, what means over
+    seeds need) or is ``inf`` ("never", ``censor=False``, the reproduction table).
 
     Args:
         t: ``(K,)`` times, s.
         err: ``(K, N)`` (or ``(K,)``) non-negative errors, same unit as ``threshold``.
-        threshold: the band.
+        threshold: the band, one value or one per column ``(N,)``.
+        censor: see above.
 
     Returns:
         Settling time in s.
@@ -129,16 +134,17 @@ def settling_time(t: ArrayLike, err: ArrayLike, threshold: float) -> float:
     if e.ndim == 1:
         e = e[:, None]
     e = np.where(np.isfinite(e), e, np.inf)
+    thr = np.broadcast_to(np.asarray(threshold, dtype=np.float64), (e.shape[1],))
     ts = 0.0
     for i in range(e.shape[1]):
-        above = np.flatnonzero(e[:, i] > threshold)
+        above = np.flatnonzero(e[:, i] > thr[i])
         if above.size == 0:
             continue
         k = int(above[-1])
         if k == len(t) - 1:
-            return float(t[-1])
+            return float(t[-1]) if censor else float("inf")
         ek, ek1 = e[k, i], e[k + 1, i]
-        frac = 1.0 if not np.isfinite(ek) else (ek - threshold) / (ek - ek1)
+        frac = 1.0 if not np.isfinite(ek) else (ek - thr[i]) / (ek - ek1)
         ts = max(ts, float(t[k] + frac * (t[k + 1] - t[k])))
     return ts
 
@@ -201,9 +207,9 @@ def steady_state_error(t: ArrayLike, err: ArrayLike, window: float = 10.0) -> fl
     return float(np.max(e[final_window(t, window)]))
 
 
-def peak_torque(torque: ArrayLike) -> float:
-    """Peak torque, N·m: ``max_{k,i,axis} |u_{i,axis}(t_k)|`` (per-axis, like the
-    per-axis torque limit and SPEC (c) "peak|u|").
+def peak_torque(torque: ArrayLike, norm: bool = False) -> float:
+    """Peak torque, N·m: ``max_{k,i,axis} |u_{i,axis}(t_k)|`` (per axis, like the
+    per-axis torque limit and the reproduction's "peak|u|"); ``norm=True`` uses ``‖u_i‖``.
 
     Args:
         torque: ``(T, N, 3)`` applied torques, N·m.
@@ -211,7 +217,7 @@ def peak_torque(torque: ArrayLike) -> float:
     u = np.asarray(torque, dtype=np.float64)
     if u.size == 0:
         return 0.0
-    return float(np.max(np.abs(u)))
+    return float(np.max(np.linalg.norm(u, axis=-1) if norm else np.abs(u)))
 
 
 def control_energy(torque: ArrayLike, dt: float) -> float:
@@ -230,9 +236,29 @@ def control_energy(torque: ArrayLike, dt: float) -> float:
     return float(np.sum(u**2) * dt / u.shape[1])
 
 
+def _window_samples(average: float, dt: float) -> int:
+    """``m = round(average / Δt)`` samples, rounded up to an odd number (a centred average)."""
+    m = max(1, int(round(average / dt)))
+    return m + 1 if m % 2 == 0 else m
+
+
+def moving_average(x: ArrayLike, m: int) -> tuple[NDArray[np.float64], slice]:
+    """Centred moving average over axis 0 with an odd window of ``m`` samples.
+
+    Returns ``(x̄, valid)``: ``x̄`` has ``K − m + 1`` rows, ``x̄[j]`` the mean of
+    ``x[j : j+m]``, centred on sample ``j + m//2``; ``valid`` is the slice of ``x`` those
+    centres cover (samples whose average would leave the signal are excluded).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    c = np.cumsum(np.concatenate([np.zeros((1,) + x.shape[1:]), x]), axis=0)
+    h = m // 2
+    avg = (c[m:] - c[:-m]) / m
+    return avg, slice(h, h + avg.shape[0])
+
+
 def chatter_index(torque: ArrayLike, dt: float, window: float = 10.0,
                   average: float = 0.1) -> float:
-    """High-frequency torque chatter, N·m (SPEC (c) "HF").
+    """High-frequency torque chatter, N·m (the reproduction's "HF").
 
     RMS over time samples in the final window, followers and axes of ``u − ū``, where
     ``ū`` is the centred moving average of ``u`` over ``m`` samples, ``m = round(average
@@ -252,21 +278,35 @@ def chatter_index(torque: ArrayLike, dt: float, window: float = 10.0,
     """
     u = np.asarray(torque, dtype=np.float64)
     T = u.shape[0]
-    m = max(1, int(round(average / dt)))
-    if m % 2 == 0:
-        m += 1
+    m = _window_samples(average, dt)
     if T < m:
         return 0.0
-    c = np.cumsum(np.concatenate([np.zeros((1,) + u.shape[1:]), u]), axis=0)
-    ma = (c[m:] - c[:-m]) / m  # ma[j] averages u[j : j+m], centred on j + m//2
-    h = m // 2
-    centre = u[h:h + ma.shape[0]]
-    tk = np.arange(T) * dt
-    mask = final_window(tk, window)[h:h + ma.shape[0]]
+    ma, valid = moving_average(u, m)
+    mask = final_window(np.arange(T) * dt, window)[valid]
     if not np.any(mask):
         return 0.0
-    d = (centre - ma)[mask]
+    d = (u[valid] - ma)[mask]
     return float(np.sqrt(np.mean(d**2)))
+
+
+def total_variation(torque: ArrayLike, dt: float, window: float = 10.0) -> float:
+    """Torque total variation in the final window, N·m/s per channel (the reproduction's
+    "TV"): ``Σ_k |u(t_{k+1}) − u(t_k)|`` over the window's samples, divided by the window
+    duration and by the number of channels ``N·3``.
+
+    Args:
+        torque: ``(T, N, 3)`` applied torques, N·m.
+        dt: control period, s.
+        window: final-window length, s.
+    """
+    u = np.asarray(torque, dtype=np.float64)
+    T = u.shape[0]
+    if T < 2:
+        return 0.0
+    seg = u[final_window(np.arange(T) * dt, window)].reshape(-1, u[0].size)
+    if seg.shape[0] < 2:
+        return 0.0
+    return float(np.abs(np.diff(seg, axis=0)).sum() / (seg.shape[0] * dt) / seg.shape[1])
 
 
 def saturation_fraction(saturated: ArrayLike) -> float:
@@ -319,21 +359,28 @@ def consensus_error(t: ArrayLike, attitude: ArrayLike) -> float:
 
 
 def observer_error(t_steps: ArrayLike, true: ArrayLike, estimate: ArrayLike,
-                   after: float = 2.0) -> float:
-    """Disturbance-observer error, N·m (SPEC (c) "obs RMS raw").
+                   after: float = 2.0, average: float | None = None) -> float:
+    """Disturbance-observer error, N·m (the reproduction's "obs RMS raw" / "avg").
 
     ``RMS = sqrt( mean_{k: t_k > after, i, axis} (ΔM_i(t_k) − ΔM̂_i(t_k))² )``, ``ΔM``
     the exact lumped disturbance at the start of step k and ``ΔM̂`` the policy's
-    estimate used for that step.
+    estimate used for that step. With ``average`` (s) the error is first passed through
+    the centred moving average of :func:`chatter_index` (the low-frequency part).
 
     Args:
         t_steps: ``(T,)`` step start times, s.
         true: ``(T, N, 3)`` exact lumped disturbance, N·m.
         estimate: ``(T, N, 3)`` estimate, N·m.
         after: transient excluded, s.
+        average: moving-average length, s, or None for the raw error.
     """
     t = np.asarray(t_steps, dtype=np.float64)
     d = np.asarray(true, dtype=np.float64) - np.asarray(estimate, dtype=np.float64)
+    if average is not None and len(t) > 1:
+        m = _window_samples(average, float(t[1] - t[0]))
+        if len(t) >= m:
+            d, valid = moving_average(d, m)
+            t = t[valid]
     m = t > after
     if not np.any(m):
         m = np.ones_like(t, dtype=bool)

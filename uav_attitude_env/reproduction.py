@@ -8,30 +8,37 @@ with the expert (sat and faithful sgn) and the comparison controllers, then writ
 * PNG figures equivalent to the paper's Figs 1-6 (seed 0, 1 ms), plus the two figures that
   test the paper's unsupported claims (finite-time NDO; FNTSMC faster than RFC).
 
-Every episode goes through :func:`uav_attitude_env.rollout.run_episode`.
+Every episode goes through :func:`uav_attitude_env.rollout.run_episode`, in parallel
+through :func:`uav_attitude_env.parallel.run_tasks`.
 
-Metric definitions (SPEC (c)): q̃ᵢ is the vector part of Q_d*⊙Qᵢ from the true state.
+Metric definitions (the columns of docs/spec.md (c)), all computed with the evaluation's
+functions in :mod:`uav_attitude_env.metrics`; q̃ᵢ is the vector part of Q_d*⊙Qᵢ from the
+true state.
 
-* ``ts``: last time ‖q̃ᵢ‖ > 0.01, max over agents (inf if it is still above at the end).
+* ``ts``: last time ‖q̃ᵢ‖ > 0.01 (interpolated crossing), max over agents; "never" if it
+  is still above at the end (``settling_time(..., censor=False)``).
 * ``ts2``: the same with threshold 0.02‖q̃ᵢ(0)‖.
-* ``ss``: max ‖q̃ᵢ‖ over t ∈ [20, 30] s and agents.
+* ``ss``: max ‖q̃ᵢ‖ over t ∈ [20, 30] s and agents (``steady_state_error``).
 * ``peak``: max |u| over time, agents and axes (N·m); ``peak_norm`` uses ‖uᵢ‖.
-* ``hf``: RMS (all agents and axes) of u minus its centred 0.1 s moving average, on [20, 30] s.
+* ``hf``: RMS (all agents and axes) of u minus its centred 0.1 s moving average, on [20, 30] s
+  (``chatter_index``).
 * ``tv``: total variation of u on [20, 30] s, per second and per channel (N·m/s).
 * ``obs_raw`` / ``obs_avg``: RMS of ΔM_true − ΔM̂ for t > 2 s, raw and after a centred 0.1 s
-  moving average; ΔM_true is ``infos[agent]["lumped_disturbance"]``.
+  moving average (``observer_error``); ΔM_true is the ``lumped_disturbance`` info.
 * ``reach``: last time ‖S‖ > 0.01 (all agents, 2-norm), law-(C) sliding variable;
   ``reach_bound``: the bound (23) on it from ‖S(0)‖ (law C only).
 """
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from uav_attitude_env.io import write_json
+from uav_attitude_env.parallel import run_tasks
 
 __all__ = ["metrics", "run_job", "reproduce", "SPEC_REFERENCE", "DEFAULT_CONTROLLERS",
            "EXTENDED_CONTROLLERS"]
@@ -83,78 +90,50 @@ SPEC_REFERENCE: dict[tuple[str, str, float], dict[str, float]] = {
 
 
 # --------------------------------------------------------------------------------------
-# Metrics
+# Metrics: the evaluation's metric functions (uav_attitude_env.metrics) on 30 s runs
 # --------------------------------------------------------------------------------------
 
 
-def _moving_average(x: np.ndarray, w: int) -> np.ndarray:
-    """Centred moving average over axis 0 with window ``w`` samples (edges: nearest)."""
-    from scipy.ndimage import uniform_filter1d
-
-    return uniform_filter1d(x, size=max(int(w), 1), axis=0, mode="nearest")
-
-
-def _last_above(t: np.ndarray, x: np.ndarray, thr: np.ndarray) -> float:
-    """Max over columns of the last time ``x[:, i] > thr[i]`` (0 if never, inf at the end)."""
-    out = 0.0
-    for i in range(x.shape[1]):
-        idx = np.nonzero(x[:, i] > thr[i])[0]
-        if len(idx) == 0:
-            continue
-        if idx[-1] == len(t) - 1:
-            return math.inf
-        out = max(out, float(t[idx[-1]]))
-    return out
-
-
 def metrics(traj, window: float = 0.1, ss_from: float = 20.0, obs_from: float = 2.0) -> dict[str, float]:
-    """SPEC (c) metrics of one :class:`~uav_attitude_env.rollout.Trajectory` (module docstring)."""
+    """The table's metrics of one :class:`~uav_attitude_env.rollout.Trajectory` (module
+    docstring), computed with :mod:`uav_attitude_env.metrics`: settling times are not
+    censored ("never" is ``inf``), the steady-state window is ``t ≥ ss_from``."""
+    from uav_attitude_env import metrics as M
     from uav_attitude_env import quaternion as quat
 
     dt = traj.dt
     t = traj.t
     qe = quat.error(traj.leader_attitude[:, None, :], traj.attitude)
     nq = np.linalg.norm(qe[..., :3], axis=-1)  # (T+1, N)
-    n = nq.shape[1]
+    tail = float(t[-1] - ss_from)  # the final window [ss_from, t_end]
     res: dict[str, float] = {
-        "ts": _last_above(t, nq, np.full(n, 0.01)),
-        "ts2": _last_above(t, nq, 0.02 * nq[0]),
+        "ts": M.settling_time(t, nq, 0.01, censor=False),
+        "ts2": M.settling_time(t, nq, 0.02 * nq[0], censor=False),
         "q0_min": float(qe[..., 3].min()),
         "terminated": float(traj.terminated),
-        "saturated_frac": float(traj.saturated.mean()),
+        "saturated_frac": M.saturation_fraction(traj.saturated),
+        "ss": M.steady_state_error(t, nq, tail) if tail > 0 else _NAN,
+        "peak": M.peak_torque(traj.torque),
+        "peak_norm": M.peak_torque(traj.torque, norm=True),
     }
-    mss = t >= ss_from - 1e-9
-    res["ss"] = float(nq[mss].max()) if mss.any() else _NAN
     u = traj.torque
     tk = t[:-1]
-    res["peak"] = float(np.abs(u).max())
-    res["peak_norm"] = float(np.linalg.norm(u, axis=-1).max())
-    w = int(round(window / dt))
-    uf = u.reshape(len(tk), -1)
-    m = tk >= ss_from - 1e-9
-    if m.sum() > 1:
-        hf = uf - _moving_average(uf, w)
-        res["hf"] = float(np.sqrt(np.mean(hf[m] ** 2)))
-        seg = uf[m]
-        dur = seg.shape[0] * dt
-        res["tv"] = float(np.abs(np.diff(seg, axis=0)).sum() / dur / seg.shape[1])
-    else:
-        res["hf"] = res["tv"] = _NAN
+    res["hf"] = M.chatter_index(u, dt, tail, window) if tail > 0 else _NAN
+    res["tv"] = M.total_variation(u, dt, tail) if tail > 0 else _NAN
     dmh = traj.internals.get("dM_hat")
     mo = tk > obs_from
     if dmh is not None and mo.any():
-        e = (traj.lumped_disturbance - dmh).reshape(len(tk), -1)
-        res["obs_raw"] = float(np.sqrt(np.mean(e[mo] ** 2)))
-        res["obs_avg"] = float(np.sqrt(np.mean(_moving_average(e, w)[mo] ** 2)))
-        res["obs_max"] = float(np.abs(e[mo]).max())
-        mlate = tk >= ss_from - 1e-9
-        res["obs_ss"] = float(np.sqrt(np.mean(e[mlate] ** 2))) if mlate.any() else _NAN
+        res["obs_raw"] = M.observer_error(tk, traj.lumped_disturbance, dmh, obs_from)
+        res["obs_avg"] = M.observer_error(tk, traj.lumped_disturbance, dmh, obs_from, window)
+        e = (traj.lumped_disturbance - dmh)[mo]
+        res["obs_max"] = float(np.abs(e).max())
+        res["obs_ss"] = M.observer_error(tk, traj.lumped_disturbance, dmh, ss_from - 1e-9)
     res["dM_rms"] = float(np.sqrt(np.mean(traj.lumped_disturbance[mo] ** 2))) if mo.any() else _NAN
     S = traj.internals.get("s")
     if S is not None:
         nS = np.linalg.norm(S.reshape(len(tk), -1), axis=1)
-        res["reach"] = _last_above(tk, nS[:, None], np.array([0.01]))
-    # ‖ΔṀ‖∞ along the closed loop (SPEC erratum 12), by finite difference
+        res["reach"] = M.settling_time(tk, nS, 0.01, censor=False)
+    # ‖ΔṀ‖∞ along the closed loop (erratum E12), by finite difference
     dM = traj.lumped_disturbance
     if len(tk) > 2:
         rate = np.abs(np.diff(dM, axis=0)).max(axis=(1, 2)) / dt
@@ -168,7 +147,7 @@ def metrics(traj, window: float = 0.1, ss_from: float = 20.0, obs_from: float = 
 # --------------------------------------------------------------------------------------
 
 
-def run_job(job: dict[str, Any]) -> dict[str, Any]:
+def run_job(_context: Any, job: dict[str, Any]) -> dict[str, Any]:
     """Run one episode ``{scenario, controller, seed, dt, trace, horizon}`` → metrics (+ traces)."""
     from uav_attitude_env import quaternion as quat
     from uav_attitude_env.registry import make_policy
@@ -187,7 +166,7 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
     gains = getattr(pol, "gains", None)
     if S is not None and gains is not None and getattr(pol, "law", None) == "C":
         # eq. (23): T_r ≤ 2/(μ₁(1−r)) ln((μ₁V₀^{(1−r)/2} + μ₂)/μ₂), μ₁ = 2λ_min(Z),
-        # μ₂ = 2^{(r+1)/2} λ_min(α), V₀ = ½‖S(0)‖² (valid when β dominates, erratum 26/27)
+        # μ₂ = 2^{(r+1)/2} λ_min(α), V₀ = ½‖S(0)‖² (valid when β dominates, errata E26/E27)
         r = gains.r
         mu1, mu2 = 2 * float(np.min(gains.z)), 2 ** ((r + 1) / 2) * float(np.min(gains.alpha))
         V0 = 0.5 * float(np.sum(S[0] ** 2))
@@ -219,42 +198,25 @@ def _jobs(scenarios, controllers, seeds, dts, horizon) -> list[dict[str, Any]]:
 
 def reproduce(scenarios: list[str], out: Path, seeds: list[int], dts: list[float],
               controllers: list[str], jobs: int = 2, horizon: float | None = None,
-              figures: bool = True) -> dict[str, Any]:
-    """Run all episodes (in ``jobs`` processes), write the tables and figures to ``out``."""
-    from tqdm import tqdm
-
+              figures: bool = True, progress: bool = True, backend: str = "local",
+              address: str | None = None) -> dict[str, Any]:
+    """Run all episodes (in ``jobs`` workers of :func:`uav_attitude_env.parallel.run_tasks`),
+    then write the tables and figures to ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     todo = _jobs(scenarios, controllers, seeds, dts, horizon)
-    results: list[dict[str, Any]] = []
-    if jobs > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("fork")) as ex:
-            futs = [ex.submit(run_job, j) for j in todo]
-            for f in tqdm(as_completed(futs), total=len(futs), desc="episodes"):
-                results.append(f.result())
-    else:
-        for j in tqdm(todo, desc="episodes"):
-            results.append(run_job(j))
+    results = run_tasks(run_job, todo, None, workers=jobs, progress=progress, desc="episodes",
+                        unit="ep", describe=lambda j: f"{j['scenario']}/{j['controller']} seed "
+                        f"{j['seed']} dt {j['dt']}", backend=backend, address=address)
     traces = {(r["scenario"], r["controller"]): r.pop("trace") for r in results if "trace" in r}
     summary = summarise(results)
-    (out / "table.json").write_text(json.dumps(
-        {"settings": {"scenarios": scenarios, "seeds": seeds, "dts": dts, "horizon": horizon},
-         "rows": summary, "episodes": results}, indent=1, default=_json_default))
+    write_json(out / "table.json",
+               {"settings": {"scenarios": scenarios, "seeds": seeds, "dts": dts, "horizon": horizon},
+                "rows": summary, "episodes": results})
     (out / "table.md").write_text(markdown_table(summary))
     if figures:
         for sc in scenarios:
             make_figures({c: tr for (s, c), tr in traces.items() if s == sc}, out, sc)
     return {"rows": summary, "episodes": results}
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(type(o))
 
 
 def summarise(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -347,6 +309,8 @@ def make_figures(traces: dict[str, dict[str, np.ndarray]], out: Path, scenario: 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from uav_attitude_env import metrics as M
+
     paths: list[Path] = []
     tag = scenario
 
@@ -430,9 +394,10 @@ def make_figures(traces: dict[str, dict[str, np.ndarray]], out: Path, scenario: 
         if tr is None or tr.get("dM_hat") is None:
             continue
         e = np.abs(tr["dM"] - tr["dM_hat"]).max(axis=(1, 2))
-        w = max(int(round(0.1 / (tr["t"][1] - tr["t"][0]))), 1)
-        ea = np.abs(_moving_average((tr["dM"] - tr["dM_hat"]).reshape(len(e), -1), w)).max(axis=1)
-        ax.semilogy(tr["t"][:-1], ea, lw=0.9, label=f"{lab}, 0.1 s avg")
+        m = M._window_samples(0.1, float(tr["t"][1] - tr["t"][0]))
+        avg, valid = M.moving_average((tr["dM"] - tr["dM_hat"]).reshape(len(e), -1), m)
+        ax.semilogy(tr["t"][:-1][valid], np.abs(avg).max(axis=1), lw=0.9,
+                    label=f"{lab}, 0.1 s avg")
         if ctrl == "fntsmc":
             ax.semilogy(tr["t"][:-1], e, lw=0.4, alpha=0.5, label=f"{lab}, raw")
     ax.set_xlabel("t [s]")
