@@ -182,7 +182,7 @@ def test_reproduction_metrics_on_closed_forms():
     assert m["ts"] == pytest.approx(np.log(0.4 / 0.01), abs=2 * dt)
     assert m["ts2"] == pytest.approx(np.log(1 / 0.02), abs=2 * dt)
     assert m["ss"] == pytest.approx(0.4 * np.exp(-20.0), rel=1e-6)
-    assert m["peak"] == pytest.approx(2.3, rel=1e-6)
+    assert m["peak"] == pytest.approx(2.3, rel=1e-4)  # the sampled sine misses its crest
     # 2 of 6 channels chatter: RMS = (A/√2)·√(2/6); TV = 4Af per chattering channel
     assert m["hf"] == pytest.approx(A / np.sqrt(2) * np.sqrt(2 / 6), rel=2e-3)
     assert m["tv"] == pytest.approx(4 * A * f * 2 / 6, rel=2e-3)
