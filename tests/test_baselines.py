@@ -185,7 +185,7 @@ def test_reproduction_metrics_on_closed_forms():
     assert m["peak"] == pytest.approx(2.3, rel=1e-4)  # the sampled sine misses its crest
     # 2 of 6 channels chatter: RMS = (A/√2)·√(2/6); TV = 4Af per chattering channel
     assert m["hf"] == pytest.approx(A / np.sqrt(2) * np.sqrt(2 / 6), rel=2e-3)
-    assert m["tv"] == pytest.approx(4 * A * f * 2 / 6, rel=2e-3)
+    assert m["tv"] == pytest.approx(4 * A * f * 2 / 6, rel=1e-2)  # sampled at ~20 per period
     assert m["obs_raw"] == pytest.approx(0.01) and m["obs_avg"] == pytest.approx(0.01)
 
 
