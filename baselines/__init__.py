@@ -10,12 +10,12 @@ batch-first ``reset_batch``/``act_batch`` pair.
 name                    controller
 ======================  =============================================================
 ``fntsmc``              FNTSMC+NDO, law (C), sat(·/0.05), observer O2 (recommended)
-``fntsmc-faithful``     law (C), sgn, O2 (the paper as corrected by SPEC)
+``fntsmc-faithful``     law (C), sgn, O2 (the paper as corrected, docs/spec.md)
 ``fntsmc-d``            law (D) decentralised, sat, O2
 ``fntsmc-j``            law (J) neighbour-only Jacobi, sat, O2
 ``fntsmc-o1``/``-o3``   law (C), sat, Chen NDO O1 / super-twisting O3
 ``fntsmc-quadrotor``    ``fntsmc`` with time scale λ = 4 (Crazyflie-scale scenario)
-``rfc-a/-b/-c``         FNTSMC without NDO (SPEC §B.8), sgn
+``rfc-a/-b/-c``         FNTSMC without NDO (docs/spec.md §B.8), sgn
 ``pd``, ``pd-ndo``      quaternion PD floor, without / with the O2 observer
 ``zero``, ``random``    floors (zero torque, seeded uniform torque)
 ======================  =============================================================

@@ -2,7 +2,7 @@
 
 Prints the wall time of one control step of :meth:`FNTSMC.act` (the PettingZoo dict API,
 B = 1) for several N, and of :meth:`FNTSMC.act_batch` per environment for a batch.
-Target (issue 3): ≤ 100 µs per step for N = 4, linear growth in N. The kernel is
+Target: ≤ 100 µs per step for N = 4, linear growth in N. The kernel is
 O(N + E) per step for laws D and J (E = edges) plus O(N²) for law C's dense (L+B)⁻¹; on
 the ring (E = N) everything but that product is linear, on dense random graphs E ∝ N².
 """

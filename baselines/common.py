@@ -1,14 +1,14 @@
 """Shared numerical kernels of the classical controllers (batch-first, compiled).
 
 Everything here works on arrays shaped ``(B, N, ...)``: ``B`` environments of ``N``
-followers. The per-agent terms are rebuilt from the observation (SPEC §B.3-B.5) and the
+followers. The per-agent terms are rebuilt from the observation (docs/spec.md §B.3-B.5) and the
 nominal inertia only; no truth field is ever read.
 
 Observation entries read (offsets from ``uav_attitude_env.task.OBS_SLICES``): Q̃ᵢ = Q_d*⊙Qᵢ
 (``attitude_error``), ω̃ᵢ (``rate_error``, body, rad/s), R(Q̃ᵢ)ω_d (``leader_rate``, body,
 rad/s), R(Q̃ᵢ)ω̇_d (``leader_acceleration``, body, rad/s²). The body rate is ωᵢ = ω̃ᵢ + R(Q̃ᵢ)ω_d.
 
-Observers (SPEC §B.6, paper eqs. (14)-(16) as corrected by erratum 22):
+Observers (docs/spec.md §B.6, paper eqs. (14)-(16) as corrected by erratum E22):
 
 * O1 (Chen 2000): ``ΔM̂ = φ + n₁J*ω̃``, ``φ̇ = −n₁(f + u + ΔM̂)``.
 * O2 (paper-mapped, default): O1 plus ``ξ``, ``ΔM̂ = φ + n₁J*ω̃ + ξ``,
@@ -19,10 +19,10 @@ Observers (SPEC §B.6, paper eqs. (14)-(16) as corrected by erratum 22):
 
 The observer is stepped with forward Euler after the control is computed, with the
 torque actually applied (clipped to the torque limit), so ``ΔM̂(t_k)`` never depends
-on ``u(t_k)`` (no algebraic loop, SPEC §B.6).
+on ``u(t_k)`` (no algebraic loop, docs/spec.md §B.6).
 
-The controller kernels ``_fntsmc_rows`` (used by :class:`baselines.fntsmc.FNTSMC`) and
-``_pd_rows`` (:class:`baselines.pd.QuaternionPD`) live here too, next to every helper they
+The controller kernels ``fntsmc_rows`` (used by :class:`baselines.fntsmc.FNTSMC`) and
+``pd_rows`` (:class:`baselines.pd.QuaternionPD`) live here too, next to every helper they
 inline: numba's on-disk cache is only invalidated by edits to the file that defines the
 cached function, so a kernel inlining helpers from another file could silently run stale
 code after the helpers change.
@@ -62,7 +62,7 @@ _WE = OBS_SLICES["rate_error"].start
 _WD = OBS_SLICES["leader_rate"].start
 _AD = OBS_SLICES["leader_acceleration"].start
 
-#: inertia at which the paper's gains are specified (J* = 20 I kg·m², SPEC §B.9)
+#: inertia at which the paper's gains are specified (J* = 20 I kg·m², docs/spec.md §B.9)
 REFERENCE_INERTIA = 20.0
 
 
@@ -73,7 +73,7 @@ REFERENCE_INERTIA = 20.0
 
 @njit(inline="always", cache=True)
 def _sgn(x):
-    """sgn with sgn(0) = 0 (SPEC §B.0)."""
+    """sgn with sgn(0) = 0 (docs/spec.md §B.0)."""
     if x > 0.0:
         return 1.0
     if x < 0.0:
@@ -106,7 +106,7 @@ def _switch(x, phi, mode):
 
 @njit(inline="always", cache=True)
 def _h(x, r, g):
-    """C¹ FNTSM function of eq. (9) as corrected by erratum 16, one axis.
+    """C¹ FNTSM function of eq. (9) as corrected by erratum E16, one axis.
 
     ``sig^r(x)`` for ``|x| > g``, else ``δ₁x + δ₂ sgn(x) x²`` with
     ``δ₁ = (2−r)g^{r−1}``, ``δ₂ = (r−1)g^{r−2}``: value ``g^r`` and slope ``r g^{r−1}``
@@ -140,7 +140,7 @@ def _h_rows(x, r, g, out, deriv):
 
 
 def h_fun(x: NDArray, r: float = 0.6, g: float = 0.01) -> NDArray[np.float64]:
-    """Element-wise C¹ switching function h of eq. (9) (erratum 16), dimensionless."""
+    """Element-wise C¹ switching function h of eq. (9) (erratum E16), dimensionless."""
     x = np.ascontiguousarray(x, dtype=np.float64)
     out = np.empty_like(x)
     _h_rows(x, float(r), float(g), out, False)
@@ -156,7 +156,7 @@ def h_prime(x: NDArray, r: float = 0.6, g: float = 0.01) -> NDArray[np.float64]:
 
 
 # --------------------------------------------------------------------------------------
-# Per-agent terms of SPEC §B.3-B.5 (eqs. (4), (8), (11), (12) corrected)
+# Per-agent terms of docs/spec.md §B.3-B.5 (eqs. (4), (8), (11), (12) corrected)
 # --------------------------------------------------------------------------------------
 
 
@@ -164,9 +164,9 @@ def h_prime(x: NDArray, r: float = 0.6, g: float = 0.01) -> NDArray[np.float64]:
 def _agent_terms(o, Js, k1, k2, r, g, sig_out, f_out, x_out, jwe_out):
     """σᵢ = J*sᵢ*, fᵢ, xᵢ and J*ω̃ᵢ of one agent from its observation row ``o`` (21,).
 
-    sᵢ* = ω̃ + k₁q̃ + k₂h(q̃)                                    (eq. (8), erratum 15/16)
+    sᵢ* = ω̃ + k₁q̃ + k₂h(q̃)                                    (eq. (8), erratum E15/16)
     fᵢ  = −ω×(J*ω) + J*[ω̃×(Rω_d) − Rω̇_d]                       (ω̃ channel of eq. (12))
-    xᵢ  = fᵢ + J*[(k₁ + k₂h′(q̃))∘q̃̇],  q̃̇ = ½(q̃₀ω̃ + q̃×ω̃)     (eq. (12), erratum 19)
+    xᵢ  = fᵢ + J*[(k₁ + k₂h′(q̃))∘q̃̇],  q̃̇ = ½(q̃₀ω̃ + q̃×ω̃)     (eq. (12), erratum E19)
     """
     qx, qy, qz, q0 = o[_QA], o[_QA + 1], o[_QA + 2], o[_QA + 3]
     ex, ey, ez = o[_WE], o[_WE + 1], o[_WE + 2]
@@ -217,8 +217,8 @@ def sliding_terms(obs: NDArray, nominal_inertia: NDArray, k1: float = 1.0, k2: f
     """σ = J*s*, f, x and J*ω̃ (all ``(B, N, 3)``) from observations ``(B, N, 21)``.
 
     ``nominal_inertia`` is ``(N, 3, 3)`` or ``(B, N, 3, 3)`` kg·m². Units: σ, J*ω̃ in
-    N·m·s; f, x in N·m. With the true lumped disturbance ΔM (SPEC §B.5),
-    ``J*ṡ* = x + u + ΔM`` and ``J*ω̃̇ = f + u + ΔM`` (eq. (11), erratum 18/19).
+    N·m·s; f, x in N·m. With the true lumped disturbance ΔM (docs/spec.md §B.5),
+    ``J*ṡ* = x + u + ΔM`` and ``J*ω̃̇ = f + u + ΔM`` (eq. (11), erratum E18/19).
     """
     obs = np.ascontiguousarray(obs, dtype=np.float64)
     B, N = obs.shape[:2]
@@ -230,7 +230,7 @@ def sliding_terms(obs: NDArray, nominal_inertia: NDArray, k1: float = 1.0, k2: f
 
 
 # --------------------------------------------------------------------------------------
-# Observers (SPEC §B.6)
+# Observers (docs/spec.md §B.6)
 # --------------------------------------------------------------------------------------
 
 
@@ -291,7 +291,7 @@ def _observer_update(kind, jwe, f, ua, dmh, og, dt, p1, p2):
 
 
 @njit(cache=True)
-def _fntsmc_rows(obs, Js, nptr, nidx, nw, db, Minv, lim, dt, kin, reach, phi, og, law, okind, smode,
+def fntsmc_rows(obs, Js, nptr, nidx, nw, db, Minv, lim, dt, kin, reach, phi, og, law, okind, smode,
                  init, p1, p2, v, U, S, Sig, DMH):
     """One control step of B environments; writes U, S, Σ, ΔM̂ ``(B, N, 3)`` in place.
 
@@ -365,8 +365,8 @@ def _fntsmc_rows(obs, Js, nptr, nidx, nw, db, Minv, lim, dt, kin, reach, phi, og
 
 
 @njit(cache=True)
-def _pd_rows(obs, Js, lim, dt, kp, kd, og, okind, init, p1, p2, U, DMH):
-    """One PD step of B environments; kp, kd ``(B,)``; arrays as in ``_fntsmc_rows``."""
+def pd_rows(obs, Js, lim, dt, kp, kd, og, okind, init, p1, p2, U, DMH):
+    """One PD step of B environments; kp, kd ``(B,)``; arrays as in ``fntsmc_rows``."""
     B, N = obs.shape[0], obs.shape[1]
     sig = np.empty(3)
     f = np.empty(3)
@@ -469,7 +469,7 @@ def pack_nominals(nominals: NominalModel | Sequence[NominalModel], B: int | None
     idx = np.arange(N)
     M[:, idx, idx] += db
     try:
-        Minv = np.linalg.inv(M)  # once per nominal model (SPEC §B.7 law C)
+        Minv = np.linalg.inv(M)  # once per nominal model (docs/spec.md §B.7 law C)
     except np.linalg.LinAlgError:
         raise ValueError("nominals: L + B is singular (no spanning tree from the leader)") from None
     return NominalBatch(

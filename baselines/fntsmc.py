@@ -1,13 +1,13 @@
-"""FNTSMC + NDO: the paper's expert, as corrected by SPEC §B.4-B.7.
+"""FNTSMC + NDO: the paper's expert, as corrected by docs/spec.md §B.4-B.7.
 
-One control step (SPEC §B.10), per environment of a batch, rows = agents:
+One control step (docs/spec.md §B.10), per environment of a batch, rows = agents:
 
 1. From each observation: q̃ᵢ, ω̃ᵢ, sᵢ* = ω̃ᵢ + k₁q̃ᵢ + k₂h(q̃ᵢ), σᵢ = J*sᵢ*, fᵢ and xᵢ
-   (eqs. (8), (9), (12); errata 15, 16, 19), see :mod:`baselines.common`.
-2. S = (L+B)Σ (eq. (10), erratum 17).
-3. ΔM̂ᵢ(t_k) from the observer state (eqs. (14)-(16) corrected, erratum 22).
+   (eqs. (8), (9), (12); errata E15, E16, 19), see :mod:`baselines.common`.
+2. S = (L+B)Σ (eq. (10), erratum E17).
+3. ΔM̂ᵢ(t_k) from the observer state (eqs. (14)-(16) corrected, erratum E22).
 4. Reaching law w = −Z S − β Φ(S) − α sig^r(S) (eq. (20)) and one of
-   (C) U = −X − ΔM̂ + (L+B)⁻¹w (paper-faithful, centralised, erratum 25),
+   (C) U = −X − ΔM̂ + (L+B)⁻¹w (paper-faithful, centralised, erratum E25),
    (D) uᵢ = −xᵢ − ΔM̂ᵢ − zσᵢ − βΦ(σᵢ) − α sig^r(σᵢ) (decentralised),
    (J) vᵢ[k] = (wᵢ[k] + Σⱼ a_ij vⱼ[k−1])/(dᵢ + bᵢ), uᵢ = −xᵢ − ΔM̂ᵢ + vᵢ[k]
        (neighbours only, one-step-delay Jacobi iteration towards (L+B)⁻¹w).
@@ -42,8 +42,8 @@ from uav_attitude_env.baselines.common import (
     REFERENCE_INERTIA,
     NominalBatch,
     ObserverPolicy,
-    _fntsmc_rows,
     check_gain,
+    fntsmc_rows,
 )
 
 from uav_attitude_env.scenario import NominalModel
@@ -58,12 +58,12 @@ _SWITCHING = {"sgn": 0, "sat": 1}
 
 @dataclass(frozen=True)
 class FNTSMCGains:
-    """Gains at the paper's scale (SPEC §B.9, erratum 31). Validated on construction.
+    """Gains at the paper's scale (docs/spec.md §B.9, erratum E31). Validated on construction.
 
     Attributes:
         k1, k2: sliding-surface gains, 1/s (eq. (8)).
         r: FNTSM power, 0 < r < 1 (surface and reaching law).
-        g: half-width of the C¹ patch of h (erratum 16), dimensionless.
+        g: half-width of the C¹ patch of h (erratum E16), dimensionless.
         z, beta, alpha: reaching-law gains Z (1/s), β (N·m), α; scalar or per axis (3,).
         phi: boundary layer of sat(·/φ), units of S (N·m·s); used when switching = sat.
         n1, n2, n3, nm: observer O1/O2 gains (n₁ 1/s; n₂ = n₃ = 0 gives O1).
@@ -241,7 +241,7 @@ class FNTSMC(ObserverPolicy):
     def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
         """Torques ``(B, N, 3)`` N·m (body frame, unclipped) for observations ``(B, N, 21)``."""
         nb, o = self._checked_obs(obs)
-        _fntsmc_rows(o, nb.Js, nb.nptr, nb.nidx, nb.nw, nb.db, nb.Minv, nb.lim, nb.dt,
+        fntsmc_rows(o, nb.Js, nb.nptr, nb.nidx, nb.nw, nb.db, nb.Minv, nb.lim, nb.dt,
                      self._kin, self._reach, self._phi, self._og, self._lawk, self._okind,
                      self._smode, self._init, self._p1, self._p2, self._v, self._U, self._S,
                      self._Sig, self._DMH)

@@ -1,4 +1,4 @@
-"""Quaternion PD floor (SPEC §B.8), optionally with the NDO of SPEC §B.6.
+"""Quaternion PD floor (docs/spec.md §B.8), optionally with the NDO of docs/spec.md §B.6.
 
 ``uᵢ = −K_p q̃ᵢ − K_d ω̃ᵢ − ΔM̂ᵢ`` with K_p = K_d = 40 (N·m, N·m·s) at the paper's scale
 (J* = 20 I). ΔM̂ ≡ 0 without an observer (``pd``) and the O2 estimate with one
@@ -17,8 +17,8 @@ from uav_attitude_env.baselines.common import (
     REFERENCE_INERTIA,
     NominalBatch,
     ObserverPolicy,
-    _pd_rows,
     check_gain,
+    pd_rows,
 )
 from uav_attitude_env.baselines.fntsmc import FNTSMCGains
 
@@ -76,7 +76,7 @@ class QuaternionPD(ObserverPolicy):
     def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
         """Torques ``(B, N, 3)`` N·m for observations ``(B, N, 21)``."""
         nb, o = self._checked_obs(obs)
-        _pd_rows(o, nb.Js, nb.lim, nb.dt, self._kp, self._kd, self._og, self._okind,
+        pd_rows(o, nb.Js, nb.lim, nb.dt, self._kp, self._kd, self._og, self._okind,
                  self._init, self._p1, self._p2, self._U, self._DMH)
         return self._U.copy()
 

@@ -1,7 +1,7 @@
-"""RFC comparison controllers (SPEC §B.8, erratum 32): the FNTSMC without the NDO.
+"""RFC comparison controllers (docs/spec.md §B.8, erratum E32): the FNTSMC without the NDO.
 
 The paper compares against an "RFC" from its reference [36], which is not in the
-reference list. SPEC substitutes the same FTSM surface and reaching law with ΔM̂ ≡ 0:
+reference list. docs/spec.md §B.8 substitutes the same FTSM surface and reaching law with ΔM̂ ≡ 0:
 
 * **RFC-A**: law (C), paper gains (β = 0.2 N·m).
 * **RFC-B**: law (C), β = 3 N·m ≥ ‖L+B‖∞·ρ with ρ ≈ 0.9 N·m (robust switching gain).

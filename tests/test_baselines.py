@@ -41,7 +41,7 @@ def test_configurations_match_spec_b8():
     for n, law, beta in (("rfc-a", "C", 0.2), ("rfc-b", "C", 3.0), ("rfc-c", "D", 1.0)):
         assert cfg[n]["observer"] is None and cfg[n]["law"] == law
         assert cfg[n]["gains"]["beta"] == [beta] * 3
-    g = cfg["fntsmc"]["gains"]  # paper gains, SPEC §B.9
+    g = cfg["fntsmc"]["gains"]  # paper gains, docs/spec.md §B.9
     assert (g["k1"], g["k2"], g["r"], g["n1"], g["n2"], g["n3"], g["nm"], g["g"]) == (
         1.0, 0.3, 0.6, 20.0, 0.5, 0.5, 0.4, 0.01)
     assert g["z"] == [2.0] * 3 and g["alpha"] == [2.0] * 3
@@ -67,7 +67,7 @@ def test_pd_is_the_closed_form_and_ndo_variant_compensates():
     for a, o in obs.items():
         o = o.astype(np.float64)
         np.testing.assert_allclose(u[a], -40.0 * o[0:3] - 40.0 * o[4:7], rtol=1e-12)
-    # PD alone keeps a disturbance-driven error (SPEC (c): ss 2.2e-2); PD + O2 removes it
+    # PD alone keeps a disturbance-driven error (docs/spec.md (c): ss 2.2e-2); PD + O2 removes it
     t_pd = run_episode("paper2022", make_policy("pd"), seed=0, horizon=25.0)
     t_nd = run_episode("paper2022", make_policy("pd-ndo"), seed=0, horizon=25.0)
 
@@ -82,7 +82,7 @@ def test_pd_is_the_closed_form_and_ndo_variant_compensates():
 
 
 def test_rfc_without_observer_is_less_precise_than_expert():
-    """SPEC (c): RFC-A ss ≈ 3.7e-3 vs FNTSMC ≈ 1e-6 (10 ms), same settling."""
+    """docs/spec.md (c): RFC-A ss ≈ 3.7e-3 vs FNTSMC ≈ 1e-6 (10 ms), same settling."""
     def ss(name):
         t = run_episode("paper2022", make_policy(name), seed=1, horizon=25.0)
         qe = quat.error(t.leader_attitude[:, None], t.attitude)
@@ -156,7 +156,7 @@ def test_benchmark_runs():
 
 
 def test_reproduction_metrics_on_closed_forms():
-    """SPEC (c) metrics on a synthetic trajectory with known answers."""
+    """docs/spec.md (c) metrics on a synthetic trajectory with known answers."""
     from types import SimpleNamespace
 
     from uav_attitude_env.reproduction import metrics
@@ -205,7 +205,7 @@ def test_reproduce_command_writes_table_and_figures(tmp_path):
 
 @pytest.mark.slow
 def test_reproduction_matches_spec_table():
-    """Full-length SPEC (c) rows at 1 ms: times within 2 %, errors within 10x, peak within 2 %."""
+    """Full-length docs/spec.md (c) rows at 1 ms: times within 2 %, errors within 10x, peak within 2 %."""
     from uav_attitude_env.reproduction import SPEC_REFERENCE, run_job, summarise
 
     ctrls = ("fntsmc", "fntsmc-faithful", "rfc-a", "rfc-b")

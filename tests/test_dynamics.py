@@ -1,7 +1,7 @@
 """Numerical oracles for the truth dynamics, the leader kinematics and the disturbance models.
 
 References are independent of the code under test: conservation laws, closed forms, SciPy's
-``solve_ivp`` and SPEC §B.1 / §B.5 formulas written out here.
+``solve_ivp`` and docs/spec.md §B.1 / §B.5 formulas written out here.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ def _params1(model: DisturbanceModel) -> dyn.SinusoidParams:
 
 
 def _spec_paper_d(t):
-    """SPEC §B.1, d_1..d_4 (N·m) at times t: shape (len(t), 4, 3)."""
+    """docs/spec.md §B.1, d_1..d_4 (N·m) at times t: shape (len(t), 4, 3)."""
     t = np.asarray(t, float)[:, None]
     s10, c10 = np.sin(np.pi * t / 10), np.cos(np.pi * t / 10)
     c5 = np.cos(np.pi * t / 5)
@@ -251,7 +251,7 @@ def test_lumped_disturbance_is_d_when_model_is_exact():
 
 
 def test_lumped_disturbance_identity_along_trajectory():
-    """SPEC §B.5: J* ω̃̇ = f + u + ΔM with f = −ω×J*ω + J*[ω̃×(Rω_d) − Rω̇_d], checked by a
+    """docs/spec.md §B.5: J* ω̃̇ = f + u + ΔM with f = −ω×J*ω + J*[ω̃×(Rω_d) − Rω̇_d], checked by a
     central finite difference of ω̃ along the true (J ≠ J*) trajectory, time-varying leader."""
     Js = 20.0 * np.eye(3)
     lead = LeaderReference.paper_time_varying().params()
@@ -281,7 +281,7 @@ def test_lumped_disturbance_identity_along_trajectory():
         d = dyn.disturbance_torque(dist, t)
         dM = dyn.lumped_disturbance(w, u, d, J_FULL, Js)
         worst = max(worst, np.max(np.abs(Js @ dwt - (f + u + dM))))
-        # the paper's eq. (13) misses −ΔJ ω̃̇ (erratum 20): the exact ΔM is not just d
+        # the paper's eq. (13) misses −ΔJ ω̃̇ (erratum E20): the exact ΔM is not just d
         assert np.max(np.abs(dM - d)) > 0.1
         q, w = dyn.follower_step(q, w, u, J_FULL, t, 0.5, 50, dist)
         qd = dyn.leader_step(qd, t, 0.5, 50, lead)

@@ -307,7 +307,7 @@ def test_reset_options_override_and_validation():
         np.testing.assert_allclose(infos[a]["attitude"], Q[i], atol=1e-15)
         np.testing.assert_allclose(infos[a]["angular_velocity"], W[i], atol=0)
         np.testing.assert_allclose(obs[a][0:4], Q[i], atol=1e-7)  # Q_d = identity
-    # the hemisphere is chosen so that Q̃_0 ≥ 0 (SPEC A4): −Q is the same attitude
+    # the hemisphere is chosen so that Q̃_0 ≥ 0 (docs/spec.md §B.2 A4): −Q is the same attitude
     _, infos = env.reset(seed=0, options={"attitude": -Q})
     np.testing.assert_allclose(infos["follower_0"]["attitude"], Q[0], atol=1e-15)
     # only one of the two keys
@@ -516,7 +516,7 @@ def test_render_rgb_array_and_human():
 
 # ====================================================================== infos and rewards
 def _spec_d(t):
-    """SPEC §B.1, d_1..d_4 at time t, (4, 3) N·m."""
+    """docs/spec.md §B.1, d_1..d_4 at time t, (4, 3) N·m."""
     s10, c10 = np.sin(np.pi * t / 10), np.cos(np.pi * t / 10)
     c5, s6, c6 = np.cos(np.pi * t / 5), np.sin(np.pi * t / 6), np.cos(np.pi * t / 6)
     return np.array([[0.5 * s10, -0.6 * c5, 0.8 * s6], [0.5 * c10, -0.6 * c5, -0.8 * s6],
@@ -528,7 +528,7 @@ def test_infos_carry_documented_ground_truth():
     obs, infos = env.reset(seed=0)
     for a in env.agents:
         assert set(infos[a]) == RESET_INFO_KEYS
-    J = 0.5 * (PAPER_INERTIA + np.swapaxes(PAPER_INERTIA, 1, 2))  # erratum 7, independently
+    J = 0.5 * (PAPER_INERTIA + np.swapaxes(PAPER_INERTIA, 1, 2))  # erratum E7, independently
     Js = 20.0 * np.eye(3)
     w = env.family.reward_weights
     lim = env.family.torque_limit
@@ -545,7 +545,7 @@ def test_infos_carry_documented_ground_truth():
             assert inf["t"] == pytest.approx(0.01 * k)
             np.testing.assert_allclose(inf["torque"], acts[a].astype(float) * lim, rtol=1e-15)
             np.testing.assert_allclose(inf["disturbance"], d_ref[i], atol=1e-14)
-            # exact ΔM (SPEC §B.5) at the start of the step, from the pre-step rate
+            # exact ΔM (docs/spec.md §B.5) at the start of the step, from the pre-step rate
             wi, ui = prev_w[i], inf["torque"]
             dM = (Js @ np.linalg.inv(J[i]) - np.eye(3)) @ ui + Js @ np.linalg.inv(J[i]) @ (
                 d_ref[i] - np.cross(wi, J[i] @ wi)) + np.cross(wi, Js @ wi)

@@ -237,7 +237,7 @@ def test_leaderboard_normalisation_and_outputs(results, tmp_path):
 
 
 def test_metrics_reproduce_spec_reference_numbers():
-    """SPEC (c), law C, sat, O2, dt = 1e-2, 30 s, seeds 0-4 (an independent reference
+    """docs/spec.md (c), law C, sat, O2, dt = 1e-2, 30 s, seeds 0-4 (an independent reference
     simulation): ts 4.67 s, peak|u| 39.9 N·m, HF 0.008 N·m, obs RMS 0.0119 N·m; RFC-A:
     ts 4.72 s, ss max‖q̃‖ 3.7e-3."""
     spec = Suite("spec-c", (SuiteEntry("paper", "paper2022", {"horizon": 30.0}, (), range(5)),))

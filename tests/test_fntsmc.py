@@ -2,7 +2,7 @@
 
 References are closed forms (h's C¹ matching, (L+B)⁻¹ by numpy.linalg.solve), physics
 (finite differences of the simulated state against J*ṡ* = x + u + ΔM), the similarity law
-of rigid-body dynamics, and SPEC (c)'s independent reference numbers.
+of rigid-body dynamics, and docs/spec.md (c)'s independent reference numbers.
 """
 
 from __future__ import annotations
@@ -37,14 +37,14 @@ def _settling_time(traj, thr: float = 0.01) -> float:
 
 
 def _np_sigma(obs: np.ndarray, Js: np.ndarray, k1=1.0, k2=0.3, r=0.6, g=0.01) -> np.ndarray:
-    """Independent numpy σᵢ = J*(ω̃ + k₁q̃ + k₂h(q̃)) with h written from SPEC §B.4."""
+    """Independent numpy σᵢ = J*(ω̃ + k₁q̃ + k₂h(q̃)) with h written from docs/spec.md §B.4."""
     q, we = obs[..., 0:3].astype(np.float64), obs[..., 4:7].astype(np.float64)
     d1, d2 = (2 - r) * g ** (r - 1), (r - 1) * g ** (r - 2)
     h = np.where(np.abs(q) > g, np.sign(q) * np.abs(q) ** r, d1 * q + d2 * np.sign(q) * q**2)
     return np.einsum("...ij,...j->...i", Js, we + k1 * q + k2 * h)
 
 
-# ------------------------------------------------------------------------- h (erratum 16)
+# ------------------------------------------------------------------------- h (erratum E16)
 @pytest.mark.parametrize("r,g", [(0.6, 0.01), (0.3, 0.05), (0.8, 0.2)])
 def test_h_is_c1_at_g(r, g):
     eps = 1e-9
@@ -97,7 +97,7 @@ def _fd_residual(dt: float) -> tuple[float, float]:
     out = np.empty((T1, 6))
     from uav_attitude_env import dynamics as dyn
 
-    dyn._sinusoid_rows(np.repeat(p.lamp, T1, 0), np.repeat(p.lfreq, T1, 0),
+    dyn.sinusoid_rows(np.repeat(p.lamp, T1, 0), np.repeat(p.lfreq, T1, 0),
                        np.repeat(p.lphase, T1, 0), np.repeat(p.loffset, T1, 0), traj.t, out, True)
     n = scen.num_followers
     obs64, _ = features(traj.attitude, traj.angular_velocity, traj.leader_attitude,
@@ -114,7 +114,7 @@ def test_x_matches_finite_difference_of_sliding_variable():
     e1, scale = _fd_residual(1e-3)
     e2, _ = _fd_residual(2.5e-4)
     assert scale > 10.0
-    assert e1 < 0.05 and e1 / scale < 2e-3  # SPEC erratum 19: 0.0085 at 1 ms, scale 35
+    assert e1 < 0.05 and e1 / scale < 2e-3  # erratum E19: 0.0085 at 1 ms, scale 35
     assert 2.5 < e1 / e2 < 6.0  # first order in dt (ratio 4 for dt / 4)
 
 
@@ -150,7 +150,7 @@ def test_expert_converges_paper(scen, seed):
     traj = run_episode(scen, FNTSMC(), seed=seed, control_dt=0.01, horizon=12.0)
     assert not traj.terminated
     n = _qerr_norm(traj)
-    # SPEC (c): ts < 5.1 s, then exponential at ~1.8 /s inside |q̃| ≤ g (erratum 28)
+    # docs/spec.md (c): ts < 5.1 s, then exponential at ~1.8 /s inside |q̃| ≤ g (erratum E28)
     assert n[traj.t >= 10.0].max() < 2e-5
     assert _settling_time(traj) < 5.6
 
@@ -165,7 +165,7 @@ def test_expert_converges_randomized(n):
 
 
 def test_observer_tracks_lumped_disturbance():
-    """O2 RMS of ΔM − ΔM̂ after 2 s ≤ 0.02 N·m at 1 ms (SPEC (c): 0.0063; RMS ΔM ≈ 0.47)."""
+    """O2 RMS of ΔM − ΔM̂ after 2 s ≤ 0.02 N·m at 1 ms (docs/spec.md (c): 0.0063; RMS ΔM ≈ 0.47)."""
     traj = run_episode("paper2022", FNTSMC(), seed=0, control_dt=0.001, horizon=6.0)
     e = traj.lumped_disturbance - traj.internals["dM_hat"]
     late = traj.t[:-1] > 2.0
@@ -182,13 +182,13 @@ def test_other_observers_track(obs_kind, bound):
 
 
 def test_settling_time_matches_spec():
-    """Law C, sat, O2, 1 ms: SPEC (c) 5-seed ts = 4.67 s [4.36–5.09], within 2 %."""
+    """Law C, sat, O2, 1 ms: docs/spec.md (c) 5-seed ts = 4.67 s [4.36–5.09], within 2 %."""
     ts = np.array([_settling_time(run_episode("paper2022", FNTSMC(), seed=s, control_dt=0.001,
                                               horizon=7.0)) for s in range(5)])
     assert ts.mean() == pytest.approx(4.67, rel=0.02)
     assert ts.min() == pytest.approx(4.36, rel=0.02)
     assert ts.max() == pytest.approx(5.09, rel=0.02)
-    assert ts[0] == pytest.approx(5.09, rel=0.02)  # seed 0 is SPEC's slowest seed
+    assert ts[0] == pytest.approx(5.09, rel=0.02)  # seed 0 is the reference's slowest seed
 
 
 def test_expert_converges_on_quadrotor_with_time_scale():
@@ -239,7 +239,7 @@ def test_output_does_not_depend_on_truth():
 
 
 def test_observer_uses_clipped_torque():
-    """One O2 Euler step from the same observation: ΔM̂₁ = −n₁dt(f + clip(u₀)) (SPEC §B.6)."""
+    """One O2 Euler step from the same observation: ΔM̂₁ = −n₁dt(f + clip(u₀)) (docs/spec.md §B.6)."""
     env = CoopAttitudeParallelEnv("paper2022", control_dt=0.001, torque_limit=np.full(3, 2.0))
     obs, _ = env.reset(seed=0)
     nom = env.nominal_model

@@ -1,4 +1,4 @@
-"""Communication graph: Laplacian, the paper's ring (SPEC erratum 6), generators, validation."""
+"""Communication graph: Laplacian, the paper's ring (erratum E6), generators, validation."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 
 from uav_attitude_env import graph
 
-# SPEC §B.2: eq. (27) with its transpose applied (erratum 6), B = diag(1, 0, 0, 0) (A1).
+# docs/spec.md §B.2: eq. (27) with its transpose applied (erratum E6), B = diag(1, 0, 0, 0) (A1).
 SPEC_L = np.array([[1, 0, 0, -1], [-1, 1, 0, 0], [0, -1, 1, 0], [0, 0, -1, 1]], float)
 SPEC_B = np.diag([1.0, 0, 0, 0])
 SPEC_EIG = np.array([2.380, 1.219 + 0.914j, 1.219 - 0.914j, 0.181])
@@ -29,7 +29,7 @@ def _check_valid(A, b):
     L = graph.laplacian(A)
     np.testing.assert_allclose(L @ np.ones(n), 0.0, atol=1e-12)
     assert _reachable(A, b).all()
-    # Spanning tree from the leader ⇔ L + B nonsingular M-matrix: Re λ > 0 (SPEC erratum 4)
+    # Spanning tree from the leader ⇔ L + B nonsingular M-matrix: Re λ > 0 (erratum E4)
     assert np.min(np.linalg.eigvals(L + np.diag(b)).real) > 1e-9
     graph.validate_graph(A, b)
     assert graph.unreachable_followers(A, b) == []
@@ -69,7 +69,7 @@ def test_paper_ring_matches_spec_erratum_6():
 def test_jacobi_spectral_radius_of_paper_ring():
     A, b = graph.paper_ring()
     rho = graph.jacobi_spectral_radius(A, b)
-    assert rho == pytest.approx(0.841, abs=5e-4)  # SPEC §B.7 (J)
+    assert rho == pytest.approx(0.841, abs=5e-4)  # docs/spec.md §B.7 (J)
     # independent: ρ((D+B)⁻¹A) with D+B = diag(L+B)
     DB = np.diag(np.diag(SPEC_L + SPEC_B))
     assert rho == pytest.approx(np.max(np.abs(np.linalg.eigvals(np.linalg.solve(DB, A)))),

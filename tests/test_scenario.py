@@ -20,7 +20,7 @@ from uav_attitude_env.scenario import (
 
 NAMES = ["paper2022", "paper2022-tv", "randomized", "quadrotor"]
 
-# SPEC §B.9, seed 0
+# docs/spec.md §B.9, seed 0
 SPEC_Q0 = np.array([
     [0.01381, -0.27370, -0.41415, 0.86797],
     [-0.53489, 0.06356, 0.48869, 0.68632],
@@ -33,7 +33,7 @@ SPEC_W0 = np.array([
     [-0.04006, -0.01546, -0.09434],
     [-0.07514, 0.03412, 0.02944],
 ])
-# SPEC erratum 7: eigenvalues of the symmetrised (28)
+# erratum E7: eigenvalues of the symmetrised (28)
 SPEC_J_EIG = np.array([[18.76, 23.08, 30.15], [21.40, 24.50, 26.09],
                        [19.92, 21.79, 24.29], [24.00, 25.64, 28.36]])
 
@@ -167,12 +167,12 @@ def test_other_validation_errors():
 
 def test_paper2022_values():
     s = make_scenario("paper2022")
-    # erratum 7: symmetrised (28)
+    # erratum E7: symmetrised (28)
     J = 0.5 * (PAPER_INERTIA + np.swapaxes(PAPER_INERTIA, 1, 2))
     np.testing.assert_array_equal(s.inertia, J)
     np.testing.assert_allclose(np.linalg.eigvalsh(s.inertia), SPEC_J_EIG, atol=0.006)
     np.testing.assert_array_equal(s.nominal_inertia, np.broadcast_to(20 * np.eye(3), (4, 3, 3)))
-    # erratum 6 / A1
+    # erratum E6 / A1
     np.testing.assert_array_equal(
         s.laplacian, [[1, 0, 0, -1], [-1, 1, 0, 0], [0, -1, 1, 0], [0, 0, -1, 1]])
     np.testing.assert_array_equal(s.pinning, [1, 0, 0, 0])
@@ -182,7 +182,7 @@ def test_paper2022_values():
     np.testing.assert_array_equal(wdd, 0.0)
     assert s.horizon == 30.0 and s.control_dt == 0.01 and s.num_steps == 3000
     assert s.disturbance.kind == "paper2022"
-    # erratum 13: eig(J* J⁻¹ − I) in [−0.34, +0.066]
+    # erratum E13: eig(J* J⁻¹ − I) in [−0.34, +0.066]
     lam = np.concatenate([np.linalg.eigvals(s.nominal_inertia[i] @ np.linalg.inv(s.inertia[i]))
                           for i in range(4)]).real - 1
     assert lam.min() == pytest.approx(-0.34, abs=0.005)
@@ -210,7 +210,7 @@ def test_seed0_initial_state_matches_spec_table():
     np.testing.assert_allclose(W, SPEC_W0, atol=5e-6)
     np.testing.assert_array_equal(np.round(Q, 5), SPEC_Q0)
     np.testing.assert_array_equal(np.round(W, 5), SPEC_W0)
-    # independent recomputation of SPEC §B.9's generator (scipy for the Euler map)
+    # independent recomputation of docs/spec.md §B.9's generator (scipy for the Euler map)
     from scipy.spatial.transform import Rotation
 
     rng = np.random.default_rng(0)
@@ -238,7 +238,7 @@ def _check_concrete(c: Scenario, family: Scenario):
         J, Js = c.inertia[i], c.nominal_inertia[i]
         np.testing.assert_array_equal(J, J.T)
         assert np.linalg.eigvalsh(J)[0] > 0
-        assert np.linalg.eigvalsh(2 * J - Js)[0] > 0  # 0 < J* < 2J (erratum 13)
+        assert np.linalg.eigvalsh(2 * J - Js)[0] > 0  # 0 < J* < 2J (erratum E13)
         # generalized eigenvalues of (J, J*) lie in [1 − u, 1 + u]
         g = np.linalg.eigvals(np.linalg.solve(Js, J)).real
         assert g.min() >= 1 - u - 1e-9 and g.max() <= 1 + u + 1e-9

@@ -405,7 +405,7 @@ def test_benchmark_numpy_reference_is_the_same_physics():
     bias = rng.normal(size=(M, 3))
     Qn, Wn = numpy_rk4_step(Q, W, U, J, Ji, t, 0.005, 2, amp, freq, ph, bias)
     Qc, Wc = Q.copy(), W.copy()
-    dyn._follower_rk4_rows(Qc, Wc, U, J, Ji, t, 0.005, 2, amp, freq, ph, bias)
+    dyn.follower_rk4_rows(Qc, Wc, U, J, Ji, t, 0.005, 2, amp, freq, ph, bias)
     np.testing.assert_allclose(Qn, Qc, rtol=0, atol=1e-12)
     np.testing.assert_allclose(Wn, Wc, rtol=0, atol=1e-12)
 

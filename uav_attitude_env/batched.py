@@ -59,9 +59,9 @@ from uav_attitude_env.task import (
     DEFAULT_TASK,
     Task,
     TaskContext,
-    _first_nonfinite,
     actions_rows,
     features,
+    first_nonfinite,
     outputs_rows,
     reward_info,
 )
@@ -496,7 +496,7 @@ class BatchedCoopAttitude:
     def _context(self, Q, W, Qd, t, idx, torque, obs) -> TaskContext:
         p = self._params
         lr = np.empty((len(idx), 6))
-        _dyn._sinusoid_rows(p.lamp[idx], p.lfreq[idx], p.lphase[idx], p.loffset[idx], t, lr,
+        _dyn.sinusoid_rows(p.lamp[idx], p.lfreq[idx], p.lphase[idx], p.loffset[idx], t, lr,
                             True)
         return TaskContext(Q, W, Qd, lr[:, :3], lr[:, 3:], p.A[idx], p.b[idx], torque,
                            self._lim[idx], obs)
@@ -509,7 +509,7 @@ class BatchedCoopAttitude:
         if len(idx) == 0:
             return out
         lr = np.empty((len(idx), 6))
-        _dyn._sinusoid_rows(p.lamp[idx], p.lfreq[idx], p.lphase[idx], p.loffset[idx], s.t[idx],
+        _dyn.sinusoid_rows(p.lamp[idx], p.lfreq[idx], p.lphase[idx], p.loffset[idx], s.t[idx],
                             lr, True)
         Q, W = s.Q[idx], s.W[idx]
         sn = self._sensor_noise(idx)
@@ -560,7 +560,7 @@ class BatchedCoopAttitude:
         if a is None or a.shape != (B, N, 3):  # slow path: name the first bad entry
             a = self._diagnose(actions)
         if finite:
-            k = _first_nonfinite(a)
+            k = first_nonfinite(a)
             if k >= 0:
                 e, i = divmod(k // 3, N)
                 raise ValueError(f"actions: {self._where(e, i)}: contains NaN or inf: {a[e, i]}")

@@ -1,6 +1,6 @@
 """The ``benchmark`` command: simulation speed, single env and batched.
 
-``uav-attitude benchmark`` prints (issue 2 §7):
+``uav-attitude benchmark`` prints:
 
 * steps/s and µs/step of the paper scenario through the PettingZoo ParallelEnv API with
   zero actions (4 followers, auto-reset on truncation);
@@ -66,7 +66,7 @@ def time_call(fn: Callable[[], object], seconds: float = 0.5, repeats: int = 3) 
 
 
 # --------------------------------------------------------------------------------------
-# Numpy reference: the same physics as dynamics._follower_rk4_rows, vectorised
+# Numpy reference: the same physics as dynamics.follower_rk4_rows, vectorised
 # --------------------------------------------------------------------------------------
 
 
@@ -176,7 +176,7 @@ def _kernel_call(r: dict[str, NDArray]) -> Callable[[], None]:
     from uav_attitude_env import dynamics as dyn
 
     Q, W = r["Q"].copy(), r["W"].copy()
-    return lambda: dyn._follower_rk4_rows(Q, W, r["U"], r["J"], r["Jinv"], r["t"], r["h"],
+    return lambda: dyn.follower_rk4_rows(Q, W, r["U"], r["J"], r["Jinv"], r["t"], r["h"],
                                           r["nsub"], r["amp"], r["freq"], r["phase"],
                                           r["bias"])
 
@@ -225,7 +225,7 @@ def bench_batch_size(B: int, scenario: str = "paper2022", seconds: float = 0.5,
     _kernel_call(r2)  # warm
     from uav_attitude_env import dynamics as dyn
 
-    dyn._follower_rk4_rows(r2["Q"], r2["W"], r["U"], r["J"], r["Jinv"], r["t"], r["h"],
+    dyn.follower_rk4_rows(r2["Q"], r2["W"], r["U"], r["J"], r["Jinv"], r["t"], r["h"],
                            r["nsub"], r["amp"], r["freq"], r["phase"], r["bias"])
     res["max_diff"] = float(max(np.abs(Qn - r2["Q"]).max(), np.abs(Wn - r2["W"]).max()))
     return res

@@ -25,7 +25,7 @@ __all__ = [
 
 
 @njit(inline="always", cache=True)
-def _sinusoid_axis(amp, freq, phase, t):
+def sinusoid_axis(amp, freq, phase, t):
     s = 0.0
     for k in range(amp.shape[0]):
         s += amp[k] * np.sin(freq[k] * t + phase[k])
@@ -121,7 +121,7 @@ class DisturbanceModel:
         return cls(**d)
 
 
-# The four sets of the paper's Section 4 (SPEC §B.1); cos x = sin(x + π/2).
+# The four sets of the paper's Section 4 (docs/spec.md §B.1); cos x = sin(x + π/2).
 _PAPER_AMP = np.array(
     [[0.5, -0.6, 0.8], [0.5, -0.6, -0.8], [0.5, -0.6, 0.8], [0.5, -0.6, 0.8]]
 )

@@ -1,6 +1,6 @@
 """Rigid-body attitude dynamics of the followers and kinematics of the virtual leader.
 
-Truth model (paper eq. (2), SPEC §B.1), per follower, body-frame rates::
+Truth model (paper eq. (2), docs/spec.md §B.1), per follower, body-frame rates::
 
     Q̇ = ½ T(Q) ω = ½ Q ⊙ [ω; 0]
     J ω̇ = u − ω × (J ω) + d(t)
@@ -9,7 +9,7 @@ The leader follows ``Q̇_d = ½ Q_d ⊙ [ω_d(t); 0]`` with ``ω_d`` in the lead
 
 Integration is classical RK4 with the torque ``u`` held over the control step (zero-order
 hold), the disturbance ``d(t)`` evaluated inside the stages, ``n_substeps`` physics steps
-per control step and the quaternion renormalised after each (SPEC §B.9).
+per control step and the quaternion renormalised after each (docs/spec.md §B.9).
 
 All functions are pure: arrays in, arrays out. Batch dimensions are arbitrary leading axes
 (e.g. ``(B, N, 4)`` for B environments of N followers). Parameters that are the same for
@@ -24,8 +24,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from uav_attitude_env.disturbances import _sinusoid_axis
-from uav_attitude_env.quaternion import _qnormalize
+from uav_attitude_env.disturbances import sinusoid_axis
+from uav_attitude_env.quaternion import qnormalize
 
 __all__ = [
     "SinusoidParams",
@@ -103,11 +103,11 @@ def _rk4_update(x, h, k1, k2, k3, k4):
 @njit(inline="always", cache=True)
 def _eval_sinusoids(amp, freq, phase, offset, t, out):
     for a in range(3):
-        out[a] = offset[a] + _sinusoid_axis(amp[a], freq[a], phase[a], t)
+        out[a] = offset[a] + sinusoid_axis(amp[a], freq[a], phase[a], t)
 
 
 @njit(cache=True)
-def _follower_rk4_rows(Q, W, U, J, Jinv, t0, h, nsub, amp, freq, phase, bias):
+def follower_rk4_rows(Q, W, U, J, Jinv, t0, h, nsub, amp, freq, phase, bias):
     """In-place RK4 of M bodies over ``nsub`` substeps of size ``h`` (s)."""
     M = Q.shape[0]
     k1q = np.empty(4)
@@ -146,12 +146,12 @@ def _follower_rk4_rows(Q, W, U, J, Jinv, t0, h, nsub, amp, freq, phase, bias):
             _rigid_body_rhs(qs, ws, u, Jm, Ji, d, k4q, k4w, tmp)
             _rk4_update(q, h, k1q, k2q, k3q, k4q)
             _rk4_update(w, h, k1w, k2w, k3w, k4w)
-            _qnormalize(q)
+            qnormalize(q)
             t += h
 
 
 @njit(cache=True)
-def _leader_rk4_rows(Q, t0, h, nsub, amp, freq, phase, offset):
+def leader_rk4_rows(Q, t0, h, nsub, amp, freq, phase, offset):
     """In-place RK4 of the leader kinematics with analytic ω_d(t) inside the stages."""
     k1 = np.empty(4)
     k2 = np.empty(4)
@@ -174,12 +174,12 @@ def _leader_rk4_rows(Q, t0, h, nsub, amp, freq, phase, offset):
             _axpy(q, h, k3, qs)
             _kin_rhs(qs, w, k4)
             _rk4_update(q, h, k1, k2, k3, k4)
-            _qnormalize(q)
+            qnormalize(q)
             t += h
 
 
 @njit(cache=True)
-def _sinusoid_rows(amp, freq, phase, offset, t, out, deriv):
+def sinusoid_rows(amp, freq, phase, offset, t, out, deriv):
     """out = y(t); if deriv, also d/dt into out[:, 3:]."""
     for m in range(amp.shape[0]):
         for a in range(3):
@@ -251,7 +251,7 @@ def follower_step(
     # J is already flattened to rows here, so its inverse is too
     Ji = np.linalg.inv(J) if inertia_inv is None else _rows(inertia_inv, lead, (3, 3))
     T0 = _rows(t, lead, ())
-    _follower_rk4_rows(Q, W, U, J, Ji, T0, dt / n_substeps, int(n_substeps),
+    follower_rk4_rows(Q, W, U, J, Ji, T0, dt / n_substeps, int(n_substeps),
                        *_sin_rows(disturbance, lead))
     return Q.reshape(lead + (4,)), W.reshape(lead + (3,))
 
@@ -263,7 +263,7 @@ def leader_step(
     q = np.asarray(attitude, dtype=np.float64)
     lead = q.shape[:-1]
     Q = _rows(q, lead, (4,)).copy()
-    _leader_rk4_rows(Q, _rows(t, lead, ()), dt / n_substeps, int(n_substeps),
+    leader_rk4_rows(Q, _rows(t, lead, ()), dt / n_substeps, int(n_substeps),
                      *_sin_rows(rate, lead))
     return Q.reshape(lead + (4,))
 
@@ -272,7 +272,7 @@ def leader_rates(rate: SinusoidParams, t: ArrayLike) -> tuple[NDArray, NDArray]:
     """``(ω_d(t), ω̇_d(t))`` in the leader frame, rad/s and rad/s², analytic."""
     lead = np.broadcast_shapes(np.shape(rate.offset)[:-1], np.shape(t))
     out = np.empty((int(np.prod(lead)), 6))
-    _sinusoid_rows(*_sin_rows(rate, lead), _rows(t, lead, ()), out, True)
+    sinusoid_rows(*_sin_rows(rate, lead), _rows(t, lead, ()), out, True)
     out = out.reshape(lead + (6,))
     return out[..., :3], out[..., 3:]
 
@@ -281,13 +281,13 @@ def disturbance_torque(disturbance: SinusoidParams, t: ArrayLike) -> NDArray[np.
     """Evaluate the disturbance torque ``d(t)`` (N·m), shape ``(..., 3)``."""
     lead = np.broadcast_shapes(np.shape(disturbance.offset)[:-1], np.shape(t))
     out = np.empty((int(np.prod(lead)), 6))
-    _sinusoid_rows(*_sin_rows(disturbance, lead), _rows(t, lead, ()), out, False)
+    sinusoid_rows(*_sin_rows(disturbance, lead), _rows(t, lead, ()), out, False)
     return out[:, :3].reshape(lead + (3,))
 
 
 @njit(cache=True)
-def _lumped_rows(W, U, D, J, Jinv, Js, out):
-    """ΔM rows (SPEC §B.5); see :func:`lumped_disturbance`."""
+def lumped_rows(W, U, D, J, Jinv, Js, out):
+    """ΔM rows (docs/spec.md §B.5); see :func:`lumped_disturbance`."""
     tmp = np.empty(3)
     acc = np.empty(3)
     for m in range(W.shape[0]):
@@ -319,7 +319,7 @@ def lumped_disturbance(
     inertia: ArrayLike,
     nominal_inertia: ArrayLike,
 ) -> NDArray[np.float64]:
-    """Exact lumped disturbance ``ΔM`` of SPEC §B.5 / erratum 20 (N·m), for logging.
+    """Exact lumped disturbance ``ΔM`` of docs/spec.md §B.5 / erratum E20 (N·m), for logging.
 
     ``ΔM = (J* J⁻¹ − I) u + J* J⁻¹ (d − ω × Jω) + ω × J* ω``, defined by
     ``J* ω̃̇ = f + u + ΔM`` (the paper's eq. (13) misses the ``−ΔJ ω̃̇`` part). It does
@@ -330,7 +330,7 @@ def lumped_disturbance(
                                np.shape(inertia)[:-2], np.shape(nominal_inertia)[:-2])
     J = _rows(inertia, lead, (3, 3))
     out = np.empty((J.shape[0], 3))
-    _lumped_rows(_rows(w, lead, (3,)), _rows(torque, lead, (3,)), _rows(disturbance, lead, (3,)),
+    lumped_rows(_rows(w, lead, (3,)), _rows(torque, lead, (3,)), _rows(disturbance, lead, (3,)),
                  J, np.linalg.inv(J), _rows(nominal_inertia, lead, (3, 3)), out)
     return out.reshape(lead + (3,))
 

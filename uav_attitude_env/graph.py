@@ -1,6 +1,6 @@
 """Directed communication graph of the followers and the leader pinning.
 
-Conventions (SPEC errata 1, 2, 6):
+Conventions (errata E1, 2, 6):
 
 * ``A = [a_ij]``, ``a_ii = 0``, ``a_ij > 0`` ⇔ follower *i* receives from follower *j*.
 * ``L = D − A`` with ``D = diag(Σ_j a_ij)`` the in-degree, so ``L·1 = 0``.
@@ -84,7 +84,7 @@ def validate_graph(adjacency: ArrayLike, pinning: ArrayLike, field: str = "adjac
 
 
 def paper_ring() -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Eq. (27) with its transpose applied and ``b = (1, 0, 0, 0)`` (SPEC erratum 6, A1).
+    """Eq. (27) with its transpose applied and ``b = (1, 0, 0, 0)`` (erratum E6, A1).
 
     ``a_14 = a_21 = a_32 = a_43 = 1`` (1-based): information flows 1→2→3→4→1.
     """

@@ -51,12 +51,12 @@ __all__ = [
 
 #: Default metric parameters (the suite records the values it uses in its hash).
 DEFAULT_PARAMS: dict[str, float] = {
-    "settling_threshold_q": 0.01,  # on ‖q̃‖ (SPEC (c) "ts")
+    "settling_threshold_q": 0.01,  # on ‖q̃‖ (docs/spec.md (c) "ts")
     "settling_threshold_deg": 1.0,  # on θ, deg
-    "steady_state_window": 10.0,  # s (SPEC (c) "ss": 20-30 s of a 30 s run)
-    "chatter_window": 10.0,  # s (SPEC (c) "HF": 20-30 s)
+    "steady_state_window": 10.0,  # s (docs/spec.md (c) "ss": 20-30 s of a 30 s run)
+    "chatter_window": 10.0,  # s (docs/spec.md (c) "HF": 20-30 s)
     "chatter_average": 0.1,  # s, moving-average length
-    "observer_after": 2.0,  # s (SPEC (c) "obs": t > 2 s)
+    "observer_after": 2.0,  # s (docs/spec.md (c) "obs": t > 2 s)
     "success_window": 5.0,  # s
     "success_tolerance_deg": 1.0,  # deg
 }
@@ -195,7 +195,7 @@ def itae(t: ArrayLike, theta: ArrayLike, horizon: float | None = None) -> float:
 def steady_state_error(t: ArrayLike, err: ArrayLike, window: float = 10.0) -> float:
     """Steady-state error: ``max_i max_{t ∈ final window} e_i(t)``, unit of ``err``.
 
-    SPEC (c) "ss" is this with ``e = ‖q̃‖`` over 20–30 s of a 30 s episode.
+    docs/spec.md (c) "ss" is this with ``e = ‖q̃‖`` over 20–30 s of a 30 s episode.
 
     Args:
         t: ``(K,)`` times, s.

@@ -48,7 +48,7 @@ IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 
 
 @njit(inline="always", cache=True)
-def _hamilton(px, py, pz, pw, qx, qy, qz, qw):
+def hamilton(px, py, pz, pw, qx, qy, qz, qw):
     """Eq. (3) on scalars: the components of P ⊙ Q."""
     return (
         pw * qx + qw * px + py * qz - pz * qy,
@@ -59,19 +59,19 @@ def _hamilton(px, py, pz, pw, qx, qy, qz, qw):
 
 
 @njit(inline="always", cache=True)
-def _qmul(p, q, out):
+def qmul(p, q, out):
     """out = p ⊙ q, eq. (3)."""
-    out[0], out[1], out[2], out[3] = _hamilton(p[0], p[1], p[2], p[3], q[0], q[1], q[2], q[3])
+    out[0], out[1], out[2], out[3] = hamilton(p[0], p[1], p[2], p[3], q[0], q[1], q[2], q[3])
 
 
 @njit(inline="always", cache=True)
-def _qconjmul(p, q, out):
-    """out = p* ⊙ q (SPEC erratum 9: the error of q relative to p)."""
-    out[0], out[1], out[2], out[3] = _hamilton(-p[0], -p[1], -p[2], p[3], q[0], q[1], q[2], q[3])
+def qconjmul(p, q, out):
+    """out = p* ⊙ q (erratum E9: the error of q relative to p)."""
+    out[0], out[1], out[2], out[3] = hamilton(-p[0], -p[1], -p[2], p[3], q[0], q[1], q[2], q[3])
 
 
 @njit(inline="always", cache=True)
-def _qrot(q, v, out):
+def qrot(q, v, out):
     """out = R(q) v: inertial-frame vector v expressed in the body frame."""
     x, y, z, w = q[0], q[1], q[2], q[3]
     v0, v1, v2 = v[0], v[1], v[2]
@@ -84,14 +84,14 @@ def _qrot(q, v, out):
 
 
 @njit(inline="always", cache=True)
-def _qnormalize(q):
+def qnormalize(q):
     n = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     for k in range(4):
         q[k] /= n
 
 
 @njit(inline="always", cache=True)
-def _qangle(q):
+def qangle(q):
     """Rotation angle of q in [0, π] (rad), sign-invariant."""
     n = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
     return 2.0 * np.arctan2(n, abs(q[3]))
@@ -103,27 +103,27 @@ def _qangle(q):
 
 
 @njit(cache=True)
-def _mul_rows(p, q, out):
+def mul_rows(p, q, out):
     for k in range(p.shape[0]):
-        _qmul(p[k], q[k], out[k])
+        qmul(p[k], q[k], out[k])
 
 
 @njit(cache=True)
-def _conjmul_rows(p, q, out):
+def conjmul_rows(p, q, out):
     for k in range(p.shape[0]):
-        _qconjmul(p[k], q[k], out[k])
+        qconjmul(p[k], q[k], out[k])
 
 
 @njit(cache=True)
-def _rot_rows(q, v, out):
+def rot_rows(q, v, out):
     for k in range(q.shape[0]):
-        _qrot(q[k], v[k], out[k])
+        qrot(q[k], v[k], out[k])
 
 
 @njit(cache=True)
-def _angle_rows(q, out):
+def angle_rows(q, out):
     for k in range(q.shape[0]):
-        out[k] = _qangle(q[k])
+        out[k] = qangle(q[k])
 
 
 def _as_quat(q: ArrayLike, name: str = "q") -> NDArray[np.float64]:
@@ -151,7 +151,7 @@ def _binary(kernel, a: NDArray, b: NDArray, out_last: int) -> NDArray[np.float64
 
 def multiply(p: ArrayLike, q: ArrayLike) -> NDArray[np.float64]:
     """Hamilton product ``p ⊙ q`` (eq. 3), scalar-last, broadcast over leading dims."""
-    return _binary(_mul_rows, _as_quat(p, "p"), _as_quat(q, "q"), 4)
+    return _binary(mul_rows, _as_quat(p, "p"), _as_quat(q, "q"), 4)
 
 
 def conjugate(q: ArrayLike) -> NDArray[np.float64]:
@@ -171,7 +171,7 @@ def normalize(q: ArrayLike) -> NDArray[np.float64]:
 
 
 def hemisphere(q: ArrayLike) -> NDArray[np.float64]:
-    """Return ``±q`` with scalar part ``q0 ≥ 0`` (SPEC erratum 21 / A4)."""
+    """Return ``±q`` with scalar part ``q0 ≥ 0`` (erratum E21 / A4)."""
     a = _as_quat(q)
     return np.where(a[..., 3:4] < 0.0, -a, a)
 
@@ -212,23 +212,23 @@ def T_matrix(q: ArrayLike) -> NDArray[np.float64]:
 
 def rotate(q: ArrayLike, v: ArrayLike) -> NDArray[np.float64]:
     """``R(Q) v``: an inertial-frame vector expressed in the body frame of ``Q``."""
-    return _binary(_rot_rows, _as_quat(q), _as_vec(v), 3)
+    return _binary(rot_rows, _as_quat(q), _as_vec(v), 3)
 
 
 def error(q_d: ArrayLike, q: ArrayLike) -> NDArray[np.float64]:
-    """Attitude error ``Q̃ = Q_d* ⊙ Q`` (SPEC erratum 9, corrected eq. 4).
+    """Attitude error ``Q̃ = Q_d* ⊙ Q`` (erratum E9, corrected eq. 4).
 
     The body attitude relative to the desired frame; the paper's literal ``Q⁻¹ ⊙ Q_d``
     makes every follower unwind.
     """
-    return _binary(_conjmul_rows, _as_quat(q_d, "q_d"), _as_quat(q, "q"), 4)
+    return _binary(conjmul_rows, _as_quat(q_d, "q_d"), _as_quat(q, "q"), 4)
 
 
 def error_angle(q_d: ArrayLike, q: ArrayLike) -> NDArray[np.float64]:
     """Angle (rad, in [0, π]) of the rotation taking ``Q_d`` to ``Q``."""
     e = error(q_d, q)
     out = np.empty(e.shape[:-1])
-    _angle_rows(e.reshape(-1, 4), out.reshape(-1))
+    angle_rows(e.reshape(-1, 4), out.reshape(-1))
     return out
 
 
@@ -284,7 +284,7 @@ def _axis_quat(axis: int, angle: NDArray) -> NDArray[np.float64]:
 
 
 def from_euler_zyx(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> NDArray[np.float64]:
-    """``Q = Q_z(yaw) ⊙ Q_y(pitch) ⊙ Q_x(roll)`` (rad), flipped so ``q0 ≥ 0`` (SPEC §B.9)."""
+    """``Q = Q_z(yaw) ⊙ Q_y(pitch) ⊙ Q_x(roll)`` (rad), flipped so ``q0 ≥ 0`` (docs/spec.md §B.9)."""
     r, p, y = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in (roll, pitch, yaw)))
     q = multiply(multiply(_axis_quat(2, y), _axis_quat(1, p)), _axis_quat(0, r))
     return hemisphere(q)

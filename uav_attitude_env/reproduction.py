@@ -3,8 +3,8 @@
 Runs the paper scenario (and ``paper2022-tv``) for seeds 0-4 at 1 ms and 10 ms control
 with the expert (sat and faithful sgn) and the comparison controllers, then writes
 
-* ``table.md`` / ``table.json``: the columns of SPEC (c) (mean [min-max] over seeds) and a
-  comparison against SPEC's reference numbers;
+* ``table.md`` / ``table.json``: the columns of docs/spec.md (c) (mean [min-max] over seeds) and a
+  comparison against the reference numbers of docs/spec.md (c);
 * PNG figures equivalent to the paper's Figs 1-6 (seed 0, 1 ms), plus the two figures that
   test the paper's unsupported claims (finite-time NDO; FNTSMC faster than RFC).
 
@@ -43,14 +43,14 @@ from uav_attitude_env.parallel import run_tasks
 __all__ = ["metrics", "run_job", "reproduce", "SPEC_REFERENCE", "DEFAULT_CONTROLLERS",
            "EXTENDED_CONTROLLERS"]
 
-#: controllers the issue requires, and extra rows of SPEC (c)
+#: controllers the issue requires, and extra rows of docs/spec.md (c)
 DEFAULT_CONTROLLERS = ("fntsmc", "fntsmc-faithful", "rfc-a", "rfc-b", "pd")
 EXTENDED_CONTROLLERS = ("fntsmc-d", "fntsmc-j", "fntsmc-o1", "fntsmc-o3", "rfc-c", "pd-ndo")
 #: controllers whose seed-0, 1 ms traces feed the figures
 _TRACED = ("fntsmc", "fntsmc-faithful", "rfc-a", "rfc-b", "pd", "fntsmc-o1", "fntsmc-o3")
 
 _NAN = float("nan")
-#: SPEC section (c) reference numbers, keyed (scenario, controller, control_dt):
+#: The reference numbers of docs/spec.md (c), keyed (scenario, controller, control_dt):
 #: ts, ts2 (s), ss, peak (N·m), hf (N·m), tv (N·m/s), obs_raw, obs_avg (N·m).
 SPEC_REFERENCE: dict[tuple[str, str, float], dict[str, float]] = {
     ("paper2022", "fntsmc-faithful", 0.001): dict(ts=4.67, ts2=4.58, ss=6.1e-7, peak=39.7, hf=0.525,
@@ -252,9 +252,9 @@ def _fmt(v: float, kind: str) -> str:
 
 
 def markdown_table(rows: list[dict[str, Any]]) -> str:
-    """SPEC (c) table (mean [min–max] over seeds) and a comparison with SPEC's numbers."""
-    lines = ["# Reproduction of SPEC (c)", "",
-             "Mean [min–max] over seeds. Columns as in SPEC (c); definitions in "
+    """docs/spec.md (c) table (mean [min–max] over seeds) and a comparison with SPEC's numbers."""
+    lines = ["# Reproduction of docs/spec.md (c)", "",
+             "Mean [min–max] over seeds. Columns as in docs/spec.md (c); definitions in "
              "`uav_attitude_env/reproduction.py`.", ""]
     hdr = ("| scenario | controller | dt s | ts s | ts 2% s | ss max‖q̃‖ | peak \\|u\\| N·m | "
            "HF N·m | TV N·m/s | obs RMS raw / avg | reach ‖S‖<0.01 s |")
@@ -268,10 +268,10 @@ def markdown_table(rows: list[dict[str, Any]]) -> str:
         lines.append(f"| {r['scenario']} | {r['controller']} | {r['dt']:g} | {ts} | {g('ts2', 't')} | "
                      f"{g('ss', 'e')} | {pk} | {g('hf', 'g')} | {g('tv', 'g')} | {obs} | "
                      f"{g('reach', 't')} |")
-    lines += ["", "## Against SPEC (c)", "",
-              "Ratio ours / SPEC for times (target within 2 %), and both values for the rest.", "",
-              "| scenario | controller | dt s | ts ours / SPEC (Δ%) | ts2 ours / SPEC (Δ%) | ss ours / SPEC | "
-              "peak ours / SPEC | HF ours / SPEC | TV ours / SPEC | obs raw ours / SPEC | obs avg ours / SPEC |",
+    lines += ["", "## Against docs/spec.md (c)", "",
+              "Ratio ours / reference for times (target within 2 %), and both values for the rest.", "",
+              "| scenario | controller | dt s | ts ours / ref (Δ%) | ts2 ours / ref (Δ%) | ss ours / ref | "
+              "peak ours / ref | HF ours / ref | TV ours / ref | obs raw ours / ref | obs avg ours / ref |",
               "|" + "---|" * 11]
     for r in rows:
         ref = r.get("spec")
@@ -369,7 +369,7 @@ def make_figures(traces: dict[str, dict[str, np.ndarray]], out: Path, scenario: 
     ax.legend(fontsize=7)
     save(fig, "claim_fntsmc_vs_rfc")
     # Fig. 5: true vs estimated lumped disturbance (sat expert: with sgn, ΔM itself chatters
-    # because it contains u, erratum 20)
+    # because it contains u, erratum E20)
     tr = traces.get("fntsmc") or traces.get("fntsmc-faithful")
     if tr is not None and tr.get("dM_hat") is not None:
         n = tr["dM"].shape[1]

@@ -102,7 +102,7 @@ def _check_spd(J: NDArray, name: str) -> None:
         if asym > 1e-9 * max(1.0, np.max(np.abs(Ji))):
             raise ValueError(
                 f"{name}: follower {i} inertia is not symmetric (max |J - J^T| = {asym:.3g}); "
-                "the paper's (28) must be symmetrised, see SPEC erratum 7"
+                "the paper's (28) must be symmetrised, see erratum E7"
             )
         lam = np.linalg.eigvalsh(Ji)
         if lam[0] <= 0:
@@ -149,7 +149,7 @@ class LeaderReference:
 
     @classmethod
     def paper_time_varying(cls) -> LeaderReference:
-        """``ω_d = 0.1·[sin 0.2t, cos 0.2t, sin 0.1t]`` rad/s (SPEC (c), TV leader)."""
+        """``ω_d = 0.1·[sin 0.2t, cos 0.2t, sin 0.1t]`` rad/s (docs/spec.md (c), TV leader)."""
         return cls(
             "sinusoidal",
             quat.IDENTITY.copy(),
@@ -166,12 +166,12 @@ class LeaderReference:
 
 @dataclass(frozen=True)
 class InitialStateSpec:
-    """Initial-state distribution (SPEC §B.9).
+    """Initial-state distribution (docs/spec.md §B.9).
 
     Per follower, ZYX Euler angles ``rng.uniform(-max_euler_deg, max_euler_deg, 3)`` as
     (roll, pitch, yaw), ``Q = Q_z ⊙ Q_y ⊙ Q_x`` with ``q0 ≥ 0``; then all rates together,
     ``rng.uniform(-max_rate, max_rate, (N, 3))`` rad/s. The hemisphere of each ``Q_i(0)``
-    is then chosen so that ``Q̃_i0(0) ≥ 0`` relative to the leader (SPEC A4, erratum 21).
+    is then chosen so that ``Q̃_i0(0) ≥ 0`` relative to the leader (docs/spec.md §B.2 A4, erratum E21).
     """
 
     max_euler_deg: float = 60.0
@@ -184,7 +184,7 @@ class InitialStateSpec:
             self.max_rate, "initial_state.max_rate", 0.0, MAX_RATE_LIMIT))
 
     def sample(self, rng: np.random.Generator, n: int) -> tuple[NDArray, NDArray]:
-        """Draw ``(Q (n,4), ω (n,3))`` exactly as SPEC §B.9 (seed 0 reproduces its table)."""
+        """Draw ``(Q (n,4), ω (n,3))`` exactly as docs/spec.md §B.9 (seed 0 reproduces its table)."""
         ang = np.empty((n, 3))
         for i in range(n):
             ang[i] = rng.uniform(-self.max_euler_deg, self.max_euler_deg, 3)
@@ -222,7 +222,7 @@ class Randomization:
     Attributes:
         inertia_uncertainty: relative spread ``u`` of the true inertia around the
             nominal: ``J = J*^½ R diag(λ) Rᵀ J*^½`` with ``λ ~ U(1−u, 1+u)`` and a random
-            rotation ``R``. ``u < 0.5`` keeps ``0 < J* < 2J`` (SPEC erratum 13).
+            rotation ``R``. ``u < 0.5`` keeps ``0 < J* < 2J`` (erratum E13).
         edge_prob, pin_prob: extra-edge and extra-pin probabilities of the random
             spanning digraph (:func:`graph.random_spanning_digraph`).
         disturbance_amplitude, disturbance_terms, disturbance_frequency: random
@@ -340,7 +340,7 @@ class Scenario:
             lam = np.linalg.eigvalsh(2.0 * J[i] - Js[i])
             if lam[0] <= 0:
                 raise ValueError(
-                    f"nominal_inertia: follower {i} violates 0 < J* < 2J (SPEC erratum 13); "
+                    f"nominal_inertia: follower {i} violates 0 < J* < 2J (erratum E13); "
                     f"eigenvalues of 2J - J* are {lam}"
                 )
         object.__setattr__(self, "inertia", J)
@@ -495,11 +495,11 @@ PAPER_INERTIA = np.array(
 
 
 def paper2022(num_followers: int = 4, **fields) -> Scenario:
-    """Section 4 of the paper as SPEC corrects it.
+    """Section 4 of the paper as docs/spec.md corrects it.
 
-    J symmetrised (erratum 7), J* = 20 I, L of eq. (27) transposed with B = diag(1,0,0,0)
-    (erratum 6, A1), the paper's disturbances d_1..d_4, Q_d = identity, ω_d = 0, 30 s,
-    ICs of SPEC §B.9. For N ≠ 4 the inertias and disturbances repeat cyclically on the
+    J symmetrised (erratum E7), J* = 20 I, L of eq. (27) transposed with B = diag(1,0,0,0)
+    (erratum E6, A1), the paper's disturbances d_1..d_4, Q_d = identity, ω_d = 0, 30 s,
+    ICs of docs/spec.md §B.9. For N ≠ 4 the inertias and disturbances repeat cyclically on the
     directed ring with follower 0 pinned (identical to the paper's graph for N = 4).
     """
     idx = np.arange(num_followers) % 4

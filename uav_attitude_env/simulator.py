@@ -5,7 +5,7 @@ time step and limits; per-episode inertia, graph, disturbance and leader) into f
 contiguous arrays once per reset. :class:`SimState` is the state value: time, followers'
 attitudes and rates, and the leader attitude. :func:`step` advances the state by one
 control period and returns what the task needs: observations, cost terms, the true
-disturbance and the exact lumped disturbance ``ΔM`` of SPEC §B.5.
+disturbance and the exact lumped disturbance ``ΔM`` of docs/spec.md §B.5.
 
 There is no Python loop over environments or agents: every call is a handful of compiled
 kernels over all ``B·N`` rows.
@@ -20,9 +20,9 @@ from numba import njit
 from numpy.typing import NDArray
 
 from uav_attitude_env import dynamics as _dyn
-from uav_attitude_env.quaternion import _conjmul_rows
+from uav_attitude_env.quaternion import conjmul_rows
 from uav_attitude_env.scenario import Scenario
-from uav_attitude_env.task import DEFAULT_TASK, Task, _features_rows, features
+from uav_attitude_env.task import DEFAULT_TASK, Task, features, features_rows
 
 __all__ = ["EpisodeParams", "SimState", "StepResult", "episode_params", "replace_episodes",
            "initial_state", "step", "step_rows", "step_buffers", "bias_rows", "observe",
@@ -167,7 +167,7 @@ def initial_state(scenarios: list[Scenario], Q0: NDArray, W0: NDArray) -> SimSta
     """State at t = 0 from ``Q0 (B,N,4)``, ``W0 (B,N,3)``.
 
     Each ``Q_i(0)`` is put in the hemisphere with ``Q̃_i0(0) ≥ 0`` relative to ``Q_d(0)``
-    (SPEC A4 / erratum 21); the sign is never flipped afterwards.
+    (docs/spec.md §B.2 A4 / erratum E21); the sign is never flipped afterwards.
     """
     B = len(scenarios)
     Qd = np.stack([s.leader.initial_attitude for s in scenarios]).astype(np.float64)
@@ -175,7 +175,7 @@ def initial_state(scenarios: list[Scenario], Q0: NDArray, W0: NDArray) -> SimSta
     Q /= np.linalg.norm(Q, axis=-1, keepdims=True)
     N = Q.shape[1]
     err = np.empty((B * N, 4))
-    _conjmul_rows(np.repeat(Qd, N, axis=0), Q.reshape(-1, 4), err)
+    conjmul_rows(np.repeat(Qd, N, axis=0), Q.reshape(-1, 4), err)
     flip = err[:, 3].reshape(B, N) < 0
     Q[flip] *= -1.0
     return SimState(np.zeros(B), Q, np.array(W0, dtype=np.float64), Qd, np.zeros(B, np.int64))
@@ -184,7 +184,7 @@ def initial_state(scenarios: list[Scenario], Q0: NDArray, W0: NDArray) -> SimSta
 def leader_rates(p: EpisodeParams, t: NDArray) -> tuple[NDArray, NDArray]:
     """``ω_d(t), ω̇_d(t)`` of each episode, ``(B, 3)`` each, leader frame."""
     out = np.empty((p.B, 6))
-    _dyn._sinusoid_rows(p.lamp, p.lfreq, p.lphase, p.loffset, t, out, True)
+    _dyn.sinusoid_rows(p.lamp, p.lfreq, p.lphase, p.loffset, t, out, True)
     return out[:, :3], out[:, 3:]
 
 
@@ -223,18 +223,18 @@ def step_rows(Q0, W0, Qd0, t, k0, U, bias, J, Jinv, Js, amp, freq, phase, lamp, 
         for i in range(N):
             t_rows[e * N + i] = t[e]
     tmp = np.empty((M, 6))
-    _dyn._sinusoid_rows(amp, freq, phase, bias, t_rows, tmp, False)
+    _dyn.sinusoid_rows(amp, freq, phase, bias, t_rows, tmp, False)
     dr = d.reshape(M, 3)
     for m in range(M):
         for a in range(3):
             dr[m, a] = tmp[m, a]
-    _dyn._lumped_rows(Wr, U, dr, J, Jinv, Js, lumped.reshape(M, 3))
+    _dyn.lumped_rows(Wr, U, dr, J, Jinv, Js, lumped.reshape(M, 3))
     h = dt / nsub
-    _dyn._follower_rk4_rows(Qr, Wr, U, J, Jinv, t_rows, h, nsub, amp, freq, phase, bias)
-    _dyn._leader_rk4_rows(Qd, t, h, nsub, lamp, lfreq, lphase, loffset)
+    _dyn.follower_rk4_rows(Qr, Wr, U, J, Jinv, t_rows, h, nsub, amp, freq, phase, bias)
+    _dyn.leader_rk4_rows(Qd, t, h, nsub, lamp, lfreq, lphase, loffset)
     lr = np.empty((B, 6))
-    _dyn._sinusoid_rows(lamp, lfreq, lphase, loffset, t1, lr, True)
-    _features_rows(Q, W, Qd, lr[:, :3], lr[:, 3:], A, b, obs, cost)
+    _dyn.sinusoid_rows(lamp, lfreq, lphase, loffset, t1, lr, True)
+    features_rows(Q, W, Qd, lr[:, :3], lr[:, 3:], A, b, obs, cost)
 
 
 def step(

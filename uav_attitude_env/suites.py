@@ -247,7 +247,7 @@ class Suite:
 V1_TRAIN_SEEDS = tuple(range(0, 100))
 V1_TEST_SEEDS = tuple(range(100_000, 100_020))
 
-_H = 20.0  # s: the expert settles in ~5 s (SPEC (c)); 20 s leaves a 10 s steady window
+_H = 20.0  # s: the expert settles in ~5 s (docs/spec.md (c)); 20 s leaves a 10 s steady window
 
 
 def _v1_entries() -> list[SuiteEntry]:

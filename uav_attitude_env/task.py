@@ -8,7 +8,7 @@ taken from it), both env forms (spaces, ``infos["reward/<term>"]``), the
 controllers' observation indices, and the manual tables (:func:`markdown_tables`).
 
 **Adding a reward term** is one :class:`RewardTerm` in :data:`DEFAULT_TASK` plus the line
-of :func:`_features_rows` that writes its column (``cost[e, i, _C_<NAME>]``): its weight
+of :func:`features_rows` that writes its column (``cost[e, i, _C_<NAME>]``): its weight
 becomes a field of :class:`RewardWeights` (default ``RewardTerm.weight``), and it appears
 in the reward, the infos and the docs. **Adding an observation entry** is one
 :class:`ObsEntry` plus the kernel line writing ``o[_O_<NAME> + k]``. Without touching the
@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from uav_attitude_env.quaternion import _qangle, _qconjmul, _qrot
+from uav_attitude_env.quaternion import qangle, qconjmul, qrot
 
 __all__ = [
     "ObsEntry",
@@ -375,7 +375,7 @@ def markdown_tables(task: Task = DEFAULT_TASK) -> dict[str, str]:
 
 
 @njit(cache=True, error_model="numpy")
-def _features_rows(Q, W, Qd, wd, wdd, A, b, obs, cost):
+def features_rows(Q, W, Qd, wd, wdd, A, b, obs, cost):
     """Observations ``(B, N, D)`` and the state cost columns of ``cost (B, N, K)``.
 
     Q ``(B,N,4)``, W ``(B,N,3)`` body rates, Qd ``(B,4)``, wd/wdd ``(B,3)`` leader frame,
@@ -389,17 +389,17 @@ def _features_rows(Q, W, Qd, wd, wdd, A, b, obs, cost):
     for e in range(B):
         for i in range(N):
             o = obs[e, i]
-            _qconjmul(Qd[e], Q[e, i], qe)  # eq. (4) corrected (erratum E9)
+            qconjmul(Qd[e], Q[e, i], qe)  # eq. (4) corrected (erratum E9)
             for k in range(4):
                 o[_O_ATT + k] = qe[k]
-            _qrot(qe, wd[e], v)
+            qrot(qe, wd[e], v)
             for k in range(3):
                 o[_O_LRATE + k] = v[k]
                 o[_O_RATE + k] = W[e, i, k] - v[k]
-            _qrot(qe, wdd[e], v)
+            qrot(qe, wdd[e], v)
             for k in range(3):
                 o[_O_LACC + k] = v[k]
-            th = _qangle(qe)
+            th = qangle(qe)
             cost[e, i, _C_ATT] = th * th
             cost[e, i, _C_ABS] = th
             r0, r1, r2 = o[_O_RATE], o[_O_RATE + 1], o[_O_RATE + 2]
@@ -414,13 +414,13 @@ def _features_rows(Q, W, Qd, wd, wdd, A, b, obs, cost):
                 if a == 0.0:
                     continue
                 deg += a
-                _qconjmul(Q[e, j], Q[e, i], qij)
+                qconjmul(Q[e, j], Q[e, i], qij)
                 sgn = 1.0 if qij[3] >= 0.0 else -1.0
-                _qrot(qij, W[e, j], v)
+                qrot(qij, W[e, j], v)
                 for k in range(3):
                     o[_O_NATT + k] += a * sgn * qij[k]
                     o[_O_NRATE + k] += a * (W[e, i, k] - v[k])
-                thij = _qangle(qij)
+                thij = qangle(qij)
                 dis += a * thij * thij
             o[_O_PIN] = b[e, i]
             o[_O_DEG] = deg
@@ -435,12 +435,12 @@ def features(Q, W, Qd, wd, wdd, A, b, task: Task = DEFAULT_TASK):
     B, N = Q.shape[:2]
     obs = np.zeros((B, N, task.obs_dim))
     cost = np.zeros((B, N, len(task.step_terms)))
-    _features_rows(Q, W, Qd, wd, wdd, A, b, obs, cost)
+    features_rows(Q, W, Qd, wd, wdd, A, b, obs, cost)
     return obs, cost
 
 
 @njit(cache=True, error_model="numpy")
-def _first_nonfinite(x):
+def first_nonfinite(x):
     """Flat index of the first NaN/inf entry of ``x``, or -1."""
     flat = x.reshape(-1)
     for k in range(flat.shape[0]):
@@ -450,7 +450,7 @@ def _first_nonfinite(x):
 
 
 @njit(cache=True, error_model="numpy")
-def _scale_clip_rows(raw, lim, normalized, torque, saturated):
+def scale_clip_rows(raw, lim, normalized, torque, saturated):
     """torque = clip(raw·lim or raw, ±lim) per row; saturated[m]: an axis was clipped.
 
     ``raw``/``torque`` ``(M, 3)``, ``lim`` ``(M, 3)`` N·m (the env's per-axis limit).
@@ -479,7 +479,7 @@ def actions_rows(raw, lim, normalized, torque, saturated):
     for k in range(flat.shape[0]):
         if not np.isfinite(flat[k]):
             return k
-    _scale_clip_rows(raw, lim, normalized, torque, saturated)
+    scale_clip_rows(raw, lim, normalized, torque, saturated)
     return -1
 
 

@@ -30,7 +30,7 @@ def _parse_seeds(s: str) -> list[int]:
 
 def register(sub) -> None:
     """Add the ``reproduce`` sub-command."""
-    p = sub.add_parser("reproduce", help="reproduce the corrected paper (SPEC (c)): table + figures")
+    p = sub.add_parser("reproduce", help="reproduce the corrected paper (docs/spec.md (c)): table + figures")
     p.add_argument("scenario", nargs="+", choices=["paper2022", "paper2022-tv"],
                    help="scenario(s) to run")
     p.add_argument("--out", default="out/reproduction")
