@@ -1,12 +1,14 @@
 """Learned agents: SB3 training (centralised, parameter sharing), residual RL on the
-expert, gain tuning, and behaviour cloning.
+expert, gain tuning, behaviour cloning, recipes, and the safe saved-agent format.
 
 This is the only package that imports torch and stable-baselines3, and it does so lazily:
-importing ``agents`` (as the CLI does to register ``train``) loads neither.
+importing it (as the CLI does to register ``train``) loads neither.
 
-* :func:`load_policy` – a saved agent (``DIR``, ``DIR/model.zip`` or a checkpoint) as a
-  :class:`~uav_attitude_env.policy.Policy` outputting torques in N·m.
-* :mod:`agents.train` – :class:`~agents.train.TrainConfig` and :func:`~agents.train.train`.
+* :func:`load_policy` – an exported agent directory as a
+  :class:`~uav_attitude_env.policy.Policy` outputting torques in N·m (no unpickling;
+  ``trust_pickle=True`` for SB3 ``model.zip`` files you made yourself).
+* :mod:`~uav_attitude_env.agents.config` – :class:`TrainConfig` and the recipes.
+* :mod:`~uav_attitude_env.agents.train` – :func:`train`.
 """
 
 from __future__ import annotations
@@ -20,8 +22,8 @@ if TYPE_CHECKING:
 __all__ = ["load_policy"]
 
 
-def load_policy(path: str | Path) -> Policy:
-    """Load a trained agent as a Policy (see :func:`agents.policies.load_policy`)."""
+def load_policy(path: str | Path, trust_pickle: bool = False) -> Policy:
+    """Load a saved agent as a Policy (see :func:`uav_attitude_env.agents.policies.load_policy`)."""
     from uav_attitude_env.agents.policies import load_policy as _load
 
-    return _load(path)
+    return _load(path, trust_pickle=trust_pickle)

@@ -28,16 +28,19 @@ the results page reports it.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from uav_attitude_env.agents.policies import SB3Policy, check_model_spaces, load_model
+from uav_attitude_env.agents.config import write_config
+from uav_attitude_env.agents.envs import make_vec_env_for, scenario_of
+from uav_attitude_env.agents.policies import ActorPolicy, check_model_spaces, load_sb3_model
 from uav_attitude_env.agents.residual import make_expert, sync_applied_torque
+from uav_attitude_env.agents.sb3 import export_model, new_model
 
+from uav_attitude_env.io import write_json
 from uav_attitude_env.policy import Policy
 from uav_attitude_env.task import OBS_DIM
 
@@ -147,43 +150,50 @@ def fit(model: Any, X: NDArray, Y: NDArray, steps: int, start: int, cfg: Any,
     return loss_v
 
 
+class _ModelPredictor:
+    """Deterministic actions of the (training) SB3 model, for the DAgger rollouts."""
+
+    def __init__(self, model: Any) -> None:
+        self.model = model
+
+    def __call__(self, x: NDArray) -> NDArray:
+        a, _ = self.model.predict(np.asarray(x, dtype=np.float32), deterministic=True)
+        return a
+
+
 def _dagger_round(model: Any, cfg: Any, rnd: int) -> tuple[NDArray, NDArray]:
-    from uav_attitude_env.agents.train import _scenario_obj
+    """Roll the learner out on ``bc_episodes`` fresh training seeds (one batch) while the
+    expert labels the visited states."""
+    from uav_attitude_env.rollout import rollout_batched
 
-    from uav_attitude_env.rollout import run_episode
-
-    scen = _scenario_obj(cfg)
+    scen = scenario_of(cfg)
+    lab = DaggerLabeller(ActorPolicy(_ModelPredictor(model), "centralized"),
+                         make_expert(cfg.expert, None, **cfg.expert_kwargs))
+    seeds = [cfg.seed + 1000 * rnd + k for k in range(cfg.bc_episodes)]
+    trajs = rollout_batched(scen, lab, seeds, record=("observations",))
+    labels = np.stack(lab.labels)  # (T, B, N, 3)
     xs, ys = [], []
-    for k in range(cfg.bc_episodes):
-        lab = DaggerLabeller(SB3Policy(model, "centralized"),
-                             make_expert(cfg.expert, None, **cfg.expert_kwargs))
-        tr = run_episode(scen, lab, seed=cfg.seed + 1000 * rnd + k)
+    for b, tr in enumerate(trajs):
         T = tr.num_steps
         xs.append(tr.observations[:T].reshape(T, -1))
-        ys.append(np.stack(lab.labels).reshape(T, -1))
+        ys.append(labels[:T, b].reshape(T, -1))
     return np.concatenate(xs), np.concatenate(ys)
 
 
 def train_bc(cfg: Any, ckpt: Path | None = None, progress: bool = True) -> Any:
     """Behaviour cloning run for ``cfg`` (``mode="bc"``); returns the SB3 model."""
     from stable_baselines3.common.logger import configure
-    from uav_attitude_env.agents.train import (
-        _check_seeds,
-        _new_model,
-        _scenario_obj,
-        _write_config,
-        make_vec_env_for,
-    )
+    from uav_attitude_env.agents.envs import check_train_seeds
 
-    cfg_n = _scenario_obj(cfg).num_followers
+    cfg_n = scenario_of(cfg).num_followers
     venv, odim, adim = make_vec_env_for(cfg)
-    _check_seeds(cfg, cfg.bc_episodes)
+    check_train_seeds(list(range(cfg.seed, cfg.seed + cfg.bc_episodes)))
     what = f"scenario {cfg.scenario!r} in mode 'bc' ({cfg_n} followers)"
     if ckpt is not None:
-        check_model_spaces(load_model(ckpt, cfg.algo), odim, adim, what)
-        model = load_model(ckpt, cfg.algo, env=venv)
+        check_model_spaces(load_sb3_model(ckpt, cfg.algo), odim, adim, what)
+        model = load_sb3_model(ckpt, cfg.algo, env=venv)
     else:
-        model = _new_model(cfg, venv)
+        model = new_model(cfg, venv)
     start = int(model.num_timesteps)
     data = expert_dataset(cfg, progress)
     X, Y = dataset_arrays(data)
@@ -193,7 +203,7 @@ def train_bc(cfg: Any, ckpt: Path | None = None, progress: bool = True) -> Any:
     nval = max(1, len(X) // 10)
     val = (X[-nval:], Y[-nval:])
     X, Y = X[:-nval], Y[:-nval]
-    _write_config(cfg, status="training", started_from=str(ckpt) if ckpt else None,
+    write_config(cfg, status="training", started_from=str(ckpt) if ckpt else None,
                   start_timesteps=start, dataset=str(data), dataset_transitions=int(len(X) + nval))
     logdir = Path(cfg.out) / "logs" / f"from_{start:09d}"
     logger = configure(str(logdir), ["csv", "tensorboard"])
@@ -225,11 +235,13 @@ def train_bc(cfg: Any, ckpt: Path | None = None, progress: bool = True) -> Any:
         bar.close()
     model.num_timesteps = max(int(model.num_timesteps), start)
     model.save(str(Path(cfg.out) / "model.zip"))
-    _write_config(cfg, status="done", started_from=str(ckpt) if ckpt else None,
+    export_model(model, venv, cfg, cfg.out, {"num_timesteps": int(model.num_timesteps)})
+    write_config(cfg, status="done", started_from=str(ckpt) if ckpt else None,
                   start_timesteps=start, num_timesteps=int(model.num_timesteps),
                   wall_time_s=time.time() - t0, dataset=str(data),
                   dataset_transitions=int(len(X) + nval), final_loss=loss)
     venv.close()
-    (Path(cfg.out) / "bc_summary.json").write_text(json.dumps(
-        {"final_train_loss": loss, "transitions": int(len(X) + nval), "obs_dim": OBS_DIM * cfg_n}))
+    write_json(Path(cfg.out) / "bc_summary.json",
+               {"final_train_loss": loss, "transitions": int(len(X) + nval),
+                "obs_dim": OBS_DIM * cfg_n})
     return model

@@ -1,62 +1,87 @@
 """``uav-attitude train``: train an RL, residual-RL, gain-tuning or BC agent.
 
-Registration only imports argparse; torch and SB3 are imported by the handler.
+Registration only imports argparse; torch and SB3 are imported by the handler. Every
+argument is validated before training starts; user errors are one-line messages (exit 2).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 from typing import Any
+
+from uav_attitude_env.cli.args import (
+    existing_path,
+    fail,
+    finite_float,
+    guard,
+    int_list,
+    int_range,
+    json_object,
+    positive_float,
+    writable_dir,
+)
 
 __all__ = ["register"]
 
+PROG = "uav-attitude train"
 _ALGOS = ("ppo", "sac", "td3")
 _MODES = ("centralized", "shared", "residual", "gains", "bc")
 
-
-def _json_arg(text: str) -> dict[str, Any]:
-    try:
-        v = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise argparse.ArgumentTypeError(f"not valid JSON: {e}") from None
-    if not isinstance(v, dict):
-        raise argparse.ArgumentTypeError("expected a JSON object")
-    return v
+#: flag → TrainConfig field, for the flags that map one to one (None = not given)
+_FIELDS = ("algo", "mode", "scenario", "timesteps", "seed", "n_envs", "layout",
+           "residual_scale", "residual_penalty", "residual_gate", "gain_bounds", "expert",
+           "checkpoint_freq", "bc_episodes", "dataset", "dagger_rounds", "policy_id",
+           "frame_stack", "select_every", "log_std_init")
 
 
-def _cli(args: argparse.Namespace) -> int:
-    from uav_attitude_env.agents.train import TrainConfig, train
+def _config(args: argparse.Namespace):
+    from uav_attitude_env.agents.config import TrainConfig, recipe
 
+    kw: dict[str, Any] = {f: getattr(args, f) for f in _FIELDS if getattr(args, f) is not None}
     overrides = dict(args.overrides or {})
     if args.horizon is not None:
         overrides["horizon"] = args.horizon
     if args.num_followers is not None:
         overrides["num_followers"] = args.num_followers
-    kw: dict[str, Any] = dict(
-        algo=args.algo, mode=args.mode, scenario=args.scenario, scenario_overrides=overrides,
-        timesteps=args.timesteps, out=args.out, seed=args.seed, n_envs=args.n_envs,
-        layout=args.layout, residual_scale=args.residual_scale,
-        residual_penalty=args.residual_penalty, residual_gate=args.residual_gate,
-        expert=args.expert,
-        algo_kwargs=dict(args.algo_kwargs or {}), checkpoint_freq=args.checkpoint_freq,
-        bc_episodes=args.bc_episodes, dataset=args.dataset, dagger_rounds=args.dagger_rounds,
-        policy_id=args.policy_id,
-    )
+    if overrides:
+        kw["scenario_overrides"] = overrides
+    if args.algo_kwargs:
+        kw["algo_kwargs"] = args.algo_kwargs
     if args.net_arch:
-        kw["net_arch"] = [int(x) for x in args.net_arch.split(",")]
-    if args.gain_bounds:
-        kw["gain_bounds"] = args.gain_bounds
-    try:
-        cfg = TrainConfig(**kw)
-        model = train(cfg, resume=args.resume, progress=not args.no_progress,
-                      overwrite=args.overwrite)
-    except (ValueError, FileNotFoundError, FileExistsError) as e:
-        print(f"uav-attitude train: error: {e}", file=sys.stderr)
-        return 2
-    print(f"trained {cfg.algo}/{cfg.mode} for {int(model.num_timesteps)} steps -> "
-          f"{cfg.out}/model.zip (config {cfg.out}/config.json)")
+        kw["net_arch"] = args.net_arch
+    if args.normalize:
+        kw["normalize_obs"] = True
+    kw["out"] = str(args.out)
+    if args.recipe:
+        return recipe(args.recipe, **kw)
+    return TrainConfig(**kw)
+
+
+def _cli(args: argparse.Namespace) -> int:
+    if args.list_recipes:
+        from uav_attitude_env.agents.config import load_recipes
+
+        for name, r in load_recipes().items():
+            print(f"{name:32s} {r['algo']}/{r['mode']} on {r['scenario']}, "
+                  f"{r['timesteps']:,} steps")
+        return 0
+    if args.out is None:
+        fail(PROG, "the following arguments are required: --out")
+    if args.dataset is not None:
+        existing_path(PROG, args.dataset, "--dataset", "dir")
+    if args.resume not in (None, "latest"):
+        existing_path(PROG, args.resume, "--resume", "file")
+    writable_dir(PROG, args.out)
+    cfg = _config(args)  # validated (ValueError → one line via guard)
+    from uav_attitude_env.scenario import make_scenario
+
+    make_scenario(cfg.scenario, **cfg.scenario_overrides)  # the scenario must build
+    from uav_attitude_env.agents.train import train
+
+    model = train(cfg, resume=args.resume, progress=not args.no_progress,
+                  overwrite=args.overwrite)
+    print(f"trained {cfg.algo}/{cfg.mode} for {int(model.num_timesteps)} steps -> {cfg.out} "
+          f"(agent.json + policy.pt; evaluate with 'uav-attitude evaluate {cfg.out}')")
     return 0
 
 
@@ -64,41 +89,52 @@ def register(sub: Any) -> None:
     """Add the ``train`` sub-command."""
     p = sub.add_parser(
         "train", help="train an RL / residual / gain-tuning / BC agent",
-        description="Train an agent with stable-baselines3 (or behaviour cloning). Writes "
-                    "OUT/model.zip, OUT/config.json, OUT/checkpoints/, OUT/logs/ (CSV + TensorBoard).")
-    p.add_argument("--algo", choices=_ALGOS, default="ppo")
-    p.add_argument("--mode", choices=_MODES, default="centralized")
-    p.add_argument("--scenario", default="paper2022")
-    p.add_argument("--timesteps", type=int, default=100_000,
+        description="Train an agent with stable-baselines3 (or behaviour cloning), from a "
+                    "recipe (--recipe, see --list-recipes) or from flags; flags override the "
+                    "recipe. Writes OUT/agent.json + OUT/policy.pt (the agent), OUT/config.json, "
+                    "OUT/best/ (model selection on train seeds), OUT/checkpoints/, OUT/logs/.")
+    p.add_argument("--recipe", default=None, help="start from this recipe (agents/recipes.toml)")
+    p.add_argument("--list-recipes", action="store_true", help="list the recipes and exit")
+    p.add_argument("--algo", choices=_ALGOS, default=None)
+    p.add_argument("--mode", choices=_MODES, default=None)
+    p.add_argument("--scenario", default=None)
+    p.add_argument("--timesteps", type=int_range(1, 10**10), default=None,
                    help="total training steps (slot steps; gradient steps for bc)")
-    p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--n-envs", type=int, default=4, help="env copies")
+    p.add_argument("--out", default=None, help="output directory (required)")
+    p.add_argument("--seed", type=int_range(0, 2**31 - 1), default=None)
+    p.add_argument("--n-envs", type=int_range(1, 4096), default=None, help="env copies")
     p.add_argument("--layout", choices=("centralized", "shared"), default=None,
                    help="residual mode only (default shared)")
-    p.add_argument("--residual-scale", type=float, default=0.1,
+    p.add_argument("--residual-scale", type=positive_float, default=None,
                    help="residual authority, fraction of the torque limit")
-    p.add_argument("--residual-penalty", type=float, default=0.0,
+    p.add_argument("--residual-penalty", type=finite_float, default=None,
                    help="training cost weight on the residual magnitude, w·dt·|a|^2")
-    p.add_argument("--residual-gate", type=float, default=None,
+    p.add_argument("--residual-gate", type=positive_float, default=None,
                    help="fade the residual out near the target: tanh((|q~|+|w~|)/EPS)")
-    p.add_argument("--gain-bounds", type=_json_arg, default=None,
+    p.add_argument("--gain-bounds", type=json_object, default=None,
                    help='gain mode: JSON {gain: ratio}, e.g. \'{"k1": 3, "beta": 2}\'')
-    p.add_argument("--expert", default="fntsmc", help="expert baseline (residual, gains, bc)")
-    p.add_argument("--horizon", type=float, default=None, help="episode horizon override, s")
-    p.add_argument("--num-followers", type=int, default=None)
-    p.add_argument("--overrides", type=_json_arg, default=None, help="JSON scenario overrides")
-    p.add_argument("--algo-kwargs", type=_json_arg, default=None,
+    p.add_argument("--expert", default=None, help="expert policy (residual, gains, bc)")
+    p.add_argument("--horizon", type=positive_float, default=None,
+                   help="training episode horizon override, s")
+    p.add_argument("--num-followers", type=int_range(1, 1024), default=None)
+    p.add_argument("--overrides", type=json_object, default=None, help="JSON scenario overrides")
+    p.add_argument("--algo-kwargs", type=json_object, default=None,
                    help='JSON SB3 arguments, e.g. \'{"n_steps": 512}\'')
-    p.add_argument("--net-arch", default=None, help="hidden sizes, e.g. 64,64")
-    p.add_argument("--checkpoint-freq", type=int, default=50_000)
-    p.add_argument("--bc-episodes", type=int, default=20)
+    p.add_argument("--net-arch", type=int_list(1, 4096), default=None, help="hidden sizes, e.g. 64,64")
+    p.add_argument("--log-std-init", type=finite_float, default=None)
+    p.add_argument("--frame-stack", type=int_range(1, 64), default=None,
+                   help="observations stacked per input (memory)")
+    p.add_argument("--normalize", action="store_true", help="VecNormalize observations")
+    p.add_argument("--select-every", type=int_range(0), default=None,
+                   help="model selection on train seeds every N steps (0: off)")
+    p.add_argument("--checkpoint-freq", type=int_range(1), default=None)
+    p.add_argument("--bc-episodes", type=int_range(1, 100_000), default=None)
     p.add_argument("--dataset", default=None, help="bc: native expert dataset directory")
-    p.add_argument("--dagger-rounds", type=int, default=0)
+    p.add_argument("--dagger-rounds", type=int_range(0, 1000), default=None)
     p.add_argument("--policy-id", default=None)
     p.add_argument("--resume", nargs="?", const="latest", default=None,
                    help="continue from OUT's latest checkpoint, or from the given one")
     p.add_argument("--overwrite", action="store_true",
                    help="replace an earlier run in OUT (default: refuse)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cli)
+    p.set_defaults(func=guard(PROG, _cli))

@@ -1,39 +1,55 @@
-"""Stable-Baselines3 models as :class:`~uav_attitude_env.policy.Policy` objects.
+"""Saved agents as :class:`~uav_attitude_env.policy.Policy` objects.
 
-A trained agent is a directory ``DIR`` with ``DIR/model.zip`` (the SB3 model) and
-``DIR/config.json`` (the :class:`~agents.train.TrainConfig` that produced it). Checkpoints
-``DIR/checkpoints/model_<steps>_steps.zip`` share the same ``config.json``.
-:func:`load_policy` turns any of these paths into a :class:`Policy` that outputs torques
-in N·m, so the evaluation suite scores a learned agent exactly like a baseline.
+:func:`load_policy` turns an exported agent directory (``agent.json`` + ``policy.pt``, the
+format of :mod:`uav_attitude_env.agents.actor`, read without unpickling anything) into a
+Policy that outputs torques in N·m, so the evaluation suite scores a learned agent exactly
+like a baseline. It is this package's ``uav_attitude_env.agent_loaders`` entry point.
+
+**Trust model.** Exported agents are data: loading one runs no code from the file, so
+``uav-attitude evaluate`` can score agent files from anyone. A stable-baselines3
+``model.zip`` holds pickles (SB3 stores cloudpickled objects in it): unpickling runs
+whatever the file says, so it is loaded only with ``trust_pickle=True`` (the CLI's
+``--trust-pickle``), for files you made yourself; it is then converted to the same actor.
+Training resume reads the checkpoints the run itself wrote.
 
 Layouts:
 
-* ``centralized`` – one model sees the followers' observations concatenated
-  (``21·N``) and outputs all actions (``3·N``); tied to the N it was trained with.
-* ``shared`` – one model is applied to every follower's own observation (``21``) and
+* ``centralized`` – one network sees the followers' observations concatenated (``D·N``)
+  and outputs all actions (``3·N``); tied to the N it was trained with.
+* ``shared`` – one network is applied to every follower's own observation (``D``) and
   outputs that follower's action (``3``), parameter sharing; works for any N.
 
-Actions are normalised (``[−1, 1]`` per axis) and converted to torques with the nominal
-torque limit, ``u = a ⊙ u_max``. Residual and gain-tuning agents wrap the expert
-(:class:`~agents.residual.ResidualPolicy`, :class:`~agents.gains.GainPolicy`).
+Actions are normalised (``[−1, 1]`` per axis) and become torques with the nominal torque
+limit, ``u = a ⊙ u_max``. Residual and gain-tuning agents wrap the expert
+(:class:`~uav_attitude_env.agents.residual.ResidualPolicy`,
+:class:`~uav_attitude_env.agents.gains.GainPolicy`).
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from uav_attitude_env.agents.actor import (
+    AGENT_FILE,
+    ActorPredictor,
+    AgentFileError,
+    Predictor,
+    actor_from_sb3,
+    as_predictor,
+    make_mlp_actor,
+    read_agent,
+)
 
 from uav_attitude_env.policy import Policy
 from uav_attitude_env.registry import UnrecognizedAgent
 from uav_attitude_env.scenario import NominalModel
 from uav_attitude_env.task import OBS_DIM
 
-__all__ = ["SB3Policy", "check_model_spaces", "resolve_agent_path", "load_model", "load_policy",
-           "ALGO_NAMES", "algo_class"]
+__all__ = ["ActorPolicy", "load_policy", "policy_from_description", "ALGO_NAMES",
+           "algo_class", "check_model_spaces", "load_sb3_model"]
 
 #: algorithm names accepted by training and loading
 ALGO_NAMES = ("ppo", "sac", "td3")
@@ -58,145 +74,155 @@ def check_model_spaces(model: Any, obs_dim: int, act_dim: int, what: str) -> Non
             f"expected observation ({obs_dim},) and action ({act_dim},)")
 
 
-class SB3Policy(Policy):
-    """Direct (non-residual) SB3 policy; actions × nominal torque limit = torques (N·m).
+class ActorPolicy(Policy):
+    """A learned actor acting directly (modes ``centralized``, ``shared``, ``bc``).
 
     Args:
-        model: a stable-baselines3 model (``predict`` with ``deterministic=True`` is used).
+        predictor: model inputs → normalised actions in [−1, 1].
         layout: ``"centralized"`` or ``"shared"`` (module docstring).
         policy_id: leaderboard name.
-        config: configuration recorded by :meth:`config` (the training config).
+        config: configuration recorded by :meth:`config` (the agent description).
     """
 
-    def __init__(self, model: Any, layout: str = "centralized", policy_id: str = "sb3",
-                 config: dict[str, Any] | None = None, nominal: NominalModel | None = None) -> None:
+    def __init__(self, predictor: Predictor, layout: str = "centralized",
+                 policy_id: str = "agent", config: dict[str, Any] | None = None,
+                 nominal: NominalModel | None = None) -> None:
         super().__init__(nominal)
         if layout not in ("centralized", "shared"):
             raise ValueError(f"layout: {layout!r} not in ['centralized', 'shared']")
-        self.model = model
+        self.predictor = as_predictor(predictor)
         self.layout = layout
         self.policy_id = policy_id
         self._config = dict(config or {})
-        if layout == "shared":
-            check_model_spaces(model, OBS_DIM, 3, "a shared (per-follower) policy")
+
+    def _rows(self, B: int, N: int) -> int:
+        return B * N if self.layout == "shared" else B
 
     def reset_batch(self, nominals, seeds=None) -> None:
         nominals = list(nominals)
-        n = nominals[0].num_followers
-        if self.layout == "centralized":
-            check_model_spaces(self.model, OBS_DIM * n, 3 * n,
-                               f"a scenario with {n} followers (centralized layout)")
+        self._N = nominals[0].num_followers
+        want = OBS_DIM if self.layout == "shared" else OBS_DIM * self._N
+        if isinstance(self.predictor, ActorPredictor) and self.predictor.width != want:
+            raise ValueError(f"model spaces do not match a scenario with {self._N} followers "
+                             f"({self.layout} layout): the actor takes {self.predictor.width} "
+                             f"inputs per frame, the scenario gives {want}")
         self._lim = np.stack([np.asarray(m.torque_limit, dtype=np.float64)
                               for m in nominals])[:, None, :]
+        self.predictor.reset(self._rows(len(nominals), self._N))
 
     def reset_envs(self, mask, nominals=None, seeds=None) -> None:
+        idx = np.flatnonzero(np.asarray(mask, dtype=bool))
         if nominals is not None:
-            for k, b in enumerate(np.flatnonzero(np.asarray(mask, dtype=bool))):
+            for k, b in enumerate(idx):
                 self._lim[b, 0] = np.asarray(list(nominals)[k].torque_limit, dtype=np.float64)
-
-    def predict_normalized(self, x: NDArray) -> NDArray[np.float64]:
-        """Deterministic normalised actions in [−1, 1] for model inputs ``x``."""
-        a, _ = self.model.predict(np.asarray(x, dtype=np.float32), deterministic=True)
-        return np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
+        rows = (idx[:, None] * self._N + np.arange(self._N)).ravel() if self.layout == "shared" \
+            else idx
+        self.predictor.reset_rows(rows)
 
     def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
         obs = np.asarray(obs, dtype=np.float32)
         B, N = obs.shape[:2]
-        if self.layout == "centralized":
-            check_model_spaces(self.model, OBS_DIM * N, 3 * N,
-                               f"observations of {N} followers (centralized layout)")
-            a = self.predict_normalized(obs.reshape(B, -1))
-        else:
-            a = self.predict_normalized(obs.reshape(B * N, -1))
+        x = obs.reshape(B * N, -1) if self.layout == "shared" else obs.reshape(B, -1)
+        a = np.clip(np.asarray(self.predictor(x), dtype=np.float64), -1.0, 1.0)
+        if a.size != B * N * 3:
+            raise ValueError(f"{self.policy_id}: the model outputs {a.shape[-1]} actions per "
+                             f"row, expected {3 if self.layout == 'shared' else 3 * N} "
+                             f"({self.layout} layout, {N} followers)")
         return a.reshape(B, N, 3) * self._lim
 
     def config(self) -> dict[str, Any]:
         return {"policy": self.policy_id, "layout": self.layout, **self._config}
 
 
-def resolve_agent_path(path: str | Path) -> tuple[Path, Path]:
-    """``(model.zip, config.json)`` of an agent directory, model file or checkpoint file.
+def policy_from_description(meta: dict[str, Any], predictor: Predictor) -> Policy:
+    """The Policy an agent description asks for, around its predictor."""
+    mode, layout, pid = meta["mode"], meta["layout"], meta["policy_id"]
+    width = predictor.width if isinstance(predictor, ActorPredictor) else None
+    if mode in ("centralized", "shared", "bc"):
+        if layout == "shared" and width not in (None, OBS_DIM):
+            raise AgentFileError(f"agent {pid!r}: a shared policy needs {OBS_DIM} inputs per "
+                                 f"frame, the actor has {width}")
+        return ActorPolicy(predictor, layout, pid, meta)
+    from uav_attitude_env.agents.residual import make_expert
 
-    Raises:
-        UnrecognizedAgent: (a ``ValueError``) naming the missing file.
-    """
-    p = Path(path)
-    if p.is_dir():
-        model, cfg = p / "model.zip", p / "config.json"
-    else:
-        model = p if p.suffix == ".zip" else p.with_suffix(".zip")
-        cfg = model.parent / "config.json"
-        if not cfg.exists() and model.parent.name == "checkpoints":
-            cfg = model.parent.parent / "config.json"
-    if not model.exists():
-        raise UnrecognizedAgent(f"no agent model at {model}")
-    if not cfg.exists():
-        raise UnrecognizedAgent(f"no agent config {cfg} (saved beside model.zip by "
-                                "'uav-attitude train')")
-    return model, cfg
+    expert = make_expert(str(meta.get("expert", "fntsmc")), None, **dict(meta.get("expert_kwargs") or {}))
+    if mode == "residual":
+        from uav_attitude_env.agents.residual import EXPERT_FEATURES, ResidualPolicy
+
+        if layout == "shared" and width not in (None, OBS_DIM + EXPERT_FEATURES):
+            raise AgentFileError(f"agent {pid!r}: a shared residual policy needs "
+                                 f"{OBS_DIM + EXPERT_FEATURES} inputs, the actor has {width}")
+        return ResidualPolicy(expert, predictor, float(meta["residual_scale"]), layout, pid, meta,
+                              gate=meta.get("residual_gate"))
+    from uav_attitude_env.agents.gains import GainPolicy
+
+    return GainPolicy(expert, predictor, meta.get("gain_bounds"), pid, meta)
 
 
-def load_model(model_path: str | Path, algo: str, env: Any = None) -> Any:
-    """Load an SB3 model on the CPU (optionally attached to ``env``)."""
+def load_sb3_model(model_path: str | Path, algo: str, env: Any = None) -> Any:
+    """Load an SB3 model on the CPU (unpickles: trusted files only)."""
     import torch
 
     torch.set_num_threads(1)
     return algo_class(algo).load(str(model_path), env=env, device="cpu")
 
 
-def _predictor(model: Any, what: str):
-    """``x -> deterministic action`` with a shape check that names the mismatch."""
-    shape = tuple(model.observation_space.shape)
+def _trusted_sb3(model_path: Path) -> Policy:
+    """A trusted SB3 ``model.zip`` with its run's ``config.json`` as a Policy."""
+    from uav_attitude_env.agents.config import TrainConfig, description_of
 
-    def predict(x: NDArray) -> NDArray:
-        x = np.asarray(x, dtype=np.float32)
-        if x.shape[-len(shape):] != shape:
-            raise ValueError(f"model spaces do not match {what}: model expects observations "
-                             f"{shape}, got {x.shape} (trained for another number of followers?)")
-        a, _ = model.predict(x, deterministic=True)
-        return a
+    from uav_attitude_env.io import read_json
 
-    return predict
+    cfg_path = model_path.parent / "config.json"
+    if not cfg_path.exists() and model_path.parent.name == "checkpoints":
+        cfg_path = model_path.parent.parent / "config.json"
+    if not cfg_path.exists():
+        raise UnrecognizedAgent(f"no config.json beside {model_path}")
+    raw = read_json(cfg_path)
+    cfg = TrainConfig.from_dict({k: v for k, v in raw.items()
+                                 if k in TrainConfig.field_names()})
+    model = load_sb3_model(model_path, cfg.algo)
+    actor_spec, tensors = actor_from_sb3(model)
+    actor = make_mlp_actor(actor_spec["sizes"], actor_spec["activation"], actor_spec["output"])
+    actor.load_state_dict(tensors)
+    actor.eval()
+    norm = None
+    vn = model_path.parent / "vecnormalize.json"
+    if cfg.normalize_obs and vn.exists():
+        d = read_json(vn)
+        norm = {"mean": np.asarray(d["obs_mean"]), "var": np.asarray(d["obs_var"]),
+                "clip": float(d["clip_obs"]), "epsilon": float(d["epsilon"])}
+    meta = description_of(cfg)
+    return policy_from_description(meta, ActorPredictor(actor, norm, cfg.frame_stack))
 
 
-def load_policy(path: str | Path) -> Policy:
-    """A saved agent (``DIR``, ``DIR/model.zip`` or a checkpoint) as a :class:`Policy`.
+def load_policy(path: str | Path, trust_pickle: bool = False) -> Policy:
+    """A saved agent as a :class:`Policy` (torques in N·m).
 
-    The saved ``config.json`` says how the model's actions become torques: ``mode``
-    ``centralized``/``shared``/``bc`` → :class:`SB3Policy`; ``residual`` →
-    :class:`~agents.residual.ResidualPolicy` around the saved expert; ``gains`` →
-    :class:`~agents.gains.GainPolicy`. The returned policy outputs torques in N·m.
+    Args:
+        path: an exported agent directory (or its ``agent.json``), or — only with
+            ``trust_pickle`` — an SB3 ``model.zip`` / run directory / checkpoint.
+        trust_pickle: allow unpickling an SB3 ``model.zip`` (runs code from the file).
 
     Raises:
-        UnrecognizedAgent: the model or its config is missing (a ``ValueError``).
-        ValueError: the config is malformed or names an unknown mode/algo.
+        UnrecognizedAgent: not an agent (a ``ValueError``; the registry tries the next
+            loader).
+        AgentFileError: a malformed or unsafe agent file, naming the field.
+        ValueError: an SB3 pickle without ``trust_pickle``, naming the reason.
     """
-    model_path, cfg_path = resolve_agent_path(path)
-    try:
-        cfg = json.loads(cfg_path.read_text())
-    except json.JSONDecodeError as e:
-        raise ValueError(f"agent config {cfg_path}: not valid JSON ({e})") from None
-    for key in ("mode", "algo"):
-        if key not in cfg:
-            raise ValueError(f"agent config {cfg_path}: missing key {key!r}")
-    mode, algo = cfg["mode"], cfg["algo"]
-    model = load_model(model_path, algo)
-    pid = cfg.get("policy_id") or f"{algo}-{mode}"
-    layout = cfg.get("layout", "centralized")
-    if mode in ("centralized", "shared", "bc"):
-        return SB3Policy(model, layout, pid, cfg)
-    if mode == "residual":
-        from uav_attitude_env.agents.residual import EXPERT_FEATURES, ResidualPolicy, make_expert
-
-        if layout == "shared":
-            check_model_spaces(model, OBS_DIM + EXPERT_FEATURES, 3, "a shared residual policy")
-        predictor = _predictor(model, f"residual ({layout}) inputs")
-        expert = make_expert(cfg.get("expert", "fntsmc"), None, **cfg.get("expert_kwargs", {}))
-        return ResidualPolicy(expert, predictor, float(cfg["residual_scale"]), layout, pid, cfg,
-                              gate=cfg.get("residual_gate"))
-    if mode == "gains":
-        from uav_attitude_env.agents.gains import GainPolicy
-        from uav_attitude_env.agents.residual import make_expert
-        expert = make_expert(cfg.get("expert", "fntsmc"), None, **cfg.get("expert_kwargs", {}))
-        return GainPolicy(expert, _predictor(model, "gain-tuning inputs"), cfg.get("gain_bounds"), pid, cfg)
-    raise ValueError(f"agent config {cfg_path}: unknown mode {mode!r}")
+    p = Path(path)
+    if p.is_file() and p.name == AGENT_FILE:
+        p = p.parent
+    if p.is_dir() and (p / AGENT_FILE).exists():
+        meta, actor, norm = read_agent(p)
+        return policy_from_description(meta, ActorPredictor(actor, norm, meta["frame_stack"]))
+    zip_path = p / "model.zip" if p.is_dir() else p
+    if zip_path.suffix == ".zip" and zip_path.is_file():
+        if not trust_pickle:
+            raise ValueError(
+                f"{zip_path}: refusing to load a stable-baselines3 model.zip: it holds "
+                "pickled objects, and unpickling runs code from the file. Evaluate the "
+                "exported agent directory (agent.json + policy.pt) instead, or pass "
+                "--trust-pickle (trust_pickle=True) for a file you made yourself")
+        return _trusted_sb3(zip_path)
+    raise UnrecognizedAgent(f"no {AGENT_FILE} (exported agent) or model.zip at {p}")

@@ -15,6 +15,7 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
 
 from uav_attitude_env.agents import load_policy  # noqa: E402
+from uav_attitude_env.agents.config import TrainConfig  # noqa: E402
 from uav_attitude_env.agents.gains import GainEnv, GainPolicy, GainSchedule  # noqa: E402
 from uav_attitude_env.agents.residual import (  # noqa: E402
     ResidualParallelEnv,
@@ -22,7 +23,7 @@ from uav_attitude_env.agents.residual import (  # noqa: E402
     make_expert,
     sync_applied_torque,
 )
-from uav_attitude_env.agents.train import TrainConfig, latest_checkpoint, train  # noqa: E402
+from uav_attitude_env.agents.train import latest_checkpoint, train  # noqa: E402
 
 from uav_attitude_env.registry import make_policy  # noqa: E402
 from uav_attitude_env.rollout import run_episode  # noqa: E402
@@ -46,7 +47,7 @@ def _cfg(tmp_path, mode, algo="ppo", **kw):
 
 # ----------------------------------------------------------------------------- import
 def test_import_is_light():
-    code = ("import sys, agents, agents.cli; "
+    code = ("import sys, uav_attitude_env.agents, uav_attitude_env.agents.cli; "
             "print('torch' in sys.modules, 'stable_baselines3' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
@@ -63,6 +64,7 @@ def test_train_save_load_evaluate(tmp_path, mode, algo):
     assert model.num_timesteps >= cfg.timesteps
     out = tmp_path / f"{algo}-{mode}"
     assert (out / "model.zip").exists()
+    assert (out / "agent.json").exists() and (out / "policy.pt").exists()
     saved = json.loads((out / "config.json").read_text())
     assert saved["mode"] == mode and saved["algo"] == algo and saved["status"] == "done"
     assert saved["num_timesteps"] == model.num_timesteps
@@ -87,7 +89,7 @@ def test_evaluation_suite_scores_a_saved_agent(tmp_path):
     from uav_attitude_env.evaluation.runner import evaluate
 
     train(_cfg(tmp_path, "residual"), progress=False)
-    res = evaluate(str(tmp_path / "ppo-residual" / "model.zip"), "v1", split="train",
+    res = evaluate(str(tmp_path / "ppo-residual"), "v1", split="train",
                    entries=["paper2022"], progress=False, max_steps=10)
     assert res["policy"]["policy_id"] == "ppo-residual"
     m = res["entries"]["paper2022"]["metrics"]
@@ -133,7 +135,9 @@ def test_resume_continues_step_count(tmp_path):
     header = rows[0].split(",")
     steps = [float(r.split(",")[header.index("time/total_timesteps")]) for r in rows[1:]]
     assert min(steps) > first  # the count goes on from the checkpoint
-    tr = run_episode("paper2022", load_policy(ck), seed=0, max_steps=3)  # a checkpoint loads too
+    with pytest.raises(ValueError, match="refusing to load a stable-baselines3 model.zip"):
+        load_policy(ck)  # a checkpoint is SB3's pickle: only with trust_pickle
+    tr = run_episode("paper2022", load_policy(ck, trust_pickle=True), seed=0, max_steps=3)
     assert tr.torque.shape == (3, 4, 3)
 
 
@@ -228,7 +232,8 @@ def test_zero_residual_vec_env_reproduces_expert_exactly():
 
 def test_zero_gain_action_reproduces_expert_exactly():
     ref = _expert_traj(5, 300)
-    tr = run_episode("paper2022", GainPolicy(make_expert("fntsmc"), lambda x: np.zeros(5)),
+    tr = run_episode("paper2022", GainPolicy(make_expert("fntsmc"),
+                                             lambda x: np.zeros((x.shape[0], 5))),
                      seed=5, max_steps=300)
     np.testing.assert_array_equal(tr.observations, ref.observations)
     env = GainEnv("paper2022")
@@ -345,8 +350,13 @@ def test_observer_tracks_lumped_disturbance_with_residual():
     e.act(obs)
     U = np.stack([u[a] for a in env.agents])
     sync_applied_torque(e_sync, U + 3.0, U)  # as if 3 N·m more had been applied
-    assert not np.array_equal(e._p1, e_sync._p1)
-    np.testing.assert_allclose(e_sync._p1 - e._p1, -0.01 * 20.0 * 3.0, rtol=1e-9)
+    # the next estimates differ by the observer's response to the 3 N·m step: the O2
+    # integrator φ moved by −dt·n₁·3 per axis, so ΔM̂ = φ + n₁J*ω̃ + ξ moved by the same
+    obs2, *_ = env.step({a: np.clip(u[a] / 100.0, -1, 1) for a in env.agents})
+    e.act(obs2)
+    e_sync.act(obs2)
+    d = e_sync.internals()["dM_hat"] - e.internals()["dM_hat"]
+    np.testing.assert_allclose(d, -0.01 * 20.0 * 3.0, rtol=1e-9)
 
 
 # ----------------------------------------------------------------------------- bad input
@@ -364,12 +374,13 @@ def test_unknown_algo_mode_layout():
 
 
 def test_cli_rejects_unknown_algo_and_mode(tmp_path):
-    import agents.cli
-    import agents.train
+    from uav_attitude_env.agents import cli as acli
+    from uav_attitude_env.agents import config as acfg
+
     from uav_attitude_env.cli import main
 
-    assert agents.cli._MODES == agents.train.MODES  # the light CLI copy stays in sync
-    assert agents.cli._ALGOS == agents.train.ALGO_NAMES
+    assert acli._MODES == acfg.MODES  # the light CLI copy stays in sync
+    assert acli._ALGOS == acfg.ALGO_NAMES
 
     for args in (["--algo", "a2c"], ["--mode", "imitation"]):
         with pytest.raises(SystemExit):
@@ -414,14 +425,17 @@ def test_training_refuses_test_seeds(tmp_path):
 
 
 def test_load_policy_errors(tmp_path):
-    with pytest.raises(ValueError, match="no agent model"):
+    with pytest.raises(ValueError, match="no agent.json"):
         load_policy(tmp_path / "missing")
     d = tmp_path / "bad"
     d.mkdir()
     (d / "model.zip").write_bytes(b"")
-    with pytest.raises(ValueError, match="no agent config"):
+    with pytest.raises(ValueError, match="refusing to load a stable-baselines3 model.zip"):
         load_policy(d)
-    (d / "config.json").write_text("{not json")
+    with pytest.raises(ValueError, match="no config.json"):
+        load_policy(d, trust_pickle=True)
+    (d / "agent.json").write_text("{not json")
+    (d / "policy.pt").write_bytes(b"")
     with pytest.raises(ValueError, match="not valid JSON"):
         load_policy(d)
 

@@ -1,55 +1,101 @@
-"""``uav-attitude evaluate`` and ``uav-attitude leaderboard``."""
+"""``uav-attitude evaluate`` and ``uav-attitude leaderboard``.
+
+Every argument is checked before any episode runs (the output path too); user errors are
+one-line messages with exit code 2.
+"""
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
+from uav_attitude_env.cli.args import (
+    existing_path,
+    fail,
+    guard,
+    int_range,
+    writable_dir,
+    writable_file,
+)
 
-def _evaluate(args) -> int:
+EVAL = "uav-attitude evaluate"
+BOARD = "uav-attitude leaderboard"
+
+
+def _evaluate(args: argparse.Namespace) -> int:
     from uav_attitude_env.evaluation.runner import evaluate, write_result
+    from uav_attitude_env.suites import SUITES
 
-    try:
-        res = evaluate(args.policy, args.suite, split=args.split, workers=args.workers,
-                       entries=args.entries or None, progress=not args.no_progress,
-                       batch=args.batch)
-    except (ValueError, TypeError, RuntimeError) as e:  # bad POLICY/suite/split: no traceback
-        raise SystemExit(f"uav-attitude evaluate: error: {e}") from None
-    path = write_result(res, args.out)
+    suite = SUITES[args.suite]
+    if args.entries is not None:
+        if not args.entries:
+            fail(EVAL, "--entries: expected at least one entry name")
+        bad = [e for e in args.entries if e not in suite.entry_names]
+        if bad:
+            fail(EVAL, f"--entries: unknown entr{'y' if len(bad) == 1 else 'ies'} {bad}; "
+                       f"suite {suite.name!r} has {suite.entry_names}")
+        if len(set(args.entries)) != len(args.entries):
+            fail(EVAL, f"--entries: duplicate names in {args.entries}")
+    if args.address is not None and args.backend != "ray":
+        fail(EVAL, "--address needs --backend ray")
+    out = writable_file(EVAL, args.out)
+    res = evaluate(args.policy, suite, split=args.split, workers=args.workers,
+                   entries=args.entries, progress=not args.no_progress, batch=args.batch,
+                   backend=args.backend, address=args.address, trust_pickle=args.trust_pickle)
+    path = write_result(res, out)
     n, w = res["run"]["episodes"], res["run"]["wall_time_s"]
     print(f"{res['policy']['policy_id']}: {n} episodes in {w:.1f} s; wrote {path}")
     return 0
 
 
-def _leaderboard(args) -> int:
-    from uav_attitude_env.evaluation.leaderboard import ResultFileError, write_leaderboard
+def _leaderboard(args: argparse.Namespace) -> int:
+    from uav_attitude_env.evaluation.leaderboard import write_leaderboard
+    from uav_attitude_env.metrics import METRIC_INFO
 
-    try:
-        out = write_leaderboard([Path(p) for p in args.results], args.out, metric=args.metric,
-                                plots=not args.no_plots)
-    except ResultFileError as e:
-        raise SystemExit(f"uav-attitude leaderboard: error: {e}") from None
-    for k, p in out.items():
+    if args.metric not in METRIC_INFO or METRIC_INFO[args.metric][1] != "lower":
+        valid = sorted(k for k, v in METRIC_INFO.items() if v[1] == "lower")
+        fail(BOARD, f"--metric: {args.metric!r} is not a lower-is-better metric; valid are {valid}")
+    for p in args.results:
+        existing_path(BOARD, p, "results", "file")
+    out = writable_dir(BOARD, args.out)
+    paths = write_leaderboard([Path(p) for p in args.results], out, metric=args.metric,
+                              plots=not args.no_plots, title=args.title)
+    for k, p in paths.items():
         print(f"wrote {k}: {p}")
     return 0
 
 
 def register(sub) -> None:
+    from uav_attitude_env.suites import SUITES
+
     p = sub.add_parser("evaluate", help="evaluate a policy on a scenario suite")
-    p.add_argument("policy", help="baseline name, import path 'module:attr', or agent file (.zip)")
-    p.add_argument("--suite", default="v1")
+    p.add_argument("policy", help="registered policy name, import path 'module:attr', or an "
+                                  "exported agent directory")
+    p.add_argument("--suite", default="v1", choices=sorted(SUITES))
     p.add_argument("--split", default="test", choices=["train", "test"])
     p.add_argument("--out", required=True, help="result JSON path")
-    p.add_argument("--workers", type=int, default=1, help="worker processes")
-    p.add_argument("--batch", type=int, default=10,
+    p.add_argument("--workers", type=int_range(1, 256), default=1,
+                   help="worker processes (local) or concurrent tasks (ray)")
+    p.add_argument("--batch", type=int_range(1, 1000), default=10,
                    help="seeds of one entry simulated together in a batched env "
-                        "(bit-identical to run_episode; 1 disables)")
-    p.add_argument("--entries", nargs="*", help="only these suite entries (default: all)")
+                        "(bit-identical to one at a time)")
+    p.add_argument("--entries", nargs="*", default=None, help="only these suite entries")
+    p.add_argument("--backend", choices=["local", "ray"], default="local",
+                   help="where episodes run: local processes, or Ray tasks ([ray] extra)")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster address (ray://HOST:PORT or HOST:PORT); default: a "
+                        "local Ray instance")
+    p.add_argument("--trust-pickle", action="store_true",
+                   help="allow loading an SB3 model.zip (unpickling runs code from the file; "
+                        "only for files you made yourself)")
     p.add_argument("--no-progress", action="store_true")
-    p.set_defaults(func=_evaluate)
+    p.set_defaults(func=guard(EVAL, _evaluate))
 
-    q = sub.add_parser("leaderboard", help="render result files as Markdown + HTML")
-    q.add_argument("results", nargs="+", help="result JSON files")
+    q = sub.add_parser("leaderboard", help="render result files as Markdown + an HTML page")
+    q.add_argument("results", nargs="+", help="result JSON files (the packaged references "
+                                              "are added when missing)")
     q.add_argument("--out", required=True, help="output directory")
     q.add_argument("--metric", default="itae", help="metric of the normalised score")
+    q.add_argument("--title", default=None, help="page title (default: the suite's)")
     q.add_argument("--no-plots", action="store_true")
-    q.set_defaults(func=_leaderboard)
+    q.set_defaults(func=guard(BOARD, _leaderboard))

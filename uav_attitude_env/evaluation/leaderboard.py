@@ -286,7 +286,7 @@ def _n_seeds(results: list[dict]) -> str:
 
 
 def write_leaderboard(paths: list[str | Path], out: str | Path, metric: str = "itae",
-                      plots: bool = True) -> dict[str, Path]:
+                      plots: bool = True, title: str | None = None) -> dict[str, Path]:
     """Validate ``paths`` and write ``leaderboard.md``, ``index.html`` and PNGs to ``out``."""
     results = load_results(paths)
     out = Path(out)

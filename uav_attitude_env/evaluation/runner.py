@@ -118,6 +118,7 @@ def evaluate(
     start_method: str | None = None,
     backend: str = "local",
     address: str | None = None,
+    trust_pickle: bool = False,
 ) -> dict[str, Any]:
     """Run ``policy`` on every (entry, seed) of a split and aggregate the metrics.
 
@@ -135,6 +136,7 @@ def evaluate(
             time, several times faster).
         start_method: worker start method (default: :func:`start_method_for`).
         backend, address: the parallel backend (:func:`uav_attitude_env.parallel.run_tasks`).
+        trust_pickle: let the agent loader unpickle an SB3 ``model.zip`` (trusted files).
 
     Returns:
         The result dict (what :func:`write_result` writes).
@@ -144,7 +146,7 @@ def evaluate(
     """
     check_split_allowed(split, "evaluate()")
     s = get_suite(suite)
-    factory = resolve_policy(policy)
+    factory = resolve_policy(policy, **({"trust_pickle": True} if trust_pickle else {}))
     names = list(entries) if entries is not None else s.entry_names
     for n in names:
         s.entry(n)  # raises naming the entry

@@ -1,0 +1,324 @@
+"""Training configuration and recipes: what defines a run, as validated data.
+
+:class:`TrainConfig` is everything that defines a training run; it is saved as the run's
+``config.json`` and recorded in the exported agent. A **recipe** is a named, tuned
+``TrainConfig`` (in the style of rl-baselines3-zoo's hyperparameter files), kept in
+``recipes.toml`` beside this module: one table per (algo, mode, scenario) with the
+hyperparameters that made it learn, and a ``notes`` line saying where they come from.
+``uav-attitude train --recipe NAME`` starts from it; explicit flags override it.
+Unknown keys, algorithms and modes are refused with an error that names them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+__all__ = ["TrainConfig", "MODES", "LAYOUTS", "ALGO_NAMES", "ALGO_DEFAULTS", "RECIPES_FILE",
+           "load_recipes", "recipe", "list_recipes", "description_of", "write_config",
+           "load_config"]
+
+MODES = ("centralized", "shared", "residual", "gains", "bc")
+LAYOUTS = ("centralized", "shared")
+ALGO_NAMES = ("ppo", "sac", "td3")
+LR_SCHEDULES = ("constant", "linear")
+ACTIVATIONS = ("tanh", "relu")
+
+#: algorithm defaults (overridden by ``TrainConfig.algo_kwargs``)
+ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
+    "ppo": {"n_steps": 1024, "batch_size": 256, "n_epochs": 10, "gamma": 0.99,
+            "learning_rate": 3e-4, "gae_lambda": 0.95, "clip_range": 0.2},
+    "sac": {"learning_starts": 1000, "buffer_size": 200_000, "batch_size": 256,
+            "gamma": 0.99, "learning_rate": 3e-4, "train_freq": 1, "gradient_steps": 1},
+    "td3": {"learning_starts": 1000, "buffer_size": 200_000, "batch_size": 256,
+            "gamma": 0.99, "learning_rate": 1e-3, "train_freq": 1, "gradient_steps": 1},
+}
+#: SB3 constructor arguments a config may set (JSON-able ones; ``policy_kwargs`` is built
+#: from ``net_arch``, ``log_std_init`` and ``activation``)
+ALGO_KWARGS: dict[str, set[str]] = {
+    "ppo": {"n_steps", "batch_size", "n_epochs", "gamma", "learning_rate", "gae_lambda",
+            "clip_range", "clip_range_vf", "ent_coef", "vf_coef", "max_grad_norm",
+            "target_kl", "normalize_advantage", "use_sde", "sde_sample_freq"},
+    "sac": {"learning_starts", "buffer_size", "batch_size", "gamma", "learning_rate",
+            "train_freq", "gradient_steps", "tau", "ent_coef", "target_entropy", "use_sde",
+            "target_update_interval"},
+    "td3": {"learning_starts", "buffer_size", "batch_size", "gamma", "learning_rate",
+            "train_freq", "gradient_steps", "tau", "policy_delay", "target_policy_noise",
+            "target_noise_clip", "action_noise_std"},
+}
+
+RECIPES_FILE = Path(__file__).with_name("recipes.toml")
+
+
+def _int(v: Any, name: str, lo: int, hi: int = 10**12) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+        raise ValueError(f"{name}: must be an integer in [{lo}, {hi}], got {v!r}")
+    return v
+
+
+def _real(v: Any, name: str, lo: float | None = None, hi: float | None = None,
+          lo_open: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ValueError(f"{name}: must be a finite number, got {v!r}")
+    if lo is not None and (v <= lo if lo_open else v < lo):
+        raise ValueError(f"{name}: must be {'>' if lo_open else '>='} {lo:g}, got {v!r}")
+    if hi is not None and v > hi:
+        raise ValueError(f"{name}: must be <= {hi:g}, got {v!r}")
+    return float(v)
+
+
+@dataclass
+class TrainConfig:
+    """Everything that defines a training run (saved as ``config.json``).
+
+    Attributes:
+        algo: ``"ppo"``, ``"sac"`` or ``"td3"``.
+        mode: one of :data:`MODES` (see :mod:`uav_attitude_env.agents.train`).
+        scenario: scenario-table name.
+        scenario_overrides: ``make_scenario`` overrides, JSON (e.g. ``{"horizon": 10.0,
+            "reward_weights": {"attitude_abs": 5.0}}``).
+        timesteps: total training steps: SB3 environment steps, i.e. slot steps (one
+            joint step of N followers counts N times in the shared layout); gradient steps
+            for ``bc``.
+        out: output directory.
+        seed: SB3 and env seed (env copy c gets seed + c).
+        n_envs: env copies.
+        layout: ``centralized``/``shared``; for ``residual`` only (others are fixed).
+        residual_scale, residual_penalty, residual_gate: residual RL
+            (:mod:`~uav_attitude_env.agents.residual`).
+        gain_bounds: ``{gain: ratio}`` for gain tuning (None: the defaults).
+        expert, expert_kwargs: the classical expert (residual, gains, bc).
+        net_arch: hidden layer sizes of actor and critic.
+        activation: ``"tanh"`` or ``"relu"`` (None: SB3's default, tanh for PPO, relu
+            for SAC/TD3).
+        log_std_init: PPO initial log std (None: SB3 default 0; residual default −1.5).
+        lr_schedule: ``"constant"`` or ``"linear"`` (to 0 at the end) learning rate.
+        normalize_obs, normalize_reward, norm_clip: SB3 ``VecNormalize`` (statistics are
+            saved with the agent and applied at evaluation).
+        frame_stack: observations stacked per input (SB3 ``VecFrameStack``; 1 = none),
+            the memory variant.
+        select_every: every this many steps, score the deterministic policy on
+            ``select_seeds`` training seeds of the training scenario and keep the best as
+            ``OUT/best`` (model selection on train seeds only; 0 = off).
+        select_seeds: episodes per selection round.
+        algo_kwargs: SB3 constructor arguments (names in :data:`ALGO_KWARGS`).
+        checkpoint_freq: steps between checkpoints.
+        bc_episodes, bc_batch_size, bc_lr, dataset, dagger_rounds: behaviour cloning.
+        policy_id: leaderboard name (default ``"<algo>-<mode>"``).
+        recipe: the recipe this config came from (recorded, not used).
+    """
+
+    algo: str = "ppo"
+    mode: str = "centralized"
+    scenario: str = "paper2022"
+    scenario_overrides: dict[str, Any] = field(default_factory=dict)
+    timesteps: int = 100_000
+    out: str = "runs/agent"
+    seed: int = 0
+    n_envs: int = 4
+    layout: str | None = None
+    residual_scale: float = 0.1
+    residual_penalty: float = 0.0
+    residual_gate: float | None = None
+    gain_bounds: dict[str, float] | None = None
+    expert: str = "fntsmc"
+    expert_kwargs: dict[str, Any] = field(default_factory=dict)
+    net_arch: list[int] = field(default_factory=lambda: [64, 64])
+    activation: str | None = None
+    log_std_init: float | None = None
+    lr_schedule: str = "constant"
+    normalize_obs: bool = False
+    normalize_reward: bool = False
+    norm_clip: float = 10.0
+    frame_stack: int = 1
+    select_every: int = 0
+    select_seeds: int = 10
+    algo_kwargs: dict[str, Any] = field(default_factory=dict)
+    checkpoint_freq: int = 50_000
+    bc_episodes: int = 20
+    bc_batch_size: int = 256
+    bc_lr: float = 1e-3
+    dataset: str | None = None
+    dagger_rounds: int = 0
+    policy_id: str | None = None
+    recipe: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGO_NAMES:
+            raise ValueError(f"unknown algo {self.algo!r}; valid algos are {list(ALGO_NAMES)}")
+        if self.mode not in MODES:
+            raise ValueError(f"unknown mode {self.mode!r}; valid modes are {list(MODES)}")
+        if self.layout is None:
+            self.layout = {"shared": "shared", "residual": "shared"}.get(self.mode, "centralized")
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"unknown layout {self.layout!r}; valid layouts are {list(LAYOUTS)}")
+        fixed = {"centralized": "centralized", "shared": "shared", "gains": "centralized",
+                 "bc": "centralized"}
+        if self.mode in fixed and self.layout != fixed[self.mode]:
+            raise ValueError(f"mode {self.mode!r} needs layout {fixed[self.mode]!r}, got {self.layout!r}")
+        if not isinstance(self.scenario, str) or not self.scenario:
+            raise ValueError(f"scenario: must be a scenario name, got {self.scenario!r}")
+        for name in ("scenario_overrides", "expert_kwargs", "algo_kwargs"):
+            if not isinstance(getattr(self, name), dict):
+                raise ValueError(f"{name}: must be a JSON object, got {getattr(self, name)!r}")
+        _int(self.timesteps, "timesteps", 1, 10**10)
+        _int(self.n_envs, "n_envs", 1, 4096)
+        _int(self.checkpoint_freq, "checkpoint_freq", 1)
+        _int(self.bc_episodes, "bc_episodes", 1, 100_000)
+        _int(self.bc_batch_size, "bc_batch_size", 1, 10**7)
+        _int(self.seed, "seed", 0, 2**31 - 1)
+        _int(self.dagger_rounds, "dagger_rounds", 0, 1000)
+        _int(self.frame_stack, "frame_stack", 1, 64)
+        _int(self.select_every, "select_every", 0)
+        _int(self.select_seeds, "select_seeds", 1, 1000)
+        _real(self.residual_scale, "residual_scale", 0.0, 1.0, lo_open=True)
+        _real(self.residual_penalty, "residual_penalty", 0.0, 1e6)
+        if self.residual_gate is not None:
+            _real(self.residual_gate, "residual_gate", 0.0, 1e6, lo_open=True)
+        _real(self.bc_lr, "bc_lr", 0.0, 1.0, lo_open=True)
+        _real(self.norm_clip, "norm_clip", 0.0, 1e6, lo_open=True)
+        for name in ("normalize_obs", "normalize_reward"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}: must be true or false, got {getattr(self, name)!r}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule: {self.lr_schedule!r} not in {list(LR_SCHEDULES)}")
+        if self.activation is not None and self.activation not in ACTIVATIONS:
+            raise ValueError(f"activation: {self.activation!r} not in {list(ACTIVATIONS)}")
+        if (not isinstance(self.net_arch, list) or not self.net_arch or len(self.net_arch) > 8
+                or not all(isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 4096
+                           for n in self.net_arch)):
+            raise ValueError(f"net_arch: must be 1-8 layer sizes in [1, 4096], got {self.net_arch!r}")
+        if self.log_std_init is not None:
+            _real(self.log_std_init, "log_std_init", -20.0, 5.0)
+        unknown = sorted(set(self.algo_kwargs) - ALGO_KWARGS[self.algo])
+        if unknown:
+            raise ValueError(f"algo_kwargs: unknown key(s) {unknown} for {self.algo}; valid "
+                             f"are {sorted(ALGO_KWARGS[self.algo])}")
+        if self.gain_bounds is not None and not isinstance(self.gain_bounds, dict):
+            raise ValueError(f"gain_bounds: must be a JSON object, got {self.gain_bounds!r}")
+        if self.policy_id is None:
+            self.policy_id = f"{self.algo}-{self.mode}" if self.mode != "bc" else "bc"
+        if not isinstance(self.policy_id, str) or not self.policy_id:
+            raise ValueError(f"policy_id: must be a non-empty string, got {self.policy_id!r}")
+        if self.log_std_init is None and self.mode == "residual" and self.algo == "ppo":
+            self.log_std_init = -1.5  # small exploration around the expert
+
+    @classmethod
+    def field_names(cls) -> set[str]:
+        return {f.name for f in dataclasses.fields(cls)}
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], what: str = "TrainConfig") -> TrainConfig:
+        """Build from a dict; unknown keys raise ``ValueError`` naming them."""
+        if not isinstance(d, dict):
+            raise ValueError(f"{what}: expected a table of settings, got {type(d).__name__}")
+        unknown = sorted(set(d) - cls.field_names())
+        if unknown:
+            raise ValueError(f"{what}: unknown key(s) {unknown}; valid keys are "
+                             f"{sorted(cls.field_names())}")
+        try:
+            return cls(**d)
+        except ValueError as e:
+            raise ValueError(f"{what}: {e}") from None
+
+
+# ======================================================================================
+# Recipes
+# ======================================================================================
+
+
+def _toml(path: Path) -> dict[str, Any]:
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover - Python 3.10
+        import tomli as tomllib
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{path}: not valid TOML ({e})") from None
+
+
+def load_recipes(path: str | Path = RECIPES_FILE) -> dict[str, dict[str, Any]]:
+    """``{name: settings}`` of a recipe file, every entry validated (a ``notes`` string is
+    allowed besides the :class:`TrainConfig` fields).
+
+    Raises:
+        ValueError: a recipe with an unknown key, algorithm or mode (naming the recipe).
+    """
+    path = Path(path)
+    data = _toml(path)
+    out = {}
+    for name, entry in data.items():
+        if not isinstance(entry, dict):
+            raise ValueError(f"{path}: recipe {name!r}: expected a table")
+        settings = {k: v for k, v in entry.items() if k != "notes"}
+        if "notes" in entry and not isinstance(entry["notes"], str):
+            raise ValueError(f"{path}: recipe {name!r}: notes must be a string")
+        TrainConfig.from_dict({**settings, "recipe": name}, f"recipe {name!r}")
+        out[name] = settings
+    return out
+
+
+def list_recipes(path: str | Path = RECIPES_FILE) -> list[str]:
+    """Names of the shipped recipes."""
+    return sorted(load_recipes(path))
+
+
+def recipe(name: str, path: str | Path = RECIPES_FILE, **overrides: Any) -> TrainConfig:
+    """The :class:`TrainConfig` of a recipe, with explicit settings overriding it
+    (``algo_kwargs``/``scenario_overrides`` are merged key by key).
+
+    Raises:
+        ValueError: an unknown recipe (listing the valid ones) or a bad override.
+    """
+    table = load_recipes(path)
+    if name not in table:
+        raise ValueError(f"unknown recipe {name!r}; recipes are {sorted(table)}")
+    base = dict(table[name])
+    base.setdefault("policy_id", name)
+    for k in ("algo_kwargs", "scenario_overrides", "expert_kwargs"):
+        if k in overrides and k in base:
+            overrides[k] = {**base[k], **overrides[k]}
+    return TrainConfig.from_dict({**base, **overrides, "recipe": name}, f"recipe {name!r}")
+
+
+def description_of(cfg: TrainConfig) -> dict[str, Any]:
+    """The behaviour-defining part of an exported agent's ``agent.json`` for ``cfg``."""
+    d: dict[str, Any] = {"policy_id": cfg.policy_id, "mode": cfg.mode, "layout": cfg.layout,
+                         "algo": cfg.algo, "frame_stack": cfg.frame_stack,
+                         "train_config": cfg.to_dict()}
+    if cfg.mode in ("residual", "gains"):
+        d["expert"], d["expert_kwargs"] = cfg.expert, dict(cfg.expert_kwargs)
+    if cfg.mode == "residual":
+        d["residual_scale"], d["residual_gate"] = cfg.residual_scale, cfg.residual_gate
+    if cfg.mode == "gains":
+        from uav_attitude_env.agents.gains import DEFAULT_GAIN_BOUNDS
+
+        d["gain_bounds"] = dict(cfg.gain_bounds or DEFAULT_GAIN_BOUNDS)
+    return d
+
+
+def write_config(cfg: TrainConfig, **meta: Any) -> None:
+    """Write ``OUT/config.json``: the config, the package version and run metadata."""
+    from uav_attitude_env import __version__
+    from uav_attitude_env.io import write_json
+
+    write_json(Path(cfg.out) / "config.json",
+               {**cfg.to_dict(), "package_version": __version__, **meta})
+
+
+def load_config(out: str | Path) -> dict[str, Any]:
+    """The saved ``config.json`` of a run directory (as a dict, with run metadata)."""
+    from uav_attitude_env.io import read_json
+
+    p = Path(out) / "config.json"
+    if not p.exists():
+        raise FileNotFoundError(f"no config.json in {out}")
+    return read_json(p)
