@@ -54,7 +54,7 @@ def test_flags_override_the_recipe_and_merge_nested_settings():
                  scenario_overrides={"horizon": 5.0})
     assert cfg.seed == 7 and cfg.algo_kwargs["n_epochs"] == 3
     assert cfg.algo_kwargs["n_steps"] == 512  # merged, not replaced
-    assert cfg.scenario_overrides == {"horizon": 5.0, "reward_weights": {"attitude_abs": 5.0}}
+    assert cfg.scenario_overrides == {"horizon": 5.0, "reward_weights": {"attitude_abs": 20.0}}
 
 
 def test_bad_recipes_name_the_key_and_the_algorithm(tmp_path):
