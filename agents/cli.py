@@ -71,11 +71,11 @@ def _cli(args: argparse.Namespace) -> int:
         existing_path(PROG, args.dataset, "--dataset", "dir")
     if args.resume not in (None, "latest"):
         existing_path(PROG, args.resume, "--resume", "file")
-    writable_dir(PROG, args.out)
     cfg = _config(args)  # validated (ValueError → one line via guard)
     from uav_attitude_env.scenario import make_scenario
 
     make_scenario(cfg.scenario, **cfg.scenario_overrides)  # the scenario must build
+    writable_dir(PROG, args.out)
     from uav_attitude_env.agents.train import train
 
     model = train(cfg, resume=args.resume, progress=not args.no_progress,

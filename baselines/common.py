@@ -71,7 +71,7 @@ REFERENCE_INERTIA = 20.0
 # --------------------------------------------------------------------------------------
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def _sgn(x):
     """sgn with sgn(0) = 0 (docs/spec.md §B.0)."""
     if x > 0.0:
@@ -81,7 +81,7 @@ def _sgn(x):
     return 0.0
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def _sig(x, a):
     """sig^a(x) = sgn(x)|x|^a."""
     if x > 0.0:
@@ -91,7 +91,7 @@ def _sig(x, a):
     return 0.0
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def _switch(x, phi, mode):
     """Φ(x): sgn (mode 0) or sat(x/φ) = clip(x/φ, −1, 1) (mode 1)."""
     if mode == 0:
@@ -104,7 +104,7 @@ def _switch(x, phi, mode):
     return y
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def _h(x, r, g):
     """C¹ FNTSM function of eq. (9) as corrected by erratum E16, one axis.
 
@@ -120,7 +120,7 @@ def _h(x, r, g):
     return d1 * x + d2 * _sgn(x) * x * x
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def _hp(x, r, g):
     """h′(x): ``r|x|^{r−1}`` for ``|x| > g``, else ``δ₁ + 2δ₂|x|`` (0 < h′ ≤ δ₁)."""
     ax = abs(x)
@@ -131,7 +131,7 @@ def _hp(x, r, g):
     return d1 + 2.0 * d2 * ax
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _h_rows(x, r, g, out, deriv):
     flat = x.ravel()
     o = out.ravel()
@@ -160,7 +160,7 @@ def h_prime(x: NDArray, r: float = 0.6, g: float = 0.01) -> NDArray[np.float64]:
 # --------------------------------------------------------------------------------------
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def _agent_terms(o, Js, k1, k2, r, g, sig_out, f_out, x_out, jwe_out):
     """σᵢ = J*sᵢ*, fᵢ, xᵢ and J*ω̃ᵢ of one agent from its observation row ``o`` (21,).
 
@@ -204,7 +204,7 @@ def _agent_terms(o, Js, k1, k2, r, g, sig_out, f_out, x_out, jwe_out):
         x_out[a] += f_out[a]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _terms_rows(obs, Js, k1, k2, r, g, sig, f, x, jwe):
     B, N = obs.shape[0], obs.shape[1]
     for e in range(B):
@@ -234,7 +234,7 @@ def sliding_terms(obs: NDArray, nominal_inertia: NDArray, k1: float = 1.0, k2: f
 # --------------------------------------------------------------------------------------
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def _observer_init(kind, jwe, n1, p1, p2):
     """Initial observer state from J*ω̃(0): O1/O2 φ = −n₁J*ω̃, ξ = 0; O3 z = J*ω̃, ξ = 0.
 
@@ -248,7 +248,7 @@ def _observer_init(kind, jwe, n1, p1, p2):
         p2[a] = 0.0
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def _observer_output(kind, jwe, og, p1, p2, out):
     """ΔM̂(t_k) from the state before its update. ``og = [n1, n2, n3, nm, l1, l2, l3]``."""
     if kind == 0:
@@ -263,7 +263,7 @@ def _observer_output(kind, jwe, og, p1, p2, out):
             out[a] = p1[a] + og[0] * jwe[a] + p2[a]
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def _observer_update(kind, jwe, f, ua, dmh, og, dt, p1, p2):
     """Forward-Euler step of the observer with the applied torque ``ua`` (N·m)."""
     if kind == 0:
@@ -290,7 +290,7 @@ def _observer_update(kind, jwe, f, ua, dmh, og, dt, p1, p2):
 # --------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def fntsmc_rows(obs, Js, nptr, nidx, nw, db, Minv, lim, dt, kin, reach, phi, og, law, okind, smode,
                  init, p1, p2, v, U, S, Sig, DMH):
     """One control step of B environments; writes U, S, Σ, ΔM̂ ``(B, N, 3)`` in place.
@@ -364,7 +364,7 @@ def fntsmc_rows(obs, Js, nptr, nidx, nw, db, Minv, lim, dt, kin, reach, phi, og,
 
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def pd_rows(obs, Js, lim, dt, kp, kd, og, okind, init, p1, p2, U, DMH):
     """One PD step of B environments; kp, kd ``(B,)``; arrays as in ``fntsmc_rows``."""
     B, N = obs.shape[0], obs.shape[1]

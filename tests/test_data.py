@@ -143,7 +143,7 @@ def test_interrupted_run_leaves_exactly_the_complete_episodes(tmp_path):
 
 
 def test_test_seeds_and_foreign_directory_are_refused(native, tmp_path):
-    with pytest.raises(ValueError, match="test seeds of suite v1"):
+    with pytest.raises(ValueError, match="are suite test seeds"):
         generate_native("zero", "paper2022", 2, tmp_path / "x", seed_start=100_000, progress=False)
     with pytest.raises(ValueError, match="holds a different dataset"):
         generate_native("zero", "paper2022", 3, native, overrides=SHORT, seed_start=7,

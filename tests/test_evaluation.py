@@ -138,7 +138,7 @@ def test_agent_file_errors(tmp_path):
         resolve_policy(str(tmp_path / "missing.zip"))
     f = tmp_path / "agent.zip"
     f.write_bytes(b"PK")
-    with pytest.raises(ValueError, match="not recognised by any loader.*config"):
+    with pytest.raises(ValueError, match="refusing to load a stable-baselines3 model.zip"):
         resolve_policy(str(f))
 
 

@@ -91,7 +91,7 @@ def test_manual_tables_come_from_the_definition():
     env_doc = U.CoopAttitudeParallelEnv.__doc__
     assert tables["observation"] in env_doc and tables["reward"] in env_doc
     docs = (Path(__file__).parent.parent / "docs" / "environment.md").read_text()
-    for name, sl in OBS_SLICES.items():
+    for name in OBS_SLICES:
         assert f"`{name}`" in docs, name
     for t in REWARD_TERMS:
         assert f"`{t}`" in docs, t

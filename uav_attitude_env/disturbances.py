@@ -24,7 +24,7 @@ __all__ = [
 ]
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def sinusoid_axis(amp, freq, phase, t):
     s = 0.0
     for k in range(amp.shape[0]):

@@ -63,7 +63,7 @@ class SinusoidParams:
 # --------------------------------------------------------------------------------------
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def _kin_rhs(q, w, dq):
     """Quaternion kinematics of eq. (2): dq = ½ Q ⊙ [ω; 0] (body rates)."""
     dq[0] = 0.5 * (q[3] * w[0] + q[1] * w[2] - q[2] * w[1])
@@ -72,7 +72,7 @@ def _kin_rhs(q, w, dq):
     dq[3] = -0.5 * (q[0] * w[0] + q[1] * w[1] + q[2] * w[2])
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def _rigid_body_rhs(q, w, u, J, Jinv, d, dq, dw, tmp):
     """Right-hand side of eq. (2) for one body (writes dq, dw)."""
     _kin_rhs(q, w, dq)
@@ -87,26 +87,26 @@ def _rigid_body_rhs(q, w, u, J, Jinv, d, dq, dw, tmp):
         dw[a] = Jinv[a, 0] * tmp[0] + Jinv[a, 1] * tmp[1] + Jinv[a, 2] * tmp[2]
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def _axpy(x, c, k, out):
     """out = x + c·k (an RK4 stage point)."""
     for i in range(x.shape[0]):
         out[i] = x[i] + c * k[i]
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def _rk4_update(x, h, k1, k2, k3, k4):
     for i in range(x.shape[0]):
         x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def _eval_sinusoids(amp, freq, phase, offset, t, out):
     for a in range(3):
         out[a] = offset[a] + sinusoid_axis(amp[a], freq[a], phase[a], t)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def follower_rk4_rows(Q, W, U, J, Jinv, t0, h, nsub, amp, freq, phase, bias):
     """In-place RK4 of M bodies over ``nsub`` substeps of size ``h`` (s)."""
     M = Q.shape[0]
@@ -150,7 +150,7 @@ def follower_rk4_rows(Q, W, U, J, Jinv, t0, h, nsub, amp, freq, phase, bias):
             t += h
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def leader_rk4_rows(Q, t0, h, nsub, amp, freq, phase, offset):
     """In-place RK4 of the leader kinematics with analytic ω_d(t) inside the stages."""
     k1 = np.empty(4)
@@ -178,7 +178,7 @@ def leader_rk4_rows(Q, t0, h, nsub, amp, freq, phase, offset):
             t += h
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def sinusoid_rows(amp, freq, phase, offset, t, out, deriv):
     """out = y(t); if deriv, also d/dt into out[:, 3:]."""
     for m in range(amp.shape[0]):
@@ -285,7 +285,7 @@ def disturbance_torque(disturbance: SinusoidParams, t: ArrayLike) -> NDArray[np.
     return out[:, :3].reshape(lead + (3,))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def lumped_rows(W, U, D, J, Jinv, Js, out):
     """ΔM rows (docs/spec.md §B.5); see :func:`lumped_disturbance`."""
     tmp = np.empty(3)

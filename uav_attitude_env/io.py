@@ -107,29 +107,24 @@ def read_json(path: str | Path) -> Any:
 
 
 def check_writable(path: str | Path, directory: bool = False) -> Path:
-    """Check, before any work, that ``path`` (a file, or a directory) can be written.
+    """Check, before any work, that ``path`` (a file, or a directory) could be written.
 
-    Creates missing parent directories. Raises ``ValueError`` naming the path and the
+    Nothing is created: the deepest existing ancestor must be a writable directory (the
+    writer creates the missing ones later). Raises ``ValueError`` naming the path and the
     reason (an existing directory where a file is wanted, a file where a directory is
-    wanted, no write permission).
+    wanted or in the way of one, no write permission).
     """
     path = Path(path)
     if directory:
         if path.exists() and not path.is_dir():
             raise ValueError(f"{path}: exists and is not a directory")
-        target = path
-    else:
-        if path.is_dir():
-            raise ValueError(f"{path}: is a directory, expected a file path")
-        target = path.parent
-    try:
-        target.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise ValueError(f"{path}: cannot create directory {target} ({e.strerror})") from None
-    try:
-        fd, name = tempfile.mkstemp(prefix=".write-test.", dir=target)
-        os.close(fd)
-        os.unlink(name)
-    except OSError as e:
-        raise ValueError(f"{path}: not writable ({e.strerror})") from None
+    elif path.is_dir():
+        raise ValueError(f"{path}: is a directory, expected a file path")
+    anc = path if directory and path.exists() else path.parent
+    while not anc.exists():
+        anc = anc.parent
+    if not anc.is_dir():
+        raise ValueError(f"{path}: cannot be created, {anc} is a file, not a directory")
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise ValueError(f"{path}: not writable (no write permission in {anc})")
     return path

@@ -47,7 +47,7 @@ IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 # --------------------------------------------------------------------------------------
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def hamilton(px, py, pz, pw, qx, qy, qz, qw):
     """Eq. (3) on scalars: the components of P ⊙ Q."""
     return (
@@ -58,19 +58,19 @@ def hamilton(px, py, pz, pw, qx, qy, qz, qw):
     )
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def qmul(p, q, out):
     """out = p ⊙ q, eq. (3)."""
     out[0], out[1], out[2], out[3] = hamilton(p[0], p[1], p[2], p[3], q[0], q[1], q[2], q[3])
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def qconjmul(p, q, out):
     """out = p* ⊙ q (erratum E9: the error of q relative to p)."""
     out[0], out[1], out[2], out[3] = hamilton(-p[0], -p[1], -p[2], p[3], q[0], q[1], q[2], q[3])
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def qrot(q, v, out):
     """out = R(q) v: inertial-frame vector v expressed in the body frame."""
     x, y, z, w = q[0], q[1], q[2], q[3]
@@ -83,14 +83,14 @@ def qrot(q, v, out):
     out[2] = c * v2 + d * z - 2.0 * w * (x * v1 - y * v0)
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def qnormalize(q):
     n = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     for k in range(4):
         q[k] /= n
 
 
-@njit(inline="always", cache=True)
+@njit(inline="always", cache=True, error_model="numpy")
 def qangle(q):
     """Rotation angle of q in [0, π] (rad), sign-invariant."""
     n = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
@@ -102,25 +102,25 @@ def qangle(q):
 # --------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mul_rows(p, q, out):
     for k in range(p.shape[0]):
         qmul(p[k], q[k], out[k])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def conjmul_rows(p, q, out):
     for k in range(p.shape[0]):
         qconjmul(p[k], q[k], out[k])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rot_rows(q, v, out):
     for k in range(q.shape[0]):
         qrot(q[k], v[k], out[k])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def angle_rows(q, out):
     for k in range(q.shape[0]):
         out[k] = qangle(q[k])

@@ -154,7 +154,7 @@ def run_job(_context: Any, job: dict[str, Any]) -> dict[str, Any]:
     from uav_attitude_env.rollout import run_episode
 
     overrides: dict[str, Any] = {"control_dt": job["dt"]}
-    if job.get("horizon"):
+    if job.get("horizon") is not None:
         overrides["horizon"] = job["horizon"]
     pol = make_policy(job["controller"])
     traj = run_episode(job["scenario"], pol, seed=job["seed"], **overrides)

@@ -196,7 +196,7 @@ def observe(p: EpisodeParams, s: SimState, Q: NDArray | None = None, W: NDArray 
                     task)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step_rows(Q0, W0, Qd0, t, k0, U, bias, J, Jinv, Js, amp, freq, phase, lamp, lfreq,
                lphase, loffset, A, b, dt, nsub, Q, W, Qd, k, t1, d, lumped, obs, cost):
     """Fused control step over all rows: d(t_k), ΔM(t_k), RK4 of followers and leader,

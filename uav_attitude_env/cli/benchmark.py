@@ -7,6 +7,8 @@ import argparse
 import numpy as np
 
 from uav_attitude_env.benchmark import Timing, bench_batched, bench_rollouts, bench_single
+from uav_attitude_env.cli.args import guard, int_list, int_range, positive_float
+from uav_attitude_env.scenario import list_scenarios
 
 
 def _fmt_rate(B: int, N: int, t: Timing) -> str:
@@ -30,7 +32,7 @@ def _cli(args: argparse.Namespace) -> int:
             print(f"  {name:26s}  {t.best * 1e6:9.2f} µs/step  ({t.median * 1e6:.2f}) "
                   f"[{t.cpu * 1e6:.2f}]")
         return 0
-    sizes = [int(s) for s in args.sizes.split(",")]
+    sizes = list(args.sizes)
     rows = bench_batched(sizes, args.scenario, args.seconds, args.repeats, not args.no_expert)
     print(f"\n{args.scenario}, N = {rows[0]['N']}: agent-steps/s = B·N / (s per batched step), "
           "best wall (median wall) [best CPU time]")
@@ -62,12 +64,15 @@ def register(sub) -> None:
     p = sub.add_parser("benchmark", help="print simulation speed (single env, or --batched)")
     p.add_argument("--batched", action="store_true",
                    help="batched env: agent-steps/s for several batch sizes")
-    p.add_argument("--sizes", default="1,64,1024,8192", help="batch sizes for --batched")
-    p.add_argument("--scenario", default="paper2022")
-    p.add_argument("--seconds", type=float, default=0.5, help="approx. seconds per timing run")
-    p.add_argument("--repeats", type=int, default=3, help="timing runs per configuration")
+    p.add_argument("--sizes", type=int_list(1, 1_000_000), default=[1, 64, 1024, 8192],
+                   help="batch sizes for --batched, e.g. 1,64,1024")
+    p.add_argument("--scenario", default="paper2022", choices=list_scenarios())
+    p.add_argument("--seconds", type=positive_float, default=0.5,
+                   help="approx. seconds per timing run")
+    p.add_argument("--repeats", type=int_range(1, 1000), default=3,
+                   help="timing runs per configuration")
     p.add_argument("--no-expert", action="store_true", help="skip the expert-in-the-loop column")
-    p.add_argument("--rollouts", type=int, default=0, metavar="N",
+    p.add_argument("--rollouts", type=int_range(0, 100_000), default=0, metavar="N",
                    help="with --batched: also time N expert episodes, run_episode vs "
                         "rollout_batched")
-    p.set_defaults(func=_cli)
+    p.set_defaults(func=guard("uav-attitude benchmark", _cli))

@@ -1,18 +1,29 @@
-"""``uav-attitude generate-data`` and ``uav-attitude inspect-data``."""
+"""``uav-attitude generate-data`` and ``uav-attitude inspect-data``.
+
+Arguments are checked before any episode runs (output paths included); user errors are
+one-line messages with exit code 2.
+"""
 
 from __future__ import annotations
 
+import argparse
 import json
 import time
-from pathlib import Path
+
+from uav_attitude_env.cli.args import existing_path, fail, guard, int_range, writable_dir
+
+GEN = "uav-attitude generate-data"
+INSPECT = "uav-attitude inspect-data"
 
 
 def _parse_sets(items: list[str] | None) -> dict:
     out = {}
     for it in items or []:
-        if "=" not in it:
-            raise SystemExit(f"--set {it!r}: expected key=value (value as JSON, e.g. horizon=10)")
+        if "=" not in it or not it.split("=", 1)[0]:
+            fail(GEN, f"--set {it!r}: expected KEY=VALUE (VALUE as JSON, e.g. horizon=10)")
         k, v = it.split("=", 1)
+        if k in out:
+            fail(GEN, f"--set {k}: given twice")
         try:
             out[k] = json.loads(v)
         except json.JSONDecodeError:
@@ -20,29 +31,28 @@ def _parse_sets(items: list[str] | None) -> dict:
     return out
 
 
-def _generate(args) -> int:
+def _generate(args: argparse.Namespace) -> int:
     from uav_attitude_env.data.generate import generate_native
+    from uav_attitude_env.scenario import make_scenario
 
-    fmts = {f.strip() for f in args.format.split(",") if f.strip()}
-    bad = fmts - {"native", "minari"}
+    fmts = [f.strip() for f in args.format.split(",") if f.strip()]
+    bad = sorted(set(fmts) - {"native", "minari"})
     if bad or not fmts:
-        raise SystemExit(f"--format: unknown format(s) {sorted(bad)}; use native and/or minari")
-    out = Path(args.out)
+        fail(GEN, f"--format: unknown format(s) {bad}; use native and/or minari")
+    if args.address is not None and args.backend != "ray":
+        fail(GEN, "--address needs --backend ray")
     overrides = _parse_sets(args.set)
+    make_scenario(args.scenario, **overrides)  # the scenario must build (ValueError → one line)
     if "minari" in fmts:  # fail before generating if the scenario cannot be exported
         from uav_attitude_env.data.minari_export import gym_env_spec
 
-        try:
-            gym_env_spec(args.scenario, overrides)
-        except ValueError as e:
-            raise SystemExit(f"uav-attitude generate-data: error: {e}") from None
-    try:
-        rep = generate_native(args.policy, args.scenario, args.episodes, out / "native",
-                              overrides=overrides, seed_start=args.seed_start,
-                              workers=args.workers, progress=not args.no_progress,
-                              allow_test_seeds=args.allow_test_seeds, batch=args.batch)
-    except (ValueError, TypeError, RuntimeError) as e:
-        raise SystemExit(f"uav-attitude generate-data: error: {e}") from None
+        gym_env_spec(args.scenario, overrides)
+    out = writable_dir(GEN, args.out)
+    rep = generate_native(args.policy, args.scenario, args.episodes, out / "native",
+                          overrides=overrides, seed_start=args.seed_start,
+                          workers=args.workers, progress=not args.no_progress,
+                          allow_test_seeds=args.allow_test_seeds, batch=args.batch,
+                          backend=args.backend, address=args.address)
     print(f"native: {rep.episodes} episodes in {rep.path} ({rep.generated} generated now, "
           f"{rep.transitions} joint transitions in {rep.wall_time_s:.2f} s = "
           f"{rep.transitions_per_s:,.0f} joint transitions/s, workers={args.workers}, "
@@ -58,36 +68,44 @@ def _generate(args) -> int:
     return 0
 
 
-def _inspect(args) -> int:
+def _inspect(args: argparse.Namespace) -> int:
     from uav_attitude_env.data.native import load_dataset
 
+    existing_path(INSPECT, args.path, "path", "dir")
     ds = load_dataset(args.path, warn=False)
     m = ds.meta
     print(f"{ds.path}: {ds.summary()}")
-    print(f"  scenario {m['scenario_name']} {m.get('overrides') or ''}, policy "
-          f"{m['policy']['policy_id']}, agents {len(ds.agents)}, package {m['package_version']}")
+    print(f"  scenario {m.get('scenario_name')} {m.get('overrides') or ''}, policy "
+          f"{m.get('policy', {}).get('policy_id')}, agents {len(ds.agents)}, package "
+          f"{m.get('package_version')}")
+    for p, why in ds.problems.items():
+        print(f"  unreadable {p.name}: {why}")
     return 0 if ds.complete else 1
 
 
 def register(sub) -> None:
     p = sub.add_parser("generate-data", help="roll out a policy into native / Minari datasets")
-    p.add_argument("--policy", default="fntsmc", help="baseline name, module:attr or agent file")
+    p.add_argument("--policy", default="fntsmc", help="registered name, module:attr or agent dir")
     p.add_argument("--scenario", default="paper2022")
-    p.add_argument("--episodes", type=int, required=True)
+    p.add_argument("--episodes", type=int_range(1, 1_000_000), required=True)
     p.add_argument("--out", required=True, help="output directory (native/ and minari/ inside)")
-    p.add_argument("--workers", type=int, default=1)
-    p.add_argument("--batch", type=int, default=8,
-                   help="episodes simulated together per task in a batched env (1: run_episode)")
+    p.add_argument("--workers", type=int_range(1, 256), default=1)
+    p.add_argument("--batch", type=int_range(1, 1000), default=8,
+                   help="episodes simulated together per task in a batched env")
     p.add_argument("--format", default="native,minari", help="comma list: native, minari")
-    p.add_argument("--seed-start", type=int, default=0)
+    p.add_argument("--seed-start", type=int_range(0, 2**31 - 1), default=0)
     p.add_argument("--set", action="append", metavar="KEY=JSON",
                    help="scenario override, e.g. --set horizon=10 (repeatable)")
-    p.add_argument("--dataset-id", default=None, help="Minari id (default uav_attitude_env/<scenario>-<policy>-v0)")
+    p.add_argument("--dataset-id", default=None,
+                   help="Minari id (default uav_attitude_env/<scenario>-<policy>-v0)")
     p.add_argument("--allow-test-seeds", action="store_true",
-                   help="permit seeds that are suite v1 test seeds (refused by default)")
+                   help="permit seeds that are suite test seeds (refused by default)")
+    p.add_argument("--backend", choices=["local", "ray"], default="local")
+    p.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
     p.add_argument("--no-progress", action="store_true")
-    p.set_defaults(func=_generate)
+    p.set_defaults(func=guard(GEN, _generate))
 
     q = sub.add_parser("inspect-data", help="summarise a native dataset directory")
     q.add_argument("path")
-    q.set_defaults(func=_inspect)
+    q.set_defaults(func=guard(INSPECT, _inspect))
+

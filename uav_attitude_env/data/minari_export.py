@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import shutil
+import tempfile
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -124,11 +126,29 @@ def export_minari(native: str | Path | NativeDataset, datasets_path: str | Path,
             infos=infos,
         ))
     pol = meta["policy"]
-    Path(datasets_path).mkdir(parents=True, exist_ok=True)
-    with minari_datasets_path(datasets_path), warnings.catch_warnings():
+    root = Path(datasets_path)
+    root.mkdir(parents=True, exist_ok=True)
+    final = root.joinpath(*did.split("/"))
+    if final.exists() and not overwrite:
+        raise ValueError(f"minari export: dataset {did!r} already exists in {root}")
+    # write into a temporary root beside the target, then move the finished dataset into
+    # place: a run killed midway leaves no dataset that lists or loads with 0 episodes
+    tmp_root = Path(tempfile.mkdtemp(prefix=".minari-export-", dir=root))
+    try:
+        _create(minari, did, buffers, spec, pol, meta, tmp_root)
+        final.parent.mkdir(parents=True, exist_ok=True)
+        if final.exists():
+            shutil.rmtree(final)
+        os.replace(tmp_root.joinpath(*did.split("/")), final)
+    finally:
+        shutil.rmtree(tmp_root, ignore_errors=True)
+    return did
+
+
+def _create(minari: Any, did: str, buffers: list, spec: Any, pol: dict, meta: dict,
+            root: Path) -> None:
+    with minari_datasets_path(root), warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*author_email.*")
-        if overwrite and did in minari.list_local_datasets():
-            minari.delete_dataset(did)
         minari.create_dataset_from_buffers(
             did, buffers, env=spec, eval_env=spec, algorithm_name=pol["policy_id"],
             author="uav-attitude-env", code_permalink="uav_attitude_env/data/minari_export.py",
@@ -139,4 +159,3 @@ def export_minari(native: str | Path | NativeDataset, datasets_path: str | Path,
                          "uav_attitude_env/data/minari_export.py."),
             data_format="hdf5",
         )
-    return did

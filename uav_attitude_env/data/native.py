@@ -54,7 +54,7 @@ from numpy.typing import NDArray
 from uav_attitude_env.scenario import Scenario
 
 __all__ = ["NATIVE_FORMAT", "EPISODE_KEYS", "write_meta", "write_episode", "episode_arrays",
-           "NativeEpisode", "NativeDataset", "load_dataset"]
+           "NativeEpisode", "NativeDataset", "load_dataset", "check_episode_file"]
 
 NATIVE_FORMAT = "uav-attitude-native/1"
 EPISODE_KEYS = ("observations", "actions", "rewards", "terminations", "truncations", "torque",
@@ -63,14 +63,10 @@ _EP_RE = re.compile(r"^ep(\d{6,})\.npz$")
 
 
 def write_meta(out: str | Path, meta: dict[str, Any]) -> Path:
-    """Write ``meta.json`` atomically (``format`` is added)."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "meta.json"
-    tmp = out / f".meta.json.tmp{os.getpid()}"
-    tmp.write_text(json.dumps({"format": NATIVE_FORMAT, **meta}, indent=1, allow_nan=False))
-    os.replace(tmp, path)
-    return path
+    """Write ``meta.json`` atomically, strict JSON (``format`` is added)."""
+    from uav_attitude_env.io import write_json
+
+    return write_json(Path(out) / "meta.json", {"format": NATIVE_FORMAT, **meta})
 
 
 def episode_arrays(traj: Any) -> dict[str, NDArray]:
@@ -162,6 +158,93 @@ def _read_episode(path: Path, agents: list[str]) -> NativeEpisode:
                          str(d["package_version"]))
 
 
+#: the dtype kind and rank of each episode array ("T" rows: steps, "T1": steps + 1)
+_SCHEMA: dict[str, tuple[str, str, tuple]] = {
+    "observations": ("f", "T1", ("N", "D")),
+    "actions": ("f", "T", ("N", 3)),
+    "rewards": ("f", "T", ("N",)),
+    "terminations": ("b", "T", ("N",)),
+    "truncations": ("b", "T", ("N",)),
+    "torque": ("f", "T", ("N", 3)),
+    "lumped_disturbance": ("f", "T", ("N", 3)),
+    "attitude_error_deg": ("f", "T1", ("N",)),
+}
+_SCALARS = {"seed": "i", "index": "i", "scenario_json": "U", "policy_json": "U",
+            "package_version": "U"}
+
+
+def _headers(path: Path) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """``{key: (shape, dtype)}`` of an ``.npz`` file from the array headers only (no data,
+    no pickles: an object array is reported by its dtype and refused by the checks)."""
+    out = {}
+    with zipfile.ZipFile(path) as z:
+        if z.testzip() is not None:
+            raise ValueError("CRC error (truncated or corrupted file)")
+        for name in z.namelist():
+            if not name.endswith(".npy"):
+                raise ValueError(f"unexpected member {name!r}")
+            with z.open(name) as f:
+                version = np.lib.format.read_magic(f)
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(f)
+                elif version == (2, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(f)
+                else:
+                    raise ValueError(f"member {name!r}: .npy format {version} not supported")
+            out[name[:-4]] = (tuple(shape), np.dtype(dtype))
+    return out
+
+
+def check_episode_file(path: Path, agents: list[str]) -> str | None:
+    """Why an episode file is unreadable (naming the field), or None if its schema is right:
+    every key of :data:`EPISODE_KEYS` and the scalars present, dtypes as written, one
+    common step count T (``T+1`` rows for the state-like arrays), the agent axis equal to
+    the dataset's agents, internals ``(T, N, ...)`` and a scenario JSON that validates."""
+    try:
+        h = _headers(path)
+    except (zipfile.BadZipFile, OSError, ValueError) as e:
+        return f"not a readable .npz file ({e})"
+    n = len(agents)
+    missing = [k for k in (*_SCHEMA, *_SCALARS) if k not in h]
+    if missing:
+        return f"missing field(s) {missing}"
+    T = h["rewards"][0][0] if h["rewards"][0] else -1
+    D = None
+    for k, (kind, rows, tail) in _SCHEMA.items():
+        shape, dt = h[k]
+        if dt.kind != kind:
+            return f"field {k!r}: dtype {dt}, expected kind {kind!r}"
+        want_rows = T + 1 if rows == "T1" else T
+        if len(shape) != 1 + len(tail) or shape[0] != want_rows:
+            return f"field {k!r}: shape {shape}, expected ({want_rows}, ...) rows for T = {T}"
+        if shape[1] != n:
+            return f"field {k!r}: agent axis (axis 1) has {shape[1]} agents, the dataset has {n}"
+        if len(tail) == 2:
+            if tail[1] == "D":
+                D = shape[2]
+            elif shape[2] != tail[1]:
+                return f"field {k!r}: shape {shape}, expected last axis {tail[1]}"
+    if D is None or D < 1:
+        return "field 'observations': no observation width"
+    for k, kind in _SCALARS.items():
+        shape, dt = h[k]
+        if shape != () or dt.kind != kind:
+            return f"field {k!r}: expected a scalar of kind {kind!r}, got {dt} {shape}"
+    for k, (shape, dt) in h.items():
+        if k.startswith("internals."):
+            if dt.kind != "f" or len(shape) < 2 or shape[0] != T or shape[1] != n:
+                return f"field {k!r}: shape {shape} {dt}, expected float (T={T}, N={n}, ...)"
+        elif k not in _SCHEMA and k not in _SCALARS:
+            return f"unexpected field {k!r}"
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            Scenario.from_dict(json.loads(str(z["scenario_json"])))
+            json.loads(str(z["policy_json"]))
+    except (ValueError, TypeError, KeyError, json.JSONDecodeError) as e:
+        return f"field 'scenario_json'/'policy_json': {' '.join(str(e).split())[:200]}"
+    return None
+
+
 @dataclass
 class NativeDataset:
     """A native dataset directory: the complete episodes and what was left over.
@@ -169,10 +252,10 @@ class NativeDataset:
     Attributes:
         path: the directory.
         meta: contents of ``meta.json``.
-        episode_files: complete episode files, by index.
+        episode_files: complete, schema-checked episode files, by index.
         partial_files: temporary files of episodes that were being written (ignored).
-        unreadable_files: ``ep*.npz`` files that failed to open (ignored; should not
-            happen with atomic writes).
+        unreadable_files: ``ep*.npz`` files that are corrupt or malformed (ignored);
+            ``problems[path]`` says why, naming the field.
     """
 
     path: Path
@@ -180,6 +263,7 @@ class NativeDataset:
     episode_files: list[Path]
     partial_files: list[Path] = field(default_factory=list)
     unreadable_files: list[Path] = field(default_factory=list)
+    problems: dict[Path, str] = field(default_factory=dict)
 
     @property
     def agents(self) -> list[str]:
@@ -219,6 +303,8 @@ class NativeDataset:
             s += f"; {len(self.partial_files)} partial file(s) ignored"
         if self.unreadable_files:
             s += f"; {len(self.unreadable_files)} unreadable file(s) ignored"
+            for p in self.unreadable_files[:3]:
+                s += f" ({p.name}: {self.problems.get(p, 'unreadable')})"
         return s
 
     def __repr__(self) -> str:
@@ -240,21 +326,23 @@ def load_dataset(path: str | Path, warn: bool = True) -> NativeDataset:
         meta = json.loads(mp.read_text())
     except json.JSONDecodeError as e:
         raise ValueError(f"{mp}: not valid JSON ({e})") from None
-    if meta.get("format") != NATIVE_FORMAT:
+    if not isinstance(meta, dict) or meta.get("format") != NATIVE_FORMAT:
         raise ValueError(f"{mp}: format {meta.get('format')!r}, expected {NATIVE_FORMAT!r}")
-    files, partial, bad = [], [], []
+    agents = meta.get("agents")
+    if not isinstance(agents, list) or not agents or not all(isinstance(a, str) for a in agents):
+        raise ValueError(f"{mp}: field 'agents' must be a non-empty list of agent names")
+    files, partial, bad, problems = [], [], [], {}
     for p in sorted(path.iterdir()):
         if _EP_RE.match(p.name):
-            try:
-                with zipfile.ZipFile(p) as z:
-                    if z.testzip() is not None:
-                        raise zipfile.BadZipFile("CRC error")
+            why = check_episode_file(p, agents)
+            if why is None:
                 files.append(p)
-            except (zipfile.BadZipFile, OSError):
+            else:
                 bad.append(p)
+                problems[p] = why
         elif p.name.startswith(".ep") and ".tmp" in p.name:
             partial.append(p)
-    ds = NativeDataset(path, meta, files, partial, bad)
+    ds = NativeDataset(path, meta, files, partial, bad, problems)
     if warn and not ds.complete:
         warnings.warn(f"{path}: {ds.summary()}", stacklevel=2)
     return ds
