@@ -360,7 +360,8 @@ class BatchedCoopAttitude:
         Qo = Wo = None
         if options.get("attitude") is not None:
             Qo = self._option_array(options["attitude"], 4, "options['attitude']")
-            norms = np.linalg.norm(Qo[idx], axis=-1)
+            with np.errstate(over="ignore", invalid="ignore"):
+                norms = np.linalg.norm(Qo[idx], axis=-1)
             bad = np.argwhere(np.abs(norms - 1.0) > 1e-6)
             if bad.size:
                 e, i = idx[bad[0, 0]], bad[0, 1]
