@@ -8,7 +8,6 @@ sensor noise, and that every observation entry means what the manual says.
 from __future__ import annotations
 
 import pickle
-import types
 import warnings
 
 import matplotlib
@@ -110,15 +109,27 @@ def test_parallel_seed_test():
     assert _unexpected(rec.records) == []
 
 
-def test_max_cycles_style():
-    """``max_cycles_test`` needs ``parallel_env(max_cycles=)``; our episode length is
-    ``horizon`` in seconds, so the module shim maps cycles to ``horizon = cycles·control_dt``."""
-    dt = make_scenario("paper2022").control_dt
-    mod = types.SimpleNamespace(
-        parallel_env=lambda max_cycles: U.parallel_env("paper2022", horizon=max_cycles * dt),
-        env=lambda max_cycles: U.env("paper2022", horizon=max_cycles * dt),
-    )
-    max_cycles_test(mod)
+def test_max_cycles_test_on_the_versioned_module():
+    """PettingZoo's ``max_cycles_test`` on ``coop_attitude_v0`` as it is (``max_cycles`` sets
+    the horizon to ``max_cycles · control_dt``), and the conflict with ``horizon`` is refused."""
+    max_cycles_test(coop_attitude_v0)
+    env = coop_attitude_v0.parallel_env(max_cycles=7)
+    assert env.max_cycles == 7 and env.family.num_steps == 7
+    assert env.family.horizon == pytest.approx(7 * env.family.control_dt)
+    with pytest.raises(ValueError, match="max_cycles and horizon both given"):
+        coop_attitude_v0.parallel_env(max_cycles=7, horizon=1.0)
+    with pytest.raises(ValueError, match="max_cycles: must be an integer >= 1"):
+        coop_attitude_v0.parallel_env(max_cycles=0)
+    g = gym.make("uav_attitude_env/CoopAttitude-v0", max_cycles=3).unwrapped
+    g.reset(seed=0)
+    assert [g.step(np.zeros(12, np.float32))[3] for _ in range(3)] == [False, False, True]
+
+
+def test_space_dicts_are_the_space_methods():
+    env = U.parallel_env("paper2022")
+    for a in env.possible_agents:
+        assert env.observation_spaces[a] is env.observation_space(a)
+        assert env.action_spaces[a] is env.action_space(a)
 
 
 def test_render_test_and_state_test():
