@@ -31,7 +31,7 @@ _MODES = ("centralized", "shared", "residual", "gains", "bc")
 _FIELDS = ("algo", "mode", "scenario", "timesteps", "seed", "n_envs", "layout",
            "residual_scale", "residual_penalty", "residual_gate", "gain_bounds", "expert",
            "checkpoint_freq", "bc_episodes", "dataset", "dagger_rounds", "policy_id",
-           "frame_stack", "select_every", "log_std_init")
+           "frame_stack", "select_every", "log_std_init", "framework", "num_env_runners")
 
 
 def _config(args: argparse.Namespace):
@@ -72,6 +72,12 @@ def _cli(args: argparse.Namespace) -> int:
     if args.resume not in (None, "latest"):
         existing_path(PROG, args.resume, "--resume", "file")
     cfg = _config(args)  # validated (ValueError → one line via guard)
+    if args.address is not None:
+        if cfg.framework != "rllib":
+            fail(PROG, "--address needs --framework rllib")
+        from uav_attitude_env.ray_backend import check_address
+
+        check_address(args.address)
     from uav_attitude_env.scenario import make_scenario
 
     make_scenario(cfg.scenario, **cfg.scenario_overrides)  # the scenario must build
@@ -79,8 +85,8 @@ def _cli(args: argparse.Namespace) -> int:
     from uav_attitude_env.agents.train import train
 
     model = train(cfg, resume=args.resume, progress=not args.no_progress,
-                  overwrite=args.overwrite)
-    print(f"trained {cfg.algo}/{cfg.mode} for {int(model.num_timesteps)} steps -> {cfg.out} "
+                  overwrite=args.overwrite, address=args.address)
+    print(f"trained {cfg.algo}/{cfg.mode} ({cfg.framework}) for {int(model.num_timesteps)} steps -> {cfg.out} "
           f"(agent.json + policy.pt; evaluate with 'uav-attitude evaluate {cfg.out}')")
     return 0
 
@@ -89,12 +95,19 @@ def register(sub: Any) -> None:
     """Add the ``train`` sub-command."""
     p = sub.add_parser(
         "train", help="train an RL / residual / gain-tuning / BC agent",
-        description="Train an agent with stable-baselines3 (or behaviour cloning), from a "
+        description="Train an agent with stable-baselines3 (or behaviour cloning; or RLlib "
+                    "with --framework rllib), from a "
                     "recipe (--recipe, see --list-recipes) or from flags; flags override the "
                     "recipe. Writes OUT/agent.json + OUT/policy.pt (the agent), OUT/config.json, "
                     "OUT/best/ (model selection on train seeds), OUT/checkpoints/, OUT/logs/.")
     p.add_argument("--recipe", default=None, help="start from this recipe (agents/recipes.toml)")
     p.add_argument("--list-recipes", action="store_true", help="list the recipes and exit")
+    p.add_argument("--framework", choices=("sb3", "rllib"), default=None,
+                   help="sb3 (default, every mode) or rllib (shared-policy PPO on Ray)")
+    p.add_argument("--num-env-runners", type=int_range(0, 4096), default=None,
+                   help="rllib: sampling processes (0: sample in the driver)")
+    p.add_argument("--address", default=None,
+                   help="rllib: Ray cluster HOST:PORT (default: a private local instance)")
     p.add_argument("--algo", choices=_ALGOS, default=None)
     p.add_argument("--mode", choices=_MODES, default=None)
     p.add_argument("--scenario", default=None)

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["TrainConfig", "MODES", "LAYOUTS", "ALGO_NAMES", "ALGO_DEFAULTS", "RECIPES_FILE",
+__all__ = ["TrainConfig", "FRAMEWORKS", "RLLIB_PPO_KWARGS", "MODES", "LAYOUTS", "ALGO_NAMES", "ALGO_DEFAULTS", "RECIPES_FILE",
            "load_recipes", "recipe", "list_recipes", "description_of", "write_config",
            "load_config"]
 
@@ -26,6 +26,11 @@ MODES = ("centralized", "shared", "residual", "gains", "bc")
 LAYOUTS = ("centralized", "shared")
 ALGO_NAMES = ("ppo", "sac", "td3")
 LR_SCHEDULES = ("constant", "linear")
+FRAMEWORKS = ("sb3", "rllib")
+#: the PPO settings (SB3 names) that RLlib training maps onto its own
+#: (:mod:`uav_attitude_env.agents.rllib`); others are refused with ``framework="rllib"``
+RLLIB_PPO_KWARGS = {"n_steps", "batch_size", "n_epochs", "gamma", "learning_rate",
+                    "gae_lambda", "clip_range", "ent_coef", "vf_coef", "max_grad_norm"}
 ACTIVATIONS = ("tanh", "relu")
 
 #: algorithm defaults (overridden by ``TrainConfig.algo_kwargs``)
@@ -110,6 +115,10 @@ class TrainConfig:
         bc_episodes, bc_batch_size, bc_lr, dataset, dagger_rounds: behaviour cloning.
         policy_id: leaderboard name (default ``"<algo>-<mode>"``).
         recipe: the recipe this config came from (recorded, not used).
+        framework: ``"sb3"`` (stable-baselines3, every mode) or ``"rllib"`` (Ray RLlib:
+            PPO with a shared policy, :mod:`~uav_attitude_env.agents.rllib`).
+        num_env_runners: RLlib's sampling processes (0: sample in the driver); each runs
+            ``n_envs`` env copies. ``rllib`` only.
     """
 
     algo: str = "ppo"
@@ -146,6 +155,8 @@ class TrainConfig:
     dagger_rounds: int = 0
     policy_id: str | None = None
     recipe: str | None = None
+    framework: str = "sb3"
+    num_env_runners: int = 0
 
     def __post_init__(self) -> None:
         if self.algo not in ALGO_NAMES:
@@ -204,8 +215,30 @@ class TrainConfig:
             self.policy_id = f"{self.algo}-{self.mode}" if self.mode != "bc" else "bc"
         if not isinstance(self.policy_id, str) or not self.policy_id:
             raise ValueError(f"policy_id: must be a non-empty string, got {self.policy_id!r}")
+        if self.framework not in FRAMEWORKS:
+            raise ValueError(f"framework: {self.framework!r} not in {list(FRAMEWORKS)}")
+        _int(self.num_env_runners, "num_env_runners", 0, 4096)
+        if self.framework == "rllib":
+            self._check_rllib()
+        elif self.num_env_runners:
+            raise ValueError("num_env_runners: only used with framework 'rllib'")
         if self.log_std_init is None and self.mode == "residual" and self.algo == "ppo":
             self.log_std_init = -1.5  # small exploration around the expert
+
+    def _check_rllib(self) -> None:
+        """What RLlib training supports: shared-policy PPO, no SB3 wrappers."""
+        if self.algo != "ppo" or self.mode != "shared":
+            raise ValueError(f"framework 'rllib': supports algo 'ppo' with mode 'shared', got "
+                             f"{self.algo!r}/{self.mode!r}")
+        for name, default in (("frame_stack", 1), ("normalize_obs", False),
+                              ("normalize_reward", False), ("log_std_init", None)):
+            if getattr(self, name) != default:
+                raise ValueError(f"{name}: not supported with framework 'rllib' (got "
+                                 f"{getattr(self, name)!r})")
+        bad = sorted(set(self.algo_kwargs) - RLLIB_PPO_KWARGS)
+        if bad:
+            raise ValueError(f"algo_kwargs: {bad} not supported with framework 'rllib'; "
+                             f"supported are {sorted(RLLIB_PPO_KWARGS)}")
 
     @classmethod
     def field_names(cls) -> set[str]:

@@ -1,4 +1,5 @@
-"""Training: one :func:`train` entry point for every mode (SB3 PPO/SAC/TD3, or BC).
+"""Training: one :func:`train` entry point for every mode (SB3 PPO/SAC/TD3, or BC), and
+for RLlib (``framework="rllib"``, :mod:`~uav_attitude_env.agents.rllib`).
 
 Modes (``TrainConfig.mode``, environments in :mod:`~uav_attitude_env.agents.envs`):
 ``centralized`` (one network for the team), ``shared`` (parameter sharing: one network
@@ -49,7 +50,8 @@ from uav_attitude_env.agents.sb3 import export_model, new_model
 
 from uav_attitude_env.io import read_json, write_json
 
-__all__ = ["train", "latest_checkpoint", "selection_score", "SELECTION_SEED0"]
+__all__ = ["train", "prepare_out", "latest_checkpoint", "score_agent", "selection_round",
+           "SELECTION_SEED0"]
 
 #: first training seed of the model-selection episodes (seeds selection_seed0 + k)
 SELECTION_SEED0 = 50_000
@@ -93,7 +95,9 @@ def _check_resume_config(cfg: TrainConfig) -> None:
                              f"not {getattr(cfg, key)!r}")
 
 
-def _prepare_out(cfg: TrainConfig, overwrite: bool) -> None:
+def prepare_out(cfg: TrainConfig, overwrite: bool) -> None:
+    """Refuse to train into a directory that holds a run, unless ``overwrite`` (then clear
+    the earlier run's files)."""
     out = Path(cfg.out)
     if not (out / "config.json").exists():
         return
@@ -112,18 +116,17 @@ def _prepare_out(cfg: TrainConfig, overwrite: bool) -> None:
 # ======================================================================================
 
 
-def selection_score(model: Any, venv: Any, cfg: TrainConfig, scratch: Path) -> dict[str, float]:
-    """Success rate and mean steady-state error (deg) of the deterministic policy on
-    ``cfg.select_seeds`` training seeds of the training scenario at its default horizon
-    (the suite's success definition, :mod:`uav_attitude_env.metrics`)."""
+def score_agent(path: str | Path, cfg: TrainConfig) -> dict[str, float]:
+    """Success rate and mean steady-state error (deg) of an exported agent's deterministic
+    policy on ``cfg.select_seeds`` training seeds of the training scenario at its default
+    horizon (the suite's success definition, :mod:`uav_attitude_env.metrics`)."""
     from uav_attitude_env.agents.policies import load_policy
 
     from uav_attitude_env.metrics import episode_metrics
     from uav_attitude_env.rollout import rollout_batched
     from uav_attitude_env.scenario import make_scenario
 
-    export_model(model, venv, cfg, scratch)
-    pol = load_policy(scratch)
+    pol = load_policy(path)
     ov = {k: v for k, v in cfg.scenario_overrides.items() if k != "horizon"}
     scen = make_scenario(cfg.scenario, **ov)
     seeds = list(range(SELECTION_SEED0, SELECTION_SEED0 + cfg.select_seeds))
@@ -135,6 +138,35 @@ def selection_score(model: Any, venv: Any, cfg: TrainConfig, scratch: Path) -> d
     return {"success": float(np.mean([m["success"] for m in ms])),
             "steady_state_error_deg": float(np.mean([m["steady_state_error_deg"] for m in ms])),
             "itae": float(np.mean([m["itae"] for m in ms]))}
+
+
+def selection_round(cfg: TrainConfig, scratch: Path, timesteps: int, wall_s: float,
+                    best: tuple[float, float] | None
+                    ) -> tuple[dict[str, float], tuple[float, float], bool]:
+    """Score the agent exported in ``scratch``; if it beats ``best`` (success first, then
+    steady-state error), copy it to ``OUT/best``; append a row to ``OUT/selection.csv``.
+
+    Returns:
+        ``(scores, new best key, improved)``.
+    """
+    out = Path(cfg.out)
+    sc = score_agent(scratch, cfg)
+    key = (sc["success"], -sc["steady_state_error_deg"])
+    improved = best is None or key > best
+    if improved:
+        best = key
+        if (out / "best").exists():
+            shutil.rmtree(out / "best")
+        shutil.copytree(scratch, out / "best")
+    new = not (out / "selection.csv").exists()
+    with open(out / "selection.csv", "a", newline="") as f:
+        w = csv.writer(f)
+        if new:
+            w.writerow(["timesteps", "wall_s", "success", "steady_state_error_deg", "itae",
+                        "best"])
+        w.writerow([timesteps, round(wall_s, 1), sc["success"], sc["steady_state_error_deg"],
+                    sc["itae"], int(improved)])
+    return sc, best, improved
 
 
 # ======================================================================================
@@ -195,23 +227,9 @@ def _callbacks(cfg: TrainConfig, progress: bool, venv: Any):
             if self.num_timesteps < self._next:
                 return True
             self._next = (self.num_timesteps // cfg.select_every + 1) * cfg.select_every
-            sc = selection_score(self.model, venv, cfg, out / ".selection")
-            key = (sc["success"], -sc["steady_state_error_deg"])
-            improved = self.best is None or key > self.best
-            if improved:
-                self.best = key
-                if (out / "best").exists():
-                    shutil.rmtree(out / "best")
-                shutil.copytree(out / ".selection", out / "best")
-            new = not (out / "selection.csv").exists()
-            with open(out / "selection.csv", "a", newline="") as f:
-                w = csv.writer(f)
-                if new:
-                    w.writerow(["timesteps", "wall_s", "success", "steady_state_error_deg",
-                                "itae", "best"])
-                w.writerow([self.num_timesteps, round(time.time() - self.t0, 1),
-                            sc["success"], sc["steady_state_error_deg"], sc["itae"],
-                            int(improved)])
+            export_model(self.model, venv, cfg, out / ".selection")
+            sc, self.best, _ = selection_round(cfg, out / ".selection", self.num_timesteps,
+                                               time.time() - self.t0, self.best)
             for k, v in sc.items():
                 self.logger.record(f"selection/{k}", v)
             return True
@@ -261,8 +279,10 @@ def _callbacks(cfg: TrainConfig, progress: bool, venv: Any):
 
 
 def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: bool = True,
-          overwrite: bool = False):
-    """Train (or resume) an agent; returns the SB3 model. See the module docstring.
+          overwrite: bool = False, address: str | None = None):
+    """Train (or resume) an agent; returns the SB3 model (an
+    :class:`~uav_attitude_env.agents.rllib.RllibRun` for ``framework="rllib"``). See the
+    module docstring.
 
     Args:
         cfg: the run's configuration.
@@ -270,6 +290,7 @@ def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: b
             ``cfg.out``), or a checkpoint path (a file this run wrote: it is unpickled).
         progress: show a tqdm progress bar.
         overwrite: a new run may replace an earlier run in ``cfg.out``.
+        address: Ray cluster for ``framework="rllib"`` (None: a private local instance).
 
     Raises:
         FileExistsError: a new run into a directory that holds one, without ``overwrite``.
@@ -281,12 +302,21 @@ def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: b
 
     from uav_attitude_env.suites import training_context
 
+    if cfg.framework == "rllib":
+        if resume not in (None, False):
+            raise ValueError("resume: not supported with framework 'rllib' (start a new run; "
+                             "RLlib's own checkpoints are in OUT/checkpoints/rllib_<steps>)")
+        from uav_attitude_env.agents.rllib import train_rllib
+
+        return train_rllib(cfg, progress=progress, overwrite=overwrite, address=address)
+    if address is not None:
+        raise ValueError("address: only used with framework 'rllib'")
     torch.set_num_threads(1)
     ckpt = _resolve_resume(cfg, resume)
     if ckpt is not None:
         _check_resume_config(cfg)
     else:
-        _prepare_out(cfg, overwrite)
+        prepare_out(cfg, overwrite)
     Path(cfg.out).mkdir(parents=True, exist_ok=True)
     with training_context():
         check_train_seeds(list(range(cfg.seed, cfg.seed + cfg.n_envs)))

@@ -92,6 +92,18 @@ def _cases(p):
         (["train", "--out", str(t / "tr"), "--dataset", str(t / "missing")], "does not exist"),
         (["train", "--out", bad_dir], "--out"),
         (["train", "--timesteps", "10"], "--out"),
+        (["train", "--out", str(t / "tr"), "--framework", "rllib", "--algo", "sac"],
+         "supports algo 'ppo' with mode 'shared'"),
+        (["train", "--out", str(t / "tr"), "--framework", "rllib", "--mode", "shared",
+          "--frame-stack", "2"], "frame_stack: not supported with framework 'rllib'"),
+        (["train", "--out", str(t / "tr"), "--framework", "rllib", "--mode", "shared",
+          "--algo-kwargs", '{"target_kl": 0.1}'], "not supported with framework 'rllib'"),
+        (["train", "--out", str(t / "tr"), "--num-env-runners", "2"],
+         "num_env_runners: only used with framework 'rllib'"),
+        (["train", "--out", str(t / "tr"), "--address", "127.0.0.1:1"],
+         "--address needs --framework rllib"),
+        (["train", "--out", str(t / "tr"), "--framework", "rllib", "--mode", "shared",
+          "--address", "nonsense"], "expected HOST:PORT"),
     ]
 
 
@@ -111,3 +123,18 @@ def test_every_subcommand_refuses_bad_values(paths, capsys):
     written = {p.name for p in paths["tmp"].rglob("*")} - {"a_file"}
     assert not written, written
     assert tested >= 50
+
+
+def test_train_rllib_without_the_extra_names_the_pip_command(tmp_path, capsys):
+    try:
+        import ray.rllib  # noqa: F401
+        pytest.skip("RLlib is installed here (tests/test_rllib.py covers it)")
+    except ImportError:
+        pass
+    with pytest.raises(SystemExit) as e:
+        main(["train", "--framework", "rllib", "--mode", "shared", "--scenario", "ladder-1",
+              "--timesteps", "10", "--out", str(tmp_path / "r")])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "pip install 'uav-attitude-env[rllib]'" in err[-1]
+    assert not (tmp_path / "r").exists()
