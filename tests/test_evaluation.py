@@ -254,13 +254,95 @@ def test_metrics_reproduce_spec_reference_numbers():
 
 
 def test_committed_v1_results_match_the_current_suite():
-    """results/v1/*.json must carry the current v1 hash (else run results/v1/regenerate.sh)."""
+    """results/v1/*.json and the packaged references must carry the current v1 hash (else
+    run results/v1/regenerate.sh)."""
     from pathlib import Path
 
     files = sorted((Path(__file__).parent.parent / "results" / "v1").glob("*.json"))
-    if not files:
-        pytest.skip("no committed results/v1")
+    files += sorted((lb.REFERENCES_DIR / "v1").glob("*.json"))
     res = lb.load_results(files)  # raises naming the file on a hash mismatch
     ids = {r["policy"]["policy_id"] for r in res}
-    assert {"zero", "random", "pd", "rfc-a", "fntsmc"} <= ids
+    assert {"zero", "random", "pd", "rfc-a", "fntsmc", "fntsmc-quadrotor"} <= ids
     assert all(r["suite"]["complete"] and r["suite"]["split"] == "test" for r in res)
+
+
+# ---------------------------------------------------------------------- references, page
+def test_packaged_references_make_a_lone_result_scoreable(tmp_path):
+    """A user's own v1 result file alone (as from a wheel install): the packaged zero and
+    expert results are added, no warning, and the user's row gets scores."""
+    import shutil
+    import warnings
+    from pathlib import Path
+
+    mine = tmp_path / "pd.json"
+    shutil.copy(Path(__file__).resolve().parents[1] / "results" / "v1" / "pd.json", mine)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = lb.with_references(lb.load_results([mine]))
+    ids = {r["policy"]["policy_id"]: r.get("_reference", False) for r in res}
+    assert ids == {"pd": False, "zero": True, "fntsmc": True, "fntsmc-quadrotor": True}
+    sc = lb.normalised_scores(res)
+    assert sc["zero"]["score"] == 0.0 and 0.0 < sc["pd"]["score"] < 1.0
+    assert all(v is not None for v in sc["pd"].values())
+
+
+def test_missing_reference_warns_naming_it_and_the_command(results, tmp_path):
+    paths = [results["pd"][1], results["fntsmc"][1]]  # no zero policy, unknown suite
+    with pytest.warns(UserWarning, match=r"reference result 'zero' for suite 'tiny-test' is "
+                      r"not packaged.*uav-attitude evaluate zero --suite tiny-test --split test"):
+        out = lb.write_leaderboard(paths, tmp_path / "lb", plots=False)
+    assert "| `pd` | – |" in out["markdown"].read_text()
+
+
+def test_duplicate_policy_ids_are_refused(results, tmp_path):
+    import shutil
+
+    twin = tmp_path / "twin.json"
+    shutil.copy(results["pd"][1], twin)
+    with pytest.raises(lb.ResultFileError, match=r"policy id 'pd' is also the policy id of"):
+        lb.load_results([results["pd"][1], twin])
+
+
+def test_page_structure(results, tmp_path):
+    """Static checks of the page (the browser test checks behaviour): a sortable table per
+    view, viewport meta, distinct titles, alt text, links to each result and config."""
+    from html.parser import HTMLParser
+
+    class P(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.tags, self.title, self._t = [], "", False
+
+        def handle_starttag(self, tag, attrs):
+            self.tags.append((tag, dict(attrs)))
+            self._t = tag == "title"
+
+        def handle_data(self, data):
+            if self._t:
+                self.title += data
+
+        def handle_endtag(self, tag):
+            self._t = False
+
+    paths = [p for _, p in results.values()]
+    pages = {}
+    for title in (None, "learned agents"):
+        out = tmp_path / (title or "main").replace(" ", "_")
+        lb.write_leaderboard(paths, out, title=title)
+        p = P()
+        p.feed((out / "index.html").read_text())
+        pages[title] = (p, out)
+    main, out = pages[None]
+    assert main.title != pages["learned agents"][0].title
+    assert ("meta", {"name": "viewport", "content": "width=device-width, initial-scale=1"}) \
+        in main.tags
+    tables = [a for t, a in main.tags if t == "table"]
+    assert len(tables) == len(lb.views(lb.load_results(paths)))
+    assert all("sortable" in a["class"] for a in tables)
+    imgs = [a for t, a in main.tags if t == "img"]
+    assert imgs and all(a.get("alt") and (out / a["src"]).is_file() for a in imgs)
+    hrefs = {a["href"] for t, a in main.tags if t == "a" and not a["href"].startswith("#")}
+    for pid, (_, path) in results.items():
+        assert any((out / h).resolve() == path.resolve() for h in hrefs), pid
+        assert f"configs/{pid}.json" in hrefs
+    assert not any(t in ("link", "script") and "src" in a for t, a in main.tags)  # offline

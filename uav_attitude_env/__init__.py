@@ -23,7 +23,7 @@ from uav_attitude_env.scenario import Scenario, list_scenarios, make_scenario
 try:
     __version__ = version("uav-attitude-env")
 except PackageNotFoundError:  # running from a source tree
-    __version__ = "0.1.0"
+    __version__ = "0.2.0"
 
 __all__ = ["parallel_env", "env", "raw_env", "Scenario", "make_scenario", "list_scenarios",
            "CoopAttitudeParallelEnv", "GYM_IDS", "__version__"]

@@ -3,7 +3,13 @@
 # Needed whenever the suite hash changes (suite definition or scenario defaults).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-for p in zero random pd pd-ndo rfc-a rfc-b fntsmc fntsmc-faithful fntsmc-quadrotor; do
+# The normalisation's references (zero policy, experts) ship inside the package.
+refs=uav_attitude_env/evaluation/references/v1
+for p in zero fntsmc fntsmc-quadrotor; do
+  uav-attitude evaluate "$p" --suite v1 --out "$refs/$p.json" --workers 2 --batch 10 --no-progress
+done
+for p in random pd pd-ndo rfc-a rfc-b fntsmc-faithful; do
   uav-attitude evaluate "$p" --suite v1 --out "results/v1/$p.json" --workers 2 --batch 10 --no-progress
 done
+# the leaderboard adds the packaged references itself
 uav-attitude leaderboard results/v1/*.json --out results/v1

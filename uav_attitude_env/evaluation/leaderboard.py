@@ -9,8 +9,13 @@ so the zero policy scores 0 and the entry's reference expert (``SuiteEntry.exper
 > 1 beats the expert. The leaderboard's **score** is the mean over the suite's core
 entries. Because the zero policy's ITAE is ~200× the expert's, every working controller
 lands in 0.9–1.0 on this linear scale; the **log-score** applies the same normalisation to
-``ln ITAE`` and separates them. The references are taken from the result files given (policy ids ``zero`` and
-the experts); without them the normalised columns show "–".
+``ln ITAE`` and separates them.
+
+**References.** The normalisation needs the zero policy's and the reference experts'
+results. They ship with the package (``uav_attitude_env/evaluation/references/<suite>/``),
+so a user's own result file is enough; a reference given on the command line takes
+precedence. If a reference is missing (or was made for another suite definition), a
+``UserWarning`` names it and the command that makes it, and its columns show "–".
 
 Robustness curves use the suite's sweep entries (``SuiteEntry.sweep``): success rate and
 mean ITAE against the disturbance scale and against the inertia uncertainty.
@@ -18,9 +23,12 @@ mean ITAE against the disturbance scale and against the inertia uncertainty.
 
 from __future__ import annotations
 
+import datetime
 import html
 import json
 import math
+import os
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +37,11 @@ from uav_attitude_env.metrics import METRIC_INFO
 from uav_attitude_env.suites import SUITES
 
 __all__ = ["ResultFileError", "load_result", "load_results", "normalised_scores",
-           "markdown_table", "score_table", "write_leaderboard"]
+           "markdown_table", "views", "View", "write_leaderboard", "reference_ids",
+           "with_references", "REFERENCES_DIR", "html_page"]
+
+#: where the packaged reference results live, one folder per suite name
+REFERENCES_DIR = Path(__file__).with_name("references")
 
 #: raw metrics shown per entry
 RAW_METRICS = ("success", "settling_time", "itae", "steady_state_error_deg", "peak_torque",
@@ -76,18 +88,68 @@ def load_result(path: str | Path) -> dict[str, Any]:
 
 
 def load_results(paths: list[str | Path]) -> list[dict[str, Any]]:
-    """Load several results; they must share one suite hash (error names the file)."""
+    """Load several results; they must share one suite hash and have distinct policy ids
+    (errors name the files)."""
     if not paths:
         raise ResultFileError("no result files given")
     res = [load_result(p) for p in paths]
     h0 = res[0]["suite"]["hash"]
-    for r in res[1:]:
+    seen: dict[str, str] = {}
+    for r in res:
         if r["suite"]["hash"] != h0:
             raise ResultFileError(
                 f"{r['_path']}: suite hash {r['suite']['hash'][:12]}… differs from "
                 f"{res[0]['_path']} ({h0[:12]}…); results of different suite definitions "
                 "cannot be mixed")
+        pid = r["policy"]["policy_id"]
+        if pid in seen:
+            raise ResultFileError(
+                f"{r['_path']}: policy id {pid!r} is also the policy id of {seen[pid]}; "
+                "each row needs its own id (evaluate with another policy_id)")
+        seen[pid] = r["_path"]
     return res
+
+
+def reference_ids(results: list[dict]) -> list[str]:
+    """Policy ids the normalisation needs: ``zero`` and each entry's reference expert."""
+    ids = ["zero"]
+    for m in _entry_meta(results):
+        if m["expert"] not in ids:
+            ids.append(m["expert"])
+    return ids
+
+
+def with_references(results: list[dict], references_dir: str | Path | None = None
+                    ) -> list[dict]:
+    """``results`` plus the packaged reference results they lack (marked
+    ``_reference=True``); warns naming each reference that is still missing and the
+    command that makes it."""
+    s = results[0]["suite"]
+    have = {r["policy"]["policy_id"] for r in results}
+    root = Path(references_dir) if references_dir is not None else REFERENCES_DIR
+    out = list(results)
+    for pid in reference_ids(results):
+        if pid in have:
+            continue
+        f = root / s["name"] / f"{pid}.json"
+        why = "is not packaged"
+        if f.is_file():
+            try:
+                ref = load_result(f)
+            except ResultFileError as e:
+                why = f"could not be used ({e})"
+            else:
+                if ref["suite"]["hash"] == s["hash"] and ref["suite"]["split"] == s["split"]:
+                    ref["_reference"] = True
+                    out.append(ref)
+                    continue
+                why = "was made for another suite definition or split"
+        warnings.warn(
+            f"leaderboard: reference result {pid!r} for suite {s['name']!r} {why}; its "
+            f"normalised scores show '–'. Make it with: uav-attitude evaluate {pid} --suite "
+            f"{s['name']} --split {s['split']} --out {pid}.json (and pass {pid}.json too)",
+            UserWarning, stacklevel=2)
+    return out
 
 
 def _mean(r: dict, entry: str, metric: str) -> float | None:
@@ -160,60 +222,107 @@ def _order(results: list[dict], scores: dict) -> list[dict]:
     return sorted(results, key=key)
 
 
-def markdown_table(results: list[dict], metric: str = "itae") -> str:
-    """The headline table: normalised scores (linear and log), success per core entry."""
+# ======================================================================================
+# Views: one table each, rendered as Markdown and as HTML from the same rows
+# ======================================================================================
+
+#: a cell: (text, sort value or None); the first cell of a row is the policy id
+Cell = tuple[str, float | None]
+
+
+class View:
+    """One leaderboard table: ``headers`` and ``rows`` of :data:`Cell` (first column: the
+    policy), with a heading and a caption."""
+
+    def __init__(self, key: str, heading: str, caption: str, headers: list[str],
+                 rows: list[list[Cell]]) -> None:
+        self.key, self.heading, self.caption = key, heading, caption
+        self.headers, self.rows = headers, rows
+
+    def markdown(self) -> str:
+        lines = ["| " + " | ".join(self.headers) + " |", "|" + "---|" * len(self.headers)]
+        for r in self.rows:
+            lines.append("| " + " | ".join([f"`{r[0][0]}`"] + [c[0] for c in r[1:]]) + " |")
+        return "\n".join(lines)
+
+
+def _c(text: str, value: float | None) -> Cell:
+    return (text, None if value is None or not math.isfinite(value) else float(value))
+
+
+def _success_mean(r: dict, names: list[str]) -> float | None:
+    succ = [_mean(r, n, "success") for n in names]
+    return None if not succ or None in succ else sum(succ) / len(succ)
+
+
+def views(results: list[dict], metric: str = "itae") -> list[View]:
+    """Every table of the leaderboard, in page order: overall, normalised score per
+    scenario (linear, log), robustness sweeps, raw metrics with 95 % CIs per scenario."""
     scores = normalised_scores(results, metric)
     logs = normalised_scores(results, metric, log=True)
-    meta = [m for m in _entry_meta(results) if m["core"]]
-    head = ["policy", "score", "log-score", "success"] + [m["name"] for m in meta]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    meta = _entry_meta(results)
+    core = [m["name"] for m in meta if m["core"]]
+    M = metric.upper()
+    out = []
+    rows = []
     for r in _order(results, logs):
         pid = r["policy"]["policy_id"]
-        succ = [_mean(r, m["name"], "success") for m in meta]
-        succ_v = None if None in succ else sum(succ) / len(succ)
-        cells = [f"`{pid}`", _score(scores[pid]["score"]), _score(logs[pid]["score"]),
-                 _fmt(succ_v, "success")]
-        cells += [_fmt(v, "success") for v in succ]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
-def score_table(results: list[dict], metric: str = "itae", log: bool = False) -> str:
-    """Normalised score per core entry (linear or log)."""
-    scores = normalised_scores(results, metric, log=log)
-    meta = [m for m in _entry_meta(results) if m["core"]]
-    head = ["policy", "score"] + [m["name"] for m in meta]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for r in _order(results, scores):
-        pid = r["policy"]["policy_id"]
-        cells = [f"`{pid}`", _score(scores[pid]["score"])]
-        cells += [_score(scores[pid][m["name"]]) for m in meta]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
-def _raw_tables(results: list[dict]) -> str:
-    parts = []
-    for m in _entry_meta(results):
+        sv = _success_mean(r, core)
+        row = [_c(pid, None), _c(_score(scores[pid]["score"]), scores[pid]["score"]),
+               _c(_score(logs[pid]["score"]), logs[pid]["score"]), _c(_fmt(sv, "success"), sv)]
+        row += [_c(_fmt(v, "success"), v) for v in (_mean(r, n, "success") for n in core)]
+        rows.append(row)
+    out.append(View("overall", "Overall", f"score and log-score: normalised {M} (zero = 0, "
+                    "expert = 1), mean over the core scenarios; success per core scenario",
+                    ["policy", "score", "log-score", "success"] + core, rows))
+    for key, table, label in (("scores", scores, M), ("log-scores", logs, f"ln {M}")):
+        rows = [[_c(r["policy"]["policy_id"], None),
+                 _c(_score(table[r["policy"]["policy_id"]]["score"]),
+                    table[r["policy"]["policy_id"]]["score"])]
+                + [_c(_score(table[r["policy"]["policy_id"]][n]),
+                      table[r["policy"]["policy_id"]][n]) for n in core]
+                for r in _order(results, table)]
+        out.append(View(key, f"Normalised {label} per scenario",
+                        f"(zero − {label}) / (zero − expert) per core scenario",
+                        ["policy", "score"] + core, rows))
+    for axis, pts in _sweeps(results).items():
+        rows = []
+        for r in results:
+            row = [_c(r["policy"]["policy_id"], None)]
+            for _, en in pts:
+                su, it = _mean(r, en, "success"), _mean(r, en, "itae")
+                row.append(_c("–" if su is None else f"{_fmt(su, 'success')} / {_fmt(it)}", su))
+            rows.append(row)
+        out.append(View(f"sweep-{axis}", f"Robustness: {axis.replace('_', ' ')}",
+                        "success / ITAE at each value of the sweep",
+                        ["policy"] + [f"{v:g}" for v, _ in pts], rows))
+    for m in meta:
         en = m["name"]
-        rows = [r for r in results if en in r["entries"]]
-        if not rows:
+        have = [r for r in results if en in r["entries"]]
+        if not have:
             continue
-        cols = [k for k in RAW_METRICS if any(k in r["entries"][en]["metrics"] for r in rows)]
-        head = ["policy"] + [f"{k} [{METRIC_INFO[k][0]}]" for k in cols]
-        lines = [f"### {en}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-        for r in rows:
+        cols = [k for k in RAW_METRICS if any(k in r["entries"][en]["metrics"] for r in have)]
+        rows = []
+        for r in have:
             ms = r["entries"][en]["metrics"]
-            cells = [f"`{r['policy']['policy_id']}`"]
+            row = [_c(r["policy"]["policy_id"], None)]
             for k in cols:
                 if k not in ms:
-                    cells.append("–")
+                    row.append(_c("–", None))
                     continue
                 lo, hi = ms[k]["ci95"]
-                cells.append(f"{_fmt(ms[k]['mean'], k)} [{_fmt(lo, k)}, {_fmt(hi, k)}]")
-            lines.append("| " + " | ".join(cells) + " |")
-        parts.append("\n".join(lines))
-    return "\n\n".join(parts)
+                row.append(_c(f"{_fmt(ms[k]['mean'], k)} [{_fmt(lo, k)}, {_fmt(hi, k)}]",
+                              ms[k]["mean"]))
+            rows.append(row)
+        out.append(View(f"raw-{en}", f"Raw metrics: {en}", "mean [95 % bootstrap CI] over "
+                        "the test seeds", ["policy"] + [f"{k} [{METRIC_INFO[k][0]}]"
+                                                        for k in cols], rows))
+    return out
+
+
+def markdown_table(results: list[dict], metric: str = "itae") -> str:
+    """The headline table (the overall view) as Markdown."""
+    return views(results, metric)[0].markdown()
 
 
 def _sweeps(results: list[dict]) -> dict[str, list[tuple[float, str]]]:
@@ -224,7 +333,13 @@ def _sweeps(results: list[dict]) -> dict[str, list[tuple[float, str]]]:
     return {k: sorted(v) for k, v in axes.items()}
 
 
-def _plots(results: list[dict], out: Path) -> list[str]:
+# ======================================================================================
+# Plots
+# ======================================================================================
+
+
+def _plots(results: list[dict], out: Path) -> list[tuple[str, str]]:
+    """Write the PNGs; return ``[(file name, alt text)]``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -256,7 +371,9 @@ def _plots(results: list[dict], out: Path) -> list[str]:
         name = f"bars_{metric}.png"
         fig.savefig(out / name, dpi=90)
         plt.close(fig)
-        files.append(name)
+        files.append((name, f"Bar chart: {metric.replace('_', ' ')} of each policy on each "
+                            f"core scenario{' (log scale)' if log else ''}, with 95 % "
+                            "confidence intervals"))
     for axis, pts in _sweeps(results).items():
         fig, axs = plt.subplots(1, 2, figsize=(10, 3.6))
         for r in results:
@@ -276,7 +393,9 @@ def _plots(results: list[dict], out: Path) -> list[str]:
         name = f"robustness_{axis}.png"
         fig.savefig(out / name, dpi=90)
         plt.close(fig)
-        files.append(name)
+        label = axis.replace("_", " ")
+        files.append((name, f"Line charts: success rate and ITAE of each policy against the "
+                            f"{label}"))
     return files
 
 
@@ -285,54 +404,153 @@ def _n_seeds(results: list[dict]) -> str:
     return "/".join(str(n) for n in sorted(ns))
 
 
+# ======================================================================================
+# Pages
+# ======================================================================================
+
+_CSS = """
+body{font-family:system-ui,sans-serif;margin:0 auto;padding:0 12px;max-width:1200px;
+line-height:1.45;color:#1b1b1b}
+header p{color:#444}
+.wrap{overflow-x:auto;max-width:100%;margin:0 0 1.5em}
+table{border-collapse:collapse;font-size:13px;white-space:nowrap}
+caption{caption-side:top;text-align:left;font-size:12px;color:#555;padding:4px 0}
+th,td{border:1px solid #ccc;padding:3px 7px;text-align:right}
+th:first-child,td:first-child{text-align:left}
+th{background:#f1f3f5;cursor:pointer;user-select:none}
+th[aria-sort=ascending]::after{content:" \\25B2"}
+th[aria-sort=descending]::after{content:" \\25BC"}
+tr.ref td:first-child::after{content:" (reference)";color:#777;font-size:11px}
+td a{font-size:11px;margin-left:6px}
+img{max-width:100%;height:auto}
+code{background:#f4f4f4;padding:0 3px}
+""".strip()
+
+# Sort a table by the clicked column: numbers by data-v (empty cells last), text by text.
+_JS = """
+document.querySelectorAll('table.sortable').forEach(function(t){
+  t.querySelectorAll('th').forEach(function(th,i){
+    th.tabIndex=0;
+    function go(){
+      var asc=th.getAttribute('aria-sort')!=='ascending';
+      t.querySelectorAll('th').forEach(function(h){h.removeAttribute('aria-sort');});
+      th.setAttribute('aria-sort',asc?'ascending':'descending');
+      var body=t.tBodies[0],rows=Array.prototype.slice.call(body.rows);
+      rows.sort(function(a,b){
+        var x=a.cells[i],y=b.cells[i],u=x.getAttribute('data-v'),w=y.getAttribute('data-v');
+        if(u!==null||w!==null){
+          if(u===null||u==='')return 1; if(w===null||w==='')return -1;
+          return asc?u-w:w-u;}
+        var c=x.textContent.localeCompare(y.textContent);return asc?c:-c;});
+      rows.forEach(function(r){body.appendChild(r);});}
+    th.addEventListener('click',go);
+    th.addEventListener('keydown',function(e){if(e.key==='Enter')go();});
+  });
+});
+""".strip()
+
+
+def _rel(target: str | Path, out: Path) -> str:
+    return Path(os.path.relpath(Path(target).resolve(), out.resolve())).as_posix()
+
+
+def _view_html(v: View, links: dict[str, str], refs: set[str]) -> str:
+    e = html.escape
+    head = "".join(f"<th scope='col'>{e(h)}</th>" for h in v.headers)
+    body = []
+    for row in v.rows:
+        pid = row[0][0]
+        cells = [f"<td>{e(pid)}{links.get(pid, '')}</td>"]
+        for text, val in row[1:]:
+            dv = "" if val is None else repr(val)
+            cells.append(f"<td data-v='{dv}'>{e(text)}</td>")
+        cls = " class='ref'" if pid in refs else ""
+        body.append(f"<tr{cls}>{''.join(cells)}</tr>")
+    return (f"<h2 id='{e(v.key)}'>{e(v.heading)}</h2>\n<div class='wrap'><table "
+            f"class='sortable' id='table-{e(v.key)}'><caption>{e(v.caption)}</caption>"
+            f"<thead><tr>{head}</tr></thead><tbody>\n" + "\n".join(body)
+            + "\n</tbody></table></div>")
+
+
+def html_page(results: list[dict], out: Path, title: str, intro: str, metric: str,
+              images: list[tuple[str, str]], configs: dict[str, str], date: str) -> str:
+    """The static leaderboard page: a sortable ``<table>`` per view, each policy linked to
+    its result JSON and its config, the plots with alt text; no external resources."""
+    e = html.escape
+    s = results[0]["suite"]
+    links = {}
+    for r in results:
+        pid = r["policy"]["policy_id"]
+        links[pid] = (f"<a href='{e(_rel(r['_path'], out))}'>result</a>"
+                      f"<a href='{e(configs[pid])}'>config</a>")
+    refs = {r["policy"]["policy_id"] for r in results if r.get("_reference")}
+    vs = views(results, metric)
+    main = [v for v in vs if not v.key.startswith("raw-")]
+    raw = [v for v in vs if v.key.startswith("raw-")]
+    nav = " · ".join(f"<a href='#{e(v.key)}'>{e(v.heading)}</a>" for v in main)
+    if raw:
+        nav += "; raw metrics with CIs: " + " · ".join(
+            f"<a href='#{e(v.key)}'>{e(v.key[4:])}</a>" for v in raw)
+    imgs = "\n".join(f"<figure><img src='{e(f)}' alt='{e(alt)}'></figure>" for f, alt in images)
+    return (
+        "<!doctype html>\n<html lang='en'><head><meta charset='utf-8'>"
+        "<meta name='viewport' content='width=device-width, initial-scale=1'>"
+        f"<title>{e(title)}</title><style>{_CSS}</style></head><body>\n"
+        f"<header><h1>{e(title)}</h1><p>Suite <code>{e(s['name'])}</code>, hash "
+        f"<code>{e(s['hash'][:16])}</code>, split <code>{e(s['split'])}</code>; "
+        f"generated {e(date)}. {len(results)} policies.</p><p>{e(intro)}</p>"
+        f"<p>Tables: {nav}. Click a column header to sort.</p></header>\n"
+        + "\n".join(_view_html(v, links, refs) for v in vs)
+        + (f"\n<h2 id='plots'>Plots</h2>\n{imgs}" if imgs else "")
+        + f"\n<script>{_JS}</script>\n</body></html>\n")
+
+
 def write_leaderboard(paths: list[str | Path], out: str | Path, metric: str = "itae",
-                      plots: bool = True, title: str | None = None) -> dict[str, Path]:
-    """Validate ``paths`` and write ``leaderboard.md``, ``index.html`` and PNGs to ``out``."""
+                      plots: bool = True, title: str | None = None,
+                      references: bool = True) -> dict[str, Path]:
+    """Validate ``paths``, add the packaged references they lack (:func:`with_references`)
+    and write ``leaderboard.md``, ``index.html``, the PNGs and ``configs/<policy>.json``
+    (each policy's description, linked from the page) to ``out``.
+
+    Args:
+        title: page title (default: "uav-attitude-env leaderboard, suite <name> (<split>)";
+            give distinct titles to distinct pages).
+        references: add the packaged reference results (False: only ``paths``).
+    """
+    from uav_attitude_env.io import write_json
+
     results = load_results(paths)
+    if references:
+        results = with_references(results)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     s = results[0]["suite"]
-    table = markdown_table(results, metric)
-    sweeps = _sweeps(results)
-    sweep_md = []
-    for axis, pts in sweeps.items():
-        head = ["policy"] + [f"{v:g}" for v, _ in pts]
-        lines = [f"### {axis.replace('_', ' ')}: success / ITAE", "",
-                 "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-        for r in results:
-            cells = [f"`{r['policy']['policy_id']}`"]
-            for _, en in pts:
-                su, it = _mean(r, en, "success"), _mean(r, en, "itae")
-                cells.append("–" if su is None else f"{_fmt(su, 'success')} / {_fmt(it)}")
-            lines.append("| " + " | ".join(cells) + " |")
-        sweep_md.append("\n".join(lines))
-    intro = (f"Suite `{s['name']}` (hash `{s['hash'][:16]}`), split `{s['split']}`, "
-             f"mean over {_n_seeds(results)} test seeds per scenario. "
-             f"**score** = mean over the core scenarios of the normalised mean {metric.upper()} "
-             f"(zero policy = 0, reference expert = 1, D4RL style); **log-score** = the same on "
-             f"ln {metric.upper()}; **success** = fraction of episodes that did not diverge and "
+    title = title or f"uav-attitude-env leaderboard, suite {s['name']} ({s['split']})"
+    M = metric.upper()
+    intro = (f"Mean over {_n_seeds(results)} test seeds per scenario. "
+             f"Score = mean over the core scenarios of the normalised mean {M} "
+             f"(zero policy = 0, reference expert = 1, D4RL style); log-score = the same on "
+             f"ln {M}; success = fraction of episodes that did not diverge and "
              "kept every follower within 1° over the final window (last 5 s; last 2.5 s for "
              "the 5 s quadrotor episodes), overall and per core scenario. "
-             f"{metric.upper()} rewards fast convergence only: read control energy, chatter and "
+             f"{M} rewards fast convergence only: read control energy, chatter and "
              "saturation in the raw tables alongside it.")
-    md = "\n\n".join([f"# Leaderboard (suite {s['name']})", intro, table,
-                      f"## Normalised {metric.upper()} per scenario", score_table(results, metric),
-                      f"## Normalised ln {metric.upper()} per scenario",
-                      score_table(results, metric, log=True),
-                      "## Robustness sweeps", *sweep_md,
-                      "## Raw metrics (mean [95 % CI])", _raw_tables(results)]) + "\n"
+    vs = views(results, metric)
+    md = [f"# {title}", f"Suite `{s['name']}` (hash `{s['hash'][:16]}`), split "
+                        f"`{s['split']}`. " + intro]
+    for v in vs:
+        md += [f"## {v.heading}" if v.key != "overall" else "", v.markdown()]
     paths_out = {"markdown": out / "leaderboard.md"}
-    paths_out["markdown"].write_text(md)
+    paths_out["markdown"].write_text("\n\n".join(x for x in md if x) + "\n")
+    configs = {}
+    for r in results:
+        pid = r["policy"]["policy_id"]
+        name = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in pid)
+        write_json(out / "configs" / f"{name}.json", r["policy"])
+        configs[pid] = f"configs/{name}.json"
     imgs = _plots(results, out) if plots else []
-    body = "".join(f'<p><img src="{html.escape(f)}" alt="{html.escape(f)}"></p>\n' for f in imgs)
-    page = (
-        "<!doctype html><html><head><meta charset='utf-8'>"
-        f"<title>uav-attitude-env leaderboard {html.escape(s['name'])}</title>"
-        "<style>body{font-family:sans-serif;max-width:1200px;margin:auto}"
-        "pre{white-space:pre-wrap;font-size:12px}</style></head><body>"
-        f"<h1>Leaderboard, suite {html.escape(s['name'])}</h1><p>{html.escape(intro)}</p>"
-        f"<pre>{html.escape(table)}</pre>{body}"
-        f"<h2>All tables</h2><pre>{html.escape(md)}</pre></body></html>\n")
+    date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d")
     paths_out["html"] = out / "index.html"
-    paths_out["html"].write_text(page)
+    paths_out["html"].write_text(html_page(results, out, title, intro, metric, imgs, configs,
+                                           date))
     return paths_out
