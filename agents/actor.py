@@ -325,5 +325,16 @@ class ActorPredictor(Predictor):
                 self.reset(f.shape[0])
             self._hist = np.concatenate([self._hist[:, self.width:], f], axis=1)
             f = self._hist
-        with torch.no_grad():
-            return self.actor(torch.as_tensor(f)).numpy().astype(np.float64)
+        # One intra-op thread for these small networks: with torch's default (all cores),
+        # a busy machine made evaluation ~60x slower (measured: 20 s against 0.3 s for 20
+        # episodes of 500 steps while a training run used the other core). The caller's
+        # setting is restored afterwards.
+        threads = torch.get_num_threads()
+        if threads != 1:
+            torch.set_num_threads(1)
+        try:
+            with torch.no_grad():
+                return self.actor(torch.as_tensor(f)).numpy().astype(np.float64)
+        finally:
+            if threads != 1:
+                torch.set_num_threads(threads)

@@ -1,41 +1,31 @@
-"""Learning curves and result tables for ``docs/agents.md`` (no torch needed).
+"""Learning curves and tables of the learning study (:mod:`~uav_attitude_env.agents.study`).
 
-* :func:`read_progress` – a run's CSV logs (all resume segments) as column arrays.
-* :func:`plot_learning_curves` – per-follower episode return against joint control
-  steps for RL runs, and the BC loss, in one PNG.
-* :func:`results_table` – a Markdown table of selected metrics from evaluation result
-  files (``uav-attitude evaluate ... --out FILE``), one row per policy.
+Inputs are files only (no torch): a run directory's ``config.json``, ``selection.csv``
+(model selection on training seeds, written during training) and ``logs/*/progress.csv``,
+and evaluation result files (``uav-attitude evaluate ... --out FILE``).
+
+* :func:`read_progress`, :func:`read_selection` — a run's logs as column arrays.
+* :func:`plot_learning_curves` — per recipe, success and steady-state error on the training
+  seeds against environment steps and against wall-clock, one line per seed.
+* :func:`seed_summary` — mean and spread across training seeds of each metric per entry.
+* :func:`paired_comparison` — per-seed paired differences between two result files.
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["read_progress", "plot_learning_curves", "results_table", "TABLE_METRICS"]
-
-#: (metric key, column title, format)
-TABLE_METRICS: tuple[tuple[str, str, str], ...] = (
-    ("success", "success", "{:.2f}"),
-    ("settling_time", "t_s [s]", "{:.2f}"),
-    ("itae", "ITAE", "{:.1f}"),
-    ("steady_state_error_deg", "ss err [deg]", "{:.2e}"),
-    ("control_energy", "energy", "{:.0f}"),
-    ("chatter", "chatter [N·m]", "{:.3g}"),
-    ("peak_torque", "peak u [N·m]", "{:.1f}"),
-)
+__all__ = ["read_progress", "read_selection", "plot_learning_curves", "seed_summary",
+           "paired_comparison", "run_info"]
 
 
-def read_progress(run_dir: str | Path) -> dict[str, np.ndarray]:
-    """Columns of ``run_dir/logs/*/progress.csv`` concatenated in step order (NaN = empty)."""
-    rows: list[dict[str, str]] = []
-    for p in sorted((Path(run_dir) / "logs").glob("*/progress.csv")):
-        with open(p, newline="") as f:
-            rows.extend(csv.DictReader(f))
+def _columns(rows: list[dict[str, str]]) -> dict[str, np.ndarray]:
     keys = sorted({k for r in rows for k in r})
     out: dict[str, np.ndarray] = {}
     for k in keys:
@@ -47,167 +37,153 @@ def read_progress(run_dir: str | Path) -> dict[str, np.ndarray]:
             except ValueError:
                 vals.append(np.nan)
         out[k] = np.array(vals)
-    if "time/total_timesteps" in out:
-        order = np.argsort(out["time/total_timesteps"], kind="stable")
-        out = {k: v[order] for k, v in out.items()}
     return out
 
 
-def _run_scale(cfg: dict[str, Any], n: int) -> tuple[float, float]:
-    """(steps per joint control step, followers summed in the logged return)."""
-    shared = cfg.get("layout") == "shared"
-    return (float(n) if shared else 1.0), (1.0 if shared else float(n))
+def read_progress(run_dir: str | Path) -> dict[str, np.ndarray]:
+    """Columns of ``run_dir/logs/*/progress.csv`` (all resume segments, in order; NaN =
+    empty). SB3 runs log ``time/total_timesteps``, ``rollout/ep_rew_mean``, ``time/fps``…;
+    RLlib runs ``timesteps``, ``episode_return_mean``, ``env_steps_per_s``."""
+    rows: list[dict[str, str]] = []
+    files = sorted((Path(run_dir) / "logs").glob("*/progress.csv"))
+    files += sorted((Path(run_dir) / "logs").glob("progress.csv"))
+    for p in files:
+        with open(p, newline="") as f:
+            rows.extend(csv.DictReader(f))
+    return _columns(rows)
 
 
-def plot_learning_curves(runs: dict[str, str | Path], out_png: str | Path,
-                         references: dict[str, float] | None = None, num_followers: int = 4,
-                         title: str = "") -> Path:
-    """One PNG: RL runs' per-follower return vs joint steps (left), BC loss (right).
+def read_selection(run_dir: str | Path) -> dict[str, np.ndarray]:
+    """``selection.csv`` of a run: timesteps, wall_s, success, steady_state_error_deg,
+    itae, best (empty dict if the run did no model selection)."""
+    p = Path(run_dir) / "selection.csv"
+    if not p.is_file():
+        return {}
+    with open(p, newline="") as f:
+        return _columns(list(csv.DictReader(f)))
+
+
+def run_info(run_dir: str | Path) -> dict[str, Any]:
+    """Recipe, seed, steps, wall-clock (s), throughput (env steps/s) of a finished run."""
+    cfg = json.loads((Path(run_dir) / "config.json").read_text())
+    return {"recipe": cfg.get("recipe") or cfg.get("policy_id"), "seed": cfg["seed"],
+            "mode": cfg["mode"], "algo": cfg["algo"], "steps": cfg.get("num_timesteps"),
+            "wall_s": cfg.get("wall_time_s"), "steps_per_s": cfg.get("steps_per_s"),
+            "status": cfg.get("status")}
+
+
+def plot_learning_curves(runs: dict[str, list[str | Path]], out_png: str | Path,
+                         expert: dict[str, float] | None = None) -> Path:
+    """One row of four panels per recipe: success and steady-state error (deg, log) on
+    the training seeds against env steps and against wall-clock; a line per seed.
 
     Args:
-        runs: ``{label: run directory}``.
+        runs: ``{recipe: [run directories]}`` (runs without ``selection.csv`` are skipped).
         out_png: output path.
-        references: horizontal lines ``{label: per-follower return}`` (expert, zero).
-        num_followers: N of the training scenario.
+        expert: horizontal reference lines, e.g. ``{"steady_state_error_deg": 1e-5}``.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax, zx, bx) = plt.subplots(1, 3, figsize=(17, 4.8))
-    for label, d in runs.items():
-        cfg = json.loads((Path(d) / "config.json").read_text())
-        prog = read_progress(d)
-        if cfg["mode"] == "bc":
-            for key, ls in (("bc/loss", "-"), ("bc/val_loss", "--")):
-                if key in prog:
-                    m = np.isfinite(prog[key])
-                    bx.semilogy(prog["time/total_timesteps"][m], prog[key][m], ls,
-                                label=f"{label} {key.split('/')[1]}")
-            continue
-        if "rollout/ep_rew_mean" not in prog:
-            continue
-        per, summed = _run_scale(cfg, num_followers)
-        m = np.isfinite(prog["rollout/ep_rew_mean"])
-        x = prog["time/total_timesteps"][m] / per
-        y = prog["rollout/ep_rew_mean"][m] / summed
-        ax.plot(x, y, label=label)
-        if cfg["mode"] in ("residual", "gains"):
-            zx.plot(x, y, label=label)
-    for label, v in (references or {}).items():
-        for a in (ax, zx):
-            a.axhline(v, ls=":", color="k" if "expert" in label else "grey", label=label)
-    for a in (ax, zx):
-        a.set_xlabel("joint control steps (all followers advance together)")
-        a.set_ylabel("episode return per follower (training episodes)")
-        a.legend(fontsize=7)
-    ax.set_yscale("symlog", linthresh=1.0)
-    ax.set_title(title or "RL learning curves")
-    exp = [v for k, v in (references or {}).items() if "expert" in k]
-    if exp:
-        zx.set_ylim(exp[0] * 1.25, exp[0] * 0.55)
-    zx.set_title("expert-based agents (zoom, linear)")
-    bx.set_xlabel("gradient steps")
-    bx.set_ylabel("MSE of normalised torque")
-    bx.set_title("behaviour cloning (+ DAgger data at the phase ends)")
-    if bx.lines:
-        bx.legend(fontsize=7)
+    runs = {k: [d for d in v if read_selection(d)] for k, v in runs.items()}
+    runs = {k: v for k, v in runs.items() if v}
+    n = max(1, len(runs))
+    fig, axs = plt.subplots(n, 4, figsize=(17, 3.0 * n), squeeze=False)
+    for row, (recipe, dirs) in enumerate(runs.items()):
+        for d in dirs:
+            sel = read_selection(d)
+            seed = run_info(d)["seed"]
+            for j, (key, xkey) in enumerate((("success", "timesteps"), ("success", "wall_s"),
+                                             ("steady_state_error_deg", "timesteps"),
+                                             ("steady_state_error_deg", "wall_s"))):
+                ax = axs[row, j]
+                x = sel[xkey] / (1e6 if xkey == "timesteps" else 60.0)
+                ax.plot(x, sel[key], "o-", ms=3, lw=1.2, label=f"seed {seed}")
+                if key != "success":
+                    ax.set_yscale("log")
+                if expert and key in expert:
+                    ax.axhline(expert[key], ls=":", color="k", lw=1)
+                ax.set_xlabel("env steps [M]" if xkey == "timesteps" else "wall-clock [min]")
+                ax.set_ylabel("success" if key == "success" else "steady-state error [deg]")
+                if key == "success":
+                    ax.set_ylim(-0.05, 1.05)
+        axs[row, 0].set_title(recipe, loc="left", fontsize=10)
+        axs[row, 0].legend(fontsize=7)
+    fig.suptitle("model selection on training seeds during training (10 episodes each)"
+                 + ("; dotted: the expert on paper2022's test seeds" if expert else ""),
+                 fontsize=10)
     fig.tight_layout()
     out_png = Path(out_png)
     out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png, dpi=110)
+    fig.savefig(out_png, dpi=90)
     plt.close(fig)
     return out_png
 
 
-def results_table(files: dict[str, str | Path], entries: list[str],
-                  metrics: tuple[tuple[str, str, str], ...] = TABLE_METRICS) -> str:
-    """Markdown: one block per entry, one row per policy, mean [95 % CI] of each metric."""
-    loaded = {k: json.loads(Path(v).read_text()) for k, v in files.items()}
-    lines: list[str] = []
-    for entry in entries:
-        lines.append(f"\n**{entry}**\n")
-        lines.append("| policy | " + " | ".join(t for _, t, _ in metrics) + " |")
-        lines.append("|---|" + "---|" * len(metrics))
-        for name, res in loaded.items():
-            e = res["entries"].get(entry)
-            if e is None:
-                lines.append(f"| {name} | " + " | ".join("–" for _ in metrics) + " |")
+def seed_summary(files: list[str | Path], metrics: tuple[str, ...] = (
+        "success", "steady_state_error_deg", "itae", "settling_time")
+                 ) -> dict[str, dict[str, dict[str, float]]]:
+    """Across result files of one recipe (one per training seed):
+    ``{entry: {metric: {"mean", "std", "min", "max", "n"}}}`` of each file's test-seed
+    mean (entries present in every file)."""
+    res = [json.loads(Path(f).read_text()) for f in files]
+    if not res:
+        return {}
+    entries = [e for e in res[0]["entries"] if all(e in r["entries"] for r in res)]
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for e in entries:
+        out[e] = {}
+        for m in metrics:
+            vals = [r["entries"][e]["metrics"].get(m, {}).get("mean") for r in res]
+            if any(v is None for v in vals):
                 continue
-            cells = []
-            for key, _, fmt in metrics:
-                m = e["metrics"].get(key)
-                cells.append("–" if m is None else fmt.format(m["mean"]))
-            lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def paired_comparison(make_a: Any, make_b: Any, entry: str = "paper2022", suite: str = "v1",
-                      split: str = "test", metrics: tuple[str, ...] = ("settling_time", "itae",
-                                                                       "control_energy", "chatter",
-                                                                       "steady_state_error_deg"),
-                      ) -> dict[str, dict[str, float]]:
-    """Per-seed paired differences ``a − b`` of episode metrics on one suite entry.
-
-    ``make_a``/``make_b`` build fresh policies. Returns ``{metric: {"mean_a", "mean_b",
-    "mean_diff", "wins_a", "n"}}`` where ``wins_a`` counts seeds with ``a < b`` (all these
-    metrics are lower-is-better).
-    """
-    from uav_attitude_env.env import CoopAttitudeParallelEnv
-    from uav_attitude_env.metrics import episode_metrics
-    from uav_attitude_env.rollout import run_episode
-    from uav_attitude_env.suites import get_suite
-
-    s = get_suite(suite)
-    e = s.entry(entry)
-    scen = e.build()
-    rows = []
-    for seed in s.seeds(entry, split=split):
-        ma = episode_metrics(run_episode(CoopAttitudeParallelEnv(scen), make_a(), seed=seed),
-                             dict(s.metric_params))
-        mb = episode_metrics(run_episode(CoopAttitudeParallelEnv(scen), make_b(), seed=seed),
-                             dict(s.metric_params))
-        rows.append((ma, mb))
-    out: dict[str, dict[str, float]] = {}
-    for m in metrics:
-        a = np.array([r[0][m] for r in rows])
-        b = np.array([r[1][m] for r in rows])
-        out[m] = {"mean_a": float(a.mean()), "mean_b": float(b.mean()),
-                  "mean_diff": float((a - b).mean()), "wins_a": int((a < b).sum()), "n": len(a)}
+            a = np.asarray(vals, dtype=float)
+            out[e][m] = {"mean": float(a.mean()), "std": float(a.std(ddof=1)) if len(a) > 1
+                         else 0.0, "min": float(a.min()), "max": float(a.max()), "n": len(a)}
     return out
 
 
-def plot_metric_bars(files: dict[str, str | Path], entries: list[str], metrics: list[str],
-                     out_png: str | Path, log: tuple[str, ...] = ()) -> Path:
-    """Grouped bars (mean with 95 % CI) of ``metrics`` per suite entry, one bar per policy."""
-    import matplotlib
+def paired_comparison(file_a: str | Path, file_b: str | Path, entry: str = "paper2022",
+                      metrics: tuple[str, ...] = ("itae", "settling_time", "control_energy",
+                                                  "chatter", "steady_state_error_deg",
+                                                  "peak_torque"),
+                      resamples: int = 2000, seed: int = 0) -> dict[str, dict[str, float]]:
+    """Per-seed paired differences ``a − b`` on one entry of two result files (the same
+    test seeds; every metric here is lower-is-better).
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Returns:
+        ``{metric: {"mean_a", "mean_b", "mean_diff", "ci95": [lo, hi] (bootstrap of the
+        mean difference), "wins_a" (seeds with a < b), "n"}}``.
 
-    loaded = {k: json.loads(Path(v).read_text()) for k, v in files.items()}
-    fig, axs = plt.subplots(len(metrics), 1, figsize=(12, 2.8 * len(metrics)), squeeze=False)
-    w = 0.8 / max(1, len(loaded))
-    x = np.arange(len(entries))
-    for ax, metric in zip(axs[:, 0], metrics):
-        for j, (name, res) in enumerate(loaded.items()):
-            mean, lo, hi = [], [], []
-            for e in entries:
-                m = res["entries"].get(e, {}).get("metrics", {}).get(metric)
-                mean.append(np.nan if m is None else m["mean"])
-                lo.append(np.nan if m is None else m["mean"] - m["ci95"][0])
-                hi.append(np.nan if m is None else m["ci95"][1] - m["mean"])
-            ax.bar(x + (j - (len(loaded) - 1) / 2) * w, mean, w, yerr=[lo, hi], label=name,
-                   capsize=2)
-        ax.set_xticks(x, entries, fontsize=8)
-        ax.set_ylabel(metric)
-        if metric in log:
-            ax.set_yscale("log")
-    axs[0, 0].legend(fontsize=7, ncol=len(loaded), loc="lower right", bbox_to_anchor=(1.0, 1.0))
-    fig.tight_layout()
-    out_png = Path(out_png)
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png, dpi=100)
-    plt.close(fig)
-    return out_png
+    Raises:
+        ValueError: the files were run on different seeds of ``entry``.
+    """
+    ra, rb = (json.loads(Path(f).read_text())["entries"][entry] for f in (file_a, file_b))
+    if ra["seeds"] != rb["seeds"]:
+        raise ValueError(f"paired_comparison: {file_a} and {file_b} ran different seeds of "
+                         f"{entry!r}")
+    rng = np.random.default_rng(seed)
+    out: dict[str, dict[str, float]] = {}
+    for m in metrics:
+        if m not in ra["per_seed"] or m not in rb["per_seed"]:
+            continue
+        a, b = np.asarray(ra["per_seed"][m]), np.asarray(rb["per_seed"][m])
+        d = a - b
+        boots = d[rng.integers(0, len(d), (resamples, len(d)))].mean(axis=1)
+        lo, hi = np.percentile(boots, [2.5, 97.5])
+        out[m] = {"mean_a": float(a.mean()), "mean_b": float(b.mean()),
+                  "mean_diff": float(d.mean()), "ci95": [float(lo), float(hi)],
+                  "wins_a": int((a < b).sum()), "n": int(len(d))}
+    return out
+
+
+def fmt(v: float | None, digits: int = 3) -> str:
+    """Compact number for tables (– for None/NaN)."""
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "–"
+    a = abs(v)
+    if v == 0:
+        return "0"
+    return f"{v:.{digits}g}" if 1e-2 <= a < 1e4 else f"{v:.2e}"

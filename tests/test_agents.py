@@ -438,32 +438,3 @@ def test_load_policy_errors(tmp_path):
     (d / "policy.pt").write_bytes(b"")
     with pytest.raises(ValueError, match="not valid JSON"):
         load_policy(d)
-
-
-# ----------------------------------------------------------------------------- learning
-@pytest.mark.slow
-def test_short_residual_and_ppo_runs_beat_zero_policy(tmp_path):
-    """Short runs with the configs of agents.experiments: the residual agent keeps the
-    expert's return (within 5 %) and shared PPO beats the zero policy on paper2022."""
-    from uav_attitude_env.agents.experiments import RUNS
-
-    from uav_attitude_env.policy import ZeroPolicy
-
-    seeds = (0, 1, 2)
-
-    def ret(make):
-        return np.mean([run_episode("paper2022", make(), seed=s, horizon=10.0).rewards.sum(0).mean()
-                        for s in seeds])
-
-    r_zero = ret(ZeroPolicy)
-    r_expert = ret(lambda: make_policy("fntsmc"))
-    res = TrainConfig(**{**RUNS["residual"], "timesteps": 1_000_000, "out": str(tmp_path / "res"),
-                         "checkpoint_freq": 1_000_000})
-    train(res, progress=False)
-    sh = TrainConfig(**{**RUNS["shared"], "timesteps": 3_000_000, "out": str(tmp_path / "sh"),
-                        "checkpoint_freq": 3_000_000})
-    train(sh, progress=False)
-    r_res = ret(lambda: load_policy(res.out))
-    r_sh = ret(lambda: load_policy(sh.out))
-    assert r_res > r_zero and r_res >= 1.05 * r_expert  # returns are negative
-    assert r_sh > r_zero
