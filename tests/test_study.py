@@ -102,3 +102,24 @@ def test_a_few_minutes_of_each_recipe_beat_zero_and_random_on_ladder1(name, tmp_
 
     learned = itae(str(tmp_path / name))
     assert learned < itae("zero") and learned < itae("random"), learned
+
+
+def test_optuna_search_records_space_trials_and_best(tmp_path):
+    pytest.importorskip("optuna")
+    import csv
+
+    from uav_attitude_env.agents import search
+
+    out = tmp_path / "search"
+    best = search.search("ppo-shared-ladder1", trials=2, timesteps=1024, out=out,
+                         runs=tmp_path / "runs")
+    space = json.loads((out / "space.json").read_text())
+    assert space["recipe"] == "ppo-shared-ladder1" and "learning_rate" in space["space"]
+    rows = list(csv.DictReader(open(out / "trials.csv")))
+    assert len(rows) == 2
+    for r in rows:
+        assert float(r["objective"]) == pytest.approx(
+            search.objective_value(float(r["success"]), float(r["steady_state_error_deg"])))
+    assert json.loads((out / "best.json").read_text()) == best
+    assert best["objective"] == max(float(r["objective"]) for r in rows)
+    assert best["overrides"]["net_arch"] == [best["params"]["width"]] * 2
