@@ -16,6 +16,7 @@ results → learning curves, tables and pretrained agents.
 * ``report`` writes ``RESULTS/study.md`` (per recipe: seeds, wall-clock, steps, throughput,
   success and steady-state error per entry as mean ± std across seeds; the paired
   comparison of residual PPO against the expert) and ``docs/agents/study_curves.png``.
+* ``rescore-pretrained`` re-scores the committed pretrained agents (after a suite change).
 * ``pretrained`` copies, per recipe, the agent of the seed that scored best **on the
   training seeds** (the last ``best`` row of its ``selection.csv``; never the test split)
   to ``PRETRAINED/<recipe>/`` with a README index, and writes its suite result as
@@ -35,8 +36,8 @@ from pathlib import Path
 
 from uav_attitude_env.agents import report
 
-__all__ = ["train_runs", "evaluate_runs", "write_report", "export_pretrained", "main",
-           "STUDY_ENTRIES"]
+__all__ = ["train_runs", "evaluate_agent", "evaluate_runs", "rescore_pretrained",
+           "write_report", "export_pretrained", "main", "STUDY_ENTRIES"]
 
 #: entries of the study tables (the full suite is evaluated and committed)
 STUDY_ENTRIES = ("paper2022", "paper2022-tv", "disturbance-x3", "saturation-15",
@@ -79,32 +80,51 @@ def _agent_dir(run: Path) -> Path:
     return run / "best" if (run / "best" / "agent.json").is_file() else run
 
 
-def evaluate_runs(runs: Path, results: Path, workers: int = 1, progress: bool = False) -> list[Path]:
-    """Score each finished run on the v1 test split (``RESULTS/<recipe>/seed<S>.json``);
-    runs already scored are skipped. Returns the files written."""
+def evaluate_agent(agent: Path, workers: int = 1, progress: bool = False) -> dict[str, Any]:
+    """An agent's v1 test-split result: every entry, or for a centralised agent (a network
+    tied to its N) the entries with that N."""
     from uav_attitude_env.evaluation import evaluate
-    from uav_attitude_env.evaluation.runner import write_result
     from uav_attitude_env.suites import get_suite
     from uav_attitude_env.task import OBS_DIM
 
     suite = get_suite("v1")
+    entries = None  # all
+    meta = json.loads((agent / "agent.json").read_text())
+    if meta["layout"] == "centralized":
+        n = meta["actor"]["sizes"][0] // meta["frame_stack"] // OBS_DIM
+        entries = [e.name for e in suite.entries if e.build().num_followers == n]
+    return evaluate(str(agent), suite, split="test", workers=workers, progress=progress,
+                    entries=entries, batch=10)
+
+
+def evaluate_runs(runs: Path, results: Path, workers: int = 1, progress: bool = False) -> list[Path]:
+    """Score each finished run on the v1 test split (``RESULTS/<recipe>/seed<S>.json``);
+    runs already scored are skipped. Returns the files written."""
+    from uav_attitude_env.evaluation.runner import write_result
+
     written = []
     for name, dirs in _runs(runs).items():
         for run in dirs:
             out = results / name / f"{run.name}.json"
             if out.exists():
                 continue
-            agent = _agent_dir(run)
-            entries = None  # all
-            meta = json.loads((agent / "agent.json").read_text())
-            if meta["layout"] == "centralized":  # a centralised network is tied to its N
-                n = meta["actor"]["sizes"][0] // meta["frame_stack"] // OBS_DIM
-                entries = [e.name for e in suite.entries if e.build().num_followers == n]
-            res = evaluate(str(agent), suite, split="test", workers=workers,
-                           progress=progress, entries=entries, batch=10)
+            res = evaluate_agent(_agent_dir(run), workers, progress)
             res["policy"]["policy_id"] = f"{name}@{run.name}"
             res["policy"]["recipe"] = name
             written.append(write_result(res, out))
+    return written
+
+
+def rescore_pretrained(pretrained: Path, results: Path, workers: int = 1) -> list[Path]:
+    """Re-score every committed pretrained agent into ``RESULTS/<recipe>.json`` (what
+    ``results/v1/regenerate.sh`` runs when the suite hash changes)."""
+    from uav_attitude_env.evaluation.runner import write_result
+
+    written = []
+    for agent in sorted(p.parent for p in pretrained.glob("*/agent.json")):
+        res = evaluate_agent(agent, workers)
+        res["policy"]["policy_id"] = agent.name
+        written.append(write_result(res, results / f"{agent.name}.json"))
     return written
 
 
@@ -138,7 +158,6 @@ def export_pretrained(runs: Path, results: Path, pretrained: Path) -> dict[str, 
         res = json.loads((results / name / f"{run.name}.json").read_text())
         res["policy"]["policy_id"] = name
         res["policy"]["spec"] = str(dst)
-        res["policy"]["trained_seed"] = _seed_of(run)
         write_json(results / f"{name}.json", res)
         info = report.run_info(run)
         m = res["entries"]["paper2022"]["metrics"]
@@ -241,7 +260,8 @@ def write_report(runs: Path, results: Path, curves_png: Path) -> Path:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m uav_attitude_env.agents.study",
                                 description=__doc__.split("\n\n")[0])
-    p.add_argument("step", choices=["train", "evaluate", "report", "pretrained"])
+    p.add_argument("step", choices=["train", "evaluate", "report", "pretrained",
+                                    "rescore-pretrained"])
     p.add_argument("--recipes", nargs="*", default=None, help="train: recipe names")
     p.add_argument("--seeds", nargs="*", type=int, default=[0, 1000, 2000])
     p.add_argument("--runs", default="runs/study")
@@ -265,9 +285,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {f}")
     elif a.step == "report":
         print(f"wrote {write_report(runs, results, Path(a.curves))}")
-    else:
+    elif a.step == "pretrained":
         for name, d in export_pretrained(runs, results, Path(a.pretrained)).items():
             print(f"{name}: {d}")
+    else:
+        for f in rescore_pretrained(Path(a.pretrained), results, a.workers):
+            print(f"wrote {f}")
     return 0
 
 

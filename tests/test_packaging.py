@@ -67,3 +67,19 @@ def test_leaderboard_from_the_wheel_with_only_the_users_result(wheel, tmp_path):
     row = next(line for line in md.splitlines() if line.startswith("| `pd` |"))
     assert "–" not in row, row
     assert "| `zero` | 0.000 | 0.000 |" in md
+
+
+def test_readme_links_are_absolute():
+    """PyPI renders the README away from the repository: every link and image is absolute,
+    and each one points at a file or folder that exists here."""
+    text = (ROOT / "README.md").read_text()
+    links = re.findall(r"!?\[[^\]]*\]\(([^)\s]+)\)", text)
+    assert links
+    base = re.compile(r"https://(github\.com/uav-attitude-env/uav-attitude-env/(blob|tree)/main/|"
+                      r"raw\.githubusercontent\.com/uav-attitude-env/uav-attitude-env/main/)")
+    for link in links:
+        assert link.startswith(("https://", "#")), f"relative link in README: {link}"
+        m = base.match(link)
+        if m:
+            rel = link[m.end():].split("#")[0]
+            assert (ROOT / rel).exists(), f"README links to a missing path: {rel}"

@@ -68,6 +68,8 @@ def test_pipeline_on_a_tiny_run(tmp_path):
     row = json.loads((results / "ppo-shared-ladder1.json").read_text())
     assert row["policy"]["policy_id"] == "ppo-shared-ladder1"
     assert row["entries"] == res["entries"]
+    [again] = study.rescore_pretrained(pre, tmp_path / "rescored")
+    assert json.loads(again.read_text())["entries"] == res["entries"]
     obs = np.random.default_rng(1).uniform(-1, 1, (3, 1, 21))
     a, b = load_policy(pre / "ppo-shared-ladder1"), load_policy(runs / "ppo-shared-ladder1"
                                                                / "seed0" / "best")
