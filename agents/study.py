@@ -33,6 +33,7 @@ import json
 import shutil
 import sys
 from pathlib import Path
+from typing import Any
 
 from uav_attitude_env.agents import report
 
