@@ -91,7 +91,7 @@ FROM_SCRATCH = ("ppo-shared-ladder1", "ppo-shared-paper2022", "ppo-shared-stack4
 def test_a_few_minutes_of_each_recipe_beat_zero_and_random_on_ladder1(name, tmp_path):
     """Each from-scratch recipe's settings, trained on ladder-1 for about two minutes,
     score a lower mean ITAE than the zero and the random policy on ladder-1's test seeds."""
-    steps = {"sac": 30_000}.get(name.split("-")[0], 600_000)
+    steps = {"sac": 60_000}.get(name.split("-")[0], 600_000)  # SAC: ~250 steps/s here
     kw = dict(scenario="ladder-1", timesteps=steps, select_every=0,
               checkpoint_freq=steps, out=str(tmp_path / name))
     cfg = recipe(name, **kw)
