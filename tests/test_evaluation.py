@@ -346,3 +346,12 @@ def test_page_structure(results, tmp_path):
         assert any((out / h).resolve() == path.resolve() for h in hrefs), pid
         assert f"configs/{pid}.json" in hrefs
     assert not any(t in ("link", "script") and "src" in a for t, a in main.tags)  # offline
+
+
+def test_energy_ratio_is_the_geometric_mean_over_core_entries(results):
+    res = lb.load_results([p for _, p in results.values()])
+    er = lb.energy_ratio(res)
+    assert er["fntsmc"] == pytest.approx(1.0)
+    e = {k: v[0]["entries"]["paper"]["metrics"]["control_energy"]["mean"] for k, v in results.items()}
+    assert er["pd"] == pytest.approx(e["pd"] / e["fntsmc"])  # TINY has one core entry
+    assert er["zero"] is None  # zero energy: no ratio

@@ -38,7 +38,7 @@ from uav_attitude_env.suites import SUITES
 
 __all__ = ["ResultFileError", "load_result", "load_results", "normalised_scores",
            "markdown_table", "views", "View", "write_leaderboard", "reference_ids",
-           "with_references", "REFERENCES_DIR", "html_page"]
+           "with_references", "REFERENCES_DIR", "html_page", "energy_ratio"]
 
 #: where the packaged reference results live, one folder per suite name
 REFERENCES_DIR = Path(__file__).with_name("references")
@@ -255,6 +255,26 @@ def _success_mean(r: dict, names: list[str]) -> float | None:
     return None if not succ or None in succ else sum(succ) / len(succ)
 
 
+def energy_ratio(results: list[dict]) -> dict[str, float | None]:
+    """``{policy_id: geometric mean over the core entries of control energy / the entry's
+    reference expert's}`` (None if an entry or the expert is missing): the price paid for
+    a score, since ITAE rewards speed only."""
+    by_id = {r["policy"]["policy_id"]: r for r in results}
+    core = [m for m in _entry_meta(results) if m["core"]]
+    out: dict[str, float | None] = {}
+    for pid, r in by_id.items():
+        logs = []
+        for m in core:
+            v = _mean(r, m["name"], "control_energy")
+            x = _mean(by_id[m["expert"]], m["name"], "control_energy") if m["expert"] in by_id else None
+            if v is None or x is None or v <= 0 or x <= 0:
+                logs = None
+                break
+            logs.append(math.log(v / x))
+        out[pid] = math.exp(sum(logs) / len(logs)) if logs else None
+    return out
+
+
 def views(results: list[dict], metric: str = "itae") -> list[View]:
     """Every table of the leaderboard, in page order: overall, normalised score per
     scenario (linear, log), robustness sweeps, raw metrics with 95 % CIs per scenario."""
@@ -264,17 +284,22 @@ def views(results: list[dict], metric: str = "itae") -> list[View]:
     core = [m["name"] for m in meta if m["core"]]
     M = metric.upper()
     out = []
+    energy = energy_ratio(results)
     rows = []
     for r in _order(results, logs):
         pid = r["policy"]["policy_id"]
         sv = _success_mean(r, core)
+        en = energy[pid]
         row = [_c(pid, None), _c(_score(scores[pid]["score"]), scores[pid]["score"]),
-               _c(_score(logs[pid]["score"]), logs[pid]["score"]), _c(_fmt(sv, "success"), sv)]
+               _c(_score(logs[pid]["score"]), logs[pid]["score"]), _c(_fmt(sv, "success"), sv),
+               _c("–" if en is None else f"{en:.2g}×", en)]
         row += [_c(_fmt(v, "success"), v) for v in (_mean(r, n, "success") for n in core)]
         rows.append(row)
     out.append(View("overall", "Overall", f"score and log-score: normalised {M} (zero = 0, "
-                    "expert = 1), mean over the core scenarios; success per core scenario",
-                    ["policy", "score", "log-score", "success"] + core, rows))
+                    "expert = 1), mean over the core scenarios; energy: control energy over "
+                    "the expert's (geometric mean over the core scenarios); success per core "
+                    "scenario", ["policy", "score", "log-score", "success", "energy"] + core,
+                    rows))
     for key, table, label in (("scores", scores, M), ("log-scores", logs, f"ln {M}")):
         rows = [[_c(r["policy"]["policy_id"], None),
                  _c(_score(table[r["policy"]["policy_id"]]["score"]),
@@ -533,8 +558,8 @@ def write_leaderboard(paths: list[str | Path], out: str | Path, metric: str = "i
              f"ln {M}; success = fraction of episodes that did not diverge and "
              "kept every follower within 1° over the final window (last 5 s; last 2.5 s for "
              "the 5 s quadrotor episodes), overall and per core scenario. "
-             f"{M} rewards fast convergence only: read control energy, chatter and "
-             "saturation in the raw tables alongside it.")
+             f"{M} rewards fast convergence only: the energy column (control energy over the "
+             "expert's) and the raw tables give its price.")
     vs = views(results, metric)
     md = [f"# {title}", f"Suite `{s['name']}` (hash `{s['hash'][:16]}`), split "
                         f"`{s['split']}`. " + intro]
