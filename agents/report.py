@@ -7,6 +7,8 @@ and evaluation result files (``uav-attitude evaluate ... --out FILE``).
 * :func:`read_progress`, :func:`read_selection` — a run's logs as column arrays.
 * :func:`plot_learning_curves` — per recipe, success and steady-state error on the training
   seeds against environment steps and against wall-clock, one line per seed.
+* :func:`plot_training_returns` — the training-episode return of every recipe against env
+  steps and wall-clock.
 * :func:`seed_summary` — mean and spread across training seeds of each metric per entry.
 * :func:`paired_comparison` — per-seed paired differences between two result files.
 """
@@ -21,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["read_progress", "read_selection", "plot_learning_curves", "seed_summary",
+__all__ = ["read_progress", "read_selection", "plot_learning_curves", "plot_training_returns",
+           "seed_summary",
            "paired_comparison", "run_info"]
 
 
@@ -113,6 +116,64 @@ def plot_learning_curves(runs: dict[str, list[str | Path]], out_png: str | Path,
         axs[row, 0].legend(fontsize=7)
     fig.suptitle("model selection on training seeds during training (10 episodes each)"
                  + ("; dotted: the expert on paper2022's test seeds" if expert else ""),
+                 fontsize=10)
+    fig.tight_layout()
+    out_png = Path(out_png)
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, dpi=90)
+    plt.close(fig)
+    return out_png
+
+
+def plot_training_returns(runs: dict[str, list[str | Path]], out_png: str | Path) -> Path:
+    """Mean training-episode return per follower (SB3's ``rollout/ep_rew_mean``; the
+    stochastic policy, on the training reward) against env steps and wall-clock, one panel
+    pair per recipe, a line per seed — every recipe, including those without model
+    selection."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = {k: [d for d in v if "rollout/ep_rew_mean" in read_progress(d)] for k, v in runs.items()}
+    runs = {k: v for k, v in runs.items() if v}
+    n = max(1, len(runs))
+    cols = 2
+    fig, axs = plt.subplots((n + 1) // 2, 2 * cols, figsize=(17, 2.8 * ((n + 1) // 2)),
+                            squeeze=False)
+    for k, (recipe, dirs) in enumerate(runs.items()):
+        row, col = divmod(k, 2)
+        a_steps, a_wall = axs[row, 2 * col], axs[row, 2 * col + 1]
+        for d in dirs:
+            prog = read_progress(d)
+            cfg = json.loads((Path(d) / "config.json").read_text())
+            per = 1.0 if cfg.get("layout") == "shared" else None
+            m = np.isfinite(prog["rollout/ep_rew_mean"])
+            y = prog["rollout/ep_rew_mean"][m]
+            if per is None:  # centralised: the team's summed return -> per follower
+                from uav_attitude_env.agents.config import TrainConfig
+                from uav_attitude_env.agents.envs import scenario_of
+
+                keys = TrainConfig.field_names()
+                y = y / scenario_of(TrainConfig(**{k2: v for k2, v in cfg.items()
+                                                   if k2 in keys})).num_followers
+            label = f"seed {cfg['seed']}"
+            a_steps.plot(prog["time/total_timesteps"][m] / 1e6, y, lw=1, label=label)
+            a_wall.plot(prog["time/time_elapsed"][m] / 60.0, y, lw=1, label=label)
+        ys = np.concatenate([ln.get_ydata() for ln in a_steps.lines])
+        wide = np.nanmax(np.abs(ys)) > 20 * max(np.nanmin(np.abs(ys)), 1e-9)
+        for a, xl in ((a_steps, "env steps [M]"), (a_wall, "wall-clock [min]")):
+            a.set_xlabel(xl)
+            if wide:  # returns spanning decades: symmetric log scale
+                a.set_yscale("symlog", linthresh=1.0)
+        a_steps.set_ylabel("return per follower")
+        a_steps.set_title(recipe, loc="left", fontsize=9)
+        a_steps.legend(fontsize=6)
+    for k in range(len(runs), 2 * ((n + 1) // 2)):
+        row, col = divmod(k, 2)
+        axs[row, 2 * col].axis("off")
+        axs[row, 2 * col + 1].axis("off")
+    fig.suptitle("training-episode return (stochastic policy, training reward incl. shaping)",
                  fontsize=10)
     fig.tight_layout()
     out_png = Path(out_png)

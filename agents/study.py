@@ -15,7 +15,9 @@ results → learning curves, tables and pretrained agents.
   suite v1 into ``RESULTS/<recipe>/seed<S>.json`` (policy id ``<recipe>@seed<S>``).
 * ``report`` writes ``RESULTS/study.md`` (per recipe: seeds, wall-clock, steps, throughput,
   success and steady-state error per entry as mean ± std across seeds; the paired
-  comparison of residual PPO against the expert) and ``docs/agents/study_curves.png``.
+  comparison of residual PPO against the expert), ``docs/agents/study_curves.png`` (model
+  selection on training seeds against steps and wall-clock) and
+  ``docs/agents/study_returns.png`` (training return of every recipe).
 * ``rescore-pretrained`` re-scores the committed pretrained agents (after a suite change).
 * ``pretrained`` copies, per recipe, the agent of the seed that scored best **on the
   training seeds** (the last ``best`` row of its ``selection.csv``; never the test split)
@@ -255,6 +257,7 @@ def write_report(runs: Path, results: Path, curves_png: Path) -> Path:
                ref["entries"]["paper2022"]["metrics"]["steady_state_error_deg"]["mean"]}
               if ref else None)
     report.plot_learning_curves(all_runs, curves_png, expert=exp_ss)
+    report.plot_training_returns(all_runs, curves_png.with_name("study_returns.png"))
     return out
 
 
