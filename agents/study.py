@@ -199,8 +199,10 @@ def write_report(runs: Path, results: Path, curves_png: Path) -> Path:
     lines = ["# Learning study (suite v1, test seeds)", "",
              "Per recipe: the model-selected agent of each training seed, scored on the 20 test",
              "seeds of each entry; mean ± std (min–max) across training seeds. Written by",
-             "`python -m uav_attitude_env.agents.study report`.", ""]
-    head = "| recipe | seeds | wall-clock [min] | steps | env steps/s |"
+             "`python -m uav_attitude_env.agents.study report`. SB3 steps are slot steps: in",
+             "the shared layouts one control step of N followers counts N times. Wall-clock",
+             "includes the model-selection rounds.", ""]
+    head = "| recipe | seeds | wall-clock [min] | SB3 steps | SB3 steps/s |"
     lines += [head, "|---|---|---|---|---|"]
     per_recipe: dict[str, list[Path]] = {}
     for name, dirs in sorted(all_runs.items()):
@@ -216,6 +218,34 @@ def write_report(runs: Path, results: Path, curves_png: Path) -> Path:
         lines.append(f"| `{name}` | {', '.join(str(i['seed']) for i in infos)} | "
                      f"{min(walls):.1f}–{max(walls):.1f} | {', '.join(f'{s:,}' for s in steps)} | "
                      f"{min(sps):,.0f}–{max(sps):,.0f} |")
+    lines += ["", "## Summary", "",
+              "paper2022 (mean ± std across training seeds), and success on the other graphs "
+              "and the ladder; the expert's row is its packaged reference result.", "",
+              "| recipe | paper2022 success | ss error [deg] | ITAE [deg·s²] | energy "
+              "[N²·m²·s] | random-digraph-n8 | ladder-1 | ladder-2 | ladder-3 |",
+              "|---|---|---|---|---|---|---|---|---|"]
+
+    def pm(s: dict | None, fraction: bool = False) -> str:
+        if s is None:
+            return "–"
+        if fraction:
+            return f"{s['mean']:.2f} ± {s['std']:.2f}"
+        return f"{report.fmt(s['mean'])} ± {report.fmt(s['std'], 2)}"
+
+    summary_metrics = ("success", "steady_state_error_deg", "itae", "control_energy")
+    expert_file = REFERENCES_DIR / "v1" / "fntsmc.json"
+    rows = list(per_recipe.items())
+    if expert_file.is_file():
+        rows.append(("fntsmc (expert)", [expert_file]))
+    for name, files in rows:
+        summ = report.seed_summary(files, metrics=summary_metrics)
+        p = summ.get("paper2022", {})
+        succ = [f"{summ[e]['success']['mean']:.2f}" if e in summ else "–"
+                for e in ("random-digraph-n8", "ladder-1", "ladder-2", "ladder-3")]
+        label = f"`{name}`" if "expert" not in name else name
+        lines.append(f"| {label} | {pm(p.get('success'), True)} | "
+                     f"{pm(p.get('steady_state_error_deg'))} | {pm(p.get('itae'))} | "
+                     f"{pm(p.get('control_energy'))} | " + " | ".join(succ) + " |")
     for metric, label, digits in (("success", "success (fraction of test episodes)", 2),
                                   ("steady_state_error_deg", "steady-state error [deg]", 3)):
         lines += ["", f"## {label}", "",
