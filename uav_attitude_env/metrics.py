@@ -157,39 +157,40 @@ def _diverged_tail(t: NDArray, horizon: float | None, power: int) -> float:
     return 180.0 * (b ** (power + 1) - a ** (power + 1)) / (power + 1)
 
 
-def iae(t: ArrayLike, theta: ArrayLike, horizon: float | None = None) -> float:
-    """Integral of absolute error, mean over followers, deg·s.
-
-    ``IAE = (1/N) Σ_i ∫_0^{t_T} θ_i(t) dt`` (trapezoidal rule on the samples), plus
-    ``180·(H − t_T)`` if ``horizon`` ``H`` is given and the episode ended before it
-    (divergence).
+def _weighted_error_integral(t: ArrayLike, theta: ArrayLike, horizon: float | None,
+                             power: int) -> float:
+    """``(1/N) Σ_i ∫ t^power θ_i dt`` (trapezoidal rule) plus the divergence tail.
 
     Args:
         t: ``(K,)`` times, s.
         theta: ``(K, N)`` error angles, deg.
         horizon: scenario horizon, s (only used when the episode ended early).
+        power: 0 for IAE, 1 for ITAE.
     """
     t = np.asarray(t, dtype=np.float64)
     th = _clean_angle(theta).reshape(len(t), -1)
-    val = np.trapezoid(th, t, axis=0).mean()
-    return float(val + _diverged_tail(t, horizon, 0))
+    val = np.trapezoid(th * (t ** power)[:, None], t, axis=0).mean()
+    return float(val + _diverged_tail(t, horizon, power))
+
+
+def iae(t: ArrayLike, theta: ArrayLike, horizon: float | None = None) -> float:
+    """Integral of absolute error, mean over followers, deg·s.
+
+    ``IAE = (1/N) Σ_i ∫_0^{t_T} θ_i(t) dt`` (trapezoidal rule on the samples), plus
+    ``180·(H − t_T)`` if ``horizon`` ``H`` is given and the episode ended before it
+    (divergence). ``t``: ``(K,)`` s; ``theta``: ``(K, N)`` deg.
+    """
+    return _weighted_error_integral(t, theta, horizon, 0)
 
 
 def itae(t: ArrayLike, theta: ArrayLike, horizon: float | None = None) -> float:
     """Integral of time-weighted absolute error, mean over followers, deg·s².
 
     ``ITAE = (1/N) Σ_i ∫_0^{t_T} t·θ_i(t) dt`` (trapezoidal rule), plus
-    ``180·(H² − t_T²)/2`` if the episode ended before the horizon ``H``.
-
-    Args:
-        t: ``(K,)`` times, s.
-        theta: ``(K, N)`` error angles, deg.
-        horizon: scenario horizon, s (only used when the episode ended early).
+    ``180·(H² − t_T²)/2`` if the episode ended before the horizon ``H``. ``t``: ``(K,)`` s;
+    ``theta``: ``(K, N)`` deg.
     """
-    t = np.asarray(t, dtype=np.float64)
-    th = _clean_angle(theta).reshape(len(t), -1)
-    val = np.trapezoid(th * t[:, None], t, axis=0).mean()
-    return float(val + _diverged_tail(t, horizon, 1))
+    return _weighted_error_integral(t, theta, horizon, 1)
 
 
 def steady_state_error(t: ArrayLike, err: ArrayLike, window: float = 10.0) -> float:
