@@ -51,8 +51,7 @@ def _private_home(tmp_path, monkeypatch):
 
 @pytest.fixture(scope="module", autouse=True)
 def token(tmp_path_factory):
-    """A cluster token, as an admin distributes one (``RAY_AUTH_TOKEN_PATH``), set before
-    this process first talks to Ray: Ray loads the token once per process."""
+    """A cluster token, as an admin distributes one (``RAY_AUTH_TOKEN_PATH``)."""
     token = tmp_path_factory.mktemp("auth") / "token"
     token.write_text("0123456789abcdef" * 4)
     token.chmod(0o600)
@@ -122,6 +121,19 @@ def _maybe_fail(context, task):
     if task == 3:
         raise ValueError(f"{context} cannot do {task}")
     return task * 10
+
+
+def test_one_process_uses_a_private_instance_then_a_cluster_with_another_token(
+        head, tmp_path, monkeypatch):
+    """Ray caches the first token a process loads; each start must use the current one."""
+    own = tmp_path / "own_token"
+    own.write_text("fedcba9876543210" * 4)
+    own.chmod(0o600)
+    with monkeypatch.context() as m:
+        m.setenv("RAY_AUTH_TOKEN_PATH", str(own))
+        private = _eval(backend="ray")
+    on_cluster = _eval(backend="ray", address=head)
+    assert on_cluster["entries"] == private["entries"]
 
 
 def test_failing_task_is_named_and_nothing_partial_is_returned(head):

@@ -104,6 +104,7 @@ def start_ray(num_cpus: int, address: str | None = None,
         return False
     if address is None:
         _local_token()
+    _reload_token()
     kw: dict[str, Any] = dict(log_to_driver=False, logging_level="warning")
     if env_vars:
         kw["runtime_env"] = {"env_vars": dict(env_vars)}
@@ -117,6 +118,17 @@ def start_ray(num_cpus: int, address: str | None = None,
         check_address(address)
         ray.init(address=address, **kw)
     return True
+
+
+def _reload_token() -> None:
+    """Ray keeps the first auth token it loads for the life of the process; drop that cache
+    so this start uses the token the environment names now (a private instance, then a
+    cluster with its own token, in one process)."""
+    try:
+        from ray._raylet import AuthenticationTokenLoader
+    except ImportError:  # a Ray without token authentication
+        return
+    AuthenticationTokenLoader.instance().reset_cache()
 
 
 def _local_token() -> None:
