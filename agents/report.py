@@ -17,15 +17,16 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from uav_attitude_env.evaluation.leaderboard import format_number as fmt
+
 __all__ = ["read_progress", "read_selection", "plot_learning_curves", "plot_training_returns",
            "seed_summary",
-           "paired_comparison", "run_info"]
+           "paired_comparison", "run_info", "fmt"]
 
 
 def _columns(rows: list[dict[str, str]]) -> dict[str, np.ndarray]:
@@ -239,12 +240,3 @@ def paired_comparison(file_a: str | Path, file_b: str | Path, entry: str = "pape
                   "wins_a": int((a < b).sum()), "n": int(len(d))}
     return out
 
-
-def fmt(v: float | None, digits: int = 3) -> str:
-    """Compact number for tables (– for None/NaN)."""
-    if v is None or (isinstance(v, float) and math.isnan(v)):
-        return "–"
-    a = abs(v)
-    if v == 0:
-        return "0"
-    return f"{v:.{digits}g}" if 1e-2 <= a < 1e4 else f"{v:.2e}"

@@ -199,15 +199,21 @@ def normalised_scores(results: list[dict], metric: str = "itae", zero_id: str = 
     return out
 
 
-def _fmt(v: float | None, metric: str = "") -> str:
-    if v is None:
+def format_number(v: float | None, digits: int = 3) -> str:
+    """Compact number for tables: ``digits`` significant digits in [0.01, 10⁴), two-digit
+    scientific notation outside; "–" for None or NaN."""
+    if v is None or (isinstance(v, float) and math.isnan(v)):
         return "–"
-    if metric in ("success", "saturation_fraction"):
-        return f"{100 * v:.0f} %"
     if v == 0:
         return "0"
     a = abs(v)
-    return f"{v:.3g}" if 1e-2 <= a < 1e4 else f"{v:.2e}"
+    return f"{v:.{digits}g}" if 1e-2 <= a < 1e4 else f"{v:.2e}"
+
+
+def _fmt(v: float | None, metric: str = "") -> str:
+    if v is not None and metric in ("success", "saturation_fraction"):
+        return f"{100 * v:.0f} %"
+    return format_number(v)
 
 
 def _score(v: float | None) -> str:
