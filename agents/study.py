@@ -233,10 +233,10 @@ def write_report(runs: Path, results: Path, curves_png: Path) -> Path:
         return f"{report.fmt(s['mean'])} ± {report.fmt(s['std'], 2)}"
 
     summary_metrics = ("success", "steady_state_error_deg", "itae", "control_energy")
-    expert_file = REFERENCES_DIR / "v1" / "fntsmc.json"
+    expert = REFERENCES_DIR / "v1" / "fntsmc.json"
     rows = list(per_recipe.items())
-    if expert_file.is_file():
-        rows.append(("fntsmc (expert)", [expert_file]))
+    if expert.is_file():
+        rows.append(("fntsmc (expert)", [expert]))
     for name, files in rows:
         summ = report.seed_summary(files, metrics=summary_metrics)
         p = summ.get("paper2022", {})
@@ -246,24 +246,15 @@ def write_report(runs: Path, results: Path, curves_png: Path) -> Path:
         lines.append(f"| {label} | {pm(p.get('success'), True)} | "
                      f"{pm(p.get('steady_state_error_deg'))} | {pm(p.get('itae'))} | "
                      f"{pm(p.get('control_energy'))} | " + " | ".join(succ) + " |")
-    for metric, label, digits in (("success", "success (fraction of test episodes)", 2),
-                                  ("steady_state_error_deg", "steady-state error [deg]", 3)):
+    for metric, label in (("success", "success (fraction of test episodes)"),
+                          ("steady_state_error_deg", "steady-state error [deg]")):
         lines += ["", f"## {label}", "",
                   "| recipe | " + " | ".join(STUDY_ENTRIES) + " |",
                   "|---|" + "---|" * len(STUDY_ENTRIES)]
         for name, files in per_recipe.items():
             summ = report.seed_summary(files)
-            cells = []
-            for e in STUDY_ENTRIES:
-                s = summ.get(e, {}).get(metric)
-                if s is None:
-                    cells.append("–")
-                elif metric == "success":
-                    cells.append(f"{s['mean']:.2f} ± {s['std']:.2f}")
-                else:
-                    cells.append(f"{report.fmt(s['mean'], digits)} ± {report.fmt(s['std'], 2)}")
+            cells = [pm(summ.get(e, {}).get(metric), metric == "success") for e in STUDY_ENTRIES]
             lines.append(f"| `{name}` (n={len(files)}) | " + " | ".join(cells) + " |")
-    expert = REFERENCES_DIR / "v1" / "fntsmc.json"
     res_files = per_recipe.get("ppo-residual-paper2022", [])
     if res_files and expert.is_file():
         lines += ["", "## Residual PPO against the expert, paired test seeds (paper2022)", "",
