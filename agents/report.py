@@ -76,6 +76,17 @@ def run_info(run_dir: str | Path) -> dict[str, Any]:
             "status": cfg.get("status")}
 
 
+def _save(fig: Any, out_png: str | Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    out_png = Path(out_png)
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, dpi=90)
+    plt.close(fig)
+    return out_png
+
+
 def plot_learning_curves(runs: dict[str, list[str | Path]], out_png: str | Path,
                          expert: dict[str, float] | None = None) -> Path:
     """One row of four panels per recipe: success and steady-state error (deg, log) on
@@ -91,13 +102,12 @@ def plot_learning_curves(runs: dict[str, list[str | Path]], out_png: str | Path,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs = {k: [d for d in v if read_selection(d)] for k, v in runs.items()}
-    runs = {k: v for k, v in runs.items() if v}
-    n = max(1, len(runs))
+    sels = {k: [(d, sel) for d in v if (sel := read_selection(d))] for k, v in runs.items()}
+    sels = {k: v for k, v in sels.items() if v}
+    n = max(1, len(sels))
     fig, axs = plt.subplots(n, 4, figsize=(17, 3.0 * n), squeeze=False)
-    for row, (recipe, dirs) in enumerate(runs.items()):
-        for d in dirs:
-            sel = read_selection(d)
+    for row, (recipe, dirs) in enumerate(sels.items()):
+        for d, sel in dirs:
             seed = run_info(d)["seed"]
             for j, (key, xkey) in enumerate((("success", "timesteps"), ("success", "wall_s"),
                                              ("steady_state_error_deg", "timesteps"),
@@ -118,12 +128,7 @@ def plot_learning_curves(runs: dict[str, list[str | Path]], out_png: str | Path,
     fig.suptitle("model selection on training seeds during training (10 episodes each)"
                  + ("; dotted: the expert on paper2022's test seeds" if expert else ""),
                  fontsize=10)
-    fig.tight_layout()
-    out_png = Path(out_png)
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png, dpi=90)
-    plt.close(fig)
-    return out_png
+    return _save(fig, out_png)
 
 
 def plot_training_returns(runs: dict[str, list[str | Path]], out_png: str | Path) -> Path:
@@ -136,17 +141,17 @@ def plot_training_returns(runs: dict[str, list[str | Path]], out_png: str | Path
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs = {k: [d for d in v if "rollout/ep_rew_mean" in read_progress(d)] for k, v in runs.items()}
-    runs = {k: v for k, v in runs.items() if v}
-    n = max(1, len(runs))
+    progs = {k: [(d, prog) for d in v if "rollout/ep_rew_mean" in (prog := read_progress(d))]
+             for k, v in runs.items()}
+    progs = {k: v for k, v in progs.items() if v}
+    n = max(1, len(progs))
     cols = 2
     fig, axs = plt.subplots((n + 1) // 2, 2 * cols, figsize=(17, 2.8 * ((n + 1) // 2)),
                             squeeze=False)
-    for k, (recipe, dirs) in enumerate(runs.items()):
+    for k, (recipe, dirs) in enumerate(progs.items()):
         row, col = divmod(k, 2)
         a_steps, a_wall = axs[row, 2 * col], axs[row, 2 * col + 1]
-        for d in dirs:
-            prog = read_progress(d)
+        for d, prog in dirs:
             cfg = json.loads((Path(d) / "config.json").read_text())
             per = 1.0 if cfg.get("layout") == "shared" else None
             m = np.isfinite(prog["rollout/ep_rew_mean"])
@@ -170,18 +175,13 @@ def plot_training_returns(runs: dict[str, list[str | Path]], out_png: str | Path
         a_steps.set_ylabel("return per follower")
         a_steps.set_title(recipe, loc="left", fontsize=9)
         a_steps.legend(fontsize=6)
-    for k in range(len(runs), 2 * ((n + 1) // 2)):
+    for k in range(len(progs), 2 * ((n + 1) // 2)):
         row, col = divmod(k, 2)
         axs[row, 2 * col].axis("off")
         axs[row, 2 * col + 1].axis("off")
     fig.suptitle("training-episode return (stochastic policy, training reward incl. shaping)",
                  fontsize=10)
-    fig.tight_layout()
-    out_png = Path(out_png)
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png, dpi=90)
-    plt.close(fig)
-    return out_png
+    return _save(fig, out_png)
 
 
 def seed_summary(files: list[str | Path], metrics: tuple[str, ...] = (
