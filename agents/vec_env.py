@@ -95,23 +95,23 @@ class SharedPolicyVecEnv(VecEnv):
         self._actions = actions
 
     def _batch_actions(self, actions: Any) -> Any:
-        B, N = self.num_batch_envs, self.num_followers
+        B, N, A = self.num_batch_envs, self.num_followers, self.core.single_action_space.shape[0]
         try:
             a = np.asarray(actions, dtype=np.float64)
         except (TypeError, ValueError):
             return actions
-        if a.shape == (B * N, 3):
-            return a.reshape(B, N, 3)
+        if a.shape == (B * N, A):
+            return a.reshape(B, N, A)
         if a.ndim == 2 and a.shape[0] == B * N:
             raise ValueError(f"actions: slot 0 (env 0, agent 'follower_0'): expected shape "
-                             f"(3,), got ({a.shape[1]},) (batch shape {a.shape}, expected "
-                             f"{(B * N, 3)})")
-        if a.ndim == 2 and a.shape[1] == 3:
+                             f"({A},), got ({a.shape[1]},) (batch shape {a.shape}, expected "
+                             f"{(B * N, A)})")
+        if a.ndim == 2 and a.shape[1] == A:
             s = min(a.shape[0], B * N)
             raise ValueError(f"actions: slot {s} (env {s // N}, agent 'follower_{s % N}'): "
                              f"{'missing' if a.shape[0] < B * N else 'unexpected'} action "
                              f"(got {a.shape[0]} slots, expected {B * N})")
-        raise ValueError(f"actions: expected shape {(B * N, 3)}, got {a.shape}")
+        raise ValueError(f"actions: expected shape {(B * N, A)}, got {a.shape}")
 
     def step_wait(self):
         if self._actions is None:

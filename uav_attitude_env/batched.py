@@ -54,6 +54,7 @@ from numpy.typing import NDArray
 from uav_attitude_env import dynamics as _dyn
 from uav_attitude_env import quaternion as quat
 from uav_attitude_env import simulator as sim
+from uav_attitude_env.transmission import LinkStage
 from uav_attitude_env.scenario import NominalModel, Scenario, make_scenario
 from uav_attitude_env.task import (
     DEFAULT_TASK,
@@ -150,16 +151,18 @@ def _obs32_rows(obs, hi, obs32):
 
 
 @njit(cache=True, error_model="numpy")
-def _fused_step(Q0, W0, Qd0, t, k0, U, bias, J, Jinv, Js, amp, freq, phase, lamp, lfreq,
-                lphase, loffset, A, b, dt, nsub, Q, W, Qd, k, t1, d, lumped, obs, cost,
-                w, torque, lim, wdiv, max_rate, num_steps, hi, obs32, reward, err, team,
-                term, trunc, div):
+def _fused_step(s0, U, bias, P, s1, out, lag, O):
     """``simulator.step_rows`` then ``task.outputs_rows`` in one compiled call (the step of
-    a batch without sensor noise or extension terms); composes them, no new math."""
-    sim.step_rows(Q0, W0, Qd0, t, k0, U, bias, J, Jinv, Js, amp, freq, phase, lamp, lfreq,
-                  lphase, loffset, A, b, dt, nsub, Q, W, Qd, k, t1, d, lumped, obs, cost)
-    return outputs_rows(obs, cost, w, torque, lim, Q, W, k, wdiv, dt, max_rate, num_steps, hi,
-                        obs32, reward, err, team, term, trunc, div)
+    a batch without sensor noise, extension terms or a communication stage); composes them,
+    no new math. ``O = (w, torque, lim, wdiv, max_rate, num_steps, hi, obs32, reward, err,
+    team, term, trunc, div)``, the arguments of ``outputs_rows`` after ``obs, cost``."""
+    sim.step_rows(s0, U, bias, P, s1, out, lag)
+    w, torque, lim, wdiv, max_rate, num_steps, hi, obs32, reward, err, team, term, trunc, \
+        div = O
+    Q, W, _, k, _ = s1
+    dt = P[12]
+    return outputs_rows(out[2], out[3], w, torque, lim, Q, W, k, wdiv, dt, max_rate,
+                        num_steps, hi, obs32, reward, err, team, term, trunc, div)
 
 
 @dataclass(eq=False)
@@ -187,6 +190,9 @@ class BatchStep:
         divergence: ``(B,)`` the divergence term ``π²·(horizon − t_k)`` (0 unless diverged).
         active: ``(B,)`` environments that were advanced (all unless ``step(mask=...)``).
         leader_attitude: ``(B, 4)`` leader attitude at the step end.
+        link_age: ``(B, N, N+1)`` steps since the packet in use on each in-link was sent
+            (``[..., 0]`` the leader link), −1 where there is none; ``None`` with perfect
+            information (docs/communication.md).
     """
 
     obs: NDArray[np.float32]
@@ -208,6 +214,7 @@ class BatchStep:
     active: NDArray[np.bool_]
     leader_attitude: NDArray[np.float64]
     task: Task = DEFAULT_TASK
+    link_age: NDArray[np.int64] | None = None
 
     @property
     def done(self) -> NDArray[np.bool_]:
@@ -271,6 +278,17 @@ class BatchedCoopAttitude:
                 raise ValueError(f"max_cycles: must be an integer >= 1, got {max_cycles!r}")
             family = family.replace(horizon=int(max_cycles) * family.control_dt)
         self.family: Scenario = family
+        B, N = int(num_envs), family.num_followers
+        #: the communication stage (None with perfect information: the original path)
+        self._link: LinkStage | None = None
+        if family.limited_information:
+            self._link = LinkStage(family, B)
+            task = task.with_communication(self._link.entries)
+        #: M, floats of message in each action after the 3 torque components
+        self.message_dim = family.communication.message_dim
+        self._act_dim = 3 + self.message_dim
+        self._tau = family.actuator.time_constant
+        self._Ua = np.zeros((B * N, 3))
         self.task = task
         self.max_cycles = family.num_steps
         self.action_mode = action_mode
@@ -285,9 +303,11 @@ class BatchedCoopAttitude:
                                                              dtype=np.float32)
         lim = family.torque_limit.astype(np.float32)
         if action_mode == "normalized":
-            self.single_action_space = gymnasium.spaces.Box(-1.0, 1.0, (3,), np.float32)
-        else:
-            self.single_action_space = gymnasium.spaces.Box(-lim, lim, (3,), np.float32)
+            lim = np.ones(3, np.float32)
+        mb = np.full(self.message_dim, family.communication.message_bound, np.float32)
+        hi_act = np.concatenate([lim, mb])
+        self.single_action_space = gymnasium.spaces.Box(-hi_act, hi_act, (self._act_dim,),
+                                                        np.float32)
         hi_state = np.full(7 * N + 8, np.float32(family.max_rate * 10 + 10))
         self.state_space = gymnasium.spaces.Box(-hi_state, hi_state, dtype=np.float32)
         self._w = task.weight_vector(family.reward_weights)
@@ -436,8 +456,11 @@ class BatchedCoopAttitude:
         (B,N,3)``, ``attitude_error_deg (B,N)``, ``leader_attitude (B,4)``, ``t (B,)``."""
         s = self._state
         err = np.rad2deg(quat.error_angle(s.Qd[:, None, :], s.Q))
-        return {"attitude": s.Q.copy(), "angular_velocity": s.W.copy(),
+        info = {"attitude": s.Q.copy(), "angular_velocity": s.W.copy(),
                 "attitude_error_deg": err, "leader_attitude": s.Qd.copy(), "t": s.t.copy()}
+        if self._link is not None:
+            info["link_age"] = self._link.link_age(s.k)
+        return info
 
     def _draw_episode(self, b: int, Qo, Wo) -> tuple[Scenario, NDArray, NDArray]:
         """Draw env b's next episode from its generator (scenario, then initial state)."""
@@ -509,6 +532,8 @@ class BatchedCoopAttitude:
         out = np.zeros((B, N, self.task.obs_dim), dtype=np.float32)
         if len(idx) == 0:
             return out
+        if self._link is not None:
+            return self._observe_link_rows(idx, out)
         lr = np.empty((len(idx), 6))
         _dyn.sinusoid_rows(p.lamp[idx], p.lfreq[idx], p.lphase[idx], p.loffset[idx], s.t[idx],
                             lr, True)
@@ -529,19 +554,53 @@ class BatchedCoopAttitude:
         out[idx] = o32
         return out
 
+    def _observe_link_rows(self, idx: NDArray, out: NDArray[np.float32]
+                           ) -> NDArray[np.float32]:
+        """Reset path with a communication stage: restart its buffers for envs ``idx``
+        from their step-0 state and observe through it."""
+        p, s, link = self._params, self._state, self._link
+        B, N = self.num_envs, self.num_followers
+        Qm, Wm = s.Q.copy(), s.W.copy()
+        sn = self._sensor_noise(idx)
+        if sn is not None:
+            Qm[idx] = quat.multiply(s.Q[idx], quat.exp_rotvec(sn[0][idx]))
+            Wm[idx] = s.W[idx] + sn[1][idx]
+        link.set_episodes(idx, np.stack([self.scenarios[b].adjacency for b in idx]),
+                          np.stack([self.scenarios[b].pinning for b in idx]))
+        wd, wdd = sim.leader_rates(p, s.t)
+        link.reset_rows(idx, self._rngs, s.Q, s.W, Qm, Wm, s.Qd,
+                        np.concatenate([wd, wdd], axis=1))
+        self._Ua.reshape(B, N, 3)[idx] = 0.0
+        if len(link.seg_steps):
+            p.A[idx], p.b[idx] = link.graph[0][idx], link.graph[1][idx]
+        active = np.zeros(B, dtype=np.bool_)
+        active[idx] = True
+        obs = np.zeros((B, N, self.task.obs_dim))
+        link.observe(s.k, active, Qm, Wm, obs)
+        obs = obs[idx]
+        if self._ext:
+            ctx = TaskContext(Qm[idx], Wm[idx], s.Qd[idx], wd[idx], wdd[idx], p.A[idx],
+                              p.b[idx], np.zeros((len(idx), N, 3)), self._lim[idx], obs)
+            self.task.fill_extensions(ctx, None, obs, np.zeros(obs.shape[:2] + (1,)))
+        o32 = np.empty(obs.shape, dtype=np.float32)
+        _obs32_rows(obs, self.obs_high, o32)
+        out[idx] = o32
+        return out
+
     # ------------------------------------------------------------------ actions
     def check_actions(self, actions: Any, finite: bool = True) -> NDArray[np.float64]:
-        """Validate a batch action and return it as ``(B, N, 3)`` float64.
+        """Validate a batch action and return it as ``(B, N, A)`` float64, ``A = 3 + M``
+        (torque, then the message of ``M = message_dim`` floats).
 
-        Accepts an array ``(B, N, 3)``, or a length-B sequence of per-env ``(N, 3)`` arrays
-        or per-env dicts ``{agent: (3,)}``. Raises ``ValueError`` naming the environment
+        Accepts an array ``(B, N, A)``, or a length-B sequence of per-env ``(N, A)`` arrays
+        or per-env dicts ``{agent: (A,)}``. Raises ``ValueError`` naming the environment
         index and the agent of the first bad entry (wrong shape, missing, unknown, NaN/inf;
         ``finite=False`` leaves the NaN/inf check to the caller).
         """
-        B, N = self.num_envs, self.num_followers
+        B, N, Ad = self.num_envs, self.num_followers, self._act_dim
         a = None
         if isinstance(actions, np.ndarray):
-            if actions.shape == (B, N, 3) and actions.dtype.kind in "fiu":
+            if actions.shape == (B, N, Ad) and actions.dtype.kind in "fiu":
                 a = actions.astype(np.float64, copy=False)
         elif isinstance(actions, (list, tuple)) and actions and isinstance(actions[0], dict):
             ags = self.possible_agents
@@ -558,28 +617,28 @@ class BatchedCoopAttitude:
                 a = np.asarray(actions, dtype=np.float64)
             except (TypeError, ValueError):
                 a = None
-        if a is None or a.shape != (B, N, 3):  # slow path: name the first bad entry
+        if a is None or a.shape != (B, N, Ad):  # slow path: name the first bad entry
             a = self._diagnose(actions)
         if finite:
             k = first_nonfinite(a)
             if k >= 0:
-                e, i = divmod(k // 3, N)
+                e, i = divmod(k // Ad, N)
                 raise ValueError(f"actions: {self._where(e, i)}: contains NaN or inf: {a[e, i]}")
         return a
 
     def _diagnose(self, actions: Any) -> NDArray[np.float64]:
         """Slow path of :meth:`check_actions`: name the offending env and agent, or return
-        the per-env sequence assembled as ``(B, N, 3)`` if every entry is valid."""
-        B, N = self.num_envs, self.num_followers
+        the per-env sequence assembled as ``(B, N, A)`` if every entry is valid."""
+        B, N, Ad = self.num_envs, self.num_followers, self._act_dim
         agents = self.possible_agents
         if isinstance(actions, np.ndarray) and actions.ndim >= 1:
             rows = list(actions)
         elif isinstance(actions, (list, tuple)):
             rows = list(actions)
         else:
-            raise ValueError(f"actions: expected an array of shape {(B, N, 3)} or a sequence "
+            raise ValueError(f"actions: expected an array of shape {(B, N, Ad)} or a sequence "
                              f"of {B} per-env actions, got {type(actions).__name__}")
-        out = np.empty((B, N, 3))
+        out = np.empty((B, N, Ad))
         for e in range(max(B, len(rows))):
             if e >= len(rows):
                 raise ValueError(f"actions: env {e}: missing (got {len(rows)} envs, expected {B})")
@@ -608,13 +667,14 @@ class BatchedCoopAttitude:
                         raise ValueError(f"actions: {self._where(e)}: action for unknown "
                                          f"agent index {N} (got {arr.shape[0]} agents, "
                                          f"expected {N})")
-                    if arr.ndim == 1 and arr.size % 3 == 0 and arr.size // 3 > N:
+                    if arr.ndim == 1 and arr.size % Ad == 0 and arr.size // Ad > N:
                         raise ValueError(f"actions: {self._where(e)}: action for unknown "
                                          f"agent index {N}")
-                    i = 0 if arr.ndim != 1 else min(arr.size // 3, N - 1)
-                    shape = arr.shape if arr.ndim != 1 else (arr.size - 3 * i,)
-                    raise ValueError(f"actions: {self._where(e, i)}: expected shape (3,), got "
-                                     f"{shape} (batch shape {arr.shape}, expected {(N, 3)})")
+                    i = 0 if arr.ndim != 1 else min(arr.size // Ad, N - 1)
+                    shape = arr.shape if arr.ndim != 1 else (arr.size - Ad * i,)
+                    raise ValueError(f"actions: {self._where(e, i)}: expected shape ({Ad},), "
+                                     f"got {shape} (batch shape {arr.shape}, expected "
+                                     f"{(N, Ad)})")
                 per = list(arr) + [None] * (N - arr.shape[0])
             for i, v in enumerate(per):
                 if v is None:
@@ -624,9 +684,9 @@ class BatchedCoopAttitude:
                 except (TypeError, ValueError) as err:
                     raise ValueError(f"actions: {self._where(e, i)}: not a numeric array "
                                      f"({err})") from None
-                if v.shape != (3,):
-                    raise ValueError(f"actions: {self._where(e, i)}: expected shape (3,), got "
-                                     f"{v.shape}")
+                if v.shape != (Ad,):
+                    raise ValueError(f"actions: {self._where(e, i)}: expected shape ({Ad},), "
+                                     f"got {v.shape}")
                 if not np.all(np.isfinite(v)):
                     raise ValueError(f"actions: {self._where(e, i)}: contains NaN or inf: {v}")
                 out[e, i] = v
@@ -662,6 +722,16 @@ class BatchedCoopAttitude:
         torque = np.empty((B, N, 3))
         saturated = np.empty((B, N), dtype=np.bool_)
         raw = self.check_actions(actions, finite=False)
+        msg = None
+        if self._act_dim > 3:  # torque, then the message (docs/communication.md)
+            bad = first_nonfinite(raw)
+            if bad >= 0:
+                e, i = divmod(bad // self._act_dim, N)
+                raise ValueError(f"actions: {self._where(e, i)}: contains NaN or inf: "
+                                 f"{raw[e, i]}")
+            mb = self.family.communication.message_bound
+            msg = np.clip(raw[..., 3:], -mb, mb)
+            raw = np.ascontiguousarray(raw[..., :3])
         bad = actions_rows(raw.reshape(B * N, 3), self._lim_rows,
                             self.action_mode == "normalized", torque.reshape(B * N, 3),
                             saturated.reshape(B * N))
@@ -684,35 +754,61 @@ class BatchedCoopAttitude:
         team, div = out64[2, :, 0], out64[3, :, 0]
         flags = np.empty((2, B), dtype=np.bool_)
         term, trunc = flags[0], flags[1]
-        if not (self._sensor or self._ext or partial):  # one compiled call
-            state, res = sim.step_buffers(p, self.task)
-            ndone = _fused_step(old.Q, old.W, old.Qd, old.t, old.k, torque.reshape(B * N, 3),
-                                sim.bias_rows(p, noise), *p.kernel_args, state.Q, state.W,
-                                state.Qd, state.k, state.t, res.disturbance, res.lumped,
-                                res.obs, res.cost, self._w, torque, self._lim, self._wdiv,
-                                self._max_rate, self._num_steps, self.obs_high, obs32,
-                                reward, err, team, term, trunc, div)
+        applied = torque
+        link_age = None
+        if not (self._sensor or self._ext or partial or self._link is not None):
+            state, res = sim.step_buffers(p, self.task)  # the fast path: one compiled call
+            ndone = _fused_step(
+                (old.Q, old.W, old.Qd, old.t, old.k), torque.reshape(B * N, 3),
+                sim.bias_rows(p, noise), p.kernel_args,
+                (state.Q, state.W, state.Qd, state.k, state.t),
+                (res.disturbance, res.lumped, res.obs, res.cost), sim.NO_LAG,
+                (self._w, torque, self._lim, self._wdiv, self._max_rate, self._num_steps,
+                 self.obs_high, obs32, reward, err, team, term, trunc, div))
             cost = res.cost
         else:
-            state, res = sim.step(p, old, torque, noise, self.task)
+            link = self._link
+            lag = sim.NO_LAG
+            if self._tau > 0:  # the applied torque is a state (docs/communication.md §4)
+                applied = self._Ua.reshape(B, N, 3).copy()
+                lag = (self._Ua, self._tau)
+            if link is not None and len(link.seg_steps):  # costs use the links in force
+                link.graph_in_force(old.k + drawing)
+                p.A[:], p.b[:] = link.graph
+            state, res = sim.step(p, old, torque, noise, self.task, lag)
             if partial:
                 off = ~act
                 for name in ("t", "Q", "W", "Qd", "k"):
                     getattr(state, name)[off] = getattr(old, name)[off]
+                if self._tau > 0:
+                    self._Ua.reshape(B, N, 3)[off] = applied[off]
             obs = res.obs
             sn = self._sensor_noise(np.flatnonzero(drawing)) if self._sensor else None
-            if sn is not None:
+            Qm, Wm = state.Q, state.W
+            if link is not None:  # measurement → transmission → observation
+                Qm, Wm = link.measure(state.k, drawing, state.Q, state.W)
+                if sn is not None:
+                    Qm = quat.multiply(Qm, quat.exp_rotvec(sn[0]))
+                    Wm = Wm + sn[1]
+                wd, wdd = sim.leader_rates(p, state.t)
+                link.transmit(state.k, drawing, Qm, Wm,
+                              np.zeros((B, N, 0)) if msg is None else msg, state.Qd,
+                              np.concatenate([wd, wdd], axis=1))
+                obs = np.zeros((B, N, self._D))
+                link.observe(state.k, drawing, Qm, Wm, obs)
+                link_age = link.link_age(state.k)
+            elif sn is not None:
                 Qm = quat.multiply(state.Q, quat.exp_rotvec(sn[0]))
-                obs, _ = sim.observe(p, state, Qm, state.W + sn[1], self.task)
+                Wm = state.W + sn[1]
+                obs, _ = sim.observe(p, state, Qm, Wm, self.task)
             cost = res.cost
             if self._ext:
                 idx = np.arange(B)
-                Qm_, Wm_ = (state.Q, state.W) if sn is None else (Qm, state.W + sn[1])
                 self.task.fill_extensions(
-                    self._context(Qm_, Wm_, state.Qd, state.t, idx, torque, obs),
-                    self._context(state.Q, state.W, state.Qd, state.t, idx, torque, res.obs),
+                    self._context(Qm, Wm, state.Qd, state.t, idx, applied, obs),
+                    self._context(state.Q, state.W, state.Qd, state.t, idx, applied, res.obs),
                     obs, cost)
-            ndone = outputs_rows(obs, cost, self._w, torque, self._lim, state.Q, state.W,
+            ndone = outputs_rows(obs, cost, self._w, applied, self._lim, state.Q, state.W,
                                  state.k, self._wdiv, self._dt, self._max_rate,
                                  self._num_steps, self.obs_high, obs32, reward, err, team,
                                  term, trunc, div)
@@ -726,8 +822,9 @@ class BatchedCoopAttitude:
             cost[off] = 0.0
             ndone = int(flags.any(axis=0).sum())
         out = BatchStep(obs32, reward, team, term, trunc, obs32, state.Q.copy(),
-                        state.W.copy(), torque, saturated, res.disturbance, res.lumped, cost,
-                        err, state.t.copy(), div, drawing, state.Qd.copy(), self.task)
+                        state.W.copy(), applied, saturated, res.disturbance, res.lumped, cost,
+                        err, state.t.copy(), div, drawing, state.Qd.copy(), self.task,
+                        link_age)
         self._state = state
         if ndone:
             done = term | trunc

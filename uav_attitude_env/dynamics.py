@@ -151,6 +151,73 @@ def follower_rk4_rows(Q, W, U, J, Jinv, t0, h, nsub, amp, freq, phase, bias):
 
 
 @njit(cache=True, error_model="numpy")
+def follower_lag_rk4_rows(Q, W, Ua, Uc, tau, J, Jinv, t0, h, nsub, amp, freq, phase, bias):
+    """In-place RK4 of M bodies with first-order actuators (docs/communication.md §4).
+
+    The applied torque ``Ua (M, 3)`` is a state: ``τ u̇ = u_cmd − u`` with the saturated
+    command ``Uc`` held over the step, integrated in the same RK4 stages as the rigid body
+    (``J ω̇ = u − ω × Jω + d``), so the lag is part of the continuous dynamics."""
+    M = Q.shape[0]
+    k1q = np.empty(4)
+    k2q = np.empty(4)
+    k3q = np.empty(4)
+    k4q = np.empty(4)
+    k1w = np.empty(3)
+    k2w = np.empty(3)
+    k3w = np.empty(3)
+    k4w = np.empty(3)
+    k1u = np.empty(3)
+    k2u = np.empty(3)
+    k3u = np.empty(3)
+    k4u = np.empty(3)
+    qs = np.empty(4)
+    ws = np.empty(3)
+    us = np.empty(3)
+    d = np.empty(3)
+    tmp = np.empty(3)
+    r = 1.0 / tau
+    for m in range(M):
+        q = Q[m]
+        w = W[m]
+        u = Ua[m]
+        uc = Uc[m]
+        Jm = J[m]
+        Ji = Jinv[m]
+        a_, f_, p_, b_ = amp[m], freq[m], phase[m], bias[m]
+        t = t0[m]
+        for _ in range(nsub):
+            _eval_sinusoids(a_, f_, p_, b_, t, d)
+            _rigid_body_rhs(q, w, u, Jm, Ji, d, k1q, k1w, tmp)
+            for a in range(3):
+                k1u[a] = r * (uc[a] - u[a])
+            _axpy(q, 0.5 * h, k1q, qs)
+            _axpy(w, 0.5 * h, k1w, ws)
+            _axpy(u, 0.5 * h, k1u, us)
+            _eval_sinusoids(a_, f_, p_, b_, t + 0.5 * h, d)
+            _rigid_body_rhs(qs, ws, us, Jm, Ji, d, k2q, k2w, tmp)
+            for a in range(3):
+                k2u[a] = r * (uc[a] - us[a])
+            _axpy(q, 0.5 * h, k2q, qs)
+            _axpy(w, 0.5 * h, k2w, ws)
+            _axpy(u, 0.5 * h, k2u, us)
+            _rigid_body_rhs(qs, ws, us, Jm, Ji, d, k3q, k3w, tmp)
+            for a in range(3):
+                k3u[a] = r * (uc[a] - us[a])
+            _axpy(q, h, k3q, qs)
+            _axpy(w, h, k3w, ws)
+            _axpy(u, h, k3u, us)
+            _eval_sinusoids(a_, f_, p_, b_, t + h, d)
+            _rigid_body_rhs(qs, ws, us, Jm, Ji, d, k4q, k4w, tmp)
+            for a in range(3):
+                k4u[a] = r * (uc[a] - us[a])
+            _rk4_update(q, h, k1q, k2q, k3q, k4q)
+            _rk4_update(w, h, k1w, k2w, k3w, k4w)
+            _rk4_update(u, h, k1u, k2u, k3u, k4u)
+            qnormalize(q)
+            t += h
+
+
+@njit(cache=True, error_model="numpy")
 def leader_rk4_rows(Q, t0, h, nsub, amp, freq, phase, offset):
     """In-place RK4 of the leader kinematics with analytic ω_d(t) inside the stages."""
     k1 = np.empty(4)

@@ -175,6 +175,8 @@ class CoopAttitudeParallelEnv(ParallelEnv):
                  "attitude_error_deg": float(err[i]), "disturbance": z3[i].copy(),
                  "lumped_disturbance": z3[i].copy(), "saturated": False, "t": 0.0}
             d.update(zeros)
+            if "link_age" in info:
+                d["link_age"] = info["link_age"][0, i].copy()
             infos[a] = d
         return {a: o[i] for i, a in enumerate(self.agents)}, infos
 
@@ -201,6 +203,9 @@ class CoopAttitudeParallelEnv(ParallelEnv):
             d.update(zip(keys, c))
             d[dkey] = dv
             infos[a] = d
+        if r.link_age is not None:
+            for i, a in enumerate(agents):
+                infos[a]["link_age"] = r.link_age[0, i].copy()
         if self.render_mode:
             self._history.append(r.attitude_error_deg[0])
         diverged, truncated = bool(r.terminated[0]), bool(r.truncated[0])

@@ -181,7 +181,7 @@ def _loop(env: BatchedCoopAttitude, policy: Policy, seeds: list[int | None], obs
         if "internals" in rec:
             for k, v in policy.internals_batch().items():
                 ints.setdefault(k, []).append(np.array(v, copy=True))
-        act = torques_to_actions(u, lim, mode)
+        act = torques_to_actions(u, lim, mode, env.message_dim)
         r = env.step(act, mask=None if live.all() else live)
         length[live] += 1
         term |= r.terminated & live

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from uav_attitude_env import graph as _graph
 from uav_attitude_env import quaternion as quat
+from uav_attitude_env.communication import Actuator, Communication, steps_of
 from uav_attitude_env.disturbances import (
     DisturbanceModel,
     no_disturbance,
@@ -41,6 +42,8 @@ __all__ = [
     "RewardWeights",
     "SensorNoise",
     "Randomization",
+    "Communication",
+    "Actuator",
     "SCENARIOS",
     "list_scenarios",
     "make_scenario",
@@ -273,6 +276,9 @@ class NominalModel:
     pinning: NDArray[np.float64]
     control_dt: float
     torque_limit: NDArray[np.float64]
+    communication: Communication = field(default_factory=Communication)
+    actuator: Actuator = field(default_factory=Actuator)
+    sensor_delay: float = 0.0
 
     @property
     def laplacian(self) -> NDArray[np.float64]:
@@ -301,6 +307,10 @@ class Scenario:
         reward_weights: weights of the named reward terms.
         sensor_noise: measurement noise on observations.
         randomization: if set, :meth:`sample` draws graph, inertia and disturbance per episode.
+        communication: link delay and loss, leader access, messages, switching
+            (:class:`~uav_attitude_env.communication.Communication`; default: perfect links).
+        actuator: first-order torque lag (:class:`~uav_attitude_env.communication.Actuator`).
+        sensor_delay: age of each follower's own measured state, s (whole control steps).
     """
 
     name: str
@@ -320,6 +330,13 @@ class Scenario:
     reward_weights: RewardWeights = field(default_factory=RewardWeights)
     sensor_noise: SensorNoise = field(default_factory=SensorNoise)
     randomization: Randomization | None = None
+    communication: Communication = field(default_factory=Communication)
+    actuator: Actuator = field(default_factory=Actuator)
+    sensor_delay: float = 0.0
+
+    #: fields added after suite v1; :meth:`to_dict` omits them at their defaults so the
+    #: hashes of suites built before them do not change
+    _LATE_FIELDS = ("communication", "actuator", "sensor_delay")
 
     def __post_init__(self) -> None:
         n = _check_int(self.num_followers, "num_followers", 1, MAX_FOLLOWERS)
@@ -389,6 +406,22 @@ class Scenario:
                              f"axis (actions in [-1, 1] are scaled by it), got {tl}")
         tl.setflags(write=False)
         object.__setattr__(self, "torque_limit", tl)
+        for name, cls in (("communication", Communication), ("actuator", Actuator)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"{name}: expected a {cls.__name__}, got "
+                                 f"{type(getattr(self, name)).__name__}")
+        self.communication.validate_for(n, self.control_dt, self.horizon, A, b)
+        if self.communication.schedule is not None and self.randomization is not None:
+            raise ValueError("communication.schedule: a switching schedule needs a fixed graph "
+                             "(randomization draws a new graph per episode)")
+        if isinstance(self.sensor_delay, bool):
+            raise ValueError(f"sensor_delay: must be seconds, got {self.sensor_delay!r}")
+        try:
+            sd = float(self.sensor_delay)
+        except (TypeError, ValueError):
+            raise ValueError(f"sensor_delay: must be seconds, got {self.sensor_delay!r}") from None
+        steps_of(sd, self.control_dt, "sensor_delay")
+        object.__setattr__(self, "sensor_delay", sd)
 
     # ------------------------------------------------------------------ derived
     @property
@@ -400,11 +433,20 @@ class Scenario:
     def laplacian(self) -> NDArray[np.float64]:
         return _graph.laplacian(self.adjacency)
 
+    @property
+    def limited_information(self) -> bool:
+        """True if links, actuators or sensors depart from perfect information (the env
+        then runs its communication stage, docs/communication.md)."""
+        return not (self.communication.is_default and self.actuator.is_default
+                    and self.sensor_delay == 0.0)
+
     def nominal(self) -> NominalModel:
-        """The controller's view: graph, J*, dt, torque limit. No truth fields."""
+        """The controller's view: graph, J*, dt, torque limit and the link design
+        (delays, access, message size). No truth fields."""
         return NominalModel(
             self.num_followers, self.nominal_inertia, self.adjacency, self.pinning,
-            self.control_dt, self.torque_limit,
+            self.control_dt, self.torque_limit, self.communication, self.actuator,
+            self.sensor_delay,
         )
 
     def replace(self, **changes) -> Scenario:
@@ -443,6 +485,9 @@ class Scenario:
         out: dict = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
+            if f.name in self._LATE_FIELDS and (
+                    v == 0.0 if f.name == "sensor_delay" else v.is_default):
+                continue
             if isinstance(v, np.ndarray):
                 out[f.name] = v.tolist()
             elif hasattr(v, "to_dict"):
@@ -465,6 +510,14 @@ class Scenario:
             if key in d:
                 _check_keys(d[key], {f.name for f in dataclasses.fields(sub)}, key)
                 d[key] = sub(**d[key])
+        if isinstance(d.get("communication"), dict):
+            _check_keys(d["communication"], {f.name for f in dataclasses.fields(Communication)},
+                        "communication")
+            d["communication"] = Communication(**d["communication"])
+        if isinstance(d.get("actuator"), dict):
+            _check_keys(d["actuator"], {f.name for f in dataclasses.fields(Actuator)},
+                        "actuator")
+            d["actuator"] = Actuator(**d["actuator"])
         if d.get("randomization") is not None:
             rd = dict(d["randomization"])
             rd["disturbance_frequency"] = tuple(rd.get("disturbance_frequency", (0.1, 1.0)))

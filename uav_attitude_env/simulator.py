@@ -53,7 +53,7 @@ class EpisodeParams:
     substeps: int
 
     @property
-    def kernel_args(self) -> tuple:
+    def kernel_args(self) -> tuple:  # noqa: D401
         """``(J, Jinv, Js, amp, freq, phase, lamp, lfreq, lphase, loffset, A, b, dt, nsub)``
         in the order :func:`step_rows` takes them (the arrays are updated in place by
         :func:`replace_episodes`, so the tuple stays valid for this object)."""
@@ -197,13 +197,26 @@ def observe(p: EpisodeParams, s: SimState, Q: NDArray | None = None, W: NDArray 
 
 
 @njit(cache=True, error_model="numpy")
-def step_rows(Q0, W0, Qd0, t, k0, U, bias, J, Jinv, Js, amp, freq, phase, lamp, lfreq,
-               lphase, loffset, A, b, dt, nsub, Q, W, Qd, k, t1, d, lumped, obs, cost):
-    """Fused control step over all rows: d(t_k), ΔM(t_k), RK4 of followers and leader,
-    then observations/costs at t_k + dt. Composes the module kernels; no new math.
+def step_rows(s0, U, bias, P, s1, out, lag):
+    """Fused physics step over all rows: d(t_k), ΔM(t_k), RK4 of followers and leader,
+    then observations/costs of the true state at t_k + dt. Composes the module kernels.
 
-    Reads the state ``(Q0, W0, Qd0, t, k0)`` and writes the new one ``(Q, W, Qd, k, t1)``,
-    ``t1 = k·dt`` (not accumulated, so long episodes do not drift)."""
+    Arrays travel grouped (tuples):
+
+    * ``s0 = (Q0, W0, Qd0, t, k0)`` the state read, ``s1 = (Q, W, Qd, k, t1)`` the state
+      written (``t1 = k·dt``, not accumulated, so long episodes do not drift);
+    * ``U (B·N, 3)`` the held (saturated) torque command, ``bias (B·N, 3)`` N·m;
+    * ``P`` = :attr:`EpisodeParams.kernel_args`;
+    * ``out = (d, lumped, obs, cost)`` written;
+    * ``lag = (Ua, tau)``: with ``tau > 0`` the applied torque ``Ua (B·N, 3)`` is a state
+      that lags the command (docs/communication.md §4), updated in place; ΔM(t_k) then
+      uses the applied ``Ua(t_k)``. With ``tau = 0`` ``Ua`` is not touched.
+    """
+    Q0, W0, Qd0, t, k0 = s0
+    Q, W, Qd, k, t1 = s1
+    d, lumped, obs, cost = out
+    J, Jinv, Js, amp, freq, phase, lamp, lfreq, lphase, loffset, A, b, dt, nsub = P
+    Ua, tau = lag
     B, N = Q0.shape[0], Q0.shape[1]
     M = B * N
     for e in range(B):
@@ -228,13 +241,22 @@ def step_rows(Q0, W0, Qd0, t, k0, U, bias, J, Jinv, Js, amp, freq, phase, lamp, 
     for m in range(M):
         for a in range(3):
             dr[m, a] = tmp[m, a]
-    _dyn.lumped_rows(Wr, U, dr, J, Jinv, Js, lumped.reshape(M, 3))
     h = dt / nsub
-    _dyn.follower_rk4_rows(Qr, Wr, U, J, Jinv, t_rows, h, nsub, amp, freq, phase, bias)
+    if tau > 0.0:
+        _dyn.lumped_rows(Wr, Ua, dr, J, Jinv, Js, lumped.reshape(M, 3))
+        _dyn.follower_lag_rk4_rows(Qr, Wr, Ua, U, tau, J, Jinv, t_rows, h, nsub, amp, freq,
+                                   phase, bias)
+    else:
+        _dyn.lumped_rows(Wr, U, dr, J, Jinv, Js, lumped.reshape(M, 3))
+        _dyn.follower_rk4_rows(Qr, Wr, U, J, Jinv, t_rows, h, nsub, amp, freq, phase, bias)
     _dyn.leader_rk4_rows(Qd, t, h, nsub, lamp, lfreq, lphase, loffset)
     lr = np.empty((B, 6))
     _dyn.sinusoid_rows(lamp, lfreq, lphase, loffset, t1, lr, True)
     features_rows(Q, W, Qd, lr[:, :3], lr[:, 3:], A, b, obs, cost)
+
+
+#: ``lag`` argument of :func:`step_rows` for actuators without lag
+NO_LAG = (np.zeros((1, 3)), 0.0)
 
 
 def step(
@@ -243,6 +265,7 @@ def step(
     torque: NDArray,
     noise: NDArray | None = None,
     task: Task = DEFAULT_TASK,
+    lag: tuple[NDArray, float] = NO_LAG,
 ) -> tuple[SimState, StepResult]:
     """Advance B episodes by one control period with ``torque (B,N,3)`` N·m held.
 
@@ -254,6 +277,8 @@ def step(
         task: sets the observation and cost widths; the compiled columns are written here,
             the effort column and extension columns by the env (``task.outputs_rows``,
             ``Task.fill_extensions``).
+        lag: ``(Ua (B·N, 3), τ)`` lagged actuators (:func:`step_rows`); ``torque`` is then
+            the command and ``Ua`` is advanced in place.
 
     Returns:
         The new state and a :class:`StepResult`. Observations in the result are of the
@@ -261,8 +286,9 @@ def step(
     """
     U = np.ascontiguousarray(torque, dtype=np.float64).reshape(p.B * p.N, 3)
     new, res = step_buffers(p, task)
-    step_rows(s.Q, s.W, s.Qd, s.t, s.k, U, bias_rows(p, noise), *p.kernel_args, new.Q, new.W,
-               new.Qd, new.k, new.t, res.disturbance, res.lumped, res.obs, res.cost)
+    step_rows((s.Q, s.W, s.Qd, s.t, s.k), U, bias_rows(p, noise), p.kernel_args,
+              (new.Q, new.W, new.Qd, new.k, new.t),
+              (res.disturbance, res.lumped, res.obs, res.cost), lag)
     return new, res
 
 

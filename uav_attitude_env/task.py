@@ -78,8 +78,10 @@ class ObsEntry:
         frame: ``"body"``, ``"body rel. leader"`` or ``"–"``.
         unit: SI unit or ``"–"``.
         bound: the Box bound: a key of :data:`BOUNDS`, a number, or ``f(degree, rate)``.
-        compute: ``None`` for entries the compiled kernel writes; else
+        compute: ``None`` for entries a compiled kernel writes; else
             ``compute(ctx: TaskContext) -> (B, N, size)`` (extension entries).
+        written_by: ``"kernel"`` (the task kernel) or ``"communication"`` (the
+            communication stage, :mod:`uav_attitude_env.transmission`).
     """
 
     name: str
@@ -89,6 +91,7 @@ class ObsEntry:
     unit: str
     bound: str | float | Callable[[float, float], float] = "unit"
     compute: Callable[[TaskContext], NDArray] | None = None
+    written_by: Literal["kernel", "communication"] = "kernel"
 
     def high(self, degree: float, rate: float) -> float:
         b = self.bound
@@ -242,7 +245,10 @@ class Task:
         if self.step_terms[:len(k)] != k:
             raise ValueError("task: the per-step terms must start with DEFAULT_TASK's "
                              f"{[t.name for t in k]}; add terms with Task.extend")
-        for x in (*self.observation[len(d):], *self.step_terms[len(k):]):
+        rest = self.observation[len(d):]
+        while rest and rest[0].written_by == "communication":
+            rest = rest[1:]
+        for x in (*rest, *self.step_terms[len(k):]):
             if x.compute is None:
                 raise ValueError(f"task: {x.name!r} has no compute function and is not "
                                  "written by the compiled kernel")
@@ -257,6 +263,14 @@ class Task:
                                  "without one are written by the compiled kernel)")
         return Task(self.observation + tuple(observation),
                     self.reward_terms + tuple(t for t in reward_terms))
+
+    def with_communication(self, entries: tuple[ObsEntry, ...]) -> Task:
+        """This task with the communication block ``entries`` placed right after the
+        compiled entries (before any extension entries); a task that already has a
+        communication block gets it replaced."""
+        d = len(DEFAULT_TASK.observation)
+        rest = tuple(e for e in self.observation[d:] if e.written_by != "communication")
+        return Task(self.observation[:d] + tuple(entries) + rest, self.reward_terms)
 
     def fill_extensions(self, ctx_obs: TaskContext | None, ctx_cost: TaskContext | None,
                         obs: NDArray, cost: NDArray) -> None:

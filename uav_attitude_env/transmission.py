@@ -1,0 +1,479 @@
+"""The communication stage of the step pipeline (docs/communication.md).
+
+    physics → measurement (sensor delay, noise) → transmission (delay, loss, switching)
+            → observation → extensions → outputs
+
+:class:`LinkStage` holds, for B envs of one scenario family, the ring buffers of sent
+packets, the packet each receiver holds on each in-link, the Gilbert–Elliott states and
+the links in force; its compiled kernels advance them. The env shell
+(:mod:`uav_attitude_env.batched`) runs it only for scenarios with limited information
+(:attr:`Scenario.limited_information`); otherwise the original fused step runs, bit for bit.
+
+**Packets.** At control step k follower j sends ``(Q̂_j, ω̂_j, m_j)``: its measured
+attitude and body rate at t_k and the message part of the action it was given at step
+k − 1 (zeros at reset); the leader sends ``(Q_d, ω_d, ω̇_d)`` at t_k. On a link with delay
+d the receiver's candidate at step k is the packet sent at ``max(k − d, 0)`` (constant
+initial history); it is dropped with the link's loss probability, and the receiver keeps
+the last packet it received. At reset every link in force holds the step-0 packet.
+
+**Randomness.** Loss draws come from a counter-based generator (SplitMix64 of the env's
+key, the step and the link): the key is drawn from the env's seeded generator at reset, so
+draws are reproducible per seed, independent per packet, and the same whether an env runs
+alone or in a batch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from uav_attitude_env.quaternion import qangle, qconjmul, qrot
+from uav_attitude_env.task import OBS_DIM, OBS_SLICES, ObsEntry
+
+__all__ = ["LinkStage", "comm_entries", "LEADER_PACKET", "SLOT_FIELDS"]
+
+#: leader packet: Q_d (4), ω_d (3, leader frame), ω̇_d (3)
+LEADER_PACKET = 10
+#: own-state packet part of a follower: Q̂ (4), ω̂ (3); the message follows
+STATE_PACKET = 7
+#: per-link slot layout: mask, weight, age, relative attitude (3), relative rate (3),
+#: then the neighbour's message (M)
+SLOT_FIELDS = 9
+
+_O_ATT = OBS_SLICES["attitude_error"].start
+_O_RATE = OBS_SLICES["rate_error"].start
+_O_LRATE = OBS_SLICES["leader_rate"].start
+_O_LACC = OBS_SLICES["leader_acceleration"].start
+_O_NATT = OBS_SLICES["neighbour_attitude"].start
+_O_NRATE = OBS_SLICES["neighbour_rate"].start
+_O_PIN = OBS_SLICES["pinning"].start
+_O_DEG = OBS_SLICES["in_degree"].start
+# the communication block starts right after the compiled entries
+_O_OWN = OBS_DIM
+_O_LEAD = _O_OWN + 7
+_O_SLOT = _O_LEAD + 12
+
+
+def comm_entries(num_slots: int, message_dim: int, max_age: float) -> tuple[ObsEntry, ...]:
+    """The observation entries of the communication block (after the compiled ones)."""
+    M = message_dim
+    out = [
+        ObsEntry("own_attitude", 4, "own measured attitude `Q̂_i` (inertial), scalar-last",
+                 "inertial", "–", "unit", written_by="communication"),
+        ObsEntry("own_rate", 3, "own measured body rate `ω̂_i`", "body", "rad/s", "rate",
+                 written_by="communication"),
+        ObsEntry("leader_mask", 1, "1 if a leader packet is held, else 0", "–", "–", "unit",
+                 written_by="communication"),
+        ObsEntry("leader_age", 1, "steps since the held leader packet was sent", "–",
+                 "steps", max_age, written_by="communication"),
+        ObsEntry("leader_packet", 10, "held leader packet `[Q_d (4), ω_d (3), ω̇_d (3)]` "
+                 "(leader frame; zeros without one)", "leader", "–, rad/s, rad/s²", "rate",
+                 written_by="communication"),
+    ]
+    for s in range(num_slots):
+        out.append(ObsEntry(
+            f"slot_{s}", SLOT_FIELDS + M,
+            f"in-link slot {s}: `[mask, a_ij, age, vec(Q̂_j*⊙Q̂_i) (3, scalar ≥ 0), "
+            f"ω̂_i − R(Q̂_j*⊙Q̂_i)ω̂_j (3), m_j ({M})]` of the s-th in-neighbour j of the "
+            "union graph (zeros where no packet is held)", "body", "mixed",
+            lambda deg, rate, _a=max_age: max(_a, rate, 1e6), written_by="communication"))
+    return tuple(out)
+
+
+# --------------------------------------------------------------------------------------
+# Counter-based uniforms (SplitMix64)
+# --------------------------------------------------------------------------------------
+
+
+@njit(inline="always", cache=True)
+def _mix64(z):
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+@njit(inline="always", cache=True)
+def _uniform(key, k, link):
+    """U[0, 1) from (env key, step, link), 53 random bits."""
+    z = key + np.uint64(k) * np.uint64(0x9E3779B97F4A7C15)
+    z = _mix64(z ^ (np.uint64(link) * np.uint64(0xD1B54A32D192ED03)))
+    return np.float64(_mix64(z) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+def uniforms(key: int, k: int, links: NDArray) -> NDArray[np.float64]:
+    """The loss draws of ``links`` at step ``k`` for an env key (for tests and docs)."""
+    return np.array([_uniform(np.uint64(key), int(k), int(x)) for x in links])
+
+
+# --------------------------------------------------------------------------------------
+# Kernels
+# --------------------------------------------------------------------------------------
+
+
+@njit(cache=True, error_model="numpy")
+def measure_rows(hist, Q, W, k, ds, active, Qm, Wm):
+    """Sensor stage: push the true state of step ``k[e]`` into ``hist = (HQ, HW)``
+    (``(B, ds+1, N, 4/3)`` rings) and read the state ``ds`` steps old into ``Qm, Wm``."""
+    HQ, HW = hist
+    B, H, N = HQ.shape[0], HQ.shape[1], HQ.shape[2]
+    for e in range(B):
+        if not active[e]:
+            continue
+        w = k[e] % H
+        r = max(k[e] - ds, 0) % H
+        for i in range(N):
+            for a in range(4):
+                HQ[e, w, i, a] = Q[e, i, a]
+            for a in range(3):
+                HW[e, w, i, a] = W[e, i, a]
+        for i in range(N):
+            for a in range(4):
+                Qm[e, i, a] = HQ[e, r, i, a]
+            for a in range(3):
+                Wm[e, i, a] = HW[e, r, i, a]
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def _deliver(e, i, link, c, first, buf, lk, key, kk, ring, src, held):
+    """Receive (or drop) the candidate packet sent at step ``c`` on one link; returns the
+    new 'sent step' of the packet held (−1: none)."""
+    S, GB = buf
+    D, P, PGB, PBG, ge = lk
+    cur = S[e, i, link]
+    if first:
+        for a in range(held.shape[0]):
+            held[a] = ring[a]
+        GB[e, i, link] = 0
+        return c
+    if c <= cur:
+        return cur
+    lost = False
+    p = P[i, link]
+    if p > 0.0:
+        u = _uniform(key[e], kk, i * D.shape[1] + link)
+        if ge:
+            if GB[e, i, link] == 0:
+                if u < PGB[i, link]:
+                    GB[e, i, link] = 1
+            elif u < PBG[i, link]:
+                GB[e, i, link] = 0
+            lost = GB[e, i, link] == 1
+        else:
+            lost = u < p
+    if lost:
+        return cur
+    for a in range(held.shape[0]):
+        held[a] = ring[a]
+    return c
+
+
+@njit(cache=True, error_model="numpy")
+def transmit_rows(k, active, first, Qm, Wm, msg, Qd, lr, rings, held, buf, lk, key, graph,
+                  pinned):
+    """Transmission stage of step ``k[e]`` for the envs where ``active``.
+
+    rings ``= (RF (B,H,N,7+M), RL (B,H,10))`` sent packets; held ``= (HF (B,N,N,7+M),
+    HL (B,N,10))`` the packet each receiver holds; buf ``= (S (B,N,N+1) sent step held,
+    −1 none; GB (B,N,N+1) Gilbert–Elliott state)``; lk ``= (D, P, PGB, PBG, ge)`` per-link
+    delays (steps), loss, G→B and B→G probabilities, bursty flag; graph ``= (AF (B,N,N),
+    BF (B,N))`` the links in force; ``first[e]``: a reset (every link in force takes the
+    step-0 packet, no loss).
+    """
+    RF, RL = rings
+    HF, HL = held
+    S = buf[0]
+    AF, BF = graph
+    D = lk[0]
+    B, H, N = RF.shape[0], RF.shape[1], RF.shape[2]
+    M = RF.shape[3] - 7
+    for e in range(B):
+        if not active[e]:
+            continue
+        kk = k[e]
+        w = kk % H
+        for j in range(N):
+            for a in range(4):
+                RF[e, w, j, a] = Qm[e, j, a]
+            for a in range(3):
+                RF[e, w, j, 4 + a] = Wm[e, j, a]
+            for a in range(M):
+                RF[e, w, j, 7 + a] = msg[e, j, a]
+        for a in range(4):
+            RL[e, w, a] = Qd[e, a]
+        for a in range(6):
+            RL[e, w, 4 + a] = lr[e, a]
+        for i in range(N):
+            # leader → i
+            if (not pinned) or BF[e, i] > 0.0:
+                c = max(kk - D[i, 0], 0)
+                S[e, i, 0] = _deliver(e, i, 0, c, first[e], buf, lk, key, kk, RL[e, c % H],
+                                      0, HL[e, i])
+            else:
+                S[e, i, 0] = -1
+            for j in range(N):
+                if AF[e, i, j] > 0.0:
+                    c = max(kk - D[i, 1 + j], 0)
+                    S[e, i, 1 + j] = _deliver(e, i, 1 + j, c, first[e], buf, lk, key, kk,
+                                              RF[e, c % H, j], j, HF[e, i, j])
+                else:
+                    S[e, i, 1 + j] = -1
+
+
+@njit(cache=True, error_model="numpy")
+def observe_rows(k, active, Qm, Wm, held, S, graph, slot_src, obs):
+    """Observation stage: what each follower can know, into ``obs (B, N, D)`` float64.
+
+    The compiled entries (docs/environment.md) are formed as in ``task.features_rows``,
+    but from the follower's own measured state, the leader packet it holds (identity and
+    zeros without one) and the neighbour packets it holds on the links in force; then the
+    communication block (:func:`comm_entries`).
+    """
+    HF, HL = held
+    AF, BF = graph
+    B, N = Qm.shape[0], Qm.shape[1]
+    M = HF.shape[3] - 7
+    K = slot_src.shape[2]
+    qe = np.empty(4)
+    qij = np.empty(4)
+    v = np.empty(3)
+    qd = np.empty(4)
+    wd = np.empty(3)
+    wdd = np.empty(3)
+    for e in range(B):
+        if not active[e]:
+            continue
+        kk = k[e]
+        for i in range(N):
+            o = obs[e, i]
+            have = S[e, i, 0] >= 0
+            if have:
+                for a in range(4):
+                    qd[a] = HL[e, i, a]
+                for a in range(3):
+                    wd[a] = HL[e, i, 4 + a]
+                    wdd[a] = HL[e, i, 7 + a]
+            else:
+                qd[0] = 0.0
+                qd[1] = 0.0
+                qd[2] = 0.0
+                qd[3] = 1.0
+                for a in range(3):
+                    wd[a] = 0.0
+                    wdd[a] = 0.0
+            qconjmul(qd, Qm[e, i], qe)  # eq. (4) corrected (erratum E9)
+            for a in range(4):
+                o[_O_ATT + a] = qe[a]
+            qrot(qe, wd, v)
+            for a in range(3):
+                o[_O_LRATE + a] = v[a]
+                o[_O_RATE + a] = Wm[e, i, a] - v[a]
+            qrot(qe, wdd, v)
+            for a in range(3):
+                o[_O_LACC + a] = v[a]
+            for a in range(3):
+                o[_O_NATT + a] = 0.0
+                o[_O_NRATE + a] = 0.0
+            deg = 0.0
+            for j in range(N):
+                aij = AF[e, i, j]
+                if aij == 0.0:
+                    continue
+                deg += aij
+                if S[e, i, 1 + j] < 0:
+                    continue
+                pk = HF[e, i, j]
+                qconjmul(pk[:4], Qm[e, i], qij)
+                sgn = 1.0 if qij[3] >= 0.0 else -1.0
+                qrot(qij, pk[4:7], v)
+                for a in range(3):
+                    o[_O_NATT + a] += aij * sgn * qij[a]
+                    o[_O_NRATE + a] += aij * (Wm[e, i, a] - v[a])
+            o[_O_PIN] = BF[e, i]
+            o[_O_DEG] = deg
+            # communication block
+            for a in range(4):
+                o[_O_OWN + a] = Qm[e, i, a]
+            for a in range(3):
+                o[_O_OWN + 4 + a] = Wm[e, i, a]
+            o[_O_LEAD] = 1.0 if have else 0.0
+            o[_O_LEAD + 1] = float(kk - S[e, i, 0]) if have else 0.0
+            for a in range(4):
+                o[_O_LEAD + 2 + a] = qd[a] if have else 0.0
+            for a in range(3):
+                o[_O_LEAD + 6 + a] = wd[a]
+                o[_O_LEAD + 9 + a] = wdd[a]
+            for s in range(K):
+                base = _O_SLOT + s * (9 + M)
+                j = slot_src[e, i, s]
+                if j < 0 or AF[e, i, j] == 0.0 or S[e, i, 1 + j] < 0:
+                    for a in range(9 + M):
+                        o[base + a] = 0.0
+                    continue
+                pk = HF[e, i, j]
+                qconjmul(pk[:4], Qm[e, i], qij)
+                sgn = 1.0 if qij[3] >= 0.0 else -1.0
+                qrot(qij, pk[4:7], v)
+                o[base] = 1.0
+                o[base + 1] = AF[e, i, j]
+                o[base + 2] = float(kk - S[e, i, 1 + j])
+                for a in range(3):
+                    o[base + 3 + a] = sgn * qij[a]
+                    o[base + 6 + a] = Wm[e, i, a] - v[a]
+                for a in range(M):
+                    o[base + 9 + a] = pk[7 + a]
+
+
+# --------------------------------------------------------------------------------------
+# The stage
+# --------------------------------------------------------------------------------------
+
+
+class LinkStage:
+    """Buffers and constants of the communication stage for B envs (see module docstring).
+
+    Args:
+        family: the scenario family (its ``communication``, ``sensor_delay``, graph).
+        num_envs: B.
+    """
+
+    def __init__(self, family, num_envs: int) -> None:
+        comm = family.communication
+        B, N = int(num_envs), family.num_followers
+        dt = family.control_dt
+        self.B, self.N, self.M = B, N, comm.message_dim
+        self.D = np.ascontiguousarray(comm.delay_steps(N, dt))
+        self.P = np.ascontiguousarray(comm.loss_matrix(N))
+        self.ge = comm.loss_model == "gilbert-elliott"
+        pbg = np.full((N, N + 1), 1.0 / comm.burst_length)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            pgb = np.where(self.P >= 1.0, 1.0, self.P / (1.0 - self.P) * pbg)
+        self.PBG = np.ascontiguousarray(np.where(self.P >= 1.0, 0.0, pbg))
+        self.PGB = np.ascontiguousarray(np.clip(pgb, 0.0, 1.0))
+        self.pinned = comm.leader_access == "pinned"
+        self.ds = int(round(family.sensor_delay / dt))
+        self.H = int(self.D.max()) + 1
+        self.lossy = bool(np.any(self.P > 0))
+        sched = comm.schedule or ()
+        self.seg_steps = np.array([int(round(s.t_start / dt)) for s in sched], dtype=np.int64)
+        self.seg_A = np.array([s.adjacency for s in sched]).reshape(len(sched), N, N)
+        self.seg_b = np.array([s.pinning for s in sched]).reshape(len(sched), N)
+        if family.randomization is not None:
+            self.K = max(N - 1, 0)
+        else:
+            union = family.adjacency + self.seg_A.sum(axis=0)
+            self.K = int((union > 0).sum(axis=1).max()) if N else 0
+        self.max_age = float(family.num_steps)
+        P = STATE_PACKET + self.M
+        self.rings = (np.zeros((B, self.H, N, P)), np.zeros((B, self.H, LEADER_PACKET)))
+        self.held = (np.zeros((B, N, N, P)), np.zeros((B, N, LEADER_PACKET)))
+        self.S = np.full((B, N, N + 1), -1, dtype=np.int64)
+        self.GB = np.zeros((B, N, N + 1), dtype=np.uint8)
+        self.key = np.zeros(B, dtype=np.uint64)
+        self.hist = (np.zeros((B, self.ds + 1, N, 4)), np.zeros((B, self.ds + 1, N, 3)))
+        self.base_A = np.zeros((B, N, N))
+        self.base_b = np.zeros((B, N))
+        self.graph = (np.zeros((B, N, N)), np.zeros((B, N)))
+        self.slot_src = np.full((B, N, max(self.K, 0)), -1, dtype=np.int64)
+        self.msg = np.zeros((B, N, self.M))
+        self._lk = (self.D, self.P, self.PGB, self.PBG, self.ge)
+
+    @property
+    def entries(self) -> tuple[ObsEntry, ...]:
+        """The communication block's observation entries."""
+        return comm_entries(self.K, self.M, self.max_age)
+
+    # ------------------------------------------------------------------ graph
+    def set_episodes(self, idx: NDArray, A: NDArray, b: NDArray) -> None:
+        """New episodes in envs ``idx`` with base graphs ``A (n,N,N)``, ``b (n,N)``."""
+        self.base_A[idx] = A
+        self.base_b[idx] = b
+        union = A + self.seg_A.sum(axis=0)[None]
+        for r, e in enumerate(idx):
+            for i in range(self.N):
+                src = np.flatnonzero(union[r, i] > 0)[: self.K]
+                self.slot_src[e, i] = -1
+                self.slot_src[e, i, :len(src)] = src
+
+    def graph_in_force(self, k: NDArray, idx: NDArray | None = None) -> None:
+        """Set the links in force at steps ``k (B,)`` (rows ``idx``, default all)."""
+        AF, BF = self.graph
+        rows = np.arange(self.B) if idx is None else np.asarray(idx)
+        if len(self.seg_steps) == 0:
+            AF[rows] = self.base_A[rows]
+            BF[rows] = self.base_b[rows]
+            return
+        seg = np.searchsorted(self.seg_steps, np.asarray(k)[rows], side="right") - 1
+        for r, e in enumerate(rows):
+            s = seg[r]
+            AF[e] = self.base_A[e] if s < 0 else self.seg_A[s]
+            BF[e] = self.base_b[e] if s < 0 else self.seg_b[s]
+
+    # ------------------------------------------------------------------ stage
+    def reset_rows(self, idx: NDArray, rngs: list, Q: NDArray, W: NDArray, Qm: NDArray,
+                   Wm: NDArray, Qd: NDArray, lr: NDArray) -> None:
+        """Start the buffers of envs ``idx`` from their step-0 state (constant history):
+        true ``Q, W`` for the sensor ring, measured ``Qm, Wm`` for the packets."""
+        active = np.zeros(self.B, dtype=np.bool_)
+        active[idx] = True
+        if self.lossy:  # the last draw of a reset, so other draws keep their order
+            for e in idx:
+                self.key[e] = np.uint64(rngs[e].integers(0, 2**63, dtype=np.int64))
+        HQ, HW = self.hist
+        HQ[idx] = Q[idx][:, None]
+        HW[idx] = W[idx][:, None]
+        self.msg[idx] = 0.0
+        self.S[idx] = -1
+        k0 = np.zeros(self.B, dtype=np.int64)
+        self.graph_in_force(k0, idx)
+        self._fill_rings(idx, Qm, Wm, Qd, lr)
+        transmit_rows(k0, active, active, Qm, Wm, self.msg, Qd, lr, self.rings, self.held,
+                      (self.S, self.GB), self._lk, self.key, self.graph, self.pinned)
+
+    def _fill_rings(self, idx, Q, W, Qd, lr) -> None:
+        RF, RL = self.rings
+        RF[idx, :, :, :4] = Q[idx][:, None]
+        RF[idx, :, :, 4:7] = W[idx][:, None]
+        RF[idx, :, :, 7:] = 0.0
+        RL[idx, :, :4] = Qd[idx][:, None]
+        RL[idx, :, 4:] = lr[idx][:, None]
+
+    def measure(self, k: NDArray, active: NDArray, Q: NDArray, W: NDArray
+                ) -> tuple[NDArray, NDArray]:
+        """Measured ``(Q̂, ω̂)`` at step ``k``: the true state ``sensor_delay`` old."""
+        if self.ds == 0:
+            return Q, W
+        Qm, Wm = np.array(Q), np.array(W)
+        measure_rows(self.hist, Q, W, k, self.ds, active, Qm, Wm)
+        return Qm, Wm
+
+    def transmit(self, k: NDArray, active: NDArray, Qm: NDArray, Wm: NDArray, msg: NDArray,
+                 Qd: NDArray, lr: NDArray) -> None:
+        """Send the step-k packets and deliver them over the links in force."""
+        if len(self.seg_steps):
+            self.graph_in_force(k)
+        self.msg[active] = msg[active]
+        transmit_rows(k, active, np.zeros(self.B, dtype=np.bool_), Qm, Wm, self.msg, Qd, lr,
+                      self.rings, self.held, (self.S, self.GB), self._lk, self.key,
+                      self.graph, self.pinned)
+
+    def observe(self, k: NDArray, active: NDArray, Qm: NDArray, Wm: NDArray,
+                obs: NDArray) -> None:
+        """Write the observations of envs ``active`` into ``obs (B, N, D)`` float64."""
+        observe_rows(k, active, np.ascontiguousarray(Qm), np.ascontiguousarray(Wm),
+                     self.held, self.S, self.graph, self.slot_src, obs)
+
+    def link_age(self, k: NDArray) -> NDArray[np.int64]:
+        """``(B, N, N+1)`` steps since the packet in use on each in-link was sent, −1
+        where there is no link in force or no packet held."""
+        return np.where(self.S >= 0, np.asarray(k)[:, None, None] - self.S, -1)
+
+    def snapshot(self, rows: NDArray) -> tuple:
+        """Copies of the per-env buffers of ``rows`` (to undo a masked-out env's step)."""
+        arrs = (*self.rings, *self.held, self.S, self.GB, *self.hist, *self.graph, self.msg)
+        return tuple(a[rows].copy() for a in arrs)
+
+    def restore(self, rows: NDArray, snap: tuple) -> None:
+        arrs = (*self.rings, *self.held, self.S, self.GB, *self.hist, *self.graph, self.msg)
+        for a, s in zip(arrs, snap):
+            a[rows] = s
