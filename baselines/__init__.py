@@ -15,6 +15,9 @@ name                    controller
 ``fntsmc-j``            law (J) neighbour-only Jacobi, sat, O2
 ``fntsmc-o1``/``-o3``   law (C), sat, Chen NDO O1 / super-twisting O3
 ``fntsmc-quadrotor``    ``fntsmc`` with time scale λ = 4 (Crazyflie-scale scenario)
+``fntsmc-do``           distributed leader observer + law (D), sat, O2: the expert under
+                        limited information (delays, loss, pinned access; messages)
+``fntsmc-do-quadrotor`` ``fntsmc-do`` with time scale λ = 4
 ``rfc-a/-b/-c``         FNTSMC without NDO (docs/spec.md §B.8), sgn
 ``pd``, ``pd-ndo``      quaternion PD floor, without / with the O2 observer
 ``zero``, ``random``    floors (zero torque, seeded uniform torque)
@@ -27,6 +30,7 @@ from collections.abc import Callable
 from functools import partial
 from typing import Any
 
+from uav_attitude_env.baselines.distributed import DistributedObserverFNTSMC
 from uav_attitude_env.baselines.fntsmc import FNTSMC, FNTSMCGains
 from uav_attitude_env.baselines.pd import QuaternionPD
 from uav_attitude_env.baselines.rfc import rfc_a, rfc_b, rfc_c
@@ -34,7 +38,7 @@ from uav_attitude_env.baselines.rfc import rfc_a, rfc_b, rfc_c
 from uav_attitude_env.policy import Policy, RandomPolicy, ZeroPolicy
 from uav_attitude_env.scenario import NominalModel
 
-__all__ = ["BASELINES", "FNTSMC", "FNTSMCGains",
+__all__ = ["BASELINES", "FNTSMC", "FNTSMCGains", "DistributedObserverFNTSMC",
            "QuaternionPD", "ZeroPolicy", "RandomPolicy"]
 
 
@@ -72,6 +76,10 @@ BASELINES: dict[str, Callable[..., Policy]] = {
     "fntsmc-o3": _with(_fntsmc, "fntsmc-o3", law="C", observer="O3", faithful=False),
     "fntsmc-quadrotor": _with(_fntsmc, "fntsmc-quadrotor", law="C", observer="O2",
                               faithful=False, time_scale=4.0),
+    "fntsmc-do": lambda nominal=None, **kw: DistributedObserverFNTSMC(
+        nominal, **{"policy_id": "fntsmc-do", **kw}),
+    "fntsmc-do-quadrotor": lambda nominal=None, **kw: DistributedObserverFNTSMC(
+        nominal, **{"policy_id": "fntsmc-do-quadrotor", "time_scale": 4.0, **kw}),
     "rfc-a": rfc_a,
     "rfc-b": rfc_b,
     "rfc-c": rfc_c,

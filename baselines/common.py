@@ -611,6 +611,8 @@ class ObserverPolicy(Policy):
         if nb is None:
             raise RuntimeError("act_batch() before reset_batch()/reset() with a nominal model")
         o = np.ascontiguousarray(obs, dtype=np.float64)
-        if o.shape != (nb.B, nb.N, OBS_DIM):
-            raise ValueError(f"obs: expected shape {(nb.B, nb.N, OBS_DIM)}, got {o.shape}")
+        # the compiled entries come first; a communication block may follow (unread here)
+        if o.ndim != 3 or o.shape[:2] != (nb.B, nb.N) or o.shape[2] < OBS_DIM:
+            raise ValueError(f"obs: expected shape {(nb.B, nb.N, OBS_DIM)} (or wider, with a "
+                             f"communication block), got {o.shape}")
         return nb, o

@@ -183,6 +183,26 @@ class FNTSMC(ObserverPolicy):
         }
 
     # ------------------------------------------------------------------ batch API
+    def reset_batch(self, nominals, seeds=None) -> None:
+        """As :meth:`ObserverPolicy.reset_batch`, after checking that the law can run
+        on the information the links deliver (docs/controller.md §6)."""
+        noms = list(nominals)
+        for m in noms:
+            comm = getattr(m, "communication", None)
+            if comm is None or comm.is_default:
+                continue
+            if self.law in ("C", "J"):
+                raise ValueError(
+                    f"{self.policy_id}: law ({self.law}) is centralised: it needs every "
+                    "neighbour's σ_j (and (C) all followers' through (L + B)⁻¹) at every "
+                    "step, which links with delay, loss, messages or pinned access do not "
+                    "deliver; use 'fntsmc-do' (distributed leader observer + law D)")
+            if comm.leader_access == "pinned":
+                raise ValueError(
+                    f"{self.policy_id}: law (D) tracks the leader packet, which only pinned "
+                    "followers receive under leader_access='pinned'; use 'fntsmc-do'")
+        super().reset_batch(noms, seeds)
+
     def _setup(self, nb: NominalBatch) -> None:
         if self.law == "J":
             M = nb.A / nb.db[:, :, None]

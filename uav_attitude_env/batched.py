@@ -54,7 +54,6 @@ from numpy.typing import NDArray
 from uav_attitude_env import dynamics as _dyn
 from uav_attitude_env import quaternion as quat
 from uav_attitude_env import simulator as sim
-from uav_attitude_env.transmission import LinkStage
 from uav_attitude_env.scenario import NominalModel, Scenario, make_scenario
 from uav_attitude_env.task import (
     DEFAULT_TASK,
@@ -66,6 +65,7 @@ from uav_attitude_env.task import (
     outputs_rows,
     reward_info,
 )
+from uav_attitude_env.transmission import LinkStage
 
 __all__ = ["BatchStep", "BatchedCoopAttitude", "batch_seeds", "ACTION_MODES", "RESET_OPTIONS",
            "MAX_NUM_ENVS", "agent_names"]

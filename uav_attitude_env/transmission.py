@@ -28,7 +28,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from uav_attitude_env.quaternion import qangle, qconjmul, qrot
+from uav_attitude_env.quaternion import qconjmul, qrot
 from uav_attitude_env.task import OBS_DIM, OBS_SLICES, ObsEntry
 
 __all__ = ["LinkStage", "comm_entries", "LEADER_PACKET", "SLOT_FIELDS"]
