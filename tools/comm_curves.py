@@ -67,7 +67,7 @@ def main() -> None:
         rows.append({"sweep": kind, "value": x, "access": access,
                      "success": float(np.mean([m["success"] for m in ms])),
                      "itae": float(np.mean([m["itae"] for m in ms])),
-                     "ss_error_deg": float(np.mean([m["steady_state_error"] for m in ms]))})
+                     "ss_error_deg": float(np.mean([m["steady_state_error_deg"] for m in ms]))})
     scen = make_scenario(SCENARIO)
     out = {"scenario": SCENARIO, "policy": "fntsmc-do", "seeds": seeds, "rows": rows,
            "consensus_delay_margin_s": consensus_margin(scen)}

@@ -30,7 +30,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = ["numpy_rk4_step", "Timing", "time_call", "bench_single", "bench_batch_size",
-           "bench_batched", "bench_rollouts"]
+           "bench_batched", "bench_rollouts", "bench_communication", "COMM_BENCH"]
+
+#: what ``benchmark --communication`` switches on: 50 ms links, 10 % loss, M = 4 messages
+COMM_BENCH = {"communication": {"delay": 0.05, "loss": 0.1, "message_dim": 4}}
 
 
 # --------------------------------------------------------------------------------------
@@ -254,3 +257,32 @@ def bench_rollouts(n: int = 16, scenario: str = "paper2022", steps: int = 500,
                     record=("attitude_error_deg", "torque"))
     t2 = time.perf_counter()
     return {"run_episode": t1 - t0, "rollout_batched": t2 - t1}
+
+
+def bench_communication(scenario: str = "paper2022", B: int = 1024, seconds: float = 0.5,
+                        repeats: int = 3) -> dict[str, Timing]:
+    """:class:`Timing` of a step with the communication stage off and on (:data:`COMM_BENCH`):
+    the single ParallelEnv (N = 4 for the paper) and the batched env with ``B`` envs, zero
+    actions (messages included)."""
+    from uav_attitude_env.batched import BatchedCoopAttitude
+    from uav_attitude_env.env import CoopAttitudeParallelEnv
+
+    out: dict[str, Timing] = {}
+    for tag, kw in (("off", {}), ("on", COMM_BENCH)):
+        env = CoopAttitudeParallelEnv(scenario, **kw)
+        env.reset(seed=0)
+        zero = {a: np.zeros(env.action_space(a).shape, dtype=np.float32)
+                for a in env.possible_agents}
+
+        def env_step(env=env, zero=zero) -> None:
+            if not env.agents:
+                env.reset()
+            env.step(zero)
+
+        out[f"single {tag}"] = time_call(env_step, seconds, repeats)
+        core = BatchedCoopAttitude(scenario, B, **kw)
+        core.reset(seed=0)
+        za = np.zeros((B, core.num_followers) + core.single_action_space.shape, np.float32)
+        out[f"batched {tag}"] = time_call(lambda core=core, za=za: core.step(za), seconds,
+                                          repeats)
+    return out

@@ -260,9 +260,6 @@ class Communication:
             if s.adjacency.shape != (n, n):
                 raise ValueError(f"communication.schedule[{k}].adjacency: expected shape "
                                  f"({n}, {n}), got {s.adjacency.shape}")
-            if s.t_start >= horizon:
-                raise ValueError(f"communication.schedule[{k}].t_start: {s.t_start} s is not "
-                                 f"before the horizon {horizon} s")
             union_A += s.adjacency
             union_b += s.pinning
         bad = _graph.unreachable_followers(union_A, union_b)

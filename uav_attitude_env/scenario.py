@@ -681,6 +681,93 @@ def ladder_3(num_followers: int = 4, **fields) -> Scenario:
     return paper2022(num_followers, **fields)
 
 
+# --------------------------------------------------------------------------------------
+# Limited information (docs/communication.md). Each adds one effect to a paper scenario;
+# ``message_dim = 10`` is what the distributed expert ``fntsmc-do`` sends (its leader
+# estimate), learned policies may use the messages freely.
+# --------------------------------------------------------------------------------------
+
+#: message size of the communication scenarios (the expert's leader estimate)
+COMM_MESSAGE_DIM = 10
+
+
+def _comm(fields: dict, **comm: Any) -> dict:
+    c = {"message_dim": COMM_MESSAGE_DIM, **comm}
+    fields.setdefault("communication", Communication(**c))
+    return fields
+
+
+def comm_delay(num_followers: int = 4, **fields) -> Scenario:
+    """``paper2022-tv`` with a 50 ms delay on every link (leader broadcast): the
+    time-varying leader is only known 5 steps late."""
+    fields.setdefault("name", "comm-delay")
+    return paper2022_tv(num_followers, **_comm(fields, delay=0.05))
+
+
+def comm_loss(num_followers: int = 4, **fields) -> Scenario:
+    """``paper2022-tv`` with 20 % bursty packet loss on every link (Gilbert–Elliott, mean
+    burst 4 steps); receivers hold the last packet."""
+    fields.setdefault("name", "comm-loss")
+    return paper2022_tv(num_followers, **_comm(fields, loss=0.2,
+                                               loss_model="gilbert-elliott"))
+
+
+def pinned(num_followers: int = 4, **fields) -> Scenario:
+    """``paper2022`` where only the pinned follower (b = diag(1, 0, 0, 0)) hears the
+    leader: the others learn it only through their neighbours."""
+    fields.setdefault("name", "pinned")
+    return paper2022(num_followers, **_comm(fields, leader_access="pinned"))
+
+
+def switching(num_followers: int = 4, **fields) -> Scenario:
+    """``pinned`` on a switching topology: every 5 s the links alternate between a chain
+    0 → 1 → … and a star from follower 0 (each has a spanning tree from the leader)."""
+    fields.setdefault("name", "switching")
+    n = num_followers
+    chain_A, chain_b = _graph.chain(n)
+    star_A, star_b = _graph.star(n)
+    horizon = float(fields.get("horizon", 30.0))
+    segs = [(t, *((chain_A, chain_b) if k % 2 == 0 else (star_A, star_b)))
+            for k, t in enumerate(np.arange(5.0, horizon, 5.0))]
+    return paper2022(n, **_comm(fields, leader_access="pinned", schedule=segs or None))
+
+
+def motor_lag(num_followers: int = 4, **fields) -> Scenario:
+    """``paper2022`` with first-order actuators, τ = 0.05 s (integrated with the body)."""
+    fields.setdefault("name", "motor-lag")
+    fields.setdefault("actuator", Actuator(0.05))
+    return paper2022(num_followers, **_comm(fields))
+
+
+def sensor_delay(num_followers: int = 4, **fields) -> Scenario:
+    """``paper2022`` where each follower's own measured state is 20 ms old."""
+    fields.setdefault("name", "sensor-delay")
+    fields.setdefault("sensor_delay", 0.02)
+    return paper2022(num_followers, **_comm(fields))
+
+
+def realistic(num_followers: int = 4, **fields) -> Scenario:
+    """All effects at once on ``paper2022-tv``: pinned leader, 30 ms links with 10 %
+    bursty loss, τ = 0.05 s actuators, 10 ms sensor latency and sensor noise."""
+    fields.setdefault("name", "realistic")
+    fields.setdefault("actuator", Actuator(0.05))
+    fields.setdefault("sensor_delay", 0.01)
+    fields.setdefault("sensor_noise", SensorNoise(attitude_std=0.002, rate_std=0.002))
+    return paper2022_tv(num_followers, **_comm(fields, leader_access="pinned", delay=0.03,
+                                               loss=0.1, loss_model="gilbert-elliott"))
+
+
+def realistic_quadrotor(num_followers: int = 4, **fields) -> Scenario:
+    """``quadrotor`` with the realistic effects at Crazyflie scale: τ = 0.06 s motors
+    (identified Crazyflie-class values are 0.05–0.07 s), 10 ms links with 10 % bursty loss,
+    4 ms sensor latency, pinned leader."""
+    fields.setdefault("name", "realistic-quadrotor")
+    fields.setdefault("actuator", Actuator(0.06))
+    fields.setdefault("sensor_delay", 0.004)
+    return quadrotor(num_followers, **_comm(fields, leader_access="pinned", delay=0.01,
+                                            loss=0.1, loss_model="gilbert-elliott"))
+
+
 #: The named-scenario table. Builders take ``num_followers`` and any Scenario field.
 SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "paper2022": paper2022,
@@ -690,6 +777,14 @@ SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "ladder-1": ladder_1,
     "ladder-2": ladder_2,
     "ladder-3": ladder_3,
+    "comm-delay": comm_delay,
+    "comm-loss": comm_loss,
+    "pinned": pinned,
+    "switching": switching,
+    "motor-lag": motor_lag,
+    "sensor-delay": sensor_delay,
+    "realistic": realistic,
+    "realistic-quadrotor": realistic_quadrotor,
 }
 
 

@@ -6,7 +6,14 @@ import argparse
 
 import numpy as np
 
-from uav_attitude_env.benchmark import Timing, bench_batched, bench_rollouts, bench_single
+from uav_attitude_env.benchmark import (
+    COMM_BENCH,
+    Timing,
+    bench_batched,
+    bench_communication,
+    bench_rollouts,
+    bench_single,
+)
 from uav_attitude_env.cli.args import guard, int_list, int_range, positive_float
 from uav_attitude_env.scenario import list_scenarios
 
@@ -20,6 +27,23 @@ def _cli(args: argparse.Namespace) -> int:
 
     print(f"numpy {np.__version__}, numba {numba.__version__}; one core, serial kernels; "
           f"best (median) of {args.repeats} runs of ~{args.seconds:.2f} s")
+    if args.communication:
+        B = args.sizes[-1] if args.batched else 1024
+        out = bench_communication(args.scenario, B, args.seconds, args.repeats)
+        N = 4 if args.scenario == "paper2022" else None
+        print(f"\n{args.scenario}: communication stage off vs on ({COMM_BENCH['communication']}), "
+              "zero actions; best wall (median wall) [best CPU time]")
+        for tag in ("off", "on"):
+            t = out[f"single {tag}"]
+            print(f"  ParallelEnv.step, {tag:3s}       {t.best * 1e6:8.1f} µs/step "
+                  f"({t.median * 1e6:.1f}) [{t.cpu * 1e6:.1f}]")
+        on, off = out["single on"], out["single off"]
+        print(f"  single env on/off: {on.best / off.best:.2f}x (CPU {on.cpu / off.cpu:.2f}x)")
+        for tag in ("off", "on"):
+            t = out[f"batched {tag}"]
+            n = N or 4
+            print(f"  batched B={B}, {tag:3s}       {_fmt_rate(B, n, t)} agent-steps/s")
+        return 0
     if not args.batched:
         out = bench_single(args.scenario, args.seconds, args.repeats)
         print(f"\n{args.scenario}, 4 followers, zero actions: best wall (median wall) "
@@ -71,6 +95,9 @@ def register(sub) -> None:
                    help="approx. seconds per timing run")
     p.add_argument("--repeats", type=int_range(1, 1000), default=3,
                    help="timing runs per configuration")
+    p.add_argument("--communication", action="store_true",
+                   help="time the single and batched env with the communication stage off "
+                        "and on (50 ms delay, 10%% loss, 4-float messages)")
     p.add_argument("--no-expert", action="store_true", help="skip the expert-in-the-loop column")
     p.add_argument("--rollouts", type=int_range(0, 100_000), default=0, metavar="N",
                    help="with --batched: also time N expert episodes, run_episode vs "

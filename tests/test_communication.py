@@ -1,0 +1,280 @@
+"""The communication stage: defaults, light cone, loss, hold-last, actuator lag, sensor
+delay, switching, bad input and the API contracts with messages (docs/communication.md)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from uav_attitude_env.batched import BatchedCoopAttitude
+from uav_attitude_env.communication import Communication
+from uav_attitude_env.scenario import InitialStateSpec, make_scenario
+from uav_attitude_env.suites import SUITE_V1
+
+V1_HASH = "47786306024deae0d80dc620e9590ecae85960894b09cffb5f9c9f865b24a215"
+N = 4
+
+
+def _run(env: BatchedCoopAttitude, actions: np.ndarray, seed: int = 3):
+    obs0, info = env.reset(seed=seed)
+    obs, ages = [obs0], [info.get("link_age")]
+    for a in actions:
+        r = env.step(a)
+        obs.append(r.obs)
+        ages.append(r.link_age)
+    return np.array(obs), ages
+
+
+def test_v1_hash_and_defaults_unchanged():
+    assert SUITE_V1.hash == V1_HASH
+    d = make_scenario("paper2022").to_dict()
+    assert not {"communication", "actuator", "sensor_delay"} & set(d)
+    env = BatchedCoopAttitude("paper2022")
+    assert env._link is None and env.single_action_space.shape == (3,)
+
+
+@pytest.mark.parametrize("extra", [{}, {"sensor_noise": {"attitude_std": 0.01, "rate_std": 0.02}}])
+def test_stage_with_perfect_links_reproduces_the_default_env_bit_for_bit(extra):
+    """A communication stage with perfect links (M = 1, zero messages) observes exactly
+    what the original fused step computes: compiled entries, rewards, state."""
+    rng = np.random.default_rng(0)
+    acts = rng.uniform(-1, 1, (60, 2, N, 3))
+    ref = BatchedCoopAttitude("paper2022-tv", num_envs=2, **extra)
+    com = BatchedCoopAttitude("paper2022-tv", num_envs=2, communication={"message_dim": 1},
+                              **extra)
+    o_ref, _ = ref.reset(seed=5)
+    o_com, _ = com.reset(seed=5)
+    assert np.array_equal(o_ref, o_com[..., :21])
+    for a in acts:
+        r1 = ref.step(a)
+        r2 = com.step(np.concatenate([a, np.zeros((2, N, 1))], axis=-1))
+        assert np.array_equal(r1.obs, r2.obs[..., :21])
+        assert np.array_equal(r1.reward, r2.reward)
+        assert np.array_equal(r1.attitude, r2.attitude)
+
+
+def test_light_cone_of_torques_and_messages():
+    """A change in follower j's torque or message at step k first reaches follower i's
+    observation at step k + d_ij when a_ij > 0, and never where a_ij = 0."""
+    scen = make_scenario("paper2022")
+    A = scen.adjacency
+    D = np.zeros((N, N + 1))
+    D[:, 1:] = 0.01 * (1 + np.arange(N * N).reshape(N, N) % 4)  # 1–4 steps per link
+    comm = {"delay": D.tolist(), "message_dim": 2}
+    T, k0 = 30, 5
+    base = np.random.default_rng(1).uniform(-0.3, 0.3, (T, 1, N, 5))
+    for j in range(N):
+        for col in (0, 4):  # a torque axis, a message entry
+            pert = base.copy()
+            pert[k0, 0, j, col] += 0.5
+            env_a = BatchedCoopAttitude(scen, communication=comm)
+            env_b = BatchedCoopAttitude(scen, communication=comm)
+            oa, _ = _run(env_a, base)
+            ob, _ = _run(env_b, pert)
+            for i in range(N):
+                if i == j:
+                    continue
+                changed = np.flatnonzero(np.any(oa[:, 0, i] != ob[:, 0, i], axis=-1))
+                if A[i, j] > 0:
+                    d = int(round(D[i, 1 + j] / scen.control_dt))
+                    # obs index s is what step s returned; the action of step k0 is
+                    # first seen in the observation step k0 + d returns
+                    assert changed.size and changed[0] == k0 + 1 + d, (i, j, col, changed)
+                else:
+                    assert changed.size == 0, (i, j, col, changed)
+
+
+def test_pinned_access_leader_reaches_only_pinned_followers():
+    scen = make_scenario("paper2022", communication={"leader_access": "pinned"})
+    moved = scen.replace(leader=dataclasses.replace(
+        scen.leader, initial_attitude=np.array([0.0, 0.0, np.sin(0.2), np.cos(0.2)])))
+    acts = np.zeros((20, 1, N, 3))
+    oa, _ = _run(BatchedCoopAttitude(scen), acts)
+    ob, _ = _run(BatchedCoopAttitude(moved), acts)
+    for i in range(N):
+        differs = bool(np.any(oa[:, 0, i] != ob[:, 0, i]))
+        assert differs == (scen.pinning[i] > 0), i
+
+
+def test_loss_rate_seeding_and_hold_last():
+    """Fresh-packet rate within a binomial band; same seed same packets; a held packet is
+    the last one received (its message is the step it was made at)."""
+    p, T, B = 0.3, 400, 4
+    comm = {"loss": p, "message_dim": 1, "message_bound": 1e4}
+    env = BatchedCoopAttitude("paper2022", num_envs=B, communication=comm)
+    env.reset(seed=11)
+    A = env.scenarios[0].adjacency
+    fresh = total = 0
+    held_ok = True
+    ages = []
+    for s in range(T):
+        a = np.zeros((B, N, 4))
+        a[..., 3] = s  # the message is the step index of the action
+        r = env.step(a)
+        k = s + 1
+        ages.append(r.link_age.copy())
+        links = np.concatenate([np.ones((B, N, 1), bool), np.broadcast_to(A > 0, (B, N, N))],
+                               axis=-1)
+        age = r.link_age[links]
+        fresh += int(np.sum(age == 0))
+        total += age.size
+        # hold-last: slot message = (step the packet was sent) − 1
+        for i in range(N):
+            for slot, j in enumerate(np.flatnonzero(A[i] > 0)):
+                base = 21 + 19 + slot * 10
+                g = r.link_age[:, i, 1 + j]
+                sent = k - g
+                expect = np.where(sent >= 1, sent - 1, 0.0)
+                held_ok &= bool(np.all(r.obs[:, i, base + 9] == expect))
+                held_ok &= bool(np.all(r.obs[:, i, base + 2] == g))
+    q = 1 - p
+    assert abs(fresh / total - q) < 5 * np.sqrt(q * p / total)
+    assert held_ok
+    env2 = BatchedCoopAttitude("paper2022", num_envs=B, communication=comm)
+    env2.reset(seed=11)
+    for s in range(50):
+        a = np.zeros((B, N, 4))
+        a[..., 3] = s
+        assert np.array_equal(env2.step(a).link_age, ages[s])
+    env3 = BatchedCoopAttitude("paper2022", num_envs=1, communication=comm)
+    env3.reset(seed=12)  # env 1 of the batch: seeded 11 + 1
+    for s in range(50):
+        a = np.zeros((1, N, 4))
+        a[..., 3] = s
+        assert np.array_equal(env3.step(a).link_age[0], ages[s][1])
+
+
+def test_gilbert_elliott_bursts():
+    p, L, T = 0.3, 5.0, 3000
+    env = BatchedCoopAttitude("paper2022", horizon=40.0, communication={
+        "loss": p, "loss_model": "gilbert-elliott", "burst_length": L})
+    env.reset(seed=2)
+    lost = []
+    for _ in range(T):
+        lost.append(env.step(np.zeros((1, N, 3))).link_age[0, :, 0] > 0)  # leader links
+    x = np.array(lost)  # (T, N)
+    assert abs(x.mean() - p) < 0.08
+    runs = []
+    for i in range(N):
+        r = 0
+        for v in x[:, i]:
+            if v:
+                r += 1
+            elif r:
+                runs.append(r)
+                r = 0
+    assert abs(np.mean(runs) - L) < 1.5
+
+
+def test_actuator_lag_matches_the_closed_form():
+    """From rest under a constant command about a principal axis (no disturbance):
+    ω(t) = (u/J)(t − τ(1 − e^{−t/τ})), applied torque u(1 − e^{−t/τ})."""
+    tau, u, Jx = 0.06, 2.0, 20.0
+    J = np.diag([Jx, 25.0, 30.0])[None]
+    scen = make_scenario("ladder-1", inertia=J, nominal_inertia=J, physics_substeps=4,
+                         initial_state=InitialStateSpec(0.0, 0.0),
+                         actuator={"time_constant": tau})
+    env = BatchedCoopAttitude(scen, action_mode="torque")
+    env.reset(seed=0, options={"attitude": np.array([[0, 0, 0, 1.0]]),
+                               "angular_velocity": np.zeros((1, 3))})
+    a = np.array([[[u, 0.0, 0.0]]])
+    for k in range(1, 101):
+        r = env.step(a)
+        t = k * scen.control_dt
+        w = u / Jx * (t - tau * (1 - np.exp(-t / tau)))
+        assert r.angular_velocity[0, 0, 0] == pytest.approx(w, rel=1e-6)
+        t0 = t - scen.control_dt
+        assert r.torque[0, 0, 0] == pytest.approx(u * (1 - np.exp(-t0 / tau)), rel=1e-6,
+                                                  abs=1e-12)
+
+
+def test_sensor_delay_delays_the_own_state():
+    d = 3
+    env = BatchedCoopAttitude("paper2022", sensor_delay=d * 0.01)
+    env.reset(seed=4)
+    rng = np.random.default_rng(0)
+    Ws = [env.state.W[0].copy()]
+    own = []
+    for _ in range(12):
+        r = env.step(rng.uniform(-1, 1, (1, N, 3)))
+        Ws.append(r.angular_velocity[0])
+        own.append(r.obs[0, :, 25:28])
+    for k in range(1, 13):
+        assert np.allclose(own[k - 1], Ws[max(k - d, 0)], atol=1e-6)
+
+
+def test_switching_schedule_changes_the_links_in_force():
+    scen = make_scenario("paper2022")
+    A2 = np.zeros((N, N))
+    A2[1, 0] = A2[2, 0] = A2[3, 0] = 1.0  # a star from follower 0
+    env = BatchedCoopAttitude(scen, communication={"schedule": [
+        {"t_start": 0.05, "adjacency": A2.tolist(), "pinning": scen.pinning.tolist()}]})
+    _, info = env.reset(seed=0)
+    before = info["link_age"][0] >= 0
+    for _ in range(5):
+        r = env.step(np.zeros((1, N, 3)))
+    after = r.link_age[0] >= 0
+    assert np.array_equal(before[:, 1:], scen.adjacency > 0)
+    assert np.array_equal(after[:, 1:], A2 > 0)
+    assert np.all(r.obs[0, :, 20] == A2.sum(axis=1))  # in-degree in force
+
+
+@pytest.mark.parametrize("comm, match", [
+    ({"delay": 0.015}, "communication.delay: must be a whole number"),
+    ({"delay": -0.01}, "communication.delay: must be >= 0"),
+    ({"delay": float("nan")}, "communication.delay: must be finite"),
+    ({"delay": np.zeros((4, 4)).tolist()}, r"communication.delay: expected a scalar or shape"),
+    ({"delay": np.zeros((3, 4)).tolist()}, r"communication.delay: expected shape \(4, 5\)"),
+    ({"loss": 1.5}, r"communication.loss: must lie in \[0, 1\]"),
+    ({"loss": -0.1}, r"communication.loss: must lie in \[0, 1\]"),
+    ({"message_dim": 10**9}, "communication.message_dim"),
+    ({"message_dim": -1}, "communication.message_dim"),
+    ({"message_dim": 2.5}, "communication.message_dim"),
+    ({"leader_access": "all"}, "communication.leader_access"),
+    ({"schedule": [[0.1, np.zeros((3, 3)).tolist(), [0, 0, 0]]]},
+     r"communication.schedule\[0\].adjacency: expected shape \(4, 4\)"),
+    ({"schedule": [[0.2, np.eye(4).tolist(), [1, 0, 0, 0]]]},
+     r"communication.schedule\[0\].adjacency: the diagonal"),
+    ({"schedule": [[0.2, np.zeros((4, 4)).tolist(), [1, 0, 0, 0]],
+                   [0.1, np.zeros((4, 4)).tolist(), [1, 0, 0, 0]]]},
+     r"communication.schedule\[1\].t_start: times must be strictly increasing"),
+    ({"schedule": [[0.2, np.zeros((4, 4)).tolist(), [1, 0]]]},
+     r"communication.schedule\[0\].pinning: expected shape"),
+])
+def test_bad_communication_input_names_the_field(comm, match):
+    with pytest.raises(ValueError, match=match):
+        make_scenario("paper2022", communication=comm)
+
+
+def test_bad_actuator_and_sensor_delay():
+    with pytest.raises(ValueError, match="actuator.time_constant"):
+        make_scenario("paper2022", actuator={"time_constant": -1.0})
+    with pytest.raises(ValueError, match="sensor_delay: must be a whole number"):
+        make_scenario("paper2022", sensor_delay=0.005)
+    with pytest.raises(ValueError, match="communication.loss: must be a number"):
+        make_scenario("paper2022", communication={"loss": "x"})
+    with pytest.raises(ValueError, match="communication.loss"):
+        Communication(loss=[[0.1, 0.2, 0.3]])
+
+
+def test_bad_actions_with_messages_name_the_agent():
+    env = BatchedCoopAttitude("paper2022", communication={"message_dim": 2})
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"follower_0.*expected shape \(5,\)"):
+        env.step(np.zeros((1, N, 3)))
+    a = np.zeros((1, N, 5))
+    a[0, 2, 4] = np.nan
+    with pytest.raises(ValueError, match="follower_2.*NaN"):
+        env.step(a)
+
+
+def test_scenario_round_trip_with_communication():
+    s = make_scenario("paper2022", communication={"delay": 0.02, "loss": 0.1,
+                                                  "leader_access": "pinned",
+                                                  "message_dim": 3},
+                      actuator={"time_constant": 0.05}, sensor_delay=0.01)
+    back = type(s).from_dict(s.to_dict())
+    assert back.communication == s.communication
+    assert back.actuator == s.actuator and back.sensor_delay == s.sensor_delay
