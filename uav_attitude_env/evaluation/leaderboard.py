@@ -1,21 +1,8 @@
-"""Leaderboard: validate result files, normalise, write Markdown and a static HTML page.
+"""Leaderboard rendering: Markdown tables, a static HTML page and plots.
 
-**Normalised score** (D4RL style, per entry, on mean ITAE over the test seeds)::
-
-    score_e(p) = (ITAE_e(zero) − ITAE_e(p)) / (ITAE_e(zero) − ITAE_e(expert_e))
-
-so the zero policy scores 0 and the entry's reference expert (``SuiteEntry.expert``:
-``fntsmc``; ``fntsmc-quadrotor`` on the quadrotor entry) scores 1; higher is better and
-> 1 beats the expert. The leaderboard's **score** is the mean over the suite's core
-entries. Because the zero policy's ITAE is ~200× the expert's, every working controller
-lands in 0.9–1.0 on this linear scale; the **log-score** applies the same normalisation to
-``ln ITAE`` and separates them.
-
-**References.** The normalisation needs the zero policy's and the reference experts'
-results. They ship with the package (``uav_attitude_env/evaluation/references/<suite>/``),
-so a user's own result file is enough; a reference given on the command line takes
-precedence. If a reference is missing (or was made for another suite definition), a
-``UserWarning`` names it and the command that makes it, and its columns show "–".
+Everything it shows is computed in :mod:`uav_attitude_env.evaluation.scoring` (the one
+definition of validation and of the scores); this module only formats. The public names
+of the scoring module are re-exported here for existing callers.
 
 Robustness curves use the suite's sweep entries (``SuiteEntry.sweep``): success rate and
 mean ITAE against the disturbance scale and against the inertia uncertainty.
@@ -25,178 +12,36 @@ from __future__ import annotations
 
 import datetime
 import html
-import json
 import math
 import os
-import warnings
 from pathlib import Path
-from typing import Any
 
-from uav_attitude_env.evaluation.runner import RESULT_FORMAT
+from uav_attitude_env.evaluation.scoring import (
+    REFERENCES_DIR,
+    ResultFileError,
+    energy_ratio,
+    entry_mean,
+    entry_meta,
+    load_result,
+    load_results,
+    normalised_scores,
+    order_by,
+    reference_ids,
+    success_mean,
+    sweeps,
+    with_references,
+)
 from uav_attitude_env.metrics import METRIC_INFO
-from uav_attitude_env.suites import SUITES
 
 __all__ = ["ResultFileError", "load_result", "load_results", "normalised_scores",
            "markdown_table", "views", "View", "write_leaderboard", "reference_ids",
-           "with_references", "REFERENCES_DIR", "html_page", "energy_ratio"]
-
-#: where the packaged reference results live, one folder per suite name
-REFERENCES_DIR = Path(__file__).with_name("references")
+           "with_references", "REFERENCES_DIR", "html_page", "energy_ratio",
+           "format_number"]
 
 #: raw metrics shown per entry
 RAW_METRICS = ("success", "settling_time", "itae", "steady_state_error_deg", "peak_torque",
                "control_energy", "chatter", "saturation_fraction", "consensus_error_deg",
                "observer_error")
-
-
-class ResultFileError(ValueError):
-    """A result file is unreadable, malformed, or from a different suite definition."""
-
-
-def load_result(path: str | Path) -> dict[str, Any]:
-    """Read and validate one result file.
-
-    Raises:
-        ResultFileError: naming the file: not JSON, wrong format, missing fields, or a suite
-            hash that differs from the registered suite of the same name.
-    """
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ResultFileError(f"{path}: not a readable JSON result file ({e})") from None
-    if not isinstance(data, dict) or data.get("format") != RESULT_FORMAT:
-        got = data.get("format") if isinstance(data, dict) else type(data).__name__
-        raise ResultFileError(f"{path}: not an evaluation result (format {got!r}, expected "
-                              f"{RESULT_FORMAT!r})")
-    try:
-        suite, pol, entries = data["suite"], data["policy"], data["entries"]
-        name, h = suite["name"], suite["hash"]
-        pol["policy_id"]
-        for en, e in entries.items():
-            for m, v in e["metrics"].items():
-                if not (isinstance(v["mean"], (int, float)) and math.isfinite(v["mean"])):
-                    raise ResultFileError(f"{path}: entry {en!r} metric {m!r} has a non-numeric mean")
-    except (KeyError, TypeError, AttributeError) as e:
-        raise ResultFileError(f"{path}: malformed result, missing or invalid field {e}") from None
-    if name in SUITES and SUITES[name].hash != h:
-        raise ResultFileError(
-            f"{path}: suite hash mismatch for suite {name!r}: the file has {h[:12]}…, this "
-            f"code defines {SUITES[name].hash[:12]}… (re-run the evaluation with this version)")
-    data["_path"] = str(path)
-    return data
-
-
-def load_results(paths: list[str | Path]) -> list[dict[str, Any]]:
-    """Load several results; they must share one suite hash and have distinct policy ids
-    (errors name the files)."""
-    if not paths:
-        raise ResultFileError("no result files given")
-    res = [load_result(p) for p in paths]
-    h0 = res[0]["suite"]["hash"]
-    seen: dict[str, str] = {}
-    for r in res:
-        if r["suite"]["hash"] != h0:
-            raise ResultFileError(
-                f"{r['_path']}: suite hash {r['suite']['hash'][:12]}… differs from "
-                f"{res[0]['_path']} ({h0[:12]}…); results of different suite definitions "
-                "cannot be mixed")
-        pid = r["policy"]["policy_id"]
-        if pid in seen:
-            raise ResultFileError(
-                f"{r['_path']}: policy id {pid!r} is also the policy id of {seen[pid]}; "
-                "each row needs its own id (evaluate with another policy_id)")
-        seen[pid] = r["_path"]
-    return res
-
-
-def reference_ids(results: list[dict]) -> list[str]:
-    """Policy ids the normalisation needs: ``zero`` and each entry's reference expert."""
-    ids = ["zero"]
-    for m in _entry_meta(results):
-        if m["expert"] not in ids:
-            ids.append(m["expert"])
-    return ids
-
-
-def with_references(results: list[dict], references_dir: str | Path | None = None
-                    ) -> list[dict]:
-    """``results`` plus the packaged reference results they lack (marked
-    ``_reference=True``); warns naming each reference that is still missing and the
-    command that makes it."""
-    s = results[0]["suite"]
-    have = {r["policy"]["policy_id"] for r in results}
-    root = Path(references_dir) if references_dir is not None else REFERENCES_DIR
-    out = list(results)
-    for pid in reference_ids(results):
-        if pid in have:
-            continue
-        f = root / s["name"] / f"{pid}.json"
-        why = "is not packaged"
-        if f.is_file():
-            try:
-                ref = load_result(f)
-            except ResultFileError as e:
-                why = f"could not be used ({e})"
-            else:
-                if ref["suite"]["hash"] == s["hash"] and ref["suite"]["split"] == s["split"]:
-                    ref["_reference"] = True
-                    out.append(ref)
-                    continue
-                why = "was made for another suite definition or split"
-        warnings.warn(
-            f"leaderboard: reference result {pid!r} for suite {s['name']!r} {why}; its "
-            f"normalised scores show '–'. Make it with: uav-attitude evaluate {pid} --suite "
-            f"{s['name']} --split {s['split']} --out {pid}.json (and pass {pid}.json too)",
-            UserWarning, stacklevel=2)
-    return out
-
-
-def _mean(r: dict, entry: str, metric: str) -> float | None:
-    try:
-        return float(r["entries"][entry]["metrics"][metric]["mean"])
-    except KeyError:
-        return None
-
-
-def _entry_meta(results: list[dict]) -> list[dict[str, Any]]:
-    """Entries in suite order with core/sweep/expert (from the registered suite if known)."""
-    name = results[0]["suite"]["name"]
-    if name in SUITES:
-        return [{"name": e.name, "core": e.core, "sweep": e.sweep, "expert": e.expert}
-                for e in SUITES[name].entries]
-    seen: dict[str, dict] = {}
-    for r in results:
-        for en, e in r["entries"].items():
-            seen.setdefault(en, {"name": en, "core": e.get("core", True),
-                                 "sweep": tuple(e["sweep"]) if e.get("sweep") else None,
-                                 "expert": "fntsmc"})
-    return list(seen.values())
-
-
-def normalised_scores(results: list[dict], metric: str = "itae", zero_id: str = "zero",
-                      log: bool = False) -> dict[str, dict[str, float | None]]:
-    """``{policy_id: {entry: score, ..., "score": mean over core entries}}``.
-
-    With ``log=True`` the score is computed on ``ln(metric)`` (see module docstring).
-    """
-    by_id = {r["policy"]["policy_id"]: r for r in results}
-    meta = _entry_meta(results)
-    out: dict[str, dict[str, float | None]] = {}
-    for pid, r in by_id.items():
-        row: dict[str, float | None] = {}
-        for m in meta:
-            en = m["name"]
-            z = _mean(by_id[zero_id], en, metric) if zero_id in by_id else None
-            x = _mean(by_id[m["expert"]], en, metric) if m["expert"] in by_id else None
-            v = _mean(r, en, metric)
-            if log and None not in (z, x, v):
-                z, x, v = (math.log(max(a, 1e-12)) for a in (z, x, v))
-            row[en] = None if None in (z, x, v) or z == x else (z - v) / (z - x)
-        core = [row[m["name"]] for m in meta if m["core"]]
-        row["score"] = None if not core or None in core else sum(core) / len(core)
-        out[pid] = row
-    return out
 
 
 def format_number(v: float | None, digits: int = 3) -> str:
@@ -218,14 +63,6 @@ def _fmt(v: float | None, metric: str = "") -> str:
 
 def _score(v: float | None) -> str:
     return "–" if v is None else f"{v:.3f}"
-
-
-def _order(results: list[dict], scores: dict) -> list[dict]:
-    def key(r):
-        v = scores[r["policy"]["policy_id"]]["score"]
-        return -(v if v is not None else -math.inf)
-
-    return sorted(results, key=key)
 
 
 # ======================================================================================
@@ -256,50 +93,25 @@ def _c(text: str, value: float | None) -> Cell:
     return (text, None if value is None or not math.isfinite(value) else float(value))
 
 
-def _success_mean(r: dict, names: list[str]) -> float | None:
-    succ = [_mean(r, n, "success") for n in names]
-    return None if not succ or None in succ else sum(succ) / len(succ)
-
-
-def energy_ratio(results: list[dict]) -> dict[str, float | None]:
-    """``{policy_id: geometric mean over the core entries of control energy / the entry's
-    reference expert's}`` (None if an entry or the expert is missing): the price paid for
-    a score, since ITAE rewards speed only."""
-    by_id = {r["policy"]["policy_id"]: r for r in results}
-    core = [m for m in _entry_meta(results) if m["core"]]
-    out: dict[str, float | None] = {}
-    for pid, r in by_id.items():
-        logs = []
-        for m in core:
-            v = _mean(r, m["name"], "control_energy")
-            x = _mean(by_id[m["expert"]], m["name"], "control_energy") if m["expert"] in by_id else None
-            if v is None or x is None or v <= 0 or x <= 0:
-                logs = None
-                break
-            logs.append(math.log(v / x))
-        out[pid] = math.exp(sum(logs) / len(logs)) if logs else None
-    return out
-
-
 def views(results: list[dict], metric: str = "itae") -> list[View]:
     """Every table of the leaderboard, in page order: overall, normalised score per
     scenario (linear, log), robustness sweeps, raw metrics with 95 % CIs per scenario."""
     scores = normalised_scores(results, metric)
     logs = normalised_scores(results, metric, log=True)
-    meta = _entry_meta(results)
+    meta = entry_meta(results)
     core = [m["name"] for m in meta if m["core"]]
     M = metric.upper()
     out = []
     energy = energy_ratio(results)
     rows = []
-    for r in _order(results, logs):
+    for r in order_by(results, logs):
         pid = r["policy"]["policy_id"]
-        sv = _success_mean(r, core)
+        sv = success_mean(r, core)
         en = energy[pid]
         row = [_c(pid, None), _c(_score(scores[pid]["score"]), scores[pid]["score"]),
                _c(_score(logs[pid]["score"]), logs[pid]["score"]), _c(_fmt(sv, "success"), sv),
                _c("–" if en is None else f"{en:.2g}×", en)]
-        row += [_c(_fmt(v, "success"), v) for v in (_mean(r, n, "success") for n in core)]
+        row += [_c(_fmt(v, "success"), v) for v in (entry_mean(r, n, "success") for n in core)]
         rows.append(row)
     out.append(View("overall", "Overall", f"score and log-score: normalised {M} (zero = 0, "
                     "expert = 1), mean over the core scenarios; energy: control energy over "
@@ -312,16 +124,16 @@ def views(results: list[dict], metric: str = "itae") -> list[View]:
                     table[r["policy"]["policy_id"]]["score"])]
                 + [_c(_score(table[r["policy"]["policy_id"]][n]),
                       table[r["policy"]["policy_id"]][n]) for n in core]
-                for r in _order(results, table)]
+                for r in order_by(results, table)]
         out.append(View(key, f"Normalised {label} per scenario",
                         f"(zero − {label}) / (zero − expert) per core scenario",
                         ["policy", "score"] + core, rows))
-    for axis, pts in _sweeps(results).items():
+    for axis, pts in sweeps(results).items():
         rows = []
         for r in results:
             row = [_c(r["policy"]["policy_id"], None)]
             for _, en in pts:
-                su, it = _mean(r, en, "success"), _mean(r, en, "itae")
+                su, it = entry_mean(r, en, "success"), entry_mean(r, en, "itae")
                 row.append(_c("–" if su is None else f"{_fmt(su, 'success')} / {_fmt(it)}", su))
             rows.append(row)
         out.append(View(f"sweep-{axis}", f"Robustness: {axis.replace('_', ' ')}",
@@ -356,14 +168,6 @@ def markdown_table(results: list[dict], metric: str = "itae") -> str:
     return views(results, metric)[0].markdown()
 
 
-def _sweeps(results: list[dict]) -> dict[str, list[tuple[float, str]]]:
-    axes: dict[str, list[tuple[float, str]]] = {}
-    for m in _entry_meta(results):
-        if m["sweep"]:
-            axes.setdefault(m["sweep"][0], []).append((float(m["sweep"][1]), m["name"]))
-    return {k: sorted(v) for k, v in axes.items()}
-
-
 # ======================================================================================
 # Plots
 # ======================================================================================
@@ -378,7 +182,7 @@ def _plots(results: list[dict], out: Path) -> list[tuple[str, str]]:
     import numpy as np
 
     files = []
-    meta = [m for m in _entry_meta(results) if m["core"]]
+    meta = [m for m in entry_meta(results) if m["core"]]
     pids = [r["policy"]["policy_id"] for r in results]
     for metric, log in (("itae", True), ("success", False), ("steady_state_error_deg", True)):
         fig, ax = plt.subplots(figsize=(12, 4))
@@ -405,13 +209,13 @@ def _plots(results: list[dict], out: Path) -> list[tuple[str, str]]:
         files.append((name, f"Bar chart: {metric.replace('_', ' ')} of each policy on each "
                             f"core scenario{' (log scale)' if log else ''}, with 95 % "
                             "confidence intervals"))
-    for axis, pts in _sweeps(results).items():
+    for axis, pts in sweeps(results).items():
         fig, axs = plt.subplots(1, 2, figsize=(10, 3.6))
         for r in results:
             xs = [v for v, en in pts if en in r["entries"]]
             ens = [en for v, en in pts if en in r["entries"]]
-            axs[0].plot(xs, [_mean(r, en, "success") for en in ens], "o-", label=r["policy"]["policy_id"])
-            axs[1].plot(xs, [_mean(r, en, "itae") for en in ens], "o-")
+            axs[0].plot(xs, [entry_mean(r, en, "success") for en in ens], "o-", label=r["policy"]["policy_id"])
+            axs[1].plot(xs, [entry_mean(r, en, "itae") for en in ens], "o-")
         axs[0].set_ylabel("success rate")
         axs[0].set_ylim(-0.05, 1.05)
         axs[1].set_ylabel("ITAE [deg·s²]")
