@@ -203,3 +203,67 @@ def test_unknown_metric_param_is_named():
     theta = np.zeros((11, 1))
     with pytest.raises(ValueError, match="bogus"):
         M.episode_metrics(synthetic_traj(theta, 0.1), {"bogus": 1.0})
+
+
+# ---------------------------------------------------------------------- control quality
+@pytest.mark.parametrize("f0", [0.5, 3.0, 12.5])
+def test_smoothness_of_a_pure_sinusoid_is_its_frequency(f0):
+    dt, T = 0.01, 400  # 4 s: whole periods of every f0
+    t = np.arange(T) * dt
+    u = np.zeros((T, 2, 3))
+    u[:, 0, 1] = 7.0 * np.sin(2 * np.pi * f0 * t + 0.3)
+    u[:, 1, 2] = 0.2 * np.cos(2 * np.pi * f0 * t)
+    assert M.smoothness(u, dt) == pytest.approx(f0, rel=1e-9)
+
+
+def test_smoothness_of_a_constant_is_zero_and_a_mix_is_amplitude_weighted():
+    dt, T = 0.01, 400
+    t = np.arange(T) * dt
+    assert M.smoothness(np.full((T, 3, 3), 4.2), dt) == pytest.approx(0.0, abs=1e-12)
+    assert M.smoothness(np.zeros((T, 1, 3)), dt) == 0.0
+    u = np.zeros((T, 1, 3))
+    u[:, 0, 0] = 3.0 * np.sin(2 * np.pi * 1.0 * t) + 1.0 * np.sin(2 * np.pi * 10.0 * t)
+    # rfft amplitudes are A·T/2 at each bin: weighted mean (3·1 + 1·10) / (3 + 1)
+    assert M.smoothness(u, dt) == pytest.approx(13.0 / 4.0, rel=1e-9)
+    # the limit: a ±1 alternation at the Nyquist frequency f_s / 2
+    u[:, 0, 0] = np.where(np.arange(T) % 2 == 0, 1.0, -1.0)
+    assert M.smoothness(u, dt) == pytest.approx(50.0)
+
+
+def test_torque_variation_closed_forms():
+    T = 50
+    u = np.zeros((T, 2, 3))
+    u[:, 0, 0] = np.where((np.arange(T) // 10) % 2 == 0, 2.0, -2.0)  # switches 4 times
+    # follower 1: a ramp on two axes, ‖Δu‖ = √2·0.1 per step
+    u[:, 1, 1] = u[:, 1, 2] = 0.1 * np.arange(T)
+    assert M.torque_variation(u) == pytest.approx((4 * 4.0 + (T - 1) * 0.1 * np.sqrt(2)) / 2)
+    assert M.torque_variation(np.full((T, 3, 3), 9.0)) == 0.0
+
+
+def test_state_and_effort_cost_closed_forms():
+    dt, T = 0.01, 1000
+    t = np.arange(T + 1) * dt
+    theta = np.column_stack([np.full(T + 1, 10.0), 20.0 * np.exp(-t)])  # deg
+    a, b = np.deg2rad(10.0), np.deg2rad(20.0)
+    exact = (a**2 * 10.0 + b**2 * (1 - np.exp(-20.0)) / 2) / 2
+    assert M.state_cost(t, theta) == pytest.approx(exact, rel=1e-5)
+    # diverged at t = 10 s of a 15 s horizon: π² per remaining second
+    assert M.state_cost(t, theta, horizon=15.0) == pytest.approx(exact + 5 * np.pi**2, rel=1e-5)
+    u = np.zeros((T, 2, 3))
+    u[:, 0, 0] = 50.0  # half of the 100 N·m limit on one axis, 10 s
+    u[:, 1, :] = [10.0, 20.0, 5.0]  # a 20 N·m limit on axis 1
+    lim = np.array([100.0, 20.0, 100.0])
+    want = (0.25 * 10.0 + (0.01 + 1.0 + 0.0025) * 10.0) / 2
+    assert M.effort_cost(u, dt, lim) == pytest.approx(want)
+
+
+def test_episode_metrics_have_the_control_quality_fields():
+    dt, T = 0.01, 200
+    th = np.tile(np.linspace(30, 0, T + 1)[:, None], (1, 2))
+    u = np.zeros((T, 2, 3))
+    u[:, :, 0] = 5.0 * np.sin(2 * np.pi * 2.0 * np.arange(T) * dt)[:, None]
+    m = M.episode_metrics(synthetic_traj(th, dt, torque=u))
+    assert m["smoothness"] == pytest.approx(2.0)
+    assert m["effort_cost"] == pytest.approx(M.control_energy(u, dt) / 100.0**2)
+    assert m["state_cost"] == pytest.approx(M.state_cost(np.arange(T + 1) * dt, th))
+    assert set(m) <= set(M.METRIC_INFO)

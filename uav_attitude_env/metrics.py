@@ -40,6 +40,10 @@ __all__ = [
     "moving_average",
     "total_variation",
     "saturation_fraction",
+    "torque_variation",
+    "smoothness",
+    "state_cost",
+    "effort_cost",
     "relative_angle_deg",
     "consensus_error",
     "observer_error",
@@ -47,6 +51,7 @@ __all__ = [
     "episode_metrics",
     "METRIC_INFO",
     "METRIC_CAP",
+    "FRACTION_METRICS",
 ]
 
 #: Default metric parameters (the suite records the values it uses in its hash).
@@ -84,7 +89,14 @@ METRIC_INFO: dict[str, tuple[str, str]] = {
     "consensus_error_deg": ("deg", "lower"),
     "observer_error": ("N·m", "lower"),
     "episode_return": ("-", "higher"),
+    "torque_variation": ("N·m", "lower"),
+    "smoothness": ("Hz", "lower"),
+    "state_cost": ("rad²·s", "lower"),
+    "effort_cost": ("s", "lower"),
 }
+
+#: metrics that are fractions of episodes or samples (their values must lie in [0, 1])
+FRACTION_METRICS = tuple(k for k, (unit, _) in METRIC_INFO.items() if unit == "fraction")
 
 
 def _clean_angle(theta: ArrayLike) -> NDArray[np.float64]:
@@ -322,6 +334,93 @@ def saturation_fraction(saturated: ArrayLike) -> float:
     return float(s.mean()) if s.size else 0.0
 
 
+def torque_variation(torque: ArrayLike) -> float:
+    """Total variation of the torque over the whole episode, mean over followers, N·m.
+
+    ``TV = (1/N) Σ_i Σ_{k=0}^{T−2} ‖u_i(t_{k+1}) − u_i(t_k)‖`` (Euclidean norm over the
+    three axes). A constant torque has TV = 0; a square wave of amplitude A on one axis
+    that switches m times has TV = 2·A·m.
+
+    Args:
+        torque: ``(T, N, 3)`` applied torques, N·m.
+    """
+    u = np.asarray(torque, dtype=np.float64)
+    if u.shape[0] < 2:
+        return 0.0
+    return float(np.linalg.norm(np.diff(u, axis=0), axis=-1).sum(axis=0).mean())
+
+
+def smoothness(torque: ArrayLike, dt: float) -> float:
+    """Amplitude-weighted mean frequency of the torque spectrum, Hz (CAPS smoothness).
+
+    Mysore et al. 2021 (CAPS) define ``Sm = (2 / (n f_s)) Σ_i M_i f_i`` on the FFT of an
+    action signal. Here it is normalised once, by the total amplitude, so that it reads in
+    Hz and does not depend on the torque's size or the episode's length::
+
+        Sm = Σ_{c, j} M_{c,j} f_j / Σ_{c, j} M_{c,j}
+
+    with ``M_{c,j} = |rfft(u_c)_j|`` the one-sided amplitude spectrum of channel ``c``
+    (follower × axis, the whole episode, zero-order-hold samples at ``f_s = 1/Δt``) and
+    ``f_j = j / (T Δt)``, ``j = 0 … ⌊T/2⌋``. The DC bin counts with ``f_0 = 0``, so a
+    constant torque gives 0, a pure sinusoid of frequency f (whole periods) gives f, and
+    ``Sm ≤ f_s / 2``. Lower is smoother; all-zero torque gives 0.
+
+    Args:
+        torque: ``(T, N, 3)`` applied torques, N·m.
+        dt: control period Δt, s.
+    """
+    u = np.asarray(torque, dtype=np.float64)
+    T = u.shape[0]
+    if T < 2:
+        return 0.0
+    M = np.abs(np.fft.rfft(u.reshape(T, -1), axis=0))
+    total = M.sum()
+    if not np.isfinite(total) or total <= 0.0:
+        return 0.0
+    f = np.fft.rfftfreq(T, d=dt)
+    return float((M * f[:, None]).sum() / total)
+
+
+def state_cost(t: ArrayLike, theta: ArrayLike, horizon: float | None = None) -> float:
+    """State part of the LQR-style cost, mean over followers, rad²·s.
+
+    ``J_θ = (1/N) Σ_i ∫_0^{t_T} θ_i(t)² dt`` with θ in **radians** (trapezoidal rule),
+    plus ``π²·(H − t_T)`` if the episode diverged before the horizon ``H`` (the error is
+    charged as 180°, as in :func:`itae`). The cost itself,
+    ``J = J_θ + ρ·J_u``, is formed by :mod:`uav_attitude_env.evaluation.scoring`.
+
+    Args:
+        t: ``(K,)`` times, s.
+        theta: ``(K, N)`` error angles, deg.
+        horizon: scenario horizon, s (only used when the episode ended early).
+    """
+    t = np.asarray(t, dtype=np.float64)
+    th = np.deg2rad(_clean_angle(theta).reshape(len(t), -1))
+    val = float(np.trapezoid(th**2, t, axis=0).mean()) if len(t) > 1 else 0.0
+    if horizon is not None and len(t) and t[-1] < horizon:
+        val += np.pi**2 * (float(horizon) - float(t[-1]))
+    return float(val)
+
+
+def effort_cost(torque: ArrayLike, dt: float, torque_limit: ArrayLike) -> float:
+    """Effort part of the LQR-style cost, mean over followers, s.
+
+    ``J_u = (1/N) Σ_i Σ_k ‖u_i(t_k) ⊘ u_max‖² Δt`` (exact for the zero-order-hold torque;
+    ``⊘`` divides each axis by its limit), so holding the full limit on one axis for 1 s
+    costs 1 and on all three axes 3.
+
+    Args:
+        torque: ``(T, N, 3)`` applied torques, N·m.
+        dt: control period Δt, s.
+        torque_limit: ``(3,)`` per-axis limit u_max, N·m.
+    """
+    u = np.asarray(torque, dtype=np.float64)
+    if u.size == 0:
+        return 0.0
+    v = u / np.asarray(torque_limit, dtype=np.float64)
+    return float(np.sum(v**2) * dt / u.shape[1])
+
+
 def relative_angle_deg(q_a: ArrayLike, q_b: ArrayLike) -> NDArray[np.float64]:
     """Angle of the rotation between unit quaternions, deg in [0, 180].
 
@@ -447,6 +546,10 @@ def episode_metrics(traj: Any, params: dict[str, float] | None = None) -> dict[s
         "control_energy": control_energy(traj.torque, dt),
         "chatter": chatter_index(traj.torque, dt, p["chatter_window"], p["chatter_average"]),
         "saturation_fraction": saturation_fraction(traj.saturated),
+        "torque_variation": torque_variation(traj.torque),
+        "smoothness": smoothness(traj.torque, dt),
+        "state_cost": state_cost(t, theta, horizon),
+        "effort_cost": effort_cost(traj.torque, dt, traj.scenario.torque_limit),
         "consensus_error_deg": consensus_error(t, traj.attitude),
         "episode_return": float(np.sum(traj.rewards) / max(1, traj.rewards.shape[1])),
     }

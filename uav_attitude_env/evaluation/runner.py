@@ -80,10 +80,11 @@ _SCENARIOS: dict[tuple[str, int], Any] = {}  # per-process cache of built entry 
 
 
 def episodes_task(context: tuple[Suite, PolicySpec, int | None],
-                  task: tuple[int, list[int]]) -> list[tuple[int, int, dict[str, float]]]:
-    """The seeds of one entry in one batched rollout, as ``(entry, seed, metrics)`` rows
-    (each episode bit-identical to a single-env one: the numbers do not depend on batching,
-    workers or backend)."""
+                  task: tuple[int, list[int]]
+                  ) -> list[tuple[int, int, dict[str, float], int]]:
+    """The seeds of one entry in one batched rollout, as ``(entry, seed, metrics, steps)``
+    rows, ``steps`` the control steps the episode ran (each episode bit-identical to a
+    single-env one: the numbers do not depend on batching, workers or backend)."""
     from uav_attitude_env.rollout import rollout_batched
 
     suite, factory, max_steps = context
@@ -93,7 +94,7 @@ def episodes_task(context: tuple[Suite, PolicySpec, int | None],
         _SCENARIOS[key] = suite.entries[ei].build()
     trajs = rollout_batched(_SCENARIOS[key], factory(), list(seeds), max_steps=max_steps,
                             record=METRIC_RECORD)
-    return [(ei, sd, episode_metrics(tr, dict(suite.metric_params)))
+    return [(ei, sd, episode_metrics(tr, dict(suite.metric_params)), tr.num_steps)
             for sd, tr in zip(seeds, trajs)]
 
 
@@ -164,7 +165,8 @@ def evaluate(
                      describe=lambda t: f"entry {s.entries[t[0]].name!r} seeds {t[1]}",
                      start_method=start_method or start_method_for(factory),
                      backend=backend, address=address)
-    results = {(ei, seed): m for chunk in rows for ei, seed, m in chunk}
+    results = {(ei, seed): m for chunk in rows for ei, seed, m, _ in chunk}
+    steps = {(ei, seed): n for chunk in rows for ei, seed, _, n in chunk}
     wall = time.perf_counter() - t0
 
     from uav_attitude_env import __version__
@@ -184,6 +186,9 @@ def evaluate(
             "scenario": e.scenario, "overrides": e.overrides, "core": e.core,
             "sweep": list(e.sweep) if e.sweep else None,
             "seeds": seeds, "metrics": metrics, "per_seed": per_seed,
+            # what ran, for the leaderboard's checks (scoring.verify_result)
+            "steps": [steps[(index[n], sd)] for sd in seeds],
+            "horizon_steps": e.build().num_steps,
         }
     desc = factory.describe()
     return to_jsonable({
