@@ -7,6 +7,7 @@ one-line messages with exit code 2.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from uav_attitude_env.cli.args import (
@@ -55,11 +56,14 @@ def _leaderboard(args: argparse.Namespace) -> int:
     if args.metric not in METRIC_INFO or METRIC_INFO[args.metric][1] != "lower":
         valid = sorted(k for k, v in METRIC_INFO.items() if v[1] == "lower")
         fail(BOARD, f"--metric: {args.metric!r} is not a lower-is-better metric; valid are {valid}")
-    for p in args.results:
+    for p in args.results + (args.fronts or []):
         existing_path(BOARD, p, "results", "file")
     out = writable_dir(BOARD, args.out)
     paths = write_leaderboard([Path(p) for p in args.results], out, metric=args.metric,
-                              plots=not args.no_plots, title=args.title)
+                              plots=not args.no_plots, title=args.title, split=args.split,
+                              fronts=[Path(p) for p in args.fronts or []])
+    for line in paths.pop("set_apart"):
+        print(f"{BOARD}: set apart {line}", file=sys.stderr)
     for k, p in paths.items():
         print(f"wrote {k}: {p}")
     return 0
@@ -97,5 +101,11 @@ def register(sub) -> None:
     q.add_argument("--out", required=True, help="output directory")
     q.add_argument("--metric", default="itae", help="metric of the normalised score")
     q.add_argument("--title", default=None, help="page title (default: the suite's)")
+    q.add_argument("--split", default=None, choices=["train", "test"],
+                   help="the board's split (default: the first file's); files of another "
+                        "split are set apart")
+    q.add_argument("--fronts", nargs="+", default=None, metavar="RESULT",
+                   help="result files of the expert's gain sweep, drawn as a front in the "
+                        "Pareto plots (results/v1/gain-sweep/*.json)")
     q.add_argument("--no-plots", action="store_true")
     q.set_defaults(func=guard(BOARD, _leaderboard))

@@ -18,7 +18,11 @@ from pathlib import Path
 
 from uav_attitude_env.evaluation.scoring import (
     REFERENCES_DIR,
+    RHO,
+    SOLVED_AT,
     ResultFileError,
+    cost,
+    cost_scores,
     energy_ratio,
     entry_mean,
     entry_meta,
@@ -26,7 +30,10 @@ from uav_attitude_env.evaluation.scoring import (
     load_results,
     normalised_scores,
     order_by,
+    ranked,
     reference_ids,
+    screen,
+    solved_entries,
     success_mean,
     sweeps,
     with_references,
@@ -36,12 +43,12 @@ from uav_attitude_env.metrics import METRIC_INFO
 __all__ = ["ResultFileError", "load_result", "load_results", "normalised_scores",
            "markdown_table", "views", "View", "write_leaderboard", "reference_ids",
            "with_references", "REFERENCES_DIR", "html_page", "energy_ratio",
-           "format_number"]
+           "format_number", "load_board", "href"]
 
 #: raw metrics shown per entry
 RAW_METRICS = ("success", "settling_time", "itae", "steady_state_error_deg", "peak_torque",
                "control_energy", "chatter", "saturation_fraction", "consensus_error_deg",
-               "observer_error")
+               "observer_error", "torque_variation", "smoothness", "state_cost", "effort_cost")
 
 
 def format_number(v: float | None, digits: int = 3) -> str:
@@ -85,7 +92,7 @@ class View:
     def markdown(self) -> str:
         lines = ["| " + " | ".join(self.headers) + " |", "|" + "---|" * len(self.headers)]
         for r in self.rows:
-            lines.append("| " + " | ".join([f"`{r[0][0]}`"] + [c[0] for c in r[1:]]) + " |")
+            lines.append("| " + " | ".join([f"`{_md(r[0][0])}`"] + [c[0] for c in r[1:]]) + " |")
         return "\n".join(lines)
 
 
@@ -98,26 +105,45 @@ def views(results: list[dict], metric: str = "itae") -> list[View]:
     scenario (linear, log), robustness sweeps, raw metrics with 95 % CIs per scenario."""
     scores = normalised_scores(results, metric)
     logs = normalised_scores(results, metric, log=True)
+    costs = cost_scores(results)
     meta = entry_meta(results)
     core = [m["name"] for m in meta if m["core"]]
     M = metric.upper()
     out = []
     energy = energy_ratio(results)
     rows = []
-    for r in order_by(results, logs):
+    for k, r in enumerate(ranked(results), 1):
         pid = r["policy"]["policy_id"]
         sv = success_mean(r, core)
+        ns = solved_entries(r, results)
         en = energy[pid]
-        row = [_c(pid, None), _c(_score(scores[pid]["score"]), scores[pid]["score"]),
-               _c(_score(logs[pid]["score"]), logs[pid]["score"]), _c(_fmt(sv, "success"), sv),
-               _c("–" if en is None else f"{en:.2g}×", en)]
+        sat, sm = (_core_mean(r, core, m) for m in ("saturation_fraction", "smoothness"))
+        row = [_c(pid, None), _c(str(k), k), _c(f"{ns}/{len(core)}", ns),
+               _c(_fmt(sv, "success"), sv), _c(_score(costs[pid]["score"]), costs[pid]["score"]),
+               _c(_score(scores[pid]["score"]), scores[pid]["score"]),
+               _c(_score(logs[pid]["score"]), logs[pid]["score"]),
+               _c("–" if en is None else f"{en:.2g}×", en),
+               _c(_fmt(sat, "saturation_fraction"), sat), _c(format_number(sm), sm)]
         row += [_c(_fmt(v, "success"), v) for v in (entry_mean(r, n, "success") for n in core)]
         rows.append(row)
-    out.append(View("overall", "Overall", f"score and log-score: normalised {M} (zero = 0, "
-                    "expert = 1), mean over the core scenarios; energy: control energy over "
-                    "the expert's (geometric mean over the core scenarios); success per core "
-                    "scenario", ["policy", "score", "log-score", "success", "energy"] + core,
-                    rows))
+    out.append(View(
+        "overall", "Overall",
+        f"ranked by: core scenarios solved (≥ {SOLVED_AT:.0%} of episodes succeed), then "
+        f"success anywhere, then score = normalised cost J = ∫(θ² + ρ‖u/u_max‖²)dt, ρ = "
+        f"{RHO:g} rad² (zero = 0, expert = 1), mean over the core scenarios; {M} score and "
+        f"log-score: normalised {M} and ln {M}; energy: control energy over the expert's "
+        "(geometric mean); saturated and smoothness (torque spectrum's amplitude-weighted "
+        "mean frequency): mean over the core scenarios; success per core scenario",
+        ["policy", "rank", "solved", "success", "score", f"{M} score", "log-score", "energy",
+         "saturated", "smoothness [Hz]"] + core, rows))
+    rows = [[_c(r["policy"]["policy_id"], None),
+             _c(_score(costs[r["policy"]["policy_id"]]["score"]),
+                costs[r["policy"]["policy_id"]]["score"])]
+            + [_c(_score(costs[r["policy"]["policy_id"]][n]), costs[r["policy"]["policy_id"]][n])
+               for n in core] for r in order_by(results, costs)]
+    out.append(View("costs", "Normalised cost per scenario",
+                    f"(J(zero) − J) / (J(zero) − J(expert)), J = ∫(θ² + ρ‖u/u_max‖²)dt, "
+                    f"ρ = {RHO:g} rad², per core scenario", ["policy", "score"] + core, rows))
     for key, table, label in (("scores", scores, M), ("log-scores", logs, f"ln {M}")):
         rows = [[_c(r["policy"]["policy_id"], None),
                  _c(_score(table[r["policy"]["policy_id"]]["score"]),
@@ -163,6 +189,11 @@ def views(results: list[dict], metric: str = "itae") -> list[View]:
     return out
 
 
+def _core_mean(r: dict, core: list[str], metric: str) -> float | None:
+    vals = [entry_mean(r, n, metric) for n in core]
+    return None if not vals or None in vals else sum(vals) / len(vals)
+
+
 def markdown_table(results: list[dict], metric: str = "itae") -> str:
     """The headline table (the overall view) as Markdown."""
     return views(results, metric)[0].markdown()
@@ -173,12 +204,99 @@ def markdown_table(results: list[dict], metric: str = "itae") -> str:
 # ======================================================================================
 
 
-def _plots(results: list[dict], out: Path) -> list[tuple[str, str]]:
-    """Write the PNGs; return ``[(file name, alt text)]``."""
+def _plots(results: list[dict], out: Path, fronts: list[dict] | None = None
+           ) -> list[tuple[str, str]]:
+    """Write the PNGs; return ``[(file name, alt text)]``. Every string is drawn as plain
+    text: mathtext (``$…$``) and TeX are off, so no submitted id is parsed."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    with plt.rc_context({"text.parse_math": False, "text.usetex": False}):
+        return _draw_plots(results, out, plt) + _pareto_plots(results, fronts or [], out, plt)
+
+
+def pareto_points(results: list[dict], fronts: list[dict], entry: str, y: str
+                  ) -> tuple[list[tuple[str, float, float]], dict[str, list[tuple[float, float, float]]]]:
+    """The Pareto view of one entry: ``([(policy, energy, y)], {expert: [(m, energy, y)]})``
+    with ``y`` either ``"cost"`` (:func:`~uav_attitude_env.evaluation.scoring.cost`) or a
+    metric; energy = mean control energy (N²·m²·s); fronts sorted by energy. Points that
+    lack a value are left out."""
+    def yval(r):
+        return cost(r, entry) if y == "cost" else entry_mean(r, entry, y)
+
+    pts = []
+    for r in results:
+        x, v = entry_mean(r, entry, "control_energy"), yval(r)
+        if x is not None and v is not None and x > 0 and v > 0:
+            pts.append((r["policy"]["policy_id"], x, v))
+    lines: dict[str, list[tuple[float, float, float]]] = {}
+    for r in fronts:
+        g = r["policy"].get("gain_sweep") or {}
+        x, v = entry_mean(r, entry, "control_energy"), yval(r)
+        if isinstance(g, dict) and _isnum(g.get("multiplier")) and isinstance(
+                g.get("expert"), str) and x is not None and v is not None and x > 0 and v > 0:
+            lines.setdefault(g["expert"], []).append((float(g["multiplier"]), x, v))
+    return pts, {k: sorted(v, key=lambda p: p[1]) for k, v in lines.items()}
+
+
+def _isnum(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _pareto_plots(results: list[dict], fronts: list[dict], out: Path, plt
+                  ) -> list[tuple[str, str]]:
+    core = [m["name"] for m in entry_meta(results) if m["core"]]
+    files = []
+    for y, label in (("cost", "cost J [rad²·s]"), ("itae", "ITAE [deg·s²]")):
+        data = {en: pareto_points(results, fronts, en, y) for en in core}
+        if not any(p for p, _ in data.values()):
+            continue
+        cols = 4
+        rows = -(-len(core) // cols)
+        fig, axs = plt.subplots(rows, cols, figsize=(16, 3.6 * rows), squeeze=False)
+        pids = [r["policy"]["policy_id"] for r in results]
+        marks = "osD^v<>ph*XP"
+        style = {pid: (f"C{i % 10}", marks[i // 10 % len(marks)]) for i, pid in enumerate(pids)}
+        for ax, en in zip(axs.flat, core):
+            pts, lines = data[en]
+            for expert, line in lines.items():
+                ax.plot([p[1] for p in line], [p[2] for p in line], "-", color="0.4", lw=1.2,
+                        zorder=1, label=f"{expert} gain sweep")
+                for m, x, v in line:
+                    ax.annotate(f"×{m:g}", (x, v), fontsize=6, color="0.35",
+                                xytext=(3, 3), textcoords="offset points")
+            for pid, x, v in pts:
+                c, mk = style[pid]
+                ax.scatter([x], [v], color=c, marker=mk, s=28, zorder=2, label=pid)
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_title(en, fontsize=9)
+            ax.set_xlabel("control energy [N²·m²·s]", fontsize=8)
+            ax.set_ylabel(label, fontsize=8)
+            ax.tick_params(labelsize=7)
+        for ax in list(axs.flat)[len(core):]:
+            ax.axis("off")
+        handles: dict[str, object] = {}
+        for ax in axs.flat:
+            for h, lab in zip(*ax.get_legend_handles_labels()):
+                handles.setdefault(lab, h)
+        fig.legend(list(handles.values()), list(handles), fontsize=7, loc="center left",
+                   bbox_to_anchor=(1.0, 0.5))
+        fig.suptitle(f"Pareto view: {label.split(' [')[0]} against control energy per core "
+                     "scenario (mean over test seeds; lower-left is better)")
+        fig.tight_layout()
+        name = f"pareto_{y}.png"
+        fig.savefig(out / name, dpi=80, bbox_inches="tight")
+        plt.close(fig)
+        files.append((name, f"Scatter plots, one per core scenario: {label.split(' [')[0]} "
+                            "against control energy of each policy (log axes), with the "
+                            "expert's gain sweep drawn as a line"))
+    return files
+
+
+def _draw_plots(results: list[dict], out: Path, plt) -> list[tuple[str, str]]:
     import numpy as np
 
     files = []
@@ -307,26 +425,52 @@ def _view_html(v: View, links: dict[str, str], refs: set[str]) -> str:
             + "\n</tbody></table></div>")
 
 
+def href(path: str) -> str:
+    """A link target that cannot leave the page's folder tree or run script: a relative
+    POSIX path, percent-encoded (``:`` too, so ``javascript:…`` is only a file name), or
+    ``""`` when the path is absolute."""
+    from urllib.parse import quote
+
+    p = str(path)
+    if not p or p.startswith(("/", "\\")) or any(ord(ch) < 0x20 for ch in p):
+        return ""
+    return quote(p, safe="/-_.~")
+
+
+def _link(text: str, target: str) -> str:
+    h = href(target)
+    return f"<a href='{html.escape(h)}'>{html.escape(text)}</a>" if h else ""
+
+
 def html_page(results: list[dict], out: Path, title: str, intro: str, metric: str,
-              images: list[tuple[str, str]], configs: dict[str, str], date: str) -> str:
+              images: list[tuple[str, str]], configs: dict[str, str], date: str,
+              apart: list[tuple[dict, str]] | None = None) -> str:
     """The static leaderboard page: a sortable ``<table>`` per view, each policy linked to
-    its result JSON and its config, the plots with alt text; no external resources."""
+    its result JSON and its config, the plots with alt text, the result files set apart
+    with their reason; no external resources, every string escaped, every link a
+    percent-encoded relative path (:func:`href`)."""
     e = html.escape
     s = results[0]["suite"]
     links = {}
     for r in results:
         pid = r["policy"]["policy_id"]
-        links[pid] = (f"<a href='{e(_rel(r['_path'], out))}'>result</a>"
-                      f"<a href='{e(configs[pid])}'>config</a>")
+        links[pid] = _link("result", _rel(r["_path"], out)) + _link("config", configs[pid])
     refs = {r["policy"]["policy_id"] for r in results if r.get("_reference")}
     vs = views(results, metric)
     main = [v for v in vs if not v.key.startswith("raw-")]
     raw = [v for v in vs if v.key.startswith("raw-")]
-    nav = " · ".join(f"<a href='#{e(v.key)}'>{e(v.heading)}</a>" for v in main)
+    nav = " · ".join(f"<a href='#{e(href(v.key))}'>{e(v.heading)}</a>" for v in main)
     if raw:
         nav += "; raw metrics with CIs: " + " · ".join(
-            f"<a href='#{e(v.key)}'>{e(v.key[4:])}</a>" for v in raw)
-    imgs = "\n".join(f"<figure><img src='{e(f)}' alt='{e(alt)}'></figure>" for f, alt in images)
+            f"<a href='#{e(href(v.key))}'>{e(v.key[4:])}</a>" for v in raw)
+    imgs = "\n".join(f"<figure><img src='{e(href(f))}' alt='{e(alt)}'></figure>"
+                     for f, alt in images if href(f))
+    set_apart = ""
+    if apart:
+        items = "".join(f"<li><code>{e(r['policy']['policy_id'])}</code> "
+                        f"({e(Path(r['_path']).name)}): {e(why)}</li>" for r, why in apart)
+        set_apart = (f"\n<h2 id='set-apart'>Set apart ({len(apart)})</h2>\n<p>Result files "
+                     "not produced under the suite, not ranked:</p><ul>" + items + "</ul>")
     return (
         "<!doctype html>\n<html lang='en'><head><meta charset='utf-8'>"
         "<meta name='viewport' content='width=device-width, initial-scale=1'>"
@@ -337,55 +481,134 @@ def html_page(results: list[dict], out: Path, title: str, intro: str, metric: st
         f"<p>Tables: {nav}. Click a column header to sort.</p></header>\n"
         + "\n".join(_view_html(v, links, refs) for v in vs)
         + (f"\n<h2 id='plots'>Plots</h2>\n{imgs}" if imgs else "")
+        + set_apart
         + f"\n<script>{_JS}</script>\n</body></html>\n")
+
+
+def _config_name(pid: str, taken: set[str]) -> str:
+    """A file name for a policy's config: the id itself when it is plain, else a
+    sanitised id plus a hash of it (so distinct ids never share a file)."""
+    import hashlib
+
+    name = "".join(ch if ch.isascii() and (ch.isalnum() or ch in "-_") else "_"
+                   for ch in pid)[:60]
+    if name != pid or name in taken:
+        name = f"{name}-{hashlib.sha256(pid.encode()).hexdigest()[:10]}"
+    taken.add(name)
+    return name
+
+
+def load_board(paths: list[str | Path], references: bool = True, split: str | None = None
+               ) -> tuple[list[dict], list[tuple[dict, str]]]:
+    """Load, verify (:func:`~uav_attitude_env.evaluation.scoring.screen`) and complete
+    with the packaged references: ``(ranked results, [(result, reason set apart)])``.
+
+    Raises:
+        ResultFileError: a file is unreadable or malformed, or none can be ranked.
+    """
+    results, apart = screen(load_results(paths), split)
+    if not results:
+        raise ResultFileError("no result file can be ranked: " + "; ".join(
+            f"{r['_path']}: {why}" for r, why in apart))
+    if references:
+        results = with_references(results, apart=apart)
+    return results, apart
 
 
 def write_leaderboard(paths: list[str | Path], out: str | Path, metric: str = "itae",
                       plots: bool = True, title: str | None = None,
-                      references: bool = True) -> dict[str, Path]:
-    """Validate ``paths``, add the packaged references they lack (:func:`with_references`)
-    and write ``leaderboard.md``, ``index.html``, the PNGs and ``configs/<policy>.json``
-    (each policy's description, linked from the page) to ``out``.
+                      references: bool = True, split: str | None = None,
+                      fronts: list[str | Path] | None = None) -> dict[str, Path]:
+    """Validate ``paths``, set apart those not produced under the suite, add the packaged
+    references they lack (:func:`load_board`) and write ``leaderboard.md``,
+    ``index.html``, the PNGs and ``configs/`` (each policy's description, linked from
+    the page) to ``out``.
+
+    Everything is first written to a temporary folder inside ``out`` and moved into
+    place only when all of it succeeded, so a failure leaves the previous board intact.
 
     Args:
         title: page title (default: "uav-attitude-env leaderboard, suite <name> (<split>)";
             give distinct titles to distinct pages).
         references: add the packaged reference results (False: only ``paths``).
+        split: the board's split (default: the first file's).
+        fronts: result files of the expert's gain sweep
+            (:func:`~uav_attitude_env.evaluation.gain_sweep.expert_gain_sweep`), drawn as
+            a front in the Pareto plots (not ranked); verified like the others.
+
+    Returns:
+        ``{"markdown": path, "html": path}``, plus ``"set_apart"``: a list of one-line
+        reasons (``"<file>: <reason>"``) for the files not ranked.
     """
+    import shutil
+    import tempfile
+
     from uav_attitude_env.io import write_json
 
-    results = load_results(paths)
-    if references:
-        results = with_references(results)
+    results, apart = load_board(paths, references, split)
+    front: list[dict] = []
+    if fronts:
+        front, fapart = screen(load_results(fronts), results[0]["suite"]["split"])
+        apart += fapart
+        bad = [r["_path"] for r in front if r["suite"]["hash"] != results[0]["suite"]["hash"]]
+        if bad:
+            raise ResultFileError(f"{bad[0]}: the gain sweep was made for another suite "
+                                  "definition than the results")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     s = results[0]["suite"]
     title = title or f"uav-attitude-env leaderboard, suite {s['name']} ({s['split']})"
     M = metric.upper()
-    intro = (f"Mean over {_n_seeds(results)} test seeds per scenario. "
-             f"Score = mean over the core scenarios of the normalised mean {M} "
-             f"(zero policy = 0, reference expert = 1, D4RL style); log-score = the same on "
-             f"ln {M}; success = fraction of episodes that did not diverge and "
+    intro = (f"Mean over {_n_seeds(results)} test seeds per scenario. Ranked by the core "
+             f"scenarios solved (at least {SOLVED_AT:.0%} of the episodes succeed), then by "
+             "whether the policy succeeds anywhere, then by the score: the LQR-style cost "
+             f"J = ∫(θ² + ρ‖u/u_max‖²)dt (θ in rad, ρ = {RHO:g} rad²) normalised per "
+             "scenario so that the zero policy = 0 and the reference expert = 1, mean over "
+             f"the core scenarios. {M} score = the same normalisation on the mean {M}, "
+             f"log-score on ln {M}. Success = fraction of episodes that did not diverge and "
              "kept every follower within 1° over the final window (last 5 s; last 2.5 s for "
              "the 5 s quadrotor episodes), overall and per core scenario. "
-             f"{M} rewards fast convergence only: the energy column (control energy over the "
-             "expert's) and the raw tables give its price.")
+             "docs/evaluation.md defines every column.")
     vs = views(results, metric)
     md = [f"# {title}", f"Suite `{s['name']}` (hash `{s['hash'][:16]}`), split "
                         f"`{s['split']}`. " + intro]
     for v in vs:
         md += [f"## {v.heading}" if v.key != "overall" else "", v.markdown()]
-    paths_out = {"markdown": out / "leaderboard.md"}
-    paths_out["markdown"].write_text("\n\n".join(x for x in md if x) + "\n")
-    configs = {}
-    for r in results:
-        pid = r["policy"]["policy_id"]
-        name = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in pid)
-        write_json(out / "configs" / f"{name}.json", r["policy"])
-        configs[pid] = f"configs/{name}.json"
-    imgs = _plots(results, out) if plots else []
-    date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d")
-    paths_out["html"] = out / "index.html"
-    paths_out["html"].write_text(html_page(results, out, title, intro, metric, imgs, configs,
-                                           date))
-    return paths_out
+    if apart:
+        md += ["## Set apart", "\n".join(
+            f"- `{_md(r['policy']['policy_id'])}` ({_md(Path(r['_path']).name)}): {_md(why)}"
+            for r, why in apart)]
+    tmp = Path(tempfile.mkdtemp(prefix=".board-", suffix=".tmp", dir=out))
+    try:
+        (tmp / "leaderboard.md").write_text("\n\n".join(x for x in md if x) + "\n")
+        configs: dict[str, str] = {}
+        taken: set[str] = set()
+        for r in results:
+            pid = r["policy"]["policy_id"]
+            name = _config_name(pid, taken)
+            write_json(tmp / "configs" / f"{name}.json", r["policy"])
+            configs[pid] = f"configs/{name}.json"
+        imgs = _plots(results, tmp, front) if plots else []
+        date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d")
+        (tmp / "index.html").write_text(html_page(results, out, title, intro, metric, imgs,
+                                                  configs, date, apart))
+        # every file is complete: move them into place (configs/ as one folder)
+        if (tmp / "configs").is_dir():
+            old = out / "configs"
+            if old.exists():
+                trash = out / f".configs.old{os.getpid()}"
+                os.replace(old, trash)
+                shutil.rmtree(trash, ignore_errors=True)
+            os.replace(tmp / "configs", old)
+        for f in [n for n, _ in imgs] + ["leaderboard.md", "index.html"]:
+            os.replace(tmp / f, out / f)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return {"markdown": out / "leaderboard.md", "html": out / "index.html",
+            "set_apart": [f"{r['_path']}: {why}" for r, why in apart]}
+
+
+def _md(text: str) -> str:
+    """A string safe inside a Markdown table cell or code span."""
+    return "".join(" " if ord(ch) < 0x20 else ch for ch in str(text)).replace(
+        "`", "'").replace("|", "/")

@@ -23,6 +23,7 @@ precedence. If a reference is missing (or was made for another suite definition)
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import warnings
@@ -189,7 +190,7 @@ def verify_result(r: dict[str, Any], split: str | None = None) -> str | None:
             if sp not in ("train", "test") or e["seeds"] != want:
                 return (f"entry {en!r}: seeds differ from the suite's {sp!r:.20} seeds "
                         f"({_seed_span(e['seeds'])} instead of {_seed_span(want)})")
-            horizon = se.build().num_steps
+            horizon = _built(suite.name, en).num_steps
             if e.get("horizon_steps", horizon) != horizon:
                 return (f"entry {en!r}: episode length {e['horizon_steps']} steps differs "
                         f"from the suite's {horizon}")
@@ -270,13 +271,24 @@ def reference_ids(results: list[dict]) -> list[str]:
     return ids
 
 
+#: relative agreement a result claiming a reference's id needs with the packaged reference
+#: (a re-evaluation on another machine or batch size differs in the last digits only)
+SAME_RTOL = 1e-3
+
+
 def _same_values(a: dict, b: dict) -> bool:
-    """Whether two results hold the same per-seed values on the entries they share."""
-    shared = set(a["entries"]) & set(b["entries"])
-    return bool(shared) and all(
-        a["entries"][n]["seeds"] == b["entries"][n]["seeds"]
-        and a["entries"][n].get("per_seed", {}) == b["entries"][n].get("per_seed", {})
-        for n in shared)
+    """Whether ``a`` holds ``b``'s seeds and per-seed values (within :data:`SAME_RTOL`) on
+    every entry of ``b``, for every metric both record."""
+    for n, eb in b["entries"].items():
+        ea = a["entries"].get(n)
+        if ea is None or ea["seeds"] != eb["seeds"]:
+            return False
+        pa, pb = ea.get("per_seed", {}), eb.get("per_seed", {})
+        for k in set(pa) & set(pb):
+            if len(pa[k]) != len(pb[k]) or any(
+                    abs(x - y) > SAME_RTOL * max(abs(y), 1e-6) for x, y in zip(pa[k], pb[k])):
+                return False
+    return True
 
 
 def with_references(results: list[dict], references_dir: str | Path | None = None,
@@ -420,10 +432,16 @@ def sweeps(results: list[dict]) -> dict[str, list[tuple[float, str]]]:
 # ======================================================================================
 
 #: ρ of the cost ``J = ∫ (θ² + ρ ‖u / u_max‖²) dt`` (θ in rad): see :func:`cost`.
-RHO = 0.1
+RHO = 1.0
 
 #: an entry counts as solved when at least this fraction of its test episodes succeed
 SOLVED_AT = 0.5
+
+
+@functools.lru_cache(maxsize=512)
+def _built(suite: str, entry: str) -> Any:
+    """The scenario of a registered suite's entry (built once per process)."""
+    return SUITES[suite].entry(entry).build()
 
 
 def _effort(r: dict, entry: str) -> float | None:
@@ -437,10 +455,9 @@ def _effort(r: dict, entry: str) -> float | None:
     suite = SUITES.get(r["suite"]["name"])
     if e is None or suite is None or suite.hash != r["suite"]["hash"]:
         return None
-    try:
-        lim = [float(x) for x in suite.entry(entry).build().torque_limit]
-    except ValueError:
+    if entry not in suite.entry_names:
         return None
+    lim = [float(x) for x in _built(suite.name, entry).torque_limit]
     return e / lim[0] ** 2 if max(lim) == min(lim) else None
 
 
@@ -451,12 +468,14 @@ def cost(r: dict, entry: str, rho: float = RHO) -> float | None:
     ∫ ‖u ⊘ u_max‖² dt`` (s, :func:`uav_attitude_env.metrics.effort_cost`), each the mean
     over followers. None if the result lacks ``state_cost``.
 
-    **ρ = 0.1 rad²** (Bryson's rule): each term is divided by the largest value one would
-    accept, ``J ∝ ∫ (θ/θ_max)² + ‖u/u_max‖² dt``, so ``ρ = θ_max²`` with ``θ_max ≈ 18°``
-    (0.32 rad), the size of an initial error the suite starts from: holding the full
-    torque on one axis costs as much as holding an 18° error. A bang-bang controller that
-    spends 30× the expert's effort to shave its transient therefore pays more than it
-    gains, while the controllers that converge are still ranked by how fast.
+    **ρ = 1 rad²** is Bryson's rule: divide each term by the largest value one would
+    accept, ``J ∝ ∫ (θ/θ_max)² + ‖u/u_max‖² dt``, so ``ρ = θ_max²``, with ``θ_max = 1 rad``
+    (57°, the scale of the suite's initial errors, ±60° on paper2022) and ``u_max`` the
+    entry's torque limit. Holding the full torque on one axis costs as much as holding a
+    57° error. On paper2022 the expert's whole cost is J ≈ 1.05 (J_θ ≈ 1.01, J_u ≈ 0.04),
+    so a policy that spends 30× its effort (J_u ≈ 1.25) costs more than the expert however
+    fast it converges, while ρ is small enough that the error term still separates the
+    controllers that converge (docs/evaluation.md has a worked example).
     """
     s = entry_mean(r, entry, "state_cost")
     u = _effort(r, entry)
