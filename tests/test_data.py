@@ -35,45 +35,63 @@ def native(tmp_path_factory):
     return out
 
 
-def test_round_trip_matches_independent_rollouts(native):
-    ds = load_dataset(native)
-    assert ds.complete and len(ds) == 3 and ds.seeds == [7, 8, 9]
-    assert ds.agents == [f"follower_{i}" for i in range(4)]
-    for ep in ds:
-        tr = _reference(ep.seed)
-        term = np.zeros((tr.num_steps, 4), bool)
-        trunc = term.copy()
-        trunc[-1] = True  # 1 s horizon: truncation on the last step only
-        assert np.array_equal(ep["observations"], tr.observations)
-        assert np.array_equal(ep["actions"], tr.actions)
-        assert np.array_equal(ep["rewards"], tr.rewards)
-        assert np.array_equal(ep["terminations"], term)
-        assert np.array_equal(ep["truncations"], trunc)
-        assert np.array_equal(ep["torque"], tr.torque)
-        assert set(ep.internals) >= {"s", "dM_hat"}
-        for k, v in tr.internals.items():
-            assert np.array_equal(ep.internals[k], v), k
-        a2 = ep.agent("follower_2")
-        assert np.array_equal(a2["observations"], tr.observations[:, 2])
-        assert np.array_equal(a2["internals.dM_hat"], tr.internals["dM_hat"][:, 2])
-        assert Scenario.from_dict(ep.scenario).to_dict() == tr.scenario.to_dict()
-        assert ep.policy["policy_id"] == "fntsmc" and ep.package_version
-    assert ds.meta["policy"]["config"] and ds.meta["scenario_name"] == "paper2022"
-
-
-def test_batched_generation_is_bit_identical(native, tmp_path):
-    out = tmp_path / "batched"
+@pytest.fixture(scope="module")
+def native_extras(tmp_path_factory):
+    out = tmp_path_factory.mktemp("data") / "extras"
     generate_native("fntsmc", "paper2022", 3, out, overrides=SHORT, seed_start=7,
-                    progress=False, batch=3, workers=1)
-    for a, b in zip(load_dataset(native), load_dataset(out)):
+                    progress=False, batch=3, extras=True)
+    return out
+
+
+def _f4(x):
+    return np.asarray(x, dtype=np.float32)
+
+
+def test_round_trip_matches_independent_rollouts(native, native_extras):
+    for path, extras in ((native, False), (native_extras, True)):
+        ds = load_dataset(path)
+        assert ds.complete and len(ds) == 3 and ds.seeds == [7, 8, 9]
+        assert ds.agents == [f"follower_{i}" for i in range(4)]
+        assert ds.num_transitions == 300
+        for ep in ds:
+            tr = _reference(ep.seed)
+            term = np.zeros((tr.num_steps, 4), bool)
+            trunc = term.copy()
+            trunc[-1] = True  # 1 s horizon: truncation on the last step only
+            want = {"observations": tr.observations, "actions": tr.actions,
+                    "rewards": _f4(tr.rewards), "terminations": term, "truncations": trunc}
+            if extras:
+                want.update(torque=_f4(tr.torque), lumped_disturbance=_f4(tr.lumped_disturbance),
+                            attitude_error_deg=_f4(tr.attitude_error_deg))
+            assert set(ep.arrays) == set(want)  # every field, each bit for bit
+            for k, v in want.items():
+                assert ep[k].dtype == v.dtype and np.array_equal(ep[k], v), k
+            if extras:
+                assert set(ep.internals) == set(tr.internals) >= {"s", "sigma", "dM_hat"}
+                for k, v in tr.internals.items():
+                    assert np.array_equal(ep.internals[k], _f4(v)), k
+                a2 = ep.agent("follower_2")
+                assert np.array_equal(a2["internals.dM_hat"], _f4(tr.internals["dM_hat"][:, 2]))
+            else:
+                assert ep.internals == {}
+            assert np.array_equal(ep.agent("follower_2")["observations"], tr.observations[:, 2])
+            assert Scenario.from_dict(ep.scenario).to_dict() == tr.scenario.to_dict()
+            assert ep.policy == ds.meta["policy"] and ep.policy["policy_id"] == "fntsmc"
+            assert ep.package_version
+        assert ds.meta["policy"]["config"] and ds.meta["scenario_name"] == "paper2022"
+        assert ds.meta["extras"] is extras and ds.meta["max_steps"] == 100
+
+
+def test_batched_generation_is_bit_identical(native, native_extras):
+    # native: one episode per task; native_extras: three in one batched env
+    for a, b in zip(load_dataset(native), load_dataset(native_extras)):
         assert a.seed == b.seed
         for k in EPISODE_KEYS:
             assert np.array_equal(a[k], b[k]), k
-        for k in a.internals:
-            assert np.array_equal(a.internals[k], b.internals[k]), k
 
 
-def test_minari_dataset_loads_offline(native, tmp_path):
+def test_minari_dataset_loads_offline(native_extras, tmp_path):
+    native = native_extras
     minari = pytest.importorskip("minari")
     from uav_attitude_env.data.minari_export import export_minari, minari_datasets_path
 
@@ -109,7 +127,7 @@ def test_interrupted_run_leaves_exactly_the_complete_episodes(tmp_path):
     t0 = time.time()
     try:
         while time.time() - t0 < 90:
-            if nat.exists() and len(list(nat.glob("ep*.npz"))) >= 2:
+            if nat.exists() and len(list(nat.glob("ep*.h5"))) >= 2:
                 break
             time.sleep(0.05)
         assert proc.poll() is None, "generation finished before it could be interrupted"
@@ -117,8 +135,8 @@ def test_interrupted_run_leaves_exactly_the_complete_episodes(tmp_path):
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
     # a worker killed while writing leaves a temp file; simulate one explicitly too
-    (nat / ".ep000029.npz.tmp12345").write_bytes(b"PK\x03\x04 truncated")
-    files = sorted(p.name for p in nat.glob("ep*.npz"))
+    (nat / ".ep000029.h5.tmp12345").write_bytes(b"\x89HDF\r\n truncated")
+    files = sorted(p.name for p in nat.glob("ep*.h5"))
     with pytest.warns(UserWarning, match=f"{len(files)} of 30 requested episodes complete"):
         ds = load_dataset(nat)
     assert 2 <= ds.num_episodes == len(files) < 30 and not ds.complete
@@ -130,16 +148,17 @@ def test_interrupted_run_leaves_exactly_the_complete_episodes(tmp_path):
     ref = _reference(last.seed, horizon=20.0)
     assert np.array_equal(last["observations"], ref.observations)
     # a corrupt episode file is reported, not returned
-    (nat / "ep000099.npz").write_bytes(b"not a zip")
+    (nat / "ep000099.h5").write_bytes(b"not hdf5")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ds2 = load_dataset(nat)
     assert ds2.num_episodes == ds.num_episodes and len(ds2.unreadable_files) == 1
-    os.remove(nat / "ep000099.npz")
-    # re-running resumes and completes the dataset
+    os.remove(nat / "ep000099.h5")
+    # re-running resumes, removes the stale temporary files and completes the dataset
     rep = generate_native("fntsmc", "paper2022", 30, nat, overrides={"horizon": 20}, progress=False,
                           batch=8)
     assert rep.generated == 30 - len(files) and load_dataset(nat).complete
+    assert rep.cleaned == len(ds.partial_files) and not list(nat.glob(".ep*"))
 
 
 def test_test_seeds_and_foreign_directory_are_refused(native, tmp_path):

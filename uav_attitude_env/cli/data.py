@@ -36,6 +36,8 @@ def _generate(args: argparse.Namespace) -> int:
     from uav_attitude_env.scenario import make_scenario
 
     fmts = [f.strip() for f in args.format.split(",") if f.strip()]
+    if args.minari and "minari" not in fmts:
+        fmts.append("minari")
     bad = sorted(set(fmts) - {"native", "minari"})
     if bad or not fmts:
         fail(GEN, f"--format: unknown format(s) {bad}; use native and/or minari")
@@ -52,7 +54,7 @@ def _generate(args: argparse.Namespace) -> int:
                           overrides=overrides, seed_start=args.seed_start,
                           workers=args.workers, progress=not args.no_progress,
                           allow_test_seeds=args.allow_test_seeds, batch=args.batch,
-                          backend=args.backend, address=args.address)
+                          backend=args.backend, address=args.address, extras=args.extras)
     print(f"native: {rep.episodes} episodes in {rep.path} ({rep.generated} generated now, "
           f"{rep.transitions} joint transitions in {rep.wall_time_s:.2f} s = "
           f"{rep.transitions_per_s:,.0f} joint transitions/s, workers={args.workers}, "
@@ -92,7 +94,13 @@ def register(sub) -> None:
     p.add_argument("--workers", type=int_range(1, 256), default=1)
     p.add_argument("--batch", type=int_range(1, 1000), default=8,
                    help="episodes simulated together per task in a batched env")
-    p.add_argument("--format", default="native,minari", help="comma list: native, minari")
+    p.add_argument("--format", default="native",
+                   help="comma list: native, minari (default native: one copy of the data)")
+    p.add_argument("--minari", action="store_true",
+                   help="also export a (compressed) Minari dataset; same as --format native,minari")
+    p.add_argument("--extras", action="store_true",
+                   help="also store torque, lumped disturbance, error angle and the policy's "
+                        "internals (about 3× the size)")
     p.add_argument("--seed-start", type=int_range(0, 2**31 - 1), default=0)
     p.add_argument("--set", action="append", metavar="KEY=JSON",
                    help="scenario override, e.g. --set horizon=10 (repeatable)")

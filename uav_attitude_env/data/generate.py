@@ -1,10 +1,12 @@
 """Expert-data generation: roll a policy out over seeds, in parallel, into a native dataset.
 
-Episodes are rolled out with :func:`uav_attitude_env.rollout.run_episode` (the project's
-one rollout loop) in worker processes; each worker writes its finished episodes
-atomically (:func:`~uav_attitude_env.data.native.write_episode`). Re-running the same
-command on the same directory resumes: finished episodes are kept, missing ones are
-generated.
+Episodes are rolled out with :func:`uav_attitude_env.rollout.rollout_batched` (the
+project's one rollout loop) in worker processes; this process writes each finished episode
+atomically (:func:`~uav_attitude_env.data.native.write_episode`) while holding the
+directory's writer lock (:func:`~uav_attitude_env.data.native.dataset_lock`), so two runs
+cannot mix one dataset. Re-running the same command on the same directory resumes:
+finished episodes are kept, temporary files of an interrupted run are removed, missing
+episodes are generated.
 """
 
 from __future__ import annotations
@@ -14,7 +16,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from uav_attitude_env.data.native import load_dataset, write_episode, write_meta
+from uav_attitude_env.data.native import (
+    clean_partial_files,
+    dataset_lock,
+    load_dataset,
+    write_episode,
+    write_meta,
+)
 from uav_attitude_env.evaluation.runner import start_method_for
 from uav_attitude_env.io import to_jsonable
 from uav_attitude_env.parallel import run_tasks
@@ -35,6 +43,7 @@ class GenerationReport:
         generated: episodes written by this run.
         transitions: joint transitions (env steps of all agents) written by this run.
         wall_time_s: wall time of the rollouts and writes, s.
+        cleaned: temporary files of an interrupted run removed on resume.
     """
 
     path: Path
@@ -42,6 +51,7 @@ class GenerationReport:
     generated: int
     transitions: int
     wall_time_s: float
+    cleaned: int = 0
 
     @property
     def transitions_per_s(self) -> float:
@@ -49,21 +59,23 @@ class GenerationReport:
         return self.transitions / self.wall_time_s if self.wall_time_s > 0 else float("nan")
 
 
-#: what a dataset episode records
-DATA_RECORD = ("observations", "actions", "rewards", "torque", "lumped_disturbance",
-               "attitude_error_deg", "internals")
+#: what a dataset episode records (:data:`DATA_RECORD_EXTRAS` with ``extras``)
+DATA_RECORD = ("observations", "actions", "rewards")
+DATA_RECORD_EXTRAS = DATA_RECORD + ("torque", "lumped_disturbance", "attitude_error_deg",
+                                    "internals")
 
 
-def episodes_task(context: tuple[Any, PolicySpec], items: list[tuple[int, int]]
+def episodes_task(context: tuple[Any, PolicySpec, bool], items: list[tuple[int, int]]
                   ) -> list[tuple[int, int, dict[str, Any], Any]]:
     """Roll out several ``(index, seed)`` episodes in one batched env; returns
     ``(index, seed, arrays, scenario)`` for the driver to write (any backend, any host)."""
     from uav_attitude_env.data.native import episode_arrays
     from uav_attitude_env.rollout import rollout_batched
 
-    family, factory = context
-    trajs = rollout_batched(family, factory(), [s for _, s in items], record=DATA_RECORD)
-    return [(index, seed, episode_arrays(tr), tr.scenario)
+    family, factory, extras = context
+    trajs = rollout_batched(family, factory(), [s for _, s in items],
+                            record=DATA_RECORD_EXTRAS if extras else DATA_RECORD)
+    return [(index, seed, episode_arrays(tr, extras), tr.scenario)
             for (index, seed), tr in zip(items, trajs)]
 
 
@@ -81,6 +93,8 @@ def generate_native(
     batch: int = 1,
     backend: str = "local",
     address: str | None = None,
+    extras: bool = False,
+    meta_extra: dict[str, Any] | None = None,
 ) -> GenerationReport:
     """Generate ``episodes`` episodes with seeds ``seed_start, seed_start+1, …`` into ``out``.
 
@@ -100,11 +114,16 @@ def generate_native(
         batch: episodes simulated together in one batched env per task
             (:func:`uav_attitude_env.rollout.rollout_batched`; bit-identical to one at a
             time).
+        extras: also store torque, lumped disturbance, error angle and the policy's
+            internals (:data:`~uav_attitude_env.data.native.EXTRA_KEYS`; about 3× the size).
+        meta_extra: more ``meta.json`` fields (e.g. the tier; part of the dataset's identity).
 
     Raises:
-        ValueError: a seed is a v1 test seed, or ``out`` holds a different dataset.
+        ValueError: a seed is a suite test seed, or ``out`` holds a different dataset.
+        RuntimeError: another run holds ``out``'s writer lock.
     """
     from uav_attitude_env import __version__
+    from uav_attitude_env.task import OBS_DIM
 
     overrides = dict(overrides or {})
     seeds = list(range(int(seed_start), int(seed_start) + int(episodes)))
@@ -123,16 +142,28 @@ def generate_native(
         "scenario_name": scenario, "overrides": overrides, "scenario": family.to_dict(),
         "policy": desc, "package_version": __version__,
         "agents": [f"follower_{i}" for i in range(family.num_followers)],
-        "episodes_requested": len(seeds), "seeds": seeds,
+        "episodes_requested": len(seeds), "seeds": seeds, "max_steps": family.num_steps,
+        "obs_dim": OBS_DIM, "extras": bool(extras), "allow_test_seeds": bool(allow_test_seeds),
+        **(meta_extra or {}),
     })
+    with dataset_lock(out):
+        return _generate_locked(out, meta, seeds, family, factory, desc, scenario, extras,
+                                batch, workers, progress, backend, address, __version__)
+
+
+def _generate_locked(out: Path, meta: dict, seeds: list[int], family: Any, factory: PolicySpec,
+                     desc: dict, scenario: str, extras: bool, batch: int, workers: int,
+                     progress: bool, backend: str, address: str | None, version: str
+                     ) -> GenerationReport:
     if (out / "meta.json").exists():
-        old = load_dataset(out, warn=False).meta
-        same = all(old.get(k) == meta[k] for k in ("scenario", "policy", "seeds"))
-        if not same:
-            raise ValueError(f"{out}: holds a different dataset (scenario, policy or seeds "
-                             "differ); use an empty directory")
+        old = load_dataset(out, warn=False, verify=False).meta
+        differ = [k for k in meta if k not in ("package_version",) and old.get(k) != meta[k]]
+        if differ:
+            raise ValueError(f"{out}: holds a different dataset ({', '.join(differ)} differ); "
+                             "use an empty directory")
+    cleaned = clean_partial_files(out)
     write_meta(out, meta)
-    done = {int(p.name[2:8]) for p in load_dataset(out, warn=False).episode_files}
+    done = {int(p.name[2:-3]) for p in load_dataset(out, warn=False).episode_files}
     todo = [(i, s) for i, s in enumerate(seeds) if i not in done]
     bs = max(1, int(batch))
     tasks = [todo[j:j + bs] for j in range(0, len(todo), bs)]
@@ -140,10 +171,10 @@ def generate_native(
 
     def write(_i: int, rows: list) -> int:  # in this process, as each task completes
         for index, seed, arrays, scen in rows:
-            write_episode(out, index, arrays, seed, scen, desc, __version__)
+            write_episode(out, index, arrays, seed, scen, desc, version)
         return sum(int(arrays["rewards"].shape[0]) for _, _, arrays, _ in rows)
 
-    steps = sum(run_tasks(episodes_task, tasks, (family, factory), workers=workers,
+    steps = sum(run_tasks(episodes_task, tasks, (family, factory, extras), workers=workers,
                           progress=progress, desc=f"generate {desc['policy_id']} on {scenario}",
                           unit="ep", weight=len,
                           describe=lambda t: f"episodes {[i for i, _ in t]} (seeds "
@@ -152,6 +183,6 @@ def generate_native(
                           address=address, on_result=write))
     wall = time.perf_counter() - t0
     n = load_dataset(out, warn=False).num_episodes
-    return GenerationReport(out, n, len(todo), steps, wall)
+    return GenerationReport(out, n, len(todo), steps, wall, len(cleaned))
 
 

@@ -8,9 +8,20 @@ registered ids ``uav_attitude_env/CoopAttitude-v0`` …) would produce it:
 * ``actions`` ``(T, 3·N)``; ``rewards`` ``(T,)``: the team reward (sum over agents);
 * ``terminations``/``truncations`` ``(T,)``;
 * ``infos`` (``T+1`` rows, row 0 is the reset): per-agent fields with an agent axis:
-  ``agent_rewards (T+1, N)``, ``attitude_error_deg (T+1, N)``, ``torque``,
-  ``lumped_disturbance`` and the expert internals ``internals_<name>`` ``(T+1, N, 3)``.
-  Step-only fields are zero in row 0.
+  ``agent_rewards (T+1, N)`` and, for a dataset generated with extras,
+  ``attitude_error_deg (T+1, N)``, ``torque``, ``lumped_disturbance`` and the expert
+  internals ``internals_<name>`` ``(T+1, N, 3)``. Step-only fields are zero in row 0.
+
+The team is one Gymnasium agent whose observation is the concatenation of the followers'
+observations and whose action is the concatenation of their actions, in agent order
+(follower ``i`` owns columns ``21·i … 21·i+20`` of the observation and ``3·i … 3·i+2`` of
+the action), so ``obs.reshape(T+1, N, 21)[:, i]`` is follower ``i``'s own observation, as a
+decentralised learner would see it. The team reward is the sum of the agents' rewards,
+each of which is kept in ``infos["agent_rewards"]``.
+
+Minari writes its HDF5 file uncompressed; the finished file is rewritten once with the
+same filters as the native format (:data:`MINARI_COMPRESSION`: byte-shuffle + gzip,
+Fletcher-32), which Minari and h5py read transparently.
 
 The buffers are built with :class:`minari.data_collector.EpisodeBuffer` and
 :func:`minari.create_dataset_from_buffers`, which (unlike ``DataCollector``) need no jax.
@@ -34,7 +45,12 @@ import numpy as np
 
 from uav_attitude_env.data.native import NativeDataset, load_dataset
 
-__all__ = ["gym_env_spec", "export_minari", "minari_datasets_path", "default_dataset_id"]
+__all__ = ["gym_env_spec", "export_minari", "minari_datasets_path", "default_dataset_id",
+           "MINARI_COMPRESSION", "compress_hdf5"]
+
+#: filters of every array in the exported ``main_data.hdf5`` (h5py keywords)
+MINARI_COMPRESSION = {"compression": "gzip", "compression_opts": 4, "shuffle": True,
+                      "fletcher32": True}
 
 
 @contextmanager
@@ -108,12 +124,10 @@ def export_minari(native: str | Path | NativeDataset, datasets_path: str | Path,
     for k, ep in enumerate(ds):
         obs = ep["observations"]
         T, n = ep["rewards"].shape
-        infos = {
-            "agent_rewards": _pad(ep["rewards"]),
-            "attitude_error_deg": ep["attitude_error_deg"],
-            "torque": _pad(ep["torque"]),
-            "lumped_disturbance": _pad(ep["lumped_disturbance"]),
-        }
+        infos = {"agent_rewards": _pad(ep["rewards"])}
+        if "torque" in ep.arrays:
+            infos.update(attitude_error_deg=ep["attitude_error_deg"], torque=_pad(ep["torque"]),
+                         lumped_disturbance=_pad(ep["lumped_disturbance"]))
         for name, v in ep.internals.items():
             infos[f"internals_{name}"] = _pad(v)
         buffers.append(EpisodeBuffer(
@@ -136,6 +150,9 @@ def export_minari(native: str | Path | NativeDataset, datasets_path: str | Path,
     tmp_root = Path(tempfile.mkdtemp(prefix=".minari-export-", dir=root))
     try:
         _create(minari, did, buffers, spec, pol, meta, tmp_root)
+        data_dir = tmp_root.joinpath(*did.split("/"), "data")
+        compress_hdf5(data_dir / "main_data.hdf5")
+        _update_size(data_dir)
         final.parent.mkdir(parents=True, exist_ok=True)
         if final.exists():
             shutil.rmtree(final)
@@ -159,3 +176,44 @@ def _create(minari: Any, did: str, buffers: list, spec: Any, pol: dict, meta: di
                          "uav_attitude_env/data/minari_export.py."),
             data_format="hdf5",
         )
+
+
+def compress_hdf5(path: str | Path, filters: dict[str, Any] | None = None) -> None:
+    """Rewrite an HDF5 file with every array chunked and filtered (``filters``, default
+    :data:`MINARI_COMPRESSION`); groups, attributes and values are kept exactly. Written
+    beside ``path`` and moved into place."""
+    import h5py
+
+    filters = dict(MINARI_COMPRESSION if filters is None else filters)
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+
+    def copy(src: Any, dst: Any) -> None:
+        dst.attrs.update(dict(src.attrs))
+        for k, v in src.items():
+            if isinstance(v, h5py.Group):
+                copy(v, dst.create_group(k, track_order=True))
+            elif v.shape == () or v.dtype.kind in "OSUV" or v.size == 0:
+                src.copy(v, dst, name=k)
+            else:
+                d = dst.create_dataset(k, data=v[()], chunks=True, maxshape=v.maxshape,
+                                       **filters)
+                d.attrs.update(dict(v.attrs))
+
+    try:
+        with h5py.File(path, "r") as src, h5py.File(tmp, "w", track_order=True) as dst:
+            copy(src, dst)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _update_size(data_dir: Path) -> None:
+    """Minari records ``dataset_size`` (MB) in ``metadata.json``: make it the compressed one."""
+    import json
+
+    mp = data_dir / "metadata.json"
+    meta = json.loads(mp.read_text())
+    meta["dataset_size"] = round(sum(p.stat().st_size for p in data_dir.iterdir()) / 1e6, 1)
+    mp.write_text(json.dumps(meta))
