@@ -152,6 +152,13 @@ def check_meta(meta: Any, where: str | Path) -> dict[str, Any]:
         raise ValueError(f"{where}: field 'seeds' must be a list of non-negative integers")
     if len(set(seeds)) < len(seeds):
         raise ValueError(f"{where}: field 'seeds' repeats a seed")
+    if not meta["allow_test_seeds"]:
+        from uav_attitude_env.suites import SUITES
+
+        test = [s for s in seeds if any(su.is_test_seed(s) for su in SUITES.values())]
+        if test:
+            raise ValueError(f"{where}: field 'seeds' holds suite test seeds {test[:3]} "
+                             "(and 'allow_test_seeds' is false)")
     if meta["episodes_requested"] != len(seeds):
         raise ValueError(f"{where}: field 'episodes_requested' is {meta['episodes_requested']} "
                          f"but 'seeds' lists {len(seeds)}")
@@ -557,6 +564,6 @@ def load_dataset(path: str | Path, warn: bool = True, verify: bool = True) -> Na
         elif _TMP_RE.match(p.name):
             partial.append(p)
     ds = NativeDataset(path, meta, files, partial, bad, problems)
-    if warn and not ds.complete:
+    if warn and (not ds.complete or ds.unreadable_files):
         warnings.warn(f"{path}: {ds.summary()}", stacklevel=2)
     return ds
