@@ -22,6 +22,7 @@ Only torch is imported here (lazily), never stable-baselines3.
 from __future__ import annotations
 
 import math
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -30,8 +31,8 @@ import numpy as np
 from uav_attitude_env.io import read_json, write_json
 
 __all__ = ["AGENT_FORMAT", "AGENT_FILE", "WEIGHTS_FILE", "make_mlp_actor", "actor_from_sb3",
-           "save_agent", "read_agent", "AgentFileError", "Predictor", "ActorPredictor",
-           "as_predictor"]
+           "save_agent", "read_agent", "AgentFileError", "MAX_AGENT_PARAMS", "expected_tensors",
+           "Predictor", "ActorPredictor", "as_predictor"]
 
 AGENT_FORMAT = "uav-attitude-agent/1"
 AGENT_FILE = "agent.json"
@@ -148,28 +149,129 @@ def _need(d: dict, key: str, types: type | tuple, where: str) -> Any:
     return v
 
 
+#: most parameters (weights + biases) a saved actor may declare: 2**24 ≈ 16.8 M, 64 MiB of
+#: float32. Checked on ``agent.json`` alone, before ``policy.pt`` is read or anything is
+#: allocated (the project's largest recipe actor has ~0.1 M).
+MAX_AGENT_PARAMS = 2**24
+#: most bytes of ``agent.json`` (the description and the training config for the record)
+MAX_AGENT_JSON_BYTES = 1 << 20
+#: bytes ``policy.pt`` may hold beyond its tensors' data (zip directory, the pickled index)
+_WEIGHTS_SLACK = 1 << 20
+
+
+def expected_tensors(sizes: list[int], norm_width: int | None = None
+                     ) -> dict[str, tuple[tuple[int, ...], tuple[Any, ...]]]:
+    """``{name: (shape, allowed dtypes)}`` of the tensors an actor with layer ``sizes``
+    (and, with ``norm_width``, an observation normaliser of that width) must store —
+    computed from the declared sizes alone, without building the network."""
+    torch = _torch()
+    out: dict[str, tuple[tuple[int, ...], tuple[Any, ...]]] = {}
+    for k in range(len(sizes) - 1):
+        out[f"net.{2 * k}.weight"] = ((sizes[k + 1], sizes[k]), (torch.float32,))
+        out[f"net.{2 * k}.bias"] = ((sizes[k + 1],), (torch.float32,))
+    if norm_width is not None:
+        for k in ("obs_norm.mean", "obs_norm.var"):
+            out[k] = ((norm_width,), (torch.float32, torch.float64))
+    return out
+
+
+def _agent_file(d: Path, name: str, limit: int) -> Path:
+    """``d/name`` as a regular file inside ``d`` (a symlink may point only within the
+    agent directory), at most ``limit`` bytes."""
+    f = d / name
+    if not f.exists() and not f.is_symlink():
+        raise FileNotFoundError(f"agent: {f} not found")
+    try:
+        real, root = f.resolve(strict=True), d.resolve(strict=True)
+    except (OSError, RuntimeError):
+        raise AgentFileError(f"{f}: refused: a broken or looping symlink") from None
+    if real.parent != root and root not in real.parents:
+        raise AgentFileError(f"{f}: refused: a symlink leading out of the agent directory "
+                             f"(to {real})")
+    st = real.stat()
+    if not stat.S_ISREG(st.st_mode):
+        raise AgentFileError(f"{f}: refused: not a regular file")
+    if st.st_size > limit:
+        raise AgentFileError(f"{f}: refused: {st.st_size} bytes, more than the {limit} the "
+                             f"description allows")
+    return real
+
+
+def _check_weights_archive(wf: Path, data_bytes: int) -> None:
+    """Refuse a ``policy.pt`` whose zip entries (the tensor headers' storage) hold more than
+    the declared tensors need, or are compressed (a small file that inflates), before
+    ``torch.load`` reads any of it."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(wf) as z:
+            infos = z.infolist()
+    except (zipfile.BadZipFile, OSError, ValueError) as e:
+        raise AgentFileError(f"{wf}: refused: not a torch.save zip archive ({e})") from None
+    total = sum(i.file_size for i in infos)
+    if any(i.compress_type != zipfile.ZIP_STORED for i in infos):
+        raise AgentFileError(f"{wf}: refused: compressed entries (torch.save stores them "
+                             "uncompressed)")
+    if len(infos) > 4096 or total > data_bytes + _WEIGHTS_SLACK:
+        raise AgentFileError(f"{wf}: refused: {len(infos)} entries of {total} bytes, more "
+                             f"than the declared tensors need ({data_bytes} bytes)")
+
+
+def _check_description(meta: dict, where: str) -> None:
+    """The mode-specific fields of ``agent.json`` (residual, gains, expert)."""
+    mode = meta["mode"]
+    if mode in ("residual", "gains"):
+        if not isinstance(meta.get("expert", "fntsmc"), str):
+            raise AgentFileError(f"{where}: field 'expert' must be a policy name")
+        if not isinstance(meta.get("expert_kwargs") or {}, dict):
+            raise AgentFileError(f"{where}: field 'expert_kwargs' must be an object")
+    if mode == "residual":
+        s = _need(meta, "residual_scale", (int, float), where)
+        if not (math.isfinite(s) and s > 0):
+            raise AgentFileError(f"{where}: field 'residual_scale' must be finite and > 0")
+        g = meta.get("residual_gate")
+        if g is not None and (isinstance(g, bool) or not isinstance(g, (int, float))
+                              or not (math.isfinite(g) and g > 0)):
+            raise AgentFileError(f"{where}: field 'residual_gate' must be null or finite > 0")
+    if mode == "gains":
+        b = meta.get("gain_bounds")
+        if b is not None and not (isinstance(b, dict) and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                for v in b.values())):
+            raise AgentFileError(f"{where}: field 'gain_bounds' must be an object of finite "
+                                 "numbers")
+
+
 def read_agent(path: str | Path) -> tuple[dict[str, Any], Any, dict[str, Any] | None]:
     """Read an exported agent safely: ``(description, actor module, obs_norm)``.
 
     ``obs_norm`` is ``{"mean", "var", "clip", "epsilon"}`` (numpy arrays) or None.
 
+    Order of checks (docs/agents.md, "Trust model"): ``agent.json`` (≤ 1 MiB) is validated
+    field by field; the tensor shapes are computed from its sizes and their parameter count
+    is capped at :data:`MAX_AGENT_PARAMS`; ``policy.pt`` must be no larger than those
+    tensors need, an uncompressed zip, loaded with ``weights_only=True``; its names, shapes
+    and dtypes (float32 weights, float32/64 normaliser) must match exactly and every value
+    be finite. Only then is the network built. Neither file may be a symlink leading out
+    of the agent directory.
+
     Raises:
         FileNotFoundError: no ``agent.json``/``policy.pt`` in ``path``.
-        AgentFileError: a malformed field, a weights file that holds anything but tensors
-            (``torch.load(weights_only=True)`` refuses pickled objects), or weights whose
-            shapes do not match the description — each naming the file and the field.
+        AgentFileError: a malformed, oversized or unsafe file or field, naming the file
+            and the field.
     """
     torch = _torch()
     d = Path(path)
-    jf, wf = d / AGENT_FILE, d / WEIGHTS_FILE
-    for f in (jf, wf):
-        if not f.is_file():
-            raise FileNotFoundError(f"agent: {f} not found")
+    jf = _agent_file(d, AGENT_FILE, MAX_AGENT_JSON_BYTES)
+    if not (d / WEIGHTS_FILE).exists() and not (d / WEIGHTS_FILE).is_symlink():
+        raise FileNotFoundError(f"agent: {d / WEIGHTS_FILE} not found")
     try:
         meta = read_json(jf)
-    except ValueError as e:
-        raise AgentFileError(str(e)) from None
-    where = str(jf)
+    except (ValueError, RecursionError) as e:  # bad JSON, bad UTF-8, absurd nesting
+        msg = str(e)
+        raise AgentFileError(msg if msg.startswith(str(jf)) else
+                             f"{jf}: not valid JSON ({type(e).__name__})") from None
+    where = str(d / AGENT_FILE)
     if not isinstance(meta, dict) or meta.get("format") != AGENT_FORMAT:
         got = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
         raise AgentFileError(f"{where}: format {got!r}, expected {AGENT_FORMAT!r}")
@@ -194,6 +296,9 @@ def read_agent(path: str | Path) -> tuple[dict[str, Any], Any, dict[str, Any] | 
     if act not in _ACTIVATIONS or outp not in _OUTPUTS:
         raise AgentFileError(f"{where}: field 'actor.activation'/'actor.output' must be in "
                              f"{list(_ACTIVATIONS)} / {list(_OUTPUTS)}")
+    if sizes[0] % fs:
+        raise AgentFileError(f"{where}: actor input {sizes[0]} is not a multiple of "
+                             f"frame_stack {fs}")
     norm = meta.get("obs_norm")
     if norm is not None:
         if not isinstance(norm, dict):
@@ -202,45 +307,49 @@ def read_agent(path: str | Path) -> tuple[dict[str, Any], Any, dict[str, Any] | 
             v = _need(norm, k, (int, float), f"{where} obs_norm")
             if not (math.isfinite(v) and v > 0):
                 raise AgentFileError(f"{where}: field 'obs_norm.{k}' must be finite and > 0")
+    _check_description(meta, where)
+    width = sizes[0] // fs
+    expect = expected_tensors(sizes, width if norm is not None else None)
+    params = sum(math.prod(shape) for shape, _ in expect.values())
+    if params > MAX_AGENT_PARAMS:
+        raise AgentFileError(f"{where}: field 'actor.sizes' {sizes} declares {params:,} "
+                             f"parameters, more than the {MAX_AGENT_PARAMS:,} allowed")
+    data_bytes = sum(math.prod(s) * 8 for s, _ in expect.values())  # float64 at most
+    wf = _agent_file(d, WEIGHTS_FILE, data_bytes + _WEIGHTS_SLACK)
+    _check_weights_archive(wf, data_bytes)
     try:
-        tensors = torch.load(wf, map_location="cpu", weights_only=True)
+        tensors = torch.load(wf, map_location="cpu", weights_only=True, mmap=True)
     except Exception as e:  # noqa: BLE001 - any failure is a refusal naming the file
         raise AgentFileError(f"{wf}: refused: not a plain tensor file "
                              f"(torch.load(weights_only=True): {type(e).__name__}: "
-                             f"{str(e).splitlines()[0][:200]})") from None
+                             f"{(str(e).splitlines() or [''])[0][:200]})") from None
     if not isinstance(tensors, dict) or not all(
             isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in tensors.items()):
         raise AgentFileError(f"{wf}: expected a dict of named tensors")
-    module = make_mlp_actor(sizes, act, outp)
-    expect = {k: tuple(v.shape) for k, v in module.state_dict().items()}
-    extra = {"obs_norm.mean", "obs_norm.var"} if norm is not None else set()
-    got = set(tensors)
-    if got != set(expect) | extra:
-        raise AgentFileError(f"{wf}: tensors {sorted(got)} do not match the description "
-                             f"(expected {sorted(set(expect) | extra)})")
-    for k, shape in expect.items():
-        if tuple(tensors[k].shape) != shape:
-            raise AgentFileError(f"{wf}: tensor {k!r} has shape {tuple(tensors[k].shape)}, "
+    if set(tensors) != set(expect):
+        raise AgentFileError(f"{wf}: tensors {sorted(tensors)[:20]} do not match the "
+                             f"description (expected {sorted(expect)})")
+    for k, (shape, dtypes) in expect.items():
+        t = tensors[k]
+        if t.layout != torch.strided or t.dtype not in dtypes:
+            raise AgentFileError(f"{wf}: tensor {k!r} is {t.dtype} ({t.layout}), expected "
+                                 f"dense {' or '.join(str(x) for x in dtypes)}")
+        if tuple(t.shape) != shape:
+            raise AgentFileError(f"{wf}: tensor {k!r} has shape {tuple(t.shape)}, "
                                  f"expected {shape}")
-        if not torch.isfinite(tensors[k]).all():
+        if not torch.isfinite(t).all():
             raise AgentFileError(f"{wf}: tensor {k!r} contains NaN or inf")
-    module.load_state_dict({k: tensors[k].to(torch.float32) for k in expect})
-    module.eval()
     obs_norm = None
     if norm is not None:
-        width = sizes[0] // fs
-        mean = tensors["obs_norm.mean"].double().numpy()
-        var = tensors["obs_norm.var"].double().numpy()
-        if mean.shape != (width,) or var.shape != (width,):
-            raise AgentFileError(f"{wf}: obs_norm tensors must have shape ({width},), got "
-                                 f"{mean.shape} and {var.shape}")
-        if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(var)) and np.all(var >= 0)):
-            raise AgentFileError(f"{wf}: obs_norm mean/var must be finite, var >= 0")
+        mean = tensors["obs_norm.mean"].double().numpy().copy()
+        var = tensors["obs_norm.var"].double().numpy().copy()
+        if not np.all(var >= 0):
+            raise AgentFileError(f"{wf}: tensor 'obs_norm.var' must be >= 0")
         obs_norm = {"mean": mean, "var": var, "clip": float(norm["clip"]),
                     "epsilon": float(norm["epsilon"])}
-    if sizes[0] % fs:
-        raise AgentFileError(f"{where}: actor input {sizes[0]} is not a multiple of "
-                             f"frame_stack {fs}")
+    module = make_mlp_actor(sizes, act, outp)
+    module.load_state_dict({k: tensors[k] for k in expect if k.startswith("net.")})
+    module.eval()
     return meta, module, obs_norm
 
 

@@ -215,7 +215,12 @@ def load_policy(path: str | Path, trust_pickle: bool = False) -> Policy:
         p = p.parent
     if p.is_dir() and (p / AGENT_FILE).exists():
         meta, actor, norm = read_agent(p)
-        return policy_from_description(meta, ActorPredictor(actor, norm, meta["frame_stack"]))
+        try:
+            return policy_from_description(meta, ActorPredictor(actor, norm, meta["frame_stack"]))
+        except AgentFileError:
+            raise
+        except (ValueError, TypeError, KeyError) as e:  # e.g. expert_kwargs the expert refuses
+            raise AgentFileError(f"{p / AGENT_FILE}: {type(e).__name__}: {e}") from None
     zip_path = p / "model.zip" if p.is_dir() else p
     if zip_path.suffix == ".zip" and zip_path.is_file():
         if not trust_pickle:
