@@ -38,6 +38,7 @@ from uav_attitude_env.agents.config import write_config
 from uav_attitude_env.agents.envs import make_vec_env_for, scenario_of
 from uav_attitude_env.agents.policies import ActorPolicy, check_model_spaces, load_sb3_model
 from uav_attitude_env.agents.residual import make_expert, sync_applied_torque
+from uav_attitude_env.agents.runfiles import save_model
 from uav_attitude_env.agents.sb3 import export_model, new_model
 
 from uav_attitude_env.io import write_json
@@ -218,8 +219,7 @@ def train_bc(cfg: Any, ckpt: Path | None = None, progress: bool = True) -> Any:
         if bar is not None:
             bar.update(1)
         if k % cfg.checkpoint_freq == 0:
-            ckdir.mkdir(parents=True, exist_ok=True)
-            model.save(str(ckdir / f"model_{k}_steps.zip"))
+            save_model(model, ckdir / f"model_{k}_steps.zip", cfg.out)
 
     t0 = time.time()
     phases = 1 + cfg.dagger_rounds
@@ -234,7 +234,7 @@ def train_bc(cfg: Any, ckpt: Path | None = None, progress: bool = True) -> Any:
     if bar is not None:
         bar.close()
     model.num_timesteps = max(int(model.num_timesteps), start)
-    model.save(str(Path(cfg.out) / "model.zip"))
+    save_model(model, Path(cfg.out) / "model.zip", cfg.out)
     export_model(model, venv, cfg, cfg.out, {"num_timesteps": int(model.num_timesteps)})
     write_config(cfg, status="done", started_from=str(ckpt) if ckpt else None,
                   start_timesteps=start, num_timesteps=int(model.num_timesteps),

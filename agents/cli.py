@@ -85,7 +85,8 @@ def _cli(args: argparse.Namespace) -> int:
     from uav_attitude_env.agents.train import train
 
     model = train(cfg, resume=args.resume, progress=not args.no_progress,
-                  overwrite=args.overwrite, address=args.address)
+                  overwrite=args.overwrite, address=args.address,
+                  trust_pickle=args.trust_pickle)
     print(f"trained {cfg.algo}/{cfg.mode} ({cfg.framework}) for {int(model.num_timesteps)} steps -> {cfg.out} "
           f"(agent.json + policy.pt; evaluate with 'uav-attitude evaluate {cfg.out}')")
     return 0
@@ -147,7 +148,11 @@ def register(sub: Any) -> None:
     p.add_argument("--policy-id", default=None)
     p.add_argument("--resume", nargs="?", const="latest", default=None,
                    help="continue from OUT's latest checkpoint, or from the given one")
+    p.add_argument("--trust-pickle", action="store_true",
+                   help="--resume from a checkpoint this run did not write (unpickles it: "
+                        "runs code from the file; your own files only)")
     p.add_argument("--overwrite", action="store_true",
-                   help="replace an earlier run in OUT (default: refuse)")
+                   help="replace an earlier run in OUT, deleting only that run's own files "
+                        "(default: refuse)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=guard(PROG, _cli))

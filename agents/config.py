@@ -58,6 +58,56 @@ ALGO_KWARGS: dict[str, set[str]] = {
 
 RECIPES_FILE = Path(__file__).with_name("recipes.toml")
 
+#: what each ``algo_kwargs`` value may be: ``(kind, lo, hi)``; kind "int", "real" (finite),
+#: "bool", "real?" (a real or null), "real|auto" (a real or SB3's "auto"/"auto_<x>");
+#: ranges are inclusive. Checked in TrainConfig before any env or model is built.
+_ALGO_KWARG_RULES: dict[str, tuple[str, float, float]] = {
+    "n_steps": ("int", 1, 10**7), "batch_size": ("int", 1, 10**7), "n_epochs": ("int", 1, 1000),
+    "gamma": ("real", 0.0, 1.0), "learning_rate": ("real", 1e-12, 10.0),
+    "gae_lambda": ("real", 0.0, 1.0), "clip_range": ("real", 1e-6, 100.0),
+    "clip_range_vf": ("real?", 1e-6, 100.0), "ent_coef": ("real|auto", 0.0, 1e3),
+    "vf_coef": ("real", 0.0, 1e3), "max_grad_norm": ("real", 1e-9, 1e6),
+    "target_kl": ("real?", 1e-9, 1e3), "normalize_advantage": ("bool", 0, 1),
+    "use_sde": ("bool", 0, 1), "sde_sample_freq": ("int", -1, 10**7),
+    "learning_starts": ("int", 0, 10**9), "buffer_size": ("int", 1, 10**8),
+    "train_freq": ("int", 1, 10**6), "gradient_steps": ("int", -1, 10**6),
+    "tau": ("real", 0.0, 1.0), "target_entropy": ("real|auto", -1e6, 1e6),
+    "target_update_interval": ("int", 1, 10**6), "policy_delay": ("int", 1, 10**6),
+    "target_policy_noise": ("real", 0.0, 1e3), "target_noise_clip": ("real", 0.0, 1e3),
+    "action_noise_std": ("real", 0.0, 1e3),
+}
+
+
+def check_algo_kwargs(kw: dict[str, Any], algo: str) -> None:
+    """Raise ``ValueError`` naming the first ``algo_kwargs`` key that is unknown for
+    ``algo`` or whose value has the wrong type or range (:data:`_ALGO_KWARG_RULES`)."""
+    unknown = sorted(set(kw) - ALGO_KWARGS[algo])
+    if unknown:
+        raise ValueError(f"algo_kwargs: unknown key(s) {unknown} for {algo}; valid "
+                         f"are {sorted(ALGO_KWARGS[algo])}")
+    for key, v in kw.items():
+        kind, lo, hi = _ALGO_KWARG_RULES[key]
+        name = f"algo_kwargs.{key}"
+        if kind == "bool":
+            if not isinstance(v, bool):
+                raise ValueError(f"{name}: must be true or false, got {v!r}")
+        elif kind == "int":
+            _int(v, name, int(lo), int(hi))
+        elif v is None and kind == "real?":
+            continue
+        elif isinstance(v, str) and kind == "real|auto":
+            if not (v == "auto" or (v.startswith("auto_") and _is_real(v[5:]))):
+                raise ValueError(f"{name}: must be a number or 'auto', got {v!r}")
+        else:
+            _real(v, name, lo, hi)
+
+
+def _is_real(text: str) -> bool:
+    try:
+        return math.isfinite(float(text))
+    except ValueError:
+        return False
+
 
 def _int(v: Any, name: str, lo: int, hi: int = 10**12) -> int:
     if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
@@ -205,10 +255,7 @@ class TrainConfig:
             raise ValueError(f"net_arch: must be 1-8 layer sizes in [1, 4096], got {self.net_arch!r}")
         if self.log_std_init is not None:
             _real(self.log_std_init, "log_std_init", -20.0, 5.0)
-        unknown = sorted(set(self.algo_kwargs) - ALGO_KWARGS[self.algo])
-        if unknown:
-            raise ValueError(f"algo_kwargs: unknown key(s) {unknown} for {self.algo}; valid "
-                             f"are {sorted(ALGO_KWARGS[self.algo])}")
+        check_algo_kwargs(self.algo_kwargs, self.algo)
         if self.gain_bounds is not None and not isinstance(self.gain_bounds, dict):
             raise ValueError(f"gain_bounds: must be a JSON object, got {self.gain_bounds!r}")
         if self.policy_id is None:

@@ -44,13 +44,15 @@ def algo_kwargs_of(cfg: TrainConfig, venv: Any) -> tuple[dict[str, Any], dict[st
 
 
 class _Linear:
-    """Learning rate ``lr0 · progress_remaining`` (SB3 calls it with 1 → 0)."""
+    """Learning rate ``lr0 · clip(progress_remaining, 0, 1)``. SB3 calls it with 1 → 0,
+    but its last rollout can overshoot the budget (``n_steps · n_envs`` > what is left), so
+    progress goes below 0; unclamped, that update would be a step of gradient ascent."""
 
     def __init__(self, lr0: float) -> None:
         self.lr0 = lr0
 
     def __call__(self, progress_remaining: float) -> float:
-        return self.lr0 * progress_remaining
+        return self.lr0 * min(1.0, max(0.0, float(progress_remaining)))
 
 
 def new_model(cfg: TrainConfig, venv: Any) -> Any:

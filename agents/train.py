@@ -46,6 +46,7 @@ from uav_attitude_env.agents.envs import (
     vecnormalize_stats,
 )
 from uav_attitude_env.agents.policies import check_model_spaces, load_sb3_model
+from uav_attitude_env.agents.runfiles import check_resume, remove_run, save_model
 from uav_attitude_env.agents.sb3 import export_model, new_model
 
 from uav_attitude_env.io import read_json, write_json
@@ -96,19 +97,15 @@ def _check_resume_config(cfg: TrainConfig) -> None:
 
 
 def prepare_out(cfg: TrainConfig, overwrite: bool) -> None:
-    """Refuse to train into a directory that holds a run, unless ``overwrite`` (then clear
-    the earlier run's files)."""
+    """Refuse to train into a directory that holds a run, unless ``overwrite`` (then delete
+    the earlier run's own files, :func:`~uav_attitude_env.agents.runfiles.remove_run`)."""
     out = Path(cfg.out)
     if not (out / "config.json").exists():
         return
     if not overwrite:
         raise FileExistsError(f"{out} already holds a training run (config.json); use "
                               "resume to continue it, overwrite to replace it, or another out")
-    for name in ("checkpoints", "logs", "best"):
-        shutil.rmtree(out / name, ignore_errors=True)
-    for name in ("model.zip", "config.json", "bc_summary.json", "agent.json", "policy.pt",
-                 "vecnormalize.json", "selection.csv"):
-        (out / name).unlink(missing_ok=True)
+    remove_run(out)
 
 
 # ======================================================================================
@@ -193,8 +190,7 @@ def _callbacks(cfg: TrainConfig, progress: bool, venv: Any):
         def _on_step(self) -> bool:
             if self.num_timesteps >= self._next:
                 d = out / "checkpoints"
-                d.mkdir(parents=True, exist_ok=True)
-                self.model.save(str(d / f"model_{self.num_timesteps}_steps.zip"))
+                save_model(self.model, d / f"model_{self.num_timesteps}_steps.zip", out)
                 vn = vecnormalize_of(venv)
                 if vn is not None:
                     write_json(d / f"vecnormalize_{self.num_timesteps}_steps.json",
@@ -279,7 +275,7 @@ def _callbacks(cfg: TrainConfig, progress: bool, venv: Any):
 
 
 def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: bool = True,
-          overwrite: bool = False, address: str | None = None):
+          overwrite: bool = False, address: str | None = None, trust_pickle: bool = False):
     """Train (or resume) an agent; returns the SB3 model (an
     :class:`~uav_attitude_env.agents.rllib.RllibRun` for ``framework="rllib"``). See the
     module docstring.
@@ -287,10 +283,13 @@ def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: b
     Args:
         cfg: the run's configuration.
         resume: None/False (new run), True/``"latest"`` (latest checkpoint in
-            ``cfg.out``), or a checkpoint path (a file this run wrote: it is unpickled).
+            ``cfg.out``), or a checkpoint path. It is unpickled, so it must be one this
+            run wrote (its SHA-256 recorded in ``OUT/checkpoints.json``), unless
+            ``trust_pickle``.
         progress: show a tqdm progress bar.
         overwrite: a new run may replace an earlier run in ``cfg.out``.
         address: Ray cluster for ``framework="rllib"`` (None: a private local instance).
+        trust_pickle: resume from any checkpoint file (runs code from it: your own only).
 
     Raises:
         FileExistsError: a new run into a directory that holds one, without ``overwrite``.
@@ -314,6 +313,7 @@ def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: b
     torch.set_num_threads(1)
     ckpt = _resolve_resume(cfg, resume)
     if ckpt is not None:
+        check_resume(cfg.out, ckpt, trust_pickle)
         _check_resume_config(cfg)
     else:
         prepare_out(cfg, overwrite)
@@ -356,7 +356,7 @@ def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: b
                         reset_num_timesteps=ckpt is None, log_interval=1, tb_log_name="tb")
         wall = time.time() - t0
         out = Path(cfg.out)
-        model.save(str(out / "model.zip"))
+        save_model(model, out / "model.zip", out)
         vn = vecnormalize_of(venv)
         if vn is not None:
             write_json(out / "vecnormalize.json", vecnormalize_stats(vn))
