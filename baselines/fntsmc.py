@@ -38,13 +38,12 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 from uav_attitude_env.baselines.common import (
-    OBSERVERS,
     REFERENCE_INERTIA,
     NominalBatch,
     ObserverPolicy,
     check_gain,
-    fntsmc_rows,
 )
+from uav_attitude_env.baselines.kernels import OBSERVERS, fntsmc_rows
 
 from uav_attitude_env.scenario import NominalModel
 
@@ -170,7 +169,7 @@ class FNTSMC(ObserverPolicy):
         self.faithful = bool(faithful)
         if policy_id is not None:
             self.policy_id = policy_id
-        self._okind = OBSERVERS[self.observer]
+        self.observer_kind = OBSERVERS[self.observer]
         self._smode = _SWITCHING["sgn" if self.faithful else "sat"]
         self._lawk = LAWS[self.law]
 
@@ -203,7 +202,7 @@ class FNTSMC(ObserverPolicy):
                     "followers receive under leader_access='pinned'; use 'fntsmc-do'")
         super().reset_batch(noms, seeds)
 
-    def _setup(self, nb: NominalBatch) -> None:
+    def configure(self, nb: NominalBatch) -> NDArray[np.float64]:
         if self.law == "J":
             M = nb.A / nb.db[:, :, None]
             rho = max(float(np.max(np.abs(np.linalg.eigvals(m)))) for m in M)
@@ -215,10 +214,11 @@ class FNTSMC(ObserverPolicy):
         self._phi0 = np.array([e["phi"] for e in eff])
         self._kin, self._reach, self._phi = self._kin0, self._reach0, self._phi0
         n2 = self.observer != "O1"
-        self._og = np.array([[e["n1"], e["n2"] if n2 else 0.0, e["n3"] if n2 else 0.0,
-                              self.gains.nm, e["l1"], e["l2"], e["l3"]] for e in eff])
+        og = np.array([[e["n1"], e["n2"] if n2 else 0.0, e["n3"] if n2 else 0.0,
+                        self.gains.nm, e["l1"], e["l2"], e["l3"]] for e in eff])
         self._S = np.zeros((nb.B, nb.N, 3))
         self._Sig = np.zeros((nb.B, nb.N, 3))
+        return og
 
     def set_gain_multipliers(self, multipliers: dict[str, Any] | None) -> None:
         """Scale the gains used from the next :meth:`act_batch` on (gain scheduling).
@@ -233,14 +233,14 @@ class FNTSMC(ObserverPolicy):
         The effective surface and reaching-law gains are linear in each of these gains
         (similarity law of the module docstring), so scaling the base arrays is exact.
         """
-        if self._nb is None:
+        if self.batch is None:
             raise RuntimeError("set_gain_multipliers() before reset_batch()")
         mult = dict(multipliers or {})
         bad = sorted(set(mult) - set(self.SCHEDULABLE_GAINS))
         if bad:
             raise ValueError(f"set_gain_multipliers: gain(s) {bad} cannot be scheduled; "
                              f"schedulable are {list(self.SCHEDULABLE_GAINS)}")
-        B = self._nb.B
+        B = self.batch.B
         f = {}
         for k, v in mult.items():
             a = np.broadcast_to(np.asarray(v, dtype=np.float64), (B,))
@@ -260,13 +260,14 @@ class FNTSMC(ObserverPolicy):
 
     def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
         """Torques ``(B, N, 3)`` N·m (body frame, unclipped) for observations ``(B, N, 21)``."""
-        nb, o = self._checked_obs(obs)
+        nb, o = self.checked_obs(obs)
+        st = self.state
         fntsmc_rows(o, nb.Js, nb.nptr, nb.nidx, nb.nw, nb.db, nb.Minv, nb.lim, nb.dt,
-                     self._kin, self._reach, self._phi, self._og, self._lawk, self._okind,
-                     self._smode, self._init, self._p1, self._p2, self._v, self._U, self._S,
-                     self._Sig, self._DMH)
-        return self._U.copy()
+                     self._kin, self._reach, self._phi, st.gains, self._lawk, st.kind,
+                     self._smode, st.init, st.p1, st.p2, st.v, st.U, self._S,
+                     self._Sig, st.DMH)
+        return st.U.copy()
 
     def internals_batch(self) -> dict[str, NDArray[np.float64]]:
         """Last step's S, Σ = J*s* (N·m·s) and ΔM̂ (N·m), each ``(B, N, 3)``."""
-        return {"s": self._S.copy(), "sigma": self._Sig.copy(), "dM_hat": self._DMH.copy()}
+        return {"s": self._S.copy(), "sigma": self._Sig.copy(), "dM_hat": self.state.DMH.copy()}

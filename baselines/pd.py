@@ -13,14 +13,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from uav_attitude_env.baselines.common import (
-    OBSERVERS,
     REFERENCE_INERTIA,
     NominalBatch,
     ObserverPolicy,
     check_gain,
-    pd_rows,
 )
 from uav_attitude_env.baselines.fntsmc import FNTSMCGains
+from uav_attitude_env.baselines.kernels import OBSERVERS, pd_rows
 
 from uav_attitude_env.scenario import NominalModel
 
@@ -57,29 +56,31 @@ class QuaternionPD(ObserverPolicy):
         self.reference_inertia = reference_inertia
         if policy_id is not None:
             self.policy_id = policy_id
-        self._okind = OBSERVERS[self.observer]
+        self.observer_kind = OBSERVERS[self.observer]
 
     def config(self) -> dict[str, Any]:
         return {"policy": self.policy_id, "kp": self.kp, "kd": self.kd,
                 "observer": self.observer, "time_scale": self.time_scale,
                 "observer_gains": self.observer_gains.to_dict() if self.observer else None}
 
-    def _setup(self, nb: NominalBatch) -> None:
+    def configure(self, nb: NominalBatch) -> NDArray[np.float64]:
         lam = self.time_scale
         eff = [self.observer_gains.effective(float(c), lam) for c in nb.scale]
         self._kp = np.array([self.kp * c * lam**2 for c in nb.scale])
         self._kd = np.array([self.kd * c * lam for c in nb.scale])
         n2 = self.observer != "O1"
-        self._og = np.array([[e["n1"], e["n2"] if n2 else 0.0, e["n3"] if n2 else 0.0,
-                              self.observer_gains.nm, e["l1"], e["l2"], e["l3"]] for e in eff])
+        og = np.array([[e["n1"], e["n2"] if n2 else 0.0, e["n3"] if n2 else 0.0,
+                        self.observer_gains.nm, e["l1"], e["l2"], e["l3"]] for e in eff])
+        return og
 
     def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
         """Torques ``(B, N, 3)`` N·m for observations ``(B, N, 21)``."""
-        nb, o = self._checked_obs(obs)
-        pd_rows(o, nb.Js, nb.lim, nb.dt, self._kp, self._kd, self._og, self._okind,
-                 self._init, self._p1, self._p2, self._U, self._DMH)
-        return self._U.copy()
+        nb, o = self.checked_obs(obs)
+        st = self.state
+        pd_rows(o, nb.Js, nb.lim, nb.dt, self._kp, self._kd, st.gains, st.kind,
+                 st.init, st.p1, st.p2, st.U, st.DMH)
+        return st.U.copy()
 
     def internals_batch(self) -> dict[str, NDArray[np.float64]]:
         """``{"dM_hat": (B, N, 3)}`` N·m when an observer is used, else ``{}``."""
-        return {"dM_hat": self._DMH.copy()} if self.observer else {}
+        return {"dM_hat": self.state.DMH.copy()} if self.observer else {}

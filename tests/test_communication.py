@@ -278,3 +278,51 @@ def test_scenario_round_trip_with_communication():
     back = type(s).from_dict(s.to_dict())
     assert back.communication == s.communication
     assert back.actuator == s.actuator and back.sensor_delay == s.sensor_delay
+
+
+def test_gymnasium_sb3_and_torchrl_checks_with_messages():
+    """The centralised Gymnasium form, SB3's checker and TorchRL's spec check accept the
+    env with a communication stage and messages (the action is 3 + M per agent)."""
+    import warnings
+
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    import uav_attitude_env as U
+
+    env = gym.make("uav_attitude_env/CoopAttitude-v0", scenario="realistic").unwrapped
+    assert env.action_space.shape == (4 * 13,)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env)
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    sb3_check(gym.make("uav_attitude_env/CoopAttitude-v0", scenario="pinned").unwrapped)
+    pytest.importorskip("torchrl", reason="install the [marl] extra")
+    from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+    from torchrl.envs.utils import check_env_specs
+
+    tenv = PettingZooWrapper(U.parallel_env("realistic", max_cycles=30), use_mask=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env_specs(tenv)
+        td = tenv.rollout(40, break_when_any_done=False)
+    assert td["next", "follower", "info", "link_age"].shape[-1] == 5
+
+
+def test_fntsmc_do_runs_every_form_of_limited_information():
+    """The distributed expert holds the team within the success band under pinned access
+    with delay and loss; the centralised laws are refused there."""
+    from uav_attitude_env.metrics import episode_metrics
+    from uav_attitude_env.registry import make_policy
+    from uav_attitude_env.rollout import rollout_batched
+
+    trajs = rollout_batched("pinned", make_policy("fntsmc-do"), [0, 1], horizon=12.0,
+                            communication={"leader_access": "pinned", "message_dim": 10,
+                                           "delay": 0.05, "loss": 0.2})
+    assert all(episode_metrics(t)["success"] == 1.0 for t in trajs)
+    for name in ("fntsmc", "fntsmc-j", "rfc-b"):
+        with pytest.raises(ValueError, match="centralised"):
+            rollout_batched("pinned", make_policy(name), [0], max_steps=2)
+    with pytest.raises(ValueError, match="pinned"):
+        rollout_batched("pinned", make_policy("fntsmc-d"), [0], max_steps=2)

@@ -31,8 +31,8 @@ import uav_attitude_env as U  # noqa: E402
 from uav_attitude_env import coop_attitude_v0  # noqa: E402
 from uav_attitude_env import dynamics as dyn  # noqa: E402
 from uav_attitude_env import quaternion as quat  # noqa: E402
+from uav_attitude_env.catalogue import PAPER_INERTIA  # noqa: E402
 from uav_attitude_env.scenario import (  # noqa: E402
-    PAPER_INERTIA,
     SensorNoise,
     list_scenarios,
     make_scenario,

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from uav_attitude_env import graph
+from uav_attitude_env.catalogue import PAPER_INERTIA
 from uav_attitude_env.dynamics import leader_rates
 from uav_attitude_env.scenario import (
-    PAPER_INERTIA,
     NominalModel,
     Scenario,
     list_scenarios,

@@ -42,7 +42,6 @@ passes ``options={"options": 1}``).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -54,14 +53,25 @@ from numpy.typing import NDArray
 from uav_attitude_env import dynamics as _dyn
 from uav_attitude_env import quaternion as quat
 from uav_attitude_env import simulator as sim
+from uav_attitude_env.inputs import (
+    ACTION_MODES,
+    MAX_NUM_ENVS,
+    RESET_OPTIONS,
+    SeedArg,
+    actions_rows,
+    agent_names,
+    batch_seeds,
+    check_actions,
+    first_nonfinite,
+    reset_options,
+    where,
+)
 from uav_attitude_env.scenario import NominalModel, Scenario, make_scenario
 from uav_attitude_env.task import (
     DEFAULT_TASK,
     Task,
     TaskContext,
-    actions_rows,
     features,
-    first_nonfinite,
     outputs_rows,
     reward_info,
 )
@@ -69,71 +79,6 @@ from uav_attitude_env.transmission import LinkStage
 
 __all__ = ["BatchStep", "BatchedCoopAttitude", "batch_seeds", "ACTION_MODES", "RESET_OPTIONS",
            "MAX_NUM_ENVS", "agent_names"]
-
-SeedArg = int | Sequence[int | None] | None
-
-ACTION_MODES = ("normalized", "torque")
-#: keys ``reset(options=...)`` understands
-RESET_OPTIONS = ("attitude", "angular_velocity")
-#: largest batch (memory of B·N rows of per-step arrays)
-MAX_NUM_ENVS = 1_000_000
-
-
-def agent_names(n: int) -> list[str]:
-    """``["follower_0", …, "follower_{n-1}"]``: string ids at the API, integers inside."""
-    return [f"follower_{i}" for i in range(n)]
-
-
-def batch_seeds(seed: SeedArg, num_envs: int) -> list[int | None]:
-    """Per-environment seeds: ``int s`` → ``[s, s+1, …]``; a sequence is used as is.
-
-    Raises:
-        ValueError: a seed that is not an integer in ``[0, 2**63)``, or a sequence of the
-            wrong length.
-    """
-    if seed is None:
-        return [None] * num_envs
-    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-        seeds: list[int | None] = [int(seed) + b for b in range(num_envs)]
-    elif isinstance(seed, (str, bytes)) or not isinstance(seed, Sequence | np.ndarray):
-        raise TypeError(f"seed: expected None, an int or a sequence of ints, got "
-                        f"{type(seed).__name__}")
-    else:
-        seeds = list(seed)
-        if len(seeds) != num_envs:
-            raise ValueError(f"seed: got {len(seeds)} seeds for {num_envs} environments")
-    out: list[int | None] = []
-    for s in seeds:
-        if s is None:
-            out.append(None)
-            continue
-        if isinstance(s, bool) or not isinstance(s, (int, np.integer)):
-            raise TypeError(f"seed: expected an int, got {s!r}")
-        if not 0 <= int(s) < 2**63:
-            raise ValueError(f"seed: must lie in [0, 2**63), got {s}")
-        out.append(int(s))
-    return out
-
-
-def _check_array(x: Any, shape: tuple[int, ...], name: str) -> NDArray[np.float64]:
-    try:
-        a = np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"{name}: not a numeric array ({e})") from None
-    if a.shape != shape:
-        raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name}: contains NaN or inf")
-    return a
-
-
-def _numeric(x: Any) -> bool:
-    try:
-        np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError):
-        return False
-    return True
-
 
 @njit(cache=True, error_model="numpy")
 def _obs32_rows(obs, hi, obs32):
@@ -366,48 +311,15 @@ class BatchedCoopAttitude:
         return sim.leader_rates(self.params, self._state.t)
 
     # ------------------------------------------------------------------ reset
-    def _reset_options(self, options: Any, idx: NDArray) -> tuple[Any, Any]:
-        """Validated initial-state overrides ``(Q (B,N,4) | None, W (B,N,3) | None)``."""
-        if options is None:
-            return None, None
-        if not isinstance(options, dict):
-            raise TypeError(f"reset options: expected a dict or None, got "
-                            f"{type(options).__name__}")
-        unknown = sorted(set(map(str, options)) - set(RESET_OPTIONS))
-        if unknown:
-            gymnasium.logger.warn(f"reset options: ignoring unknown key(s) {unknown}; valid "
-                                  f"are {sorted(RESET_OPTIONS)}")
-        Qo = Wo = None
-        if options.get("attitude") is not None:
-            Qo = self._option_array(options["attitude"], 4, "options['attitude']")
-            with np.errstate(over="ignore", invalid="ignore"):
-                norms = np.linalg.norm(Qo[idx], axis=-1)
-            bad = np.argwhere(np.abs(norms - 1.0) > 1e-6)
-            if bad.size:
-                e, i = idx[bad[0, 0]], bad[0, 1]
-                raise ValueError(f"options['attitude']: {self._where(e, i)}: not a unit "
-                                 f"quaternion (norm {norms[bad[0, 0], i]})")
-        if options.get("angular_velocity") is not None:
-            Wo = self._option_array(options["angular_velocity"], 3,
-                                    "options['angular_velocity']")
-        return Qo, Wo
-
-    def _option_array(self, x: Any, k: int, name: str) -> NDArray[np.float64]:
-        """A per-follower reset option as ``(B, N, k)``; for B = 1 ``(N, k)`` is expected."""
-        B, N = self.num_envs, self.num_followers
-        if B == 1:
-            a = np.asarray(x) if _numeric(x) else x
-            if getattr(a, "shape", None) == (1, N, k):
-                a = a[0]
-            return _check_array(a, (N, k), name)[None]
-        return _check_array(x, (B, N, k), name)
-
     def _where(self, e: int, i: int | None = None) -> str:
         """``env e, agent 'follower_i'`` (just the agent when B = 1)."""
-        ag = "" if i is None else f"agent {self.possible_agents[i]!r}"
-        if self.num_envs == 1 and ag:
-            return ag
-        return f"env {e}" + (f", {ag}" if ag else "")
+        return where(e, i, self.num_envs, self.possible_agents)
+
+    def check_actions(self, actions: Any, finite: bool = True) -> NDArray[np.float64]:
+        """Validate a batch action and return it as ``(B, N, A)`` float64, ``A = 3 + M``
+        (:func:`uav_attitude_env.inputs.check_actions`)."""
+        return check_actions(actions, self.num_envs, self.num_followers, self._act_dim,
+                             self.possible_agents, finite)
 
     def reset(self, seed: SeedArg = None, options: dict | None = None,
               mask: NDArray | None = None) -> tuple[NDArray[np.float32], dict[str, Any]]:
@@ -435,7 +347,7 @@ class BatchedCoopAttitude:
             idx = np.flatnonzero(m)
         if self._state is None and len(idx) < B:
             raise RuntimeError("reset(mask=...) before a full reset()")
-        Qo, Wo = self._reset_options(options, idx)
+        Qo, Wo = reset_options(options, idx, B, self.num_followers, self.possible_agents)
         for b in idx:
             if seeds[b] is not None or self._rngs[b] is None:
                 self._rngs[b] = np.random.default_rng(seeds[b])
@@ -588,110 +500,6 @@ class BatchedCoopAttitude:
         return out
 
     # ------------------------------------------------------------------ actions
-    def check_actions(self, actions: Any, finite: bool = True) -> NDArray[np.float64]:
-        """Validate a batch action and return it as ``(B, N, A)`` float64, ``A = 3 + M``
-        (torque, then the message of ``M = message_dim`` floats).
-
-        Accepts an array ``(B, N, A)``, or a length-B sequence of per-env ``(N, A)`` arrays
-        or per-env dicts ``{agent: (A,)}``. Raises ``ValueError`` naming the environment
-        index and the agent of the first bad entry (wrong shape, missing, unknown, NaN/inf;
-        ``finite=False`` leaves the NaN/inf check to the caller).
-        """
-        B, N, Ad = self.num_envs, self.num_followers, self._act_dim
-        a = None
-        if isinstance(actions, np.ndarray):
-            if actions.shape == (B, N, Ad) and actions.dtype.kind in "fiu":
-                a = actions.astype(np.float64, copy=False)
-        elif isinstance(actions, (list, tuple)) and actions and isinstance(actions[0], dict):
-            ags = self.possible_agents
-            try:  # per-env dicts: exactly the agents, each a (3,) number array
-                if len(actions) == B and all(len(r) == N for r in actions):
-                    if B == 1:
-                        a = np.array([actions[0][g] for g in ags], dtype=np.float64)[None]
-                    else:
-                        a = np.array([[r[g] for g in ags] for r in actions], dtype=np.float64)
-            except (KeyError, TypeError, ValueError, AttributeError):
-                a = None
-        else:
-            try:
-                a = np.asarray(actions, dtype=np.float64)
-            except (TypeError, ValueError):
-                a = None
-        if a is None or a.shape != (B, N, Ad):  # slow path: name the first bad entry
-            a = self._diagnose(actions)
-        if finite:
-            k = first_nonfinite(a)
-            if k >= 0:
-                e, i = divmod(k // Ad, N)
-                raise ValueError(f"actions: {self._where(e, i)}: contains NaN or inf: {a[e, i]}")
-        return a
-
-    def _diagnose(self, actions: Any) -> NDArray[np.float64]:
-        """Slow path of :meth:`check_actions`: name the offending env and agent, or return
-        the per-env sequence assembled as ``(B, N, A)`` if every entry is valid."""
-        B, N, Ad = self.num_envs, self.num_followers, self._act_dim
-        agents = self.possible_agents
-        if isinstance(actions, np.ndarray) and actions.ndim >= 1:
-            rows = list(actions)
-        elif isinstance(actions, (list, tuple)):
-            rows = list(actions)
-        else:
-            raise ValueError(f"actions: expected an array of shape {(B, N, Ad)} or a sequence "
-                             f"of {B} per-env actions, got {type(actions).__name__}")
-        out = np.empty((B, N, Ad))
-        for e in range(max(B, len(rows))):
-            if e >= len(rows):
-                raise ValueError(f"actions: env {e}: missing (got {len(rows)} envs, expected {B})")
-            if e >= B:
-                raise ValueError(f"actions: env {e}: unexpected (the batch has {B} envs)")
-            r = rows[e]
-            if isinstance(r, dict):
-                for ag in r:
-                    if ag not in agents:
-                        raise ValueError(f"actions: {self._where(e)}: unknown agent {ag!r}; "
-                                         f"agents are {agents}")
-                per = [r.get(ag) for ag in agents]
-            elif isinstance(r, (list, tuple)):  # per-agent rows, possibly ragged
-                if len(r) > N:
-                    raise ValueError(f"actions: {self._where(e)}: action for unknown agent "
-                                     f"index {N} (got {len(r)} agents, expected {N})")
-                per = list(r) + [None] * (N - len(r))
-            else:
-                try:
-                    arr = np.asarray(r, dtype=np.float64)
-                except (TypeError, ValueError) as err:
-                    raise ValueError(f"actions: {self._where(e)}: not a numeric array "
-                                     f"({err})") from None
-                if arr.ndim != 2 or arr.shape[0] > N:
-                    if arr.ndim == 2 and arr.shape[0] > N:
-                        raise ValueError(f"actions: {self._where(e)}: action for unknown "
-                                         f"agent index {N} (got {arr.shape[0]} agents, "
-                                         f"expected {N})")
-                    if arr.ndim == 1 and arr.size % Ad == 0 and arr.size // Ad > N:
-                        raise ValueError(f"actions: {self._where(e)}: action for unknown "
-                                         f"agent index {N}")
-                    i = 0 if arr.ndim != 1 else min(arr.size // Ad, N - 1)
-                    shape = arr.shape if arr.ndim != 1 else (arr.size - Ad * i,)
-                    raise ValueError(f"actions: {self._where(e, i)}: expected shape ({Ad},), "
-                                     f"got {shape} (batch shape {arr.shape}, expected "
-                                     f"{(N, Ad)})")
-                per = list(arr) + [None] * (N - arr.shape[0])
-            for i, v in enumerate(per):
-                if v is None:
-                    raise ValueError(f"actions: {self._where(e, i)}: missing action")
-                try:
-                    v = np.asarray(v, dtype=np.float64)
-                except (TypeError, ValueError) as err:
-                    raise ValueError(f"actions: {self._where(e, i)}: not a numeric array "
-                                     f"({err})") from None
-                if v.shape != (Ad,):
-                    raise ValueError(f"actions: {self._where(e, i)}: expected shape ({Ad},), "
-                                     f"got {v.shape}")
-                if not np.all(np.isfinite(v)):
-                    raise ValueError(f"actions: {self._where(e, i)}: contains NaN or inf: {v}")
-                out[e, i] = v
-        return out
-
     # ------------------------------------------------------------------ step
     def step(self, actions: Any, mask: NDArray | None = None) -> BatchStep:
         """Advance the environments by one control step (see :class:`BatchStep`).

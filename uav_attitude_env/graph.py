@@ -27,6 +27,10 @@ __all__ = [
     "star",
     "random_spanning_digraph",
     "jacobi_spectral_radius",
+    "GRAPH_FAMILIES",
+    "TRAIN_GRAPH_FAMILIES",
+    "TEST_GRAPH_FAMILIES",
+    "family_graph",
 ]
 
 
@@ -156,6 +160,81 @@ def jacobi_spectral_radius(adjacency: ArrayLike, pinning: ArrayLike) -> float:
     A = np.asarray(adjacency, dtype=np.float64)
     db = A.sum(axis=1) + np.asarray(pinning, dtype=np.float64)
     return float(np.max(np.abs(np.linalg.eigvals(A / db[:, None]))))
+
+
+# --------------------------------------------------------------------------------------
+# Graph families for graph generalisation (docs/evaluation.md, suite v2)
+# --------------------------------------------------------------------------------------
+
+
+def _tree(rng: np.random.Generator, n: int) -> NDArray[np.float64]:
+    """Random directed tree rooted at follower 0: follower i > 0 receives from a uniformly
+    drawn j < i."""
+    A = np.zeros((n, n))
+    for i in range(1, n):
+        A[i, rng.integers(0, i)] = 1.0
+    return A
+
+
+def _family(name: str, n: int, rng: np.random.Generator
+            ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    b = np.zeros(n)
+    b[0] = 1.0
+    if name == "chain":
+        return chain(n)
+    if name == "star":
+        return star(n)
+    if name == "tree":
+        return _tree(rng, n), b
+    if name == "random":
+        return random_spanning_digraph(rng, n, 0.3, 0.0)
+    if name == "cycle":  # the directed ring with half-weight edges
+        A, b = ring(n)
+        return 0.5 * A, b
+    if name == "weighted-tree":
+        A = _tree(rng, n)
+        return A * rng.uniform(0.2, 2.0, (n, n)), b
+    if name == "dense":  # a chain plus in-edges up to in-degree 3 from random followers
+        A, b = chain(n)
+        for i in range(n):
+            others = [j for j in range(n) if j != i and A[i, j] == 0]
+            want = min(3, n - 1) - int((A[i] > 0).sum())
+            if want > 0:
+                A[i, rng.choice(others, size=want, replace=False)] = 1.0
+        return A, b
+    raise ValueError(f"graph family {name!r} unknown; families are {sorted(GRAPH_FAMILIES)}")
+
+
+#: Families used for training (unit weights, in-degree ≤ 1 except ``random``).
+TRAIN_GRAPH_FAMILIES = ("chain", "star", "tree", "random")
+#: Held-out families (graph generalisation is scored on these only): a directed cycle
+#: with 0.5 weights, trees with weights in [0.2, 2], and in-degree-3 graphs.
+TEST_GRAPH_FAMILIES = ("cycle", "weighted-tree", "dense")
+GRAPH_FAMILIES = TRAIN_GRAPH_FAMILIES + TEST_GRAPH_FAMILIES
+
+
+def family_graph(name: str, n: int, seed: int = 0
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The graph of family ``name`` with ``n`` followers, drawn with ``seed`` (the
+    deterministic families ignore it). Follower 0 is pinned; every graph has a spanning
+    tree from the leader.
+
+    ==================  ==============================================================
+    ``chain``           leader → 0 → 1 → … → n−1, unit weights
+    ``star``            0 pinned, every other follower receives from 0
+    ``tree``            i > 0 receives from a uniformly drawn j < i
+    ``random``          :func:`random_spanning_digraph` (edge probability 0.3), its root pinned
+    ``cycle``           directed ring 0 → 1 → … → n−1 → 0, weights 0.5 (held out)
+    ``weighted-tree``   ``tree`` with weights U(0.2, 2) (held out)
+    ``dense``           ``chain`` plus random in-edges up to in-degree 3 (held out)
+    ==================  ==============================================================
+    """
+    _check_n(n)
+    A, b = _family(str(name), int(n), np.random.default_rng(int(seed)))
+    bad = unreachable_followers(A, b)
+    if bad:  # pragma: no cover - every family contains a spanning tree by construction
+        raise AssertionError(f"family_graph({name!r}): followers {bad} unreachable")
+    return A, b
 
 
 def _check_n(n: int) -> None:

@@ -39,10 +39,12 @@ __all__ = [
     "Suite",
     "SUITES",
     "SUITE_V1",
+    "SUITE_V2",
     "get_suite",
     "training_context",
     "in_training_context",
     "check_split_allowed",
+    "check_graph_allowed",
     "TestSeedAccessError",
     "TRAINING_ENV_VAR",
 ]
@@ -93,6 +95,19 @@ def check_split_allowed(split: str, what: str = "evaluation") -> None:
             f"{TRAINING_ENV_VAR}=1). Training and model selection must use split='train'; "
             "test seeds are for the final evaluation only."
         )
+
+
+def check_graph_allowed(family: str, what: str = "scenario") -> None:
+    """Raise :class:`TestSeedAccessError` if a held-out graph family
+    (:data:`uav_attitude_env.graph.TEST_GRAPH_FAMILIES`) is built inside
+    :func:`training_context`: graph generalisation is scored on graphs no training saw."""
+    from uav_attitude_env.graph import TEST_GRAPH_FAMILIES
+
+    if family in TEST_GRAPH_FAMILIES and in_training_context():
+        raise TestSeedAccessError(
+            f"{what}: graph family {family!r} is held out for testing and was requested from "
+            f"training code (inside training_context(), {TRAINING_ENV_VAR}=1); train on "
+            "the families of uav_attitude_env.graph.TRAIN_GRAPH_FAMILIES")
 
 
 def _canonical(obj: Any) -> str:
@@ -303,8 +318,76 @@ SUITE_V1 = Suite(
                 "robustness-sweep points",
 )
 
+# ======================================================================================
+# Suite v2: limited information and graph generalisation
+# ======================================================================================
+
+V2_TRAIN_SEEDS = tuple(range(0, 100))
+V2_TEST_SEEDS = tuple(range(200_000, 200_020))
+
+#: the held-out graphs of v2 (family, N, graph seed); docs/evaluation.md
+V2_TEST_GRAPHS = (("cycle", 6, 0), ("weighted-tree", 10, 1), ("dense", 12, 2),
+                  ("cycle", 16, 3))
+
+
+def _v2_entries() -> list[SuiteEntry]:
+    e: list[SuiteEntry] = []
+
+    def add(name, scenario, overrides, *, core=True, sweep=None, description="",
+            expert="fntsmc-do"):
+        e.append(SuiteEntry(name, scenario, overrides, V2_TRAIN_SEEDS, V2_TEST_SEEDS,
+                            core, sweep, description, expert))
+
+    # one effect each, at paper scale, then all of them (docs/communication.md §6)
+    for name, what in (
+            ("pinned", "only follower 0 hears the leader; the others through the graph"),
+            ("comm-delay", "time-varying leader, 50 ms on every link"),
+            ("comm-loss", "time-varying leader, 20 % bursty packet loss"),
+            ("switching", "pinned, links alternating chain / star every 5 s"),
+            ("motor-lag", "first-order actuators, τ = 0.05 s"),
+            ("sensor-delay", "own state 20 ms old"),
+            ("realistic", "pinned, 30 ms links, 10 % bursty loss, τ = 0.05 s, 10 ms sensors, "
+                          "sensor noise")):
+        add(name, name, {"horizon": _H}, description=what)
+    add("realistic-quadrotor", "realistic-quadrotor", {},
+        description="Crazyflie scale: pinned, 10 ms links, 10 % loss, τ = 0.06 s, 4 ms sensors",
+        expert="fntsmc-do-quadrotor")
+    # graph generalisation on held-out families (broadcast leader, perfect links)
+    for fam, n, gs in V2_TEST_GRAPHS:
+        add(f"graph-{fam}-n{n}", "graph",
+            {"horizon": _H, "family": fam, "num_followers": n, "graph_seed": gs},
+            description=f"held-out graph family {fam!r}, N = {n} (graph seed {gs})",
+            expert="fntsmc")
+    # robustness curves (not in the score), pinned access so the links matter
+    pin = {"leader_access": "pinned", "message_dim": 10}
+    for d in (0.02, 0.1, 0.2):
+        add(f"sweep-delay-{round(1000 * d)}ms", "pinned",
+            {"horizon": _H, "communication": {**pin, "delay": d}}, core=False,
+            sweep=("delay", d), description=f"pinned, {round(1000 * d)} ms on every link")
+    for p in (0.1, 0.3, 0.5):
+        add(f"sweep-loss-{round(100 * p)}", "pinned",
+            {"horizon": _H, "communication": {**pin, "loss": p}}, core=False,
+            sweep=("loss", p), description=f"pinned, {round(100 * p)} % Bernoulli loss")
+    for tau in (0.02, 0.1, 0.2):
+        add(f"sweep-motor-{round(1000 * tau)}ms", "motor-lag",
+            {"horizon": _H, "actuator": {"time_constant": tau}}, core=False,
+            sweep=("time_constant", tau), description=f"motor time constant {tau:g} s")
+    for n in (2, 8, 16):
+        add(f"sweep-n{n}", "pinned", {"horizon": _H, "num_followers": n}, core=False,
+            sweep=("num_followers", float(n)), description=f"pinned on the ring, N = {n}")
+    return e
+
+
+SUITE_V2 = Suite(
+    "v2",
+    tuple(_v2_entries()),
+    description="uav-attitude-env evaluation suite v2: limited information (pinned leader, "
+                "link delay and loss, switching, motor lag, sensor delay, realistic at two "
+                "scales) and held-out graph families, plus delay/loss/motor/N sweeps",
+)
+
 #: Registered suites by name.
-SUITES: dict[str, Suite] = {"v1": SUITE_V1}
+SUITES: dict[str, Suite] = {"v1": SUITE_V1, "v2": SUITE_V2}
 
 
 def get_suite(suite: str | Suite) -> Suite:

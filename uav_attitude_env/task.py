@@ -454,50 +454,6 @@ def features(Q, W, Qd, wd, wdd, A, b, task: Task = DEFAULT_TASK):
 
 
 @njit(cache=True, error_model="numpy")
-def first_nonfinite(x):
-    """Flat index of the first NaN/inf entry of ``x``, or -1."""
-    flat = x.reshape(-1)
-    for k in range(flat.shape[0]):
-        if not np.isfinite(flat[k]):
-            return k
-    return -1
-
-
-@njit(cache=True, error_model="numpy")
-def scale_clip_rows(raw, lim, normalized, torque, saturated):
-    """torque = clip(raw·lim or raw, ±lim) per row; saturated[m]: an axis was clipped.
-
-    ``raw``/``torque`` ``(M, 3)``, ``lim`` ``(M, 3)`` N·m (the env's per-axis limit).
-    """
-    for m in range(raw.shape[0]):
-        sat = False
-        for a in range(3):
-            lo = lim[m, a]
-            v = raw[m, a] * lo if normalized else raw[m, a]
-            if v > lo:
-                sat = sat or v > lo * (1 + 1e-9)
-                v = lo
-            elif v < -lo:
-                sat = sat or v < -lo * (1 + 1e-9)
-                v = -lo
-            torque[m, a] = v
-        saturated[m] = sat
-
-
-@njit(cache=True, error_model="numpy")
-def actions_rows(raw, lim, normalized, torque, saturated):
-    """Check and scale actions in one pass: returns the flat index of the first NaN/inf
-    entry of ``raw (M, 3)`` (nothing written then), else -1 after scaling and clipping
-    (``torque = clip(raw·lim or raw, ±lim)``, ``saturated[m]``: an axis was clipped)."""
-    flat = raw.reshape(-1)
-    for k in range(flat.shape[0]):
-        if not np.isfinite(flat[k]):
-            return k
-    scale_clip_rows(raw, lim, normalized, torque, saturated)
-    return -1
-
-
-@njit(cache=True, error_model="numpy")
 def outputs_rows(obs, cost, w, torque, lim, Q, W, k, wdiv, dt, max_rate, num_steps, hi,
                   obs32, reward, err_deg, team, terminated, truncated, divergence):
     """Effort column, end flags, rewards, error angle and float32 observations of a step;
