@@ -17,7 +17,8 @@ name                    controller
 ``fntsmc-quadrotor``    ``fntsmc`` with time scale λ = 4 (Crazyflie-scale scenario)
 ``fntsmc-do``           distributed leader observer + law (D), sat, O2: the expert under
                         limited information (delays, loss, pinned access; messages)
-``fntsmc-do-quadrotor`` ``fntsmc-do`` with time scale λ = 4
+``fntsmc-do-quadrotor`` ``fntsmc-do`` at quadrotor scale with 60 ms motors: λ = 2 and
+                        φ = 0.2 (the λ = 4 tuning oscillates with that lag)
 ``rfc-a/-b/-c``         FNTSMC without NDO (docs/spec.md §B.8), sgn
 ``pd``, ``pd-ndo``      quaternion PD floor, without / with the O2 observer
 ``zero``, ``random``    floors (zero torque, seeded uniform torque)
@@ -79,7 +80,7 @@ BASELINES: dict[str, Callable[..., Policy]] = {
     "fntsmc-do": lambda nominal=None, **kw: DistributedObserverFNTSMC(
         nominal, **{"policy_id": "fntsmc-do", **kw}),
     "fntsmc-do-quadrotor": lambda nominal=None, **kw: DistributedObserverFNTSMC(
-        nominal, **{"policy_id": "fntsmc-do-quadrotor", "time_scale": 4.0, **kw}),
+        nominal, **{"policy_id": "fntsmc-do-quadrotor", "time_scale": 2.0, "phi": 0.2, **kw}),
     "rfc-a": rfc_a,
     "rfc-b": rfc_b,
     "rfc-c": rfc_c,

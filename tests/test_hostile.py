@@ -242,7 +242,7 @@ def test_fuzz_scenario_overrides(overrides, scenario):
     for _ in range(3):
         if not env.agents:
             break
-        _finite_step(env, {a: np.full(3, 0.5, np.float32) for a in env.agents})
+        _finite_step(env, {a: np.full(env.action_space(a).shape, 0.5, np.float32) for a in env.agents})
 
 
 _Q = st.one_of(

@@ -252,8 +252,10 @@ def realistic(num_followers: int = 4, **fields) -> Scenario:
 def realistic_quadrotor(num_followers: int = 4, **fields) -> Scenario:
     """``quadrotor`` with the realistic effects at Crazyflie scale: τ = 0.06 s motors
     (identified Crazyflie-class values are 0.05–0.07 s), 10 ms links with 10 % bursty loss,
-    4 ms sensor latency, pinned leader."""
+    4 ms sensor latency, pinned leader; 10 s (the expert's λ = 2 tuning needs ~2.5 s to
+    settle, see docs/communication.md)."""
     fields.setdefault("name", "realistic-quadrotor")
+    fields.setdefault("horizon", 10.0)
     fields.setdefault("actuator", Actuator(0.06))
     fields.setdefault("sensor_delay", 0.004)
     return quadrotor(num_followers, **_comm(fields, leader_access="pinned", delay=0.01,
