@@ -20,6 +20,8 @@ name                    controller
 ``fntsmc-do-quadrotor`` ``fntsmc-do`` at quadrotor scale with 60 ms motors: λ = 2 and
                         φ = 0.2 (the λ = 4 tuning oscillates with that lag)
 ``rfc-a/-b/-c``         FNTSMC without NDO (docs/spec.md §B.8), sgn
+``rfc-a-do`` …          the same RFC gains (no NDO, sgn) with ``fntsmc-do``'s distributed
+                        leader observer and law (D): the RFCs under limited information
 ``pd``, ``pd-ndo``      quaternion PD floor, without / with the O2 observer
 ``zero``, ``random``    floors (zero torque, seeded uniform torque)
 ======================  =============================================================
@@ -34,7 +36,7 @@ from typing import Any
 from uav_attitude_env.baselines.distributed import DistributedObserverFNTSMC
 from uav_attitude_env.baselines.fntsmc import FNTSMC, FNTSMCGains
 from uav_attitude_env.baselines.pd import QuaternionPD
-from uav_attitude_env.baselines.rfc import rfc_a, rfc_b, rfc_c
+from uav_attitude_env.baselines.rfc import RFC_VARIANTS, rfc_a, rfc_b, rfc_c
 
 from uav_attitude_env.policy import Policy, RandomPolicy, ZeroPolicy
 from uav_attitude_env.scenario import NominalModel
@@ -59,6 +61,14 @@ def _floor(cls: type[Policy], nominal: NominalModel | None = None, **kw: Any) ->
     return cls(nominal)
 
 
+def _rfc_do(variant: str, nominal: NominalModel | None = None,
+            **kw: Any) -> DistributedObserverFNTSMC:
+    """RFC gains (no NDO, sgn) behind ``fntsmc-do``'s distributed leader observer, law (D)."""
+    return DistributedObserverFNTSMC(nominal, **{
+        "policy_id": f"rfc-{variant.lower()}-do", "observer": None, "faithful": True,
+        "beta": RFC_VARIANTS[variant][1], **kw})
+
+
 def _with(factory: Callable[..., Policy], name: str, **defaults: Any) -> Callable[..., Policy]:
     def make(nominal: NominalModel | None = None, **kw: Any) -> Policy:
         return factory(name, nominal, **{**defaults, **kw})
@@ -81,6 +91,7 @@ BASELINES: dict[str, Callable[..., Policy]] = {
         nominal, **{"policy_id": "fntsmc-do", **kw}),
     "fntsmc-do-quadrotor": lambda nominal=None, **kw: DistributedObserverFNTSMC(
         nominal, **{"policy_id": "fntsmc-do-quadrotor", "time_scale": 2.0, "phi": 0.2, **kw}),
+    **{f"rfc-{v.lower()}-do": partial(_rfc_do, v) for v in RFC_VARIANTS},
     "rfc-a": rfc_a,
     "rfc-b": rfc_b,
     "rfc-c": rfc_c,

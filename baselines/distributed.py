@@ -2,7 +2,7 @@
 
 Each follower keeps an estimate ``x̂_i = (q̂_i, ω̂_i, â_i)`` of the leader's attitude,
 rate and acceleration (leader frame) and sends it to its out-neighbours as the first 10
-floats of its message. Every control step (docs/controller.md §6):
+floats of its message. Every control step (docs/controller.md §9):
 
 1. **Predict** its own estimate one step ahead: ``q̂ ← q̂ ⊙ exp(ω̂ Δt)``, ``ω̂ ← ω̂ + â Δt``.
 2. **Delay compensation**: every received estimate (and the leader's own packet) is
@@ -79,7 +79,7 @@ class DistributedObserverFNTSMC(Policy):
 
     def config(self) -> dict[str, Any]:
         return {**self.inner.config(), "policy": self.policy_id,
-                "leader_observer": "consensus, delay-compensated (docs/controller.md §6)"}
+                "leader_observer": "consensus, delay-compensated (docs/controller.md §9)"}
 
     def reset_batch(self, nominals: Sequence[NominalModel],
                     seeds: Sequence[int | None] | None = None) -> None:
