@@ -103,7 +103,9 @@ def test_loss_rate_seeding_and_hold_last():
     the last one received (its message is the step it was made at)."""
     p, T, B = 0.3, 400, 4
     comm = {"loss": p, "message_dim": 1, "message_bound": 1e4}
-    env = BatchedCoopAttitude("paper2022", num_envs=B, communication=comm)
+    # torque mode: the message action is sent as it is (no scaling by message_bound)
+    env = BatchedCoopAttitude("paper2022", num_envs=B, communication=comm,
+                              action_mode="torque")
     env.reset(seed=11)
     A = env.scenarios[0].adjacency
     fresh = total = 0
@@ -132,13 +134,15 @@ def test_loss_rate_seeding_and_hold_last():
     q = 1 - p
     assert abs(fresh / total - q) < 5 * np.sqrt(q * p / total)
     assert held_ok
-    env2 = BatchedCoopAttitude("paper2022", num_envs=B, communication=comm)
+    env2 = BatchedCoopAttitude("paper2022", num_envs=B, communication=comm,
+                               action_mode="torque")
     env2.reset(seed=11)
     for s in range(50):
         a = np.zeros((B, N, 4))
         a[..., 3] = s
         assert np.array_equal(env2.step(a).link_age, ages[s])
-    env3 = BatchedCoopAttitude("paper2022", num_envs=1, communication=comm)
+    env3 = BatchedCoopAttitude("paper2022", num_envs=1, communication=comm,
+                               action_mode="torque")
     env3.reset(seed=12)  # env 1 of the batch: seeded 11 + 1
     for s in range(50):
         a = np.zeros((1, N, 4))
@@ -257,6 +261,20 @@ def test_bad_actuator_and_sensor_delay():
         make_scenario("paper2022", communication={"loss": "x"})
     with pytest.raises(ValueError, match="communication.loss"):
         Communication(loss=[[0.1, 0.2, 0.3]])
+
+
+def test_normalized_messages_are_fractions_of_the_bound():
+    env = BatchedCoopAttitude("paper2022", communication={"message_dim": 1,
+                                                          "message_bound": 5.0})
+    assert env.single_action_space.high.tolist() == [1.0, 1.0, 1.0, 1.0]
+    env.reset(seed=0)
+    a = np.zeros((1, N, 4))
+    a[0, 0, 3] = 0.5
+    a[0, 1, 3] = 3.0  # clipped to the bound
+    r = env.step(a)
+    slot = 21 + 19  # follower 1's only in-neighbour is follower 0 (the paper ring)
+    assert r.obs[0, 1, slot + 9] == np.float32(2.5)
+    assert r.obs[0, 2, slot + 9] == np.float32(5.0)
 
 
 def test_bad_actions_with_messages_name_the_agent():

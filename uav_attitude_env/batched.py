@@ -58,11 +58,11 @@ from uav_attitude_env.inputs import (
     MAX_NUM_ENVS,
     RESET_OPTIONS,
     SeedArg,
+    actions_msg_rows,
     actions_rows,
     agent_names,
     batch_seeds,
     check_actions,
-    first_nonfinite,
     reset_options,
     where,
 )
@@ -75,7 +75,7 @@ from uav_attitude_env.task import (
     outputs_rows,
     reward_info,
 )
-from uav_attitude_env.transmission import LinkStage
+from uav_attitude_env.transmission import LinkStage, pipeline_rows
 
 __all__ = ["BatchStep", "BatchedCoopAttitude", "batch_seeds", "ACTION_MODES", "RESET_OPTIONS",
            "MAX_NUM_ENVS", "agent_names"]
@@ -107,6 +107,19 @@ def _fused_step(s0, U, bias, P, s1, out, lag, O):
     Q, W, _, k, _ = s1
     dt = P[12]
     return outputs_rows(out[2], out[3], w, torque, lim, Q, W, k, wdiv, dt, max_rate,
+                        num_steps, hi, obs32, reward, err, team, term, trunc, div)
+
+
+@njit(cache=True, error_model="numpy")
+def _fused_link_step(s0, U, bias, P, s1, out, lag, stage, msg, age, O):
+    """``transmission.pipeline_rows`` then ``task.outputs_rows``: the step of a batch with a
+    communication stage, one compiled call (the observations are written over the true
+    ones in ``out[2]``); composes them, no new math."""
+    pipeline_rows(s0, U, bias, P, s1, out, lag, stage, msg, out[2], age)
+    w, torque, lim, wdiv, max_rate, num_steps, hi, obs32, reward, err, team, term, trunc, \
+        div = O
+    Q, W, _, k, _ = s1
+    return outputs_rows(out[2], out[3], w, torque, lim, Q, W, k, wdiv, P[12], max_rate,
                         num_steps, hi, obs32, reward, err, team, term, trunc, div)
 
 
@@ -247,9 +260,10 @@ class BatchedCoopAttitude:
         self.single_observation_space = gymnasium.spaces.Box(-self.obs_high, self.obs_high,
                                                              dtype=np.float32)
         lim = family.torque_limit.astype(np.float32)
-        if action_mode == "normalized":
-            lim = np.ones(3, np.float32)
         mb = np.full(self.message_dim, family.communication.message_bound, np.float32)
+        if action_mode == "normalized":  # torques and messages as fractions of their bounds
+            lim = np.ones(3, np.float32)
+            mb = np.ones(self.message_dim, np.float32)
         hi_act = np.concatenate([lim, mb])
         self.single_action_space = gymnasium.spaces.Box(-hi_act, hi_act, (self._act_dim,),
                                                         np.float32)
@@ -532,19 +546,20 @@ class BatchedCoopAttitude:
         raw = self.check_actions(actions, finite=False)
         msg = None
         if self._act_dim > 3:  # torque, then the message (docs/communication.md)
-            bad = first_nonfinite(raw)
-            if bad >= 0:
-                e, i = divmod(bad // self._act_dim, N)
-                raise ValueError(f"actions: {self._where(e, i)}: contains NaN or inf: "
-                                 f"{raw[e, i]}")
-            mb = self.family.communication.message_bound
-            msg = np.clip(raw[..., 3:], -mb, mb)
-            raw = np.ascontiguousarray(raw[..., :3])
-        bad = actions_rows(raw.reshape(B * N, 3), self._lim_rows,
-                            self.action_mode == "normalized", torque.reshape(B * N, 3),
-                            saturated.reshape(B * N))
+            msg = np.empty((B, N, self.message_dim))
+            bad = actions_msg_rows(raw.reshape(B * N, self._act_dim), self._lim_rows,
+                                   self.action_mode == "normalized",
+                                   self.family.communication.message_bound,
+                                   torque.reshape(B * N, 3), msg.reshape(B * N, -1),
+                                   saturated.reshape(B * N))
+            width = self._act_dim
+        else:
+            bad = actions_rows(raw.reshape(B * N, 3), self._lim_rows,
+                               self.action_mode == "normalized", torque.reshape(B * N, 3),
+                               saturated.reshape(B * N))
+            width = 3
         if bad >= 0:
-            e, i = divmod(bad // 3, N)
+            e, i = divmod(bad // width, N)
             raise ValueError(f"actions: {self._where(e, i)}: contains NaN or inf: {raw[e, i]}")
         drawing = self._all if act is None else act
         p = self._params
@@ -564,8 +579,30 @@ class BatchedCoopAttitude:
         term, trunc = flags[0], flags[1]
         applied = torque
         link_age = None
-        if not (self._sensor or self._ext or partial or self._link is not None):
-            state, res = sim.step_buffers(p, self.task)  # the fast path: one compiled call
+        link = self._link
+        # the fast paths, chosen here only: one compiled call per step
+        fused = not (self._sensor or self._ext or partial)
+        if fused and link is not None:
+            lag = sim.NO_LAG
+            if self._tau > 0:  # the applied torque is a state (docs/communication.md §4)
+                applied = self._Ua.reshape(B, N, 3).copy()
+                lag = (self._Ua, self._tau)
+            if len(link.seg_steps):  # costs and links use the graph in force
+                link.graph_in_force(old.k + 1)
+                p.A[:], p.b[:] = link.graph
+            state, res = sim.step_buffers(p, self.task)
+            link_age = np.empty((B, N, N + 1), dtype=np.int64)
+            ndone = _fused_link_step(
+                (old.Q, old.W, old.Qd, old.t, old.k), torque.reshape(B * N, 3),
+                sim.bias_rows(p, noise), p.kernel_args,
+                (state.Q, state.W, state.Qd, state.k, state.t),
+                (res.disturbance, res.lumped, res.obs, res.cost), lag, link.stage,
+                np.zeros((B, N, 0)) if msg is None else msg, link_age,
+                (self._w, applied, self._lim, self._wdiv, self._max_rate, self._num_steps,
+                 self.obs_high, obs32, reward, err, team, term, trunc, div))
+            cost = res.cost
+        elif fused:
+            state, res = sim.step_buffers(p, self.task)
             ndone = _fused_step(
                 (old.Q, old.W, old.Qd, old.t, old.k), torque.reshape(B * N, 3),
                 sim.bias_rows(p, noise), p.kernel_args,
@@ -575,7 +612,6 @@ class BatchedCoopAttitude:
                  self.obs_high, obs32, reward, err, team, term, trunc, div))
             cost = res.cost
         else:
-            link = self._link
             lag = sim.NO_LAG
             if self._tau > 0:  # the applied torque is a state (docs/communication.md §4)
                 applied = self._Ua.reshape(B, N, 3).copy()

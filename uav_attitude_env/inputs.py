@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 __all__ = ["SeedArg", "ACTION_MODES", "RESET_OPTIONS", "MAX_NUM_ENVS", "agent_names",
            "batch_seeds", "check_array", "numeric", "where", "check_actions",
            "diagnose_actions", "reset_options", "option_array", "first_nonfinite",
-           "scale_clip_rows", "actions_rows"]
+           "scale_clip_rows", "actions_rows", "actions_msg_rows"]
 
 SeedArg = int | Sequence[int | None] | None
 
@@ -281,4 +281,23 @@ def actions_rows(raw, lim, normalized, torque, saturated):
         if not np.isfinite(flat[k]):
             return k
     scale_clip_rows(raw, lim, normalized, torque, saturated)
+    return -1
+
+
+@njit(cache=True, error_model="numpy")
+def actions_msg_rows(raw, lim, normalized, bound, torque, msg, saturated):
+    """:func:`actions_rows` for actions with a message: ``raw (M, 3 + K)``; the torque
+    columns are scaled and clipped into ``torque (M, 3)``, the message columns scaled by
+    ``bound`` in normalized mode and clipped to ``±bound`` into ``msg (M, K)``. Returns the
+    flat index of the first NaN/inf, or -1."""
+    flat = raw.reshape(-1)
+    for k in range(flat.shape[0]):
+        if not np.isfinite(flat[k]):
+            return k
+    scale_clip_rows(raw[:, :3], lim, normalized, torque, saturated)
+    sc = bound if normalized else 1.0
+    for m in range(raw.shape[0]):
+        for a in range(msg.shape[1]):
+            v = raw[m, 3 + a] * sc
+            msg[m, a] = bound if v > bound else (-bound if v < -bound else v)
     return -1

@@ -179,14 +179,15 @@ class Policy:
 
 
 def torques_to_actions(torques: NDArray, torque_limit: NDArray,
-                       action_mode: str = "normalized", message_dim: int = 0
-                       ) -> NDArray[np.float32]:
+                       action_mode: str = "normalized", message_dim: int = 0,
+                       message_bound: float = 1.0) -> NDArray[np.float32]:
     """Physical torques ``(..., 3)`` N·m → env actions (``u / torque_limit`` in normalized
     mode), float32. Not clipped here: the env clips and reports saturation.
 
     With ``message_dim = M > 0`` the env action is ``(..., 3 + M)``: a policy output of
-    ``(..., 3 + M)`` keeps its message columns as they are, one of ``(..., 3)`` sends a
-    zero message (docs/communication.md).
+    ``(..., 3 + M)`` has its message columns divided by ``message_bound`` in normalized
+    mode (the env's message action is a fraction of the bound), one of ``(..., 3)`` sends
+    a zero message (docs/communication.md).
     """
     u = np.asarray(torques, dtype=np.float64)
     if message_dim and u.shape[-1] == 3:
@@ -197,6 +198,7 @@ def torques_to_actions(torques: NDArray, torque_limit: NDArray,
         return (u / np.asarray(torque_limit, dtype=np.float64)).astype(np.float32)
     out = u.copy()
     out[..., :3] /= np.asarray(torque_limit, dtype=np.float64)
+    out[..., 3:] /= float(message_bound)
     return out.astype(np.float32)
 
 

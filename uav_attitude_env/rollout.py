@@ -181,7 +181,8 @@ def _loop(env: BatchedCoopAttitude, policy: Policy, seeds: list[int | None], obs
         if "internals" in rec:
             for k, v in policy.internals_batch().items():
                 ints.setdefault(k, []).append(np.array(v, copy=True))
-        act = torques_to_actions(u, lim, mode, env.message_dim)
+        act = torques_to_actions(u, lim, mode, env.message_dim,
+                                 env.family.communication.message_bound)
         r = env.step(act, mask=None if live.all() else live)
         length[live] += 1
         term |= r.terminated & live

@@ -28,6 +28,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from uav_attitude_env import dynamics as _dyn
+from uav_attitude_env import simulator as sim
 from uav_attitude_env.quaternion import qconjmul, qrot
 from uav_attitude_env.task import OBS_DIM, OBS_SLICES, ObsEntry
 
@@ -170,7 +172,7 @@ def _deliver(e, i, link, c, first, buf, lk, key, kk, ring, src, held):
 
 @njit(cache=True, error_model="numpy")
 def transmit_rows(k, active, first, Qm, Wm, msg, Qd, lr, rings, held, buf, lk, key, graph,
-                  pinned):
+                  pinned, slot_src):
     """Transmission stage of step ``k[e]`` for the envs where ``active``.
 
     rings ``= (RF (B,H,N,7+M), RL (B,H,10))`` sent packets; held ``= (HF (B,N,N,7+M),
@@ -178,7 +180,8 @@ def transmit_rows(k, active, first, Qm, Wm, msg, Qd, lr, rings, held, buf, lk, k
     −1 none; GB (B,N,N+1) Gilbert–Elliott state)``; lk ``= (D, P, PGB, PBG, ge)`` per-link
     delays (steps), loss, G→B and B→G probabilities, bursty flag; graph ``= (AF (B,N,N),
     BF (B,N))`` the links in force; ``first[e]``: a reset (every link in force takes the
-    step-0 packet, no loss).
+    step-0 packet, no loss); ``slot_src (B,N,K)`` the in-neighbours of the union graph
+    (links outside it never carry a packet, their ``S`` stays −1 from the reset).
     """
     RF, RL = rings
     HF, HL = held
@@ -211,7 +214,10 @@ def transmit_rows(k, active, first, Qm, Wm, msg, Qd, lr, rings, held, buf, lk, k
                                       0, HL[e, i])
             else:
                 S[e, i, 0] = -1
-            for j in range(N):
+            for s in range(slot_src.shape[2]):
+                j = slot_src[e, i, s]
+                if j < 0:
+                    break
                 if AF[e, i, j] > 0.0:
                     c = max(kk - D[i, 1 + j], 0)
                     S[e, i, 1 + j] = _deliver(e, i, 1 + j, c, first[e], buf, lk, key, kk,
@@ -275,20 +281,31 @@ def observe_rows(k, active, Qm, Wm, held, S, graph, slot_src, obs):
                 o[_O_NATT + a] = 0.0
                 o[_O_NRATE + a] = 0.0
             deg = 0.0
-            for j in range(N):
-                aij = AF[e, i, j]
-                if aij == 0.0:
+            # one pass over the in-neighbours of the union graph (ascending j, the order
+            # of task.features_rows): the aggregated terms and the per-link slots
+            for s in range(K):
+                base = _O_SLOT + s * (9 + M)
+                j = slot_src[e, i, s]
+                aij = AF[e, i, j] if j >= 0 else 0.0
+                if aij != 0.0:
+                    deg += aij
+                if aij == 0.0 or S[e, i, 1 + j] < 0:
+                    for a in range(9 + M):
+                        o[base + a] = 0.0
                     continue
-                deg += aij
-                if S[e, i, 1 + j] < 0:
-                    continue
-                pk = HF[e, i, j]
-                qconjmul(pk[:4], Qm[e, i], qij)
+                qconjmul(HF[e, i, j, :4], Qm[e, i], qij)
                 sgn = 1.0 if qij[3] >= 0.0 else -1.0
-                qrot(qij, pk[4:7], v)
+                qrot(qij, HF[e, i, j, 4:7], v)
+                o[base] = 1.0
+                o[base + 1] = aij
+                o[base + 2] = float(kk - S[e, i, 1 + j])
                 for a in range(3):
                     o[_O_NATT + a] += aij * sgn * qij[a]
                     o[_O_NRATE + a] += aij * (Wm[e, i, a] - v[a])
+                    o[base + 3 + a] = sgn * qij[a]
+                    o[base + 6 + a] = Wm[e, i, a] - v[a]
+                for a in range(M):
+                    o[base + 9 + a] = HF[e, i, j, 7 + a]
             o[_O_PIN] = BF[e, i]
             o[_O_DEG] = deg
             # communication block
@@ -303,25 +320,42 @@ def observe_rows(k, active, Qm, Wm, held, S, graph, slot_src, obs):
             for a in range(3):
                 o[_O_LEAD + 6 + a] = wd[a]
                 o[_O_LEAD + 9 + a] = wdd[a]
-            for s in range(K):
-                base = _O_SLOT + s * (9 + M)
-                j = slot_src[e, i, s]
-                if j < 0 or AF[e, i, j] == 0.0 or S[e, i, 1 + j] < 0:
-                    for a in range(9 + M):
-                        o[base + a] = 0.0
-                    continue
-                pk = HF[e, i, j]
-                qconjmul(pk[:4], Qm[e, i], qij)
-                sgn = 1.0 if qij[3] >= 0.0 else -1.0
-                qrot(qij, pk[4:7], v)
-                o[base] = 1.0
-                o[base + 1] = AF[e, i, j]
-                o[base + 2] = float(kk - S[e, i, 1 + j])
-                for a in range(3):
-                    o[base + 3 + a] = sgn * qij[a]
-                    o[base + 6 + a] = Wm[e, i, a] - v[a]
-                for a in range(M):
-                    o[base + 9 + a] = pk[7 + a]
+
+
+@njit(cache=True, error_model="numpy")
+def link_age_rows(k, S, age):
+    """``age[e, i, l] = k[e] − S[e, i, l]`` where a packet is held, else −1."""
+    for e in range(S.shape[0]):
+        for i in range(S.shape[1]):
+            for m in range(S.shape[2]):
+                age[e, i, m] = k[e] - S[e, i, m] if S[e, i, m] >= 0 else -1
+
+
+@njit(cache=True, error_model="numpy")
+def pipeline_rows(s0, U, bias, P, s1, out, lag, stage, msg, obs, age):
+    """Physics → measurement → transmission → observation of one step, one compiled call
+    (the fast path with a communication stage: no sensor noise, no extension terms).
+
+    ``stage = (hist, ds, rings, held, buf, lk, key, graph, pinned, slot_src, active,
+    first, Qm, Wm, lr)`` are :class:`LinkStage`'s buffers; ``obs (B, N, D)`` receives the
+    observations, ``age (B, N, N+1)`` the link ages. Composes the kernels above and
+    :func:`simulator.step_rows`; no new math.
+    """
+    hist, ds, rings, held, buf, lk, key, graph, pinned, slot_src, active, first, Qm, Wm, \
+        lr = stage
+    sim.step_rows(s0, U, bias, P, s1, out, lag)
+    Q, W, Qd, k, t1 = s1
+    _dyn.sinusoid_rows(P[6], P[7], P[8], P[9], t1, lr, True)
+    if ds > 0:
+        measure_rows(hist, Q, W, k, ds, active, Qm, Wm)
+        transmit_rows(k, active, first, Qm, Wm, msg, Qd, lr, rings, held, buf, lk, key,
+                      graph, pinned, slot_src)
+        observe_rows(k, active, Qm, Wm, held, buf[0], graph, slot_src, obs)
+    else:
+        transmit_rows(k, active, first, Q, W, msg, Qd, lr, rings, held, buf, lk, key,
+                      graph, pinned, slot_src)
+        observe_rows(k, active, Q, W, held, buf[0], graph, slot_src, obs)
+    link_age_rows(k, buf[0], age)
 
 
 # --------------------------------------------------------------------------------------
@@ -377,6 +411,13 @@ class LinkStage:
         self.slot_src = np.full((B, N, max(self.K, 0)), -1, dtype=np.int64)
         self.msg = np.zeros((B, N, self.M))
         self._lk = (self.D, self.P, self.PGB, self.PBG, self.ge)
+        self._all = np.ones(B, dtype=np.bool_)
+        self._none = np.zeros(B, dtype=np.bool_)
+        self._QW = (np.zeros((B, N, 4)), np.zeros((B, N, 3)), np.zeros((B, 6)))
+        #: the arguments of :func:`pipeline_rows` after the physics ones
+        self.stage = (self.hist, self.ds, self.rings, self.held, (self.S, self.GB), self._lk,
+                      self.key, self.graph, self.pinned, self.slot_src, self._all,
+                      self._none, *self._QW)
 
     @property
     def entries(self) -> tuple[ObsEntry, ...]:
@@ -428,7 +469,8 @@ class LinkStage:
         self.graph_in_force(k0, idx)
         self._fill_rings(idx, Qm, Wm, Qd, lr)
         transmit_rows(k0, active, active, Qm, Wm, self.msg, Qd, lr, self.rings, self.held,
-                      (self.S, self.GB), self._lk, self.key, self.graph, self.pinned)
+                      (self.S, self.GB), self._lk, self.key, self.graph, self.pinned,
+                      self.slot_src)
 
     def _fill_rings(self, idx, Q, W, Qd, lr) -> None:
         RF, RL = self.rings
@@ -455,7 +497,7 @@ class LinkStage:
         self.msg[active] = msg[active]
         transmit_rows(k, active, np.zeros(self.B, dtype=np.bool_), Qm, Wm, self.msg, Qd, lr,
                       self.rings, self.held, (self.S, self.GB), self._lk, self.key,
-                      self.graph, self.pinned)
+                      self.graph, self.pinned, self.slot_src)
 
     def observe(self, k: NDArray, active: NDArray, Qm: NDArray, Wm: NDArray,
                 obs: NDArray) -> None:
@@ -466,7 +508,9 @@ class LinkStage:
     def link_age(self, k: NDArray) -> NDArray[np.int64]:
         """``(B, N, N+1)`` steps since the packet in use on each in-link was sent, −1
         where there is no link in force or no packet held."""
-        return np.where(self.S >= 0, np.asarray(k)[:, None, None] - self.S, -1)
+        age = np.empty(self.S.shape, dtype=np.int64)
+        link_age_rows(np.asarray(k, dtype=np.int64), self.S, age)
+        return age
 
     def snapshot(self, rows: NDArray) -> tuple:
         """Copies of the per-env buffers of ``rows`` (to undo a masked-out env's step)."""
