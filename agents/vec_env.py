@@ -3,7 +3,7 @@
 Slot ``s = b·N + i`` is follower ``i`` of environment ``b``; all slots share one policy.
 Observations ``(B·N, 21)`` float32, actions ``(B·N, 3)`` in the env's action mode
 (default: fractions of the per-axis torque limit), rewards ``(B·N,)`` per agent. It is a
-thin shell over :class:`uav_attitude_env.vector.BatchedCoopAttitude`, so one ``step_wait``
+thin shell over :class:`uav_attitude_env.batched.BatchedCoopAttitude`, so one ``step_wait``
 advances all B environments in one array call, and env ``b`` reproduces a single
 :class:`~uav_attitude_env.env.CoopAttitudeParallelEnv` reset with the same seed bit for bit.
 
@@ -54,7 +54,7 @@ class SharedPolicyVecEnv(VecEnv):
         **overrides: scenario field overrides.
 
     Attributes:
-        core: the :class:`~uav_attitude_env.vector.BatchedCoopAttitude` being stepped.
+        core: the :class:`~uav_attitude_env.batched.BatchedCoopAttitude` being stepped.
         num_batch_envs, num_followers: B and N (``num_envs = B·N`` is SB3's slot count).
     """
 

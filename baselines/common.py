@@ -1,5 +1,5 @@
 """The classical controllers' base: nominal models packed for a batch, gain checks and
-:class:`ObserverPolicy` with its explicit :class:`ObserverState`.
+:class:`ClassicalController` with its explicit :class:`ObserverState`.
 
 The compiled kernels (FNTSMC terms, observers, the FNTSMC and PD steps) are in
 :mod:`uav_attitude_env.baselines.kernels`; this module is the policy plumbing around them.
@@ -28,7 +28,7 @@ __all__ = [
     "h_prime",
     "sliding_terms",
     "check_gain",
-    "ObserverPolicy",
+    "ClassicalController",
 ]
 
 #: inertia at which the paper's gains are specified (J* = 20 I kg·m², docs/spec.md §B.9)
@@ -200,7 +200,7 @@ class ObserverState:
         self.v[m] = 0.0
 
 
-class ObserverPolicy(Policy):
+class ClassicalController(Policy):
     """Base of the batch-first classical controllers (FNTSMC, PD): nominal packing, the
     observation check and the disturbance-observer state shared by both.
 

@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 from uav_attitude_env.baselines.common import (
     REFERENCE_INERTIA,
     NominalBatch,
-    ObserverPolicy,
+    ClassicalController,
     check_gain,
 )
 from uav_attitude_env.baselines.kernels import OBSERVERS, fntsmc_rows
@@ -119,7 +119,7 @@ class FNTSMCGains:
 # --------------------------------------------------------------------------------------
 
 
-class FNTSMC(ObserverPolicy):
+class FNTSMC(ClassicalController):
     """FNTSMC + NDO expert (docs/spec.md §B.4-B.7), batch-first.
 
     Args:
@@ -183,7 +183,7 @@ class FNTSMC(ObserverPolicy):
 
     # ------------------------------------------------------------------ batch API
     def reset_batch(self, nominals, seeds=None) -> None:
-        """As :meth:`ObserverPolicy.reset_batch`, after checking that the law can run
+        """As :meth:`ClassicalController.reset_batch`, after checking that the law can run
         on the information the links deliver (docs/controller.md §6)."""
         noms = list(nominals)
         for m in noms:

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from uav_attitude_env.baselines.common import (
     REFERENCE_INERTIA,
     NominalBatch,
-    ObserverPolicy,
+    ClassicalController,
     check_gain,
 )
 from uav_attitude_env.baselines.fntsmc import FNTSMCGains
@@ -26,7 +26,7 @@ from uav_attitude_env.scenario import NominalModel
 __all__ = ["QuaternionPD"]
 
 
-class QuaternionPD(ObserverPolicy):
+class QuaternionPD(ClassicalController):
     """Quaternion PD ``u = −K_p q̃ − K_d ω̃ (− ΔM̂)`` per follower (docs/spec.md §B.8).
 
     Args:

@@ -97,8 +97,8 @@ def _fd_residual(dt: float) -> tuple[float, float]:
     out = np.empty((T1, 6))
     from uav_attitude_env import dynamics as dyn
 
-    dyn.sinusoid_rows(np.repeat(p.lamp, T1, 0), np.repeat(p.lfreq, T1, 0),
-                       np.repeat(p.lphase, T1, 0), np.repeat(p.loffset, T1, 0), traj.t, out, True)
+    dyn.sinusoid_rows(np.repeat(p.leader_amp, T1, 0), np.repeat(p.leader_freq, T1, 0),
+                       np.repeat(p.leader_phase, T1, 0), np.repeat(p.leader_offset, T1, 0), traj.t, out, True)
     n = scen.num_followers
     obs64, _ = features(traj.attitude, traj.angular_velocity, traj.leader_attitude,
                         out[:, :3].copy(), out[:, 3:].copy(), np.repeat(p.A, T1, 0),

@@ -446,7 +446,7 @@ class BatchedCoopAttitude:
     def _context(self, Q, W, Qd, t, idx, torque, obs) -> TaskContext:
         p = self._params
         lr = np.empty((len(idx), 6))
-        _dyn.sinusoid_rows(p.lamp[idx], p.lfreq[idx], p.lphase[idx], p.loffset[idx], t, lr,
+        _dyn.sinusoid_rows(p.leader_amp[idx], p.leader_freq[idx], p.leader_phase[idx], p.leader_offset[idx], t, lr,
                             True)
         return TaskContext(Q, W, Qd, lr[:, :3], lr[:, 3:], p.A[idx], p.b[idx], torque,
                            self._lim[idx], obs)
@@ -461,7 +461,7 @@ class BatchedCoopAttitude:
         if self._link is not None:
             return self._observe_link_rows(idx, out)
         lr = np.empty((len(idx), 6))
-        _dyn.sinusoid_rows(p.lamp[idx], p.lfreq[idx], p.lphase[idx], p.loffset[idx], s.t[idx],
+        _dyn.sinusoid_rows(p.leader_amp[idx], p.leader_freq[idx], p.leader_phase[idx], p.leader_offset[idx], s.t[idx],
                             lr, True)
         Q, W = s.Q[idx], s.W[idx]
         sn = self._sensor_noise(idx)

@@ -8,7 +8,7 @@
   leader, observations), the follower RK4 kernel alone, and the same RK4 in plain numpy.
 
 ``uav-attitude benchmark --batched`` prints agent-steps/s (``B·N`` follower steps per
-second) of :class:`~uav_attitude_env.vector.BatchedCoopAttitude` for B ∈ {1, 64, 1024,
+second) of :class:`~uav_attitude_env.batched.BatchedCoopAttitude` for B ∈ {1, 64, 1024,
 8192}, N = 4, with zero actions and with the FNTSMC+NDO expert in the loop
 (``baselines.fntsmc.FNTSMC.act_batch``), next to a plain vectorised numpy RK4 step of the
 same physics (:func:`numpy_rk4_step`, timed in the same process; physics only, no
@@ -243,7 +243,7 @@ def bench_batched(sizes=(1, 64, 1024, 8192), scenario: str = "paper2022", second
 def bench_rollouts(n: int = 16, scenario: str = "paper2022", steps: int = 500,
                    policy: str = "fntsmc") -> dict[str, float]:
     """Wall time (s) of ``n`` expert episodes of ``steps`` steps: ``run_episode`` one by one
-    vs one :func:`~uav_attitude_env.vector.rollout_batched` call (same results)."""
+    vs one :func:`~uav_attitude_env.rollout.rollout_batched` call (same results)."""
     from uav_attitude_env.registry import make_policy
     from uav_attitude_env.rollout import rollout_batched, run_episode
 

@@ -43,10 +43,10 @@ class EpisodeParams:
     phase: NDArray
     bias: NDArray  # (B·N, 3)
     noise_std: NDArray  # (B,)
-    lamp: NDArray  # (B, 3, Kl) leader rate sinusoids
-    lfreq: NDArray
-    lphase: NDArray
-    loffset: NDArray  # (B, 3)
+    leader_amp: NDArray  # (B, 3, Kl) leader rate sinusoids
+    leader_freq: NDArray
+    leader_phase: NDArray
+    leader_offset: NDArray  # (B, 3)
     A: NDArray  # (B, N, N)
     b: NDArray  # (B, N)
     control_dt: float
@@ -54,13 +54,14 @@ class EpisodeParams:
 
     @property
     def kernel_args(self) -> tuple:  # noqa: D401
-        """``(J, Jinv, Js, amp, freq, phase, lamp, lfreq, lphase, loffset, A, b, dt, nsub)``
+        """``(J, Jinv, Js, amp, freq, phase, leader_amp, leader_freq, leader_phase,
+        leader_offset, A, b, dt, nsub)``
         in the order :func:`step_rows` takes them (the arrays are updated in place by
         :func:`replace_episodes`, so the tuple stays valid for this object)."""
         args = self.__dict__.get("_args")
         if args is None:
-            args = (self.J, self.Jinv, self.Js, self.amp, self.freq, self.phase, self.lamp,
-                    self.lfreq, self.lphase, self.loffset, self.A, self.b, self.control_dt,
+            args = (self.J, self.Jinv, self.Js, self.amp, self.freq, self.phase, self.leader_amp,
+                    self.leader_freq, self.leader_phase, self.leader_offset, self.A, self.b, self.control_dt,
                     self.substeps)
             object.__setattr__(self, "_args", args)
         return args
@@ -128,10 +129,10 @@ def episode_params(scenarios: list[Scenario]) -> EpisodeParams:
         phase=c(np.concatenate([_pad_last(d[2], K) for d in dist])),
         bias=c(np.concatenate([d[3] for d in dist])),
         noise_std=np.array([s.disturbance.noise_std for s in scenarios]),
-        lamp=c(np.stack([_pad_last(s.leader.amplitude, Kl) for s in scenarios])),
-        lfreq=c(np.stack([_pad_last(s.leader.frequency, Kl) for s in scenarios])),
-        lphase=c(np.stack([_pad_last(s.leader.phase, Kl) for s in scenarios])),
-        loffset=c(np.stack([s.leader.offset for s in scenarios])),
+        leader_amp=c(np.stack([_pad_last(s.leader.amplitude, Kl) for s in scenarios])),
+        leader_freq=c(np.stack([_pad_last(s.leader.frequency, Kl) for s in scenarios])),
+        leader_phase=c(np.stack([_pad_last(s.leader.phase, Kl) for s in scenarios])),
+        leader_offset=c(np.stack([s.leader.offset for s in scenarios])),
         A=c(np.stack([s.adjacency for s in scenarios])),
         b=c(np.stack([s.pinning for s in scenarios])),
         control_dt=s0.control_dt,
@@ -148,18 +149,18 @@ def replace_episodes(p: EpisodeParams, idx: NDArray, scens: list[Scenario],
     """
     N = p.N
     one = episode_params(scens)
-    if one.amp.shape[-1] > p.amp.shape[-1] or one.lamp.shape[-1] > p.lamp.shape[-1]:
+    if one.amp.shape[-1] > p.amp.shape[-1] or one.leader_amp.shape[-1] > p.leader_amp.shape[-1]:
         return episode_params(all_scenarios)
-    K, Kl = p.amp.shape[-1], p.lamp.shape[-1]
+    K, Kl = p.amp.shape[-1], p.leader_amp.shape[-1]
     rows = (np.asarray(idx)[:, None] * N + np.arange(N)).ravel()
     p.J[rows], p.Jinv[rows], p.Js[rows] = one.J, one.Jinv, one.Js
     for name in ("amp", "freq", "phase"):
         getattr(p, name)[rows] = _pad_last(getattr(one, name), K)
     p.bias[rows] = one.bias
     p.noise_std[idx] = one.noise_std
-    for name in ("lamp", "lfreq", "lphase"):
+    for name in ("leader_amp", "leader_freq", "leader_phase"):
         getattr(p, name)[idx] = _pad_last(getattr(one, name), Kl)
-    p.loffset[idx], p.A[idx], p.b[idx] = one.loffset, one.A, one.b
+    p.leader_offset[idx], p.A[idx], p.b[idx] = one.leader_offset, one.A, one.b
     return p
 
 
@@ -184,7 +185,7 @@ def initial_state(scenarios: list[Scenario], Q0: NDArray, W0: NDArray) -> SimSta
 def leader_rates(p: EpisodeParams, t: NDArray) -> tuple[NDArray, NDArray]:
     """``ω_d(t), ω̇_d(t)`` of each episode, ``(B, 3)`` each, leader frame."""
     out = np.empty((p.B, 6))
-    _dyn.sinusoid_rows(p.lamp, p.lfreq, p.lphase, p.loffset, t, out, True)
+    _dyn.sinusoid_rows(p.leader_amp, p.leader_freq, p.leader_phase, p.leader_offset, t, out, True)
     return out[:, :3], out[:, 3:]
 
 
@@ -215,7 +216,7 @@ def step_rows(s0, U, bias, P, s1, out, lag):
     Q0, W0, Qd0, t, k0 = s0
     Q, W, Qd, k, t1 = s1
     d, lumped, obs, cost = out
-    J, Jinv, Js, amp, freq, phase, lamp, lfreq, lphase, loffset, A, b, dt, nsub = P
+    J, Jinv, Js, amp, freq, phase, leader_amp, leader_freq, leader_phase, leader_offset, A, b, dt, nsub = P
     Ua, tau = lag
     B, N = Q0.shape[0], Q0.shape[1]
     M = B * N
@@ -249,9 +250,9 @@ def step_rows(s0, U, bias, P, s1, out, lag):
     else:
         _dyn.lumped_rows(Wr, U, dr, J, Jinv, Js, lumped.reshape(M, 3))
         _dyn.follower_rk4_rows(Qr, Wr, U, J, Jinv, t_rows, h, nsub, amp, freq, phase, bias)
-    _dyn.leader_rk4_rows(Qd, t, h, nsub, lamp, lfreq, lphase, loffset)
+    _dyn.leader_rk4_rows(Qd, t, h, nsub, leader_amp, leader_freq, leader_phase, leader_offset)
     lr = np.empty((B, 6))
-    _dyn.sinusoid_rows(lamp, lfreq, lphase, loffset, t1, lr, True)
+    _dyn.sinusoid_rows(leader_amp, leader_freq, leader_phase, leader_offset, t1, lr, True)
     features_rows(Q, W, Qd, lr[:, :3], lr[:, 3:], A, b, obs, cost)
 
 
