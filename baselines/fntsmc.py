@@ -39,8 +39,8 @@ import numpy as np
 from numpy.typing import NDArray
 from uav_attitude_env.baselines.common import (
     REFERENCE_INERTIA,
-    NominalBatch,
     ClassicalController,
+    NominalBatch,
     check_gain,
 )
 from uav_attitude_env.baselines.kernels import OBSERVERS, fntsmc_rows
