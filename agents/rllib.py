@@ -168,7 +168,7 @@ def train_rllib(cfg: TrainConfig, progress: bool = True, overwrite: bool = False
     """
     from uav_attitude_env.agents.train import SELECTION_SEED0, prepare_out, selection_round
 
-    from uav_attitude_env.ray_backend import start_ray
+    from uav_attitude_env.ray_backend import start_ray, stop_ray
     from uav_attitude_env.suites import TRAINING_ENV_VAR, training_context
 
     if cfg.framework != "rllib":
@@ -242,4 +242,4 @@ def train_rllib(cfg: TrainConfig, progress: bool = True, overwrite: bool = False
             if algo is not None:
                 algo.stop()
             if owned:
-                ray.shutdown()
+                stop_ray()

@@ -173,16 +173,23 @@ def test_unreachable_address_fails_fast_in_the_cli(tmp_path):
 
 
 _SCRIPT = """
+import os, stat
 from uav_attitude_env.parallel import run_tasks
+from uav_attitude_env.ray_backend import ray_temp_dir, start_ray, stop_ray
 def square(context, t):
     return context + t * t
+assert start_ray(2)
+tok = os.environ["RAY_AUTH_TOKEN_PATH"]
+print("token", tok, oct(os.lstat(tok).st_mode & 0o777), oct(os.lstat(ray_temp_dir()).st_mode & 0o777))
 print(run_tasks(square, [1, 2, 3], 100, workers=2, progress=False, backend="ray"))
+stop_ray()
+print("left", os.path.exists(tok), os.environ.get("RAY_AUTH_TOKEN_PATH"))
 """
 
 
 def test_private_instance_keeps_its_token_out_of_home(tmp_path):
-    """A user with no Ray auth set up: the private instance gets a 0600 token file under
-    the project's temp folder, and ``~`` stays empty."""
+    """A user with no Ray auth set up: the private instance gets a fresh 0600 token in this
+    user's 0700 folder (deleted at shutdown), and ``~`` stays empty."""
     home = tmp_path / "fresh_home"
     home.mkdir()
     env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
@@ -190,11 +197,48 @@ def test_private_instance_keeps_its_token_out_of_home(tmp_path):
     env.update(HOME=str(home), TMPDIR=str(short))
     r = subprocess.run([sys.executable, "-c", _SCRIPT], env=env, capture_output=True,
                        text=True, timeout=300)
-    assert r.returncode == 0, r.stderr[-2000:]
-    assert r.stdout.strip().splitlines()[-1] == "[101, 104, 109]"
-    tok = short / "uav_attitude_env" / "ray" / "auth_token"
     try:
-        assert tok.is_file() and (tok.stat().st_mode & 0o777) == 0o600
+        assert r.returncode == 0, r.stderr[-2000:]
+        lines = r.stdout.strip().splitlines()
+        _, tok, mode, dmode = lines[0].split()
+        assert Path(tok).parent == short / f"uav-attitude-ray-{os.getuid()}"
+        assert (mode, dmode) == ("0o600", "0o700")
+        assert lines[1] == "[101, 104, 109]" and lines[2] == "left False None"
         assert sorted(p.name for p in home.iterdir() if p.name != ".cache") == []
     finally:
         shutil.rmtree(short, ignore_errors=True)
+
+
+def _silent_server():
+    """A TCP server that accepts and never answers (not a Ray head)."""
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    s.listen(8)
+    return s
+
+
+@pytest.mark.parametrize("scheme", ["", "ray://"])
+def test_an_address_that_is_not_a_ray_head_fails_in_seconds_in_one_line(tmp_path, scheme):
+    with _silent_server() as s:
+        t0 = time.perf_counter()
+        r = subprocess.run([sys.executable, "-m", "uav_attitude_env.cli", "evaluate", "fntsmc",
+                            "--split", "test", "--entries", "ladder-1", "--backend", "ray",
+                            "--address", f"{scheme}127.0.0.1:{s.getsockname()[1]}",
+                            "--no-progress",
+                            "--out", str(tmp_path / "r.json")],
+                           capture_output=True, text=True, timeout=120)
+        took = time.perf_counter() - t0
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "not a Ray" in r.stderr, r.stderr
+    assert took < 30 and not (tmp_path / "r.json").exists()
+
+
+def test_a_wrong_token_is_refused_in_one_line(head, tmp_path, monkeypatch):
+    bad = tmp_path / "bad_token"
+    bad.write_text("f" * 64)
+    bad.chmod(0o600)
+    monkeypatch.setenv("RAY_AUTH_TOKEN_PATH", str(bad))
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match="refused this process's token"):
+        check_address(head)
+    assert time.perf_counter() - t0 < 10

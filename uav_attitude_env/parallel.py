@@ -30,6 +30,8 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
+from uav_attitude_env.errors import TaskError
+
 __all__ = ["run_tasks", "TaskError", "BACKENDS", "MAX_WORKERS"]
 
 BACKENDS = ("local", "ray")
@@ -37,10 +39,6 @@ BACKENDS = ("local", "ray")
 MAX_WORKERS = 256
 
 _CONTEXT: dict[str, Any] = {}
-
-
-class TaskError(RuntimeError):
-    """A task failed; the message names it (entry, seed, …) and the cause."""
 
 
 def _watch_parent(ppid: int) -> None:
