@@ -39,8 +39,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+    """Run one command; exit codes: 0 done, 1 a check failed, 2 an error (one line on
+    stderr), 130 interrupted (Ctrl-C, one line)."""
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:  # while parsing or importing; handlers catch their own
+        print("uav-attitude: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ from typing import Any, NoReturn
 
 __all__ = ["int_range", "positive_float", "finite_float", "json_object", "seed_list",
            "float_list", "int_list", "name_list", "fail", "guard", "UserError",
-           "writable_file", "writable_dir", "existing_path"]
+           "writable_file", "writable_dir", "existing_path", "printable"]
 
 
 class UserError(Exception):
@@ -168,18 +168,37 @@ def existing_path(prog: str, path: str | Path, flag: str, kind: str = "any") -> 
     return p
 
 
+def printable(text: object) -> str:
+    """``text`` on one line, control characters (ANSI escapes in a submitted id) shown
+    escaped (``\\x1b``) instead of being sent to the terminal."""
+    flat = " ".join(str(text).split())
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in flat)
+
+
 def guard(prog: str, handler: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
-    """Run ``handler``; user errors (bad values found late, missing files, a refused agent)
-    become one-line messages with exit code 2 instead of tracebacks. Set
-    ``UAV_ATTITUDE_DEBUG=1`` to see the traceback instead."""
+    """Run ``handler``; every error becomes one line on stderr instead of a traceback: user
+    errors (bad values found late, missing files, a refused agent) with their message,
+    anything else with its type too; exit code 2. Ctrl-C prints one line and exits with
+    130. Set ``UAV_ATTITUDE_DEBUG=1`` to see the traceback instead."""
     import os
 
     def run(args: argparse.Namespace) -> int:
         try:
             return handler(args)
+        except KeyboardInterrupt:
+            if os.environ.get("UAV_ATTITUDE_DEBUG"):
+                raise
+            print(f"{prog}: interrupted", file=sys.stderr)
+            raise SystemExit(130) from None
         except (UserError, ValueError, TypeError, FileNotFoundError, FileExistsError,
                 NotADirectoryError, PermissionError, RuntimeError) as e:
             if os.environ.get("UAV_ATTITUDE_DEBUG"):
                 raise
-            fail(prog, " ".join((str(e) or type(e).__name__).split()))
+            fail(prog, printable(str(e) or type(e).__name__))
+        except (SystemExit, GeneratorExit):
+            raise
+        except Exception as e:  # noqa: BLE001 - the last resort: never a traceback
+            if os.environ.get("UAV_ATTITUDE_DEBUG"):
+                raise
+            fail(prog, printable(f"{type(e).__name__}: {e}" if str(e) else type(e).__name__))
     return run

@@ -10,7 +10,14 @@ import argparse
 import json
 import time
 
-from uav_attitude_env.cli.args import existing_path, fail, guard, int_range, writable_dir
+from uav_attitude_env.cli.args import (
+    existing_path,
+    fail,
+    guard,
+    int_range,
+    printable,
+    writable_dir,
+)
 
 GEN = "uav-attitude generate-data"
 INSPECT = "uav-attitude inspect-data"
@@ -41,6 +48,10 @@ def _generate(args: argparse.Namespace) -> int:
         fail(GEN, f"--format: unknown format(s) {bad}; use native and/or minari")
     if args.address is not None and args.backend != "ray":
         fail(GEN, "--address needs --backend ray")
+    if args.address is not None:  # a head that answers, before any work (ValueError: one line)
+        from uav_attitude_env.ray_backend import check_address
+
+        check_address(args.address)
     overrides = _parse_sets(args.set)
     make_scenario(args.scenario, **overrides)  # the scenario must build (ValueError → one line)
     if "minari" in fmts:  # fail before generating if the scenario cannot be exported
@@ -74,12 +85,13 @@ def _inspect(args: argparse.Namespace) -> int:
     existing_path(INSPECT, args.path, "path", "dir")
     ds = load_dataset(args.path, warn=False)
     m = ds.meta
-    print(f"{ds.path}: {ds.summary()}")
-    print(f"  scenario {m.get('scenario_name')} {m.get('overrides') or ''}, policy "
-          f"{m.get('policy', {}).get('policy_id')}, agents {len(ds.agents)}, package "
-          f"{m.get('package_version')}")
+    pol = m.get("policy") if isinstance(m.get("policy"), dict) else {}
+    print(printable(f"{ds.path}: {ds.summary()}"))
+    print("  " + printable(f"scenario {m.get('scenario_name')} {m.get('overrides') or ''}, "
+                           f"policy {pol.get('policy_id')}, agents {len(ds.agents)}, package "
+                           f"{m.get('package_version')}"))
     for p, why in ds.problems.items():
-        print(f"  unreadable {p.name}: {why}")
+        print("  " + printable(f"unreadable {p.name}: {why}"))
     return 0 if ds.complete else 1
 
 

@@ -14,6 +14,7 @@ from uav_attitude_env.cli.args import (
     fail,
     guard,
     int_range,
+    printable,
     writable_dir,
     writable_file,
 )
@@ -38,13 +39,17 @@ def _evaluate(args: argparse.Namespace) -> int:
             fail(EVAL, f"--entries: duplicate names in {args.entries}")
     if args.address is not None and args.backend != "ray":
         fail(EVAL, "--address needs --backend ray")
+    if args.address is not None:  # a head that answers, before any work (ValueError: one line)
+        from uav_attitude_env.ray_backend import check_address
+
+        check_address(args.address)
     out = writable_file(EVAL, args.out)
     res = evaluate(args.policy, suite, split=args.split, workers=args.workers,
                    entries=args.entries, progress=not args.no_progress, batch=args.batch,
                    backend=args.backend, address=args.address, trust_pickle=args.trust_pickle)
     path = write_result(res, out)
     n, w = res["run"]["episodes"], res["run"]["wall_time_s"]
-    print(f"{res['policy']['policy_id']}: {n} episodes in {w:.1f} s; wrote {path}")
+    print(f"{printable(res['policy']['policy_id'])}: {n} episodes in {w:.1f} s; wrote {path}")
     return 0
 
 
