@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from uav_attitude_env.agents.config import TrainConfig, write_config
+from uav_attitude_env.agents.config import ALGO_DEFAULTS, TrainConfig, write_config
 from uav_attitude_env.agents.envs import (
     check_train_seeds,
     make_vec_env_for,
@@ -52,7 +52,7 @@ from uav_attitude_env.agents.sb3 import export_model, new_model
 from uav_attitude_env.io import read_json, write_json
 
 __all__ = ["train", "prepare_out", "latest_checkpoint", "score_agent", "selection_round",
-           "SELECTION_SEED0"]
+           "check_train_budget", "SELECTION_SEED0"]
 
 #: first training seed of the model-selection episodes (seeds selection_seed0 + k)
 SELECTION_SEED0 = 50_000
@@ -72,6 +72,17 @@ def latest_checkpoint(out: str | Path) -> Path:
     if not found:
         raise FileNotFoundError(f"resume: no checkpoint found in {d}")
     return found[-1][1]
+
+
+def check_train_budget(cfg: TrainConfig) -> None:
+    """The memory/time budget of a run (:mod:`uav_attitude_env.budget`): env copies ×
+    followers, plus the rollout (PPO: ``n_steps`` per copy) or replay buffer (SAC/TD3:
+    ``buffer_size`` shared by the copies)."""
+    from uav_attitude_env.budget import check_training
+
+    kw = {**ALGO_DEFAULTS[cfg.algo], **cfg.algo_kwargs}
+    buf = int(kw["n_steps"]) if cfg.algo == "ppo" else -(-int(kw["buffer_size"]) // cfg.n_envs)
+    check_training(cfg.n_envs, scenario_of(cfg).num_followers, cfg.timesteps, buf)
 
 
 def _resolve_resume(cfg: TrainConfig, resume: str | Path | bool | None) -> Path | None:
@@ -301,6 +312,7 @@ def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: b
 
     from uav_attitude_env.suites import training_context
 
+    check_train_budget(cfg)
     if cfg.framework == "rllib":
         if resume not in (None, False):
             raise ValueError("resume: not supported with framework 'rllib' (start a new run; "

@@ -277,6 +277,9 @@ class BatchedCoopAttitude:
         self.autoreset = bool(autoreset)
         self.num_envs = B = int(num_envs)
         self.num_followers = N = family.num_followers
+        from uav_attitude_env.budget import check_env_batch  # B × N, before allocation
+
+        check_env_batch(B, N)
         self.possible_agents = agent_names(N)
         degree = float(N) if family.randomization is not None else (
             1.0 + float(np.max(family.adjacency.sum(axis=1))))

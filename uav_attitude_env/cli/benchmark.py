@@ -18,6 +18,11 @@ def _fmt_rate(B: int, N: int, t: Timing) -> str:
 def _cli(args: argparse.Namespace) -> int:
     import numba
 
+    from uav_attitude_env.budget import check_benchmark
+
+    # four timed columns per size (batched) or four timed kernels (single env)
+    check_benchmark(args.seconds, args.repeats, 4 * (len(args.sizes) if args.batched else 1))
+
     print(f"numpy {np.__version__}, numba {numba.__version__}; one core, serial kernels; "
           f"best (median) of {args.repeats} runs of ~{args.seconds:.2f} s")
     if not args.batched:

@@ -39,6 +39,7 @@ def _parse_sets(items: list[str] | None) -> dict:
 
 
 def _generate(args: argparse.Namespace) -> int:
+    from uav_attitude_env.budget import check_generate
     from uav_attitude_env.data.generate import generate_native
     from uav_attitude_env.scenario import make_scenario
 
@@ -53,7 +54,8 @@ def _generate(args: argparse.Namespace) -> int:
 
         check_address(args.address)
     overrides = _parse_sets(args.set)
-    make_scenario(args.scenario, **overrides)  # the scenario must build (ValueError → one line)
+    scen = make_scenario(args.scenario, **overrides)  # must build (ValueError → one line)
+    check_generate(args.episodes, scen.num_steps, scen.num_followers, args.batch, args.workers)
     if "minari" in fmts:  # fail before generating if the scenario cannot be exported
         from uav_attitude_env.data.minari_export import gym_env_spec
 
