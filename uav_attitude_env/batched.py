@@ -54,6 +54,7 @@ from numpy.typing import NDArray
 from uav_attitude_env import dynamics as _dyn
 from uav_attitude_env import quaternion as quat
 from uav_attitude_env import simulator as sim
+from uav_attitude_env.errors import check_real
 from uav_attitude_env.scenario import NominalModel, Scenario, make_scenario
 from uav_attitude_env.task import (
     DEFAULT_TASK,
@@ -542,6 +543,7 @@ class BatchedCoopAttitude:
         ``finite=False`` leaves the NaN/inf check to the caller).
         """
         B, N = self.num_envs, self.num_followers
+        check_real(actions, "actions")  # numpy would drop the imaginary part silently
         a = None
         if isinstance(actions, np.ndarray):
             if actions.shape == (B, N, 3) and actions.dtype.kind in "fiu":

@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "MAX_WEIGHT",
     "laplacian",
     "validate_graph",
     "unreachable_followers",
@@ -51,10 +52,16 @@ def unreachable_followers(adjacency: ArrayLike, pinning: ArrayLike) -> list[int]
     return [int(i) for i in np.flatnonzero(~reached)]
 
 
+#: largest edge or pinning weight a scenario may declare (the paper's are 1; a weight enters
+#: the observation bound and the consensus gains linearly, so 1e3 keeps them in float32)
+MAX_WEIGHT = 1e3
+
+
 def validate_graph(adjacency: ArrayLike, pinning: ArrayLike, field: str = "adjacency") -> None:
     """Raise ``ValueError`` naming the problem if ``(A, b)`` is not a valid leader graph.
 
-    Checks shape ``(N, N)`` and ``(N,)``, finiteness, non-negative weights, zero diagonal,
+    Checks shape ``(N, N)`` and ``(N,)``, finiteness, weights in [0, :data:`MAX_WEIGHT`],
+    zero diagonal,
     and that every follower is reachable from the leader (Assumption 1).
     """
     A = np.asarray(adjacency, dtype=np.float64)
@@ -72,6 +79,9 @@ def validate_graph(adjacency: ArrayLike, pinning: ArrayLike, field: str = "adjac
         raise ValueError(f"{field}: edge weights must be >= 0")
     if np.any(b < 0):
         raise ValueError("pinning: weights must be >= 0")
+    if np.any(A > MAX_WEIGHT) or np.any(b > MAX_WEIGHT):
+        raise ValueError(f"{field}/pinning: weights must be <= {MAX_WEIGHT:g}, got "
+                         f"{max(float(A.max(initial=0)), float(b.max(initial=0))):g}")
     if np.any(np.diag(A) != 0):
         raise ValueError(f"{field}: self-loops are not allowed (diagonal must be zero)")
     bad = unreachable_followers(A, b)
