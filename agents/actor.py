@@ -126,6 +126,9 @@ def save_agent(out: str | Path, description: dict[str, Any], actor: dict[str, An
     torch = _torch()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    for name in (AGENT_FILE, WEIGHTS_FILE):  # temporaries of a writer killed mid-way
+        for stale in out.glob(f".{name}.*.tmp"):
+            stale.unlink(missing_ok=True)
     payload = {k: v.detach().cpu().to(torch.float32) for k, v in tensors.items()}
     meta = {"format": AGENT_FORMAT, **description, "actor": actor, "obs_norm": None}
     if obs_norm is not None:

@@ -190,8 +190,13 @@ def _trusted_sb3(model_path: Path) -> Policy:
     vn = model_path.parent / "vecnormalize.json"
     if cfg.normalize_obs and vn.exists():
         d = read_json(vn)
-        norm = {"mean": np.asarray(d["obs_mean"]), "var": np.asarray(d["obs_var"]),
-                "clip": float(d["clip_obs"]), "epsilon": float(d["epsilon"])}
+        try:
+            norm = {"mean": np.asarray(d["obs_mean"], np.float64),
+                    "var": np.asarray(d["obs_var"], np.float64),
+                    "clip": float(d["clip_obs"]), "epsilon": float(d["epsilon"])}
+        except (KeyError, TypeError, ValueError) as e:
+            raise ValueError(f"{vn}: malformed VecNormalize statistics ({type(e).__name__}: "
+                             f"{e})") from None
     meta = description_of(cfg)
     return policy_from_description(meta, ActorPredictor(actor, norm, cfg.frame_stack))
 

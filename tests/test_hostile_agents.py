@@ -269,3 +269,17 @@ def test_fuzz_policy_pt(tmp_path_factory, spec, junk):
         return
     for p in module.parameters():  # accepted: exactly the declared float32, finite tensors
         assert p.dtype == torch.float32 and torch.isfinite(p).all()
+
+
+def test_export_removes_temporaries_a_killed_writer_left(tmp_path):
+    from uav_attitude_env.agents.actor import save_agent
+
+    stale = [tmp_path / ".policy.pt.k1ll3d.tmp", tmp_path / ".agent.json.x.tmp"]
+    for p in stale:
+        p.write_bytes(b"half a file")
+    (tmp_path / "notes.tmp").write_text("keep")
+    meta = good_meta()
+    save_agent(tmp_path, {k: meta[k] for k in ("mode", "layout", "policy_id", "frame_stack")},
+               meta["actor"], good_tensors())
+    assert not any(p.exists() for p in stale) and (tmp_path / "notes.tmp").exists()
+    read_agent(tmp_path)
