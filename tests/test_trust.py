@@ -284,6 +284,31 @@ def test_ctrl_c_exits_130_with_one_line():
     assert err.strip().splitlines() == ["uav-attitude benchmark: interrupted"], err
 
 
+_POOL_SCRIPT = """
+import sys, time
+from uav_attitude_env.parallel import run_tasks
+def slow(context, task):
+    time.sleep(120)
+print("go", flush=True)
+try:
+    run_tasks(slow, range(8), None, workers=2, progress=False, start_method="fork")
+except KeyboardInterrupt:
+    sys.exit(130)
+"""
+
+
+def test_ctrl_c_ends_the_worker_pool_at_once():
+    """The pool's own shutdown waited for every running and queued task (a hang)."""
+    p = subprocess.Popen([sys.executable, "-c", _POOL_SCRIPT], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline() == "go\n"
+    time.sleep(1.0)  # the workers are sleeping in their tasks
+    t0 = time.perf_counter()
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and time.perf_counter() - t0 < 10, err
+
+
 def test_unexpected_errors_and_control_characters_stay_on_one_line(capsys):
     def boom(args):
         raise KeyError("\x1b[2J\x1b[31mred\nline")

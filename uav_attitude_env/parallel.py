@@ -63,6 +63,15 @@ def _worker_init(context: Any, ppid: int) -> None:
     _CONTEXT["value"] = context
 
 
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel the tasks not started and end the workers now (Ctrl-C, a failed task): the
+    pool's own shutdown would wait for every running and already-queued task."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())  # shutdown drops them
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        proc.terminate()
+
+
 def _call(fn: Callable[[Any, Any], Any], task: Any) -> Any:
     return fn(_CONTEXT["value"], task)
 
@@ -147,8 +156,7 @@ def run_tasks(fn: Callable[[Any, Any], Any], tasks: Sequence[Any], context: Any 
                                                 f"{type(e).__name__}: {e}") from e
                             done(i, res)
                 except BaseException:
-                    for f in pending:
-                        f.cancel()
+                    _stop_pool(pool)
                     raise
     finally:
         if bar is not None:
