@@ -415,8 +415,10 @@ def test_model_spaces_must_match_scenario(tmp_path):
     ck = latest_checkpoint(cfg.out)
     other = _cfg(tmp_path, "centralized", out=str(tmp_path / "n3"),
                  scenario_overrides={**SHORT, "num_followers": 3})
+    with pytest.raises(ValueError, match="outside the run directory"):
+        train(other, resume=ck, progress=False)  # another run's pickle: refused unread
     with pytest.raises(ValueError, match="model spaces do not match scenario 'paper2022'"):
-        train(other, resume=ck, progress=False)
+        train(other, resume=ck, progress=False, trust_pickle=True)
 
 
 def test_training_refuses_test_seeds(tmp_path):
