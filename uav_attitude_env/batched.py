@@ -54,6 +54,7 @@ from numpy.typing import NDArray
 from uav_attitude_env import dynamics as _dyn
 from uav_attitude_env import quaternion as quat
 from uav_attitude_env import simulator as sim
+from uav_attitude_env.budget import check_env_batch
 from uav_attitude_env.errors import check_real
 from uav_attitude_env.scenario import NominalModel, Scenario, make_scenario
 from uav_attitude_env.task import (
@@ -278,9 +279,7 @@ class BatchedCoopAttitude:
         self.autoreset = bool(autoreset)
         self.num_envs = B = int(num_envs)
         self.num_followers = N = family.num_followers
-        from uav_attitude_env.budget import check_env_batch  # B × N, before allocation
-
-        check_env_batch(B, N)
+        check_env_batch(B, N)  # memory budget of B × N before allocation (budget.py)
         self.possible_agents = agent_names(N)
         degree = float(N) if family.randomization is not None else (
             1.0 + float(np.max(family.adjacency.sum(axis=1))))
