@@ -71,12 +71,19 @@ def tmpdir_env(tmp_path, monkeypatch):
     rb._drop_token()
 
 
-def test_ray_folder_is_private_and_not_importable(tmpdir_env):
+def test_ray_folder_is_private_and_not_importable(monkeypatch):
+    import shutil
+    import tempfile
+
+    short = Path(tempfile.mkdtemp(prefix="uavt", dir="/tmp"))  # short enough to be used
+    monkeypatch.setattr(tempfile, "tempdir", str(short))
     d = rb.ray_temp_dir()
+    assert d.parent == short
     assert d.name == f"uav-attitude-ray-{os.getuid()}" and (d.stat().st_mode & 0o777) == 0o700
     # Python started in the temporary folder still imports the project, not the folder
     r = subprocess.run([sys.executable, "-c", "import uav_attitude_env as u; u.parallel_env"],
                        cwd=d.parent, capture_output=True, text=True, timeout=60)
+    shutil.rmtree(short)
     assert r.returncode == 0, r.stderr
 
 

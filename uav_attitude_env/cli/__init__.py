@@ -45,8 +45,9 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
     except KeyboardInterrupt:  # while parsing or importing; handlers catch their own
-        print("uav-attitude: interrupted", file=sys.stderr)
-        return 130
+        from uav_attitude_env.cli.args import interrupted
+
+        interrupted("uav-attitude")
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -19,7 +20,7 @@ from typing import Any, NoReturn
 
 __all__ = ["int_range", "positive_float", "finite_float", "json_object", "seed_list",
            "float_list", "int_list", "name_list", "fail", "guard", "UserError",
-           "writable_file", "writable_dir", "existing_path", "printable"]
+           "writable_file", "writable_dir", "existing_path", "printable", "interrupted"]
 
 
 class UserError(Exception):
@@ -175,6 +176,17 @@ def printable(text: object) -> str:
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in flat)
 
 
+def interrupted(prog: str) -> NoReturn:
+    """Ctrl-C: one line on stderr and exit code 130, at once. The cleanup of the code that
+    was interrupted (temporary files, worker pools, a private Ray instance) has run while
+    the KeyboardInterrupt unwound; exit handlers are skipped, because some wait for work
+    that a second Ctrl-C would have to interrupt (seen: a process pool's, numba's)."""
+    print(f"{prog}: interrupted", file=sys.stderr)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(130)
+
+
 def guard(prog: str, handler: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
     """Run ``handler``; every error becomes one line on stderr instead of a traceback: user
     errors (bad values found late, missing files, a refused agent) with their message,
@@ -188,8 +200,7 @@ def guard(prog: str, handler: Callable[[argparse.Namespace], int]) -> Callable[[
         except KeyboardInterrupt:
             if os.environ.get("UAV_ATTITUDE_DEBUG"):
                 raise
-            print(f"{prog}: interrupted", file=sys.stderr)
-            raise SystemExit(130) from None
+            interrupted(prog)
         except (UserError, ValueError, TypeError, FileNotFoundError, FileExistsError,
                 NotADirectoryError, PermissionError, RuntimeError) as e:
             if os.environ.get("UAV_ATTITUDE_DEBUG"):
