@@ -53,6 +53,7 @@ from numpy.typing import NDArray
 from uav_attitude_env import dynamics as _dyn
 from uav_attitude_env import quaternion as quat
 from uav_attitude_env import simulator as sim
+from uav_attitude_env.budget import check_env_batch
 from uav_attitude_env.inputs import (
     ACTION_MODES,
     MAX_NUM_ENVS,
@@ -253,6 +254,7 @@ class BatchedCoopAttitude:
         self.autoreset = bool(autoreset)
         self.num_envs = B = int(num_envs)
         self.num_followers = N = family.num_followers
+        check_env_batch(B, N)  # memory budget of B × N before allocation (budget.py)
         self.possible_agents = agent_names(N)
         degree = float(N) if family.randomization is not None else (
             1.0 + float(np.max(family.adjacency.sum(axis=1))))
@@ -513,7 +515,6 @@ class BatchedCoopAttitude:
         out[idx] = o32
         return out
 
-    # ------------------------------------------------------------------ actions
     # ------------------------------------------------------------------ step
     def step(self, actions: Any, mask: NDArray | None = None) -> BatchStep:
         """Advance the environments by one control step (see :class:`BatchStep`).

@@ -28,8 +28,8 @@ LOSS_MODELS = ("bernoulli", "gilbert-elliott")
 MAX_MESSAGE_DIM = 64
 #: largest link or sensor delay, in control steps (the ring buffers hold this many packets)
 MAX_DELAY_STEPS = 10_000
-#: largest |adjacency| or |pinning| weight of a schedule segment
-MAX_WEIGHT = 1e6
+#: largest adjacency or pinning weight of a schedule segment (the graph's own bound)
+from uav_attitude_env.graph import MAX_WEIGHT  # noqa: E402
 #: tolerance (in steps) for "a whole number of control steps"
 _WHOLE = 1e-6
 

@@ -16,6 +16,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from uav_attitude_env.errors import check_real
+
 __all__ = ["SeedArg", "ACTION_MODES", "RESET_OPTIONS", "MAX_NUM_ENVS", "agent_names",
            "batch_seeds", "check_array", "numeric", "where", "check_actions",
            "diagnose_actions", "reset_options", "option_array", "first_nonfinite",
@@ -104,6 +106,7 @@ def check_actions(actions: Any, B: int, N: int, Ad: int, agents: list[str],
     index and the agent of the first bad entry (wrong shape, missing, unknown, NaN/inf;
     ``finite=False`` leaves the NaN/inf check to the caller).
     """
+    check_real(actions, "actions")  # numpy would drop the imaginary part silently
     a = None
     if isinstance(actions, np.ndarray):
         if actions.shape == (B, N, Ad) and actions.dtype.kind in "fiu":

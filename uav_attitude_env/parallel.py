@@ -30,6 +30,8 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
+from uav_attitude_env.errors import TaskError
+
 __all__ = ["run_tasks", "TaskError", "BACKENDS", "MAX_WORKERS"]
 
 BACKENDS = ("local", "ray")
@@ -37,10 +39,6 @@ BACKENDS = ("local", "ray")
 MAX_WORKERS = 256
 
 _CONTEXT: dict[str, Any] = {}
-
-
-class TaskError(RuntimeError):
-    """A task failed; the message names it (entry, seed, …) and the cause."""
 
 
 def _watch_parent(ppid: int) -> None:
@@ -63,6 +61,15 @@ def _worker_init(context: Any, ppid: int) -> None:
     threading.Thread(target=_watch_parent, args=(ppid,), daemon=True).start()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     _CONTEXT["value"] = context
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel the tasks not started and end the workers now (Ctrl-C, a failed task): the
+    pool's own shutdown would wait for every running and already-queued task."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())  # shutdown drops them
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        proc.terminate()
 
 
 def _call(fn: Callable[[Any, Any], Any], task: Any) -> Any:
@@ -149,8 +156,7 @@ def run_tasks(fn: Callable[[Any, Any], Any], tasks: Sequence[Any], context: Any 
                                                 f"{type(e).__name__}: {e}") from e
                             done(i, res)
                 except BaseException:
-                    for f in pending:
-                        f.cancel()
+                    _stop_pool(pool)
                     raise
     finally:
         if bar is not None:
