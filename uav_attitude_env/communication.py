@@ -19,6 +19,9 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+# the largest adjacency or pinning weight of a schedule segment is the graph's own bound
+from uav_attitude_env.graph import MAX_WEIGHT
+
 __all__ = ["Communication", "Actuator", "Segment", "LEADER_ACCESS", "LOSS_MODELS",
            "MAX_MESSAGE_DIM", "MAX_DELAY_STEPS", "steps_of"]
 
@@ -28,8 +31,6 @@ LOSS_MODELS = ("bernoulli", "gilbert-elliott")
 MAX_MESSAGE_DIM = 64
 #: largest link or sensor delay, in control steps (the ring buffers hold this many packets)
 MAX_DELAY_STEPS = 10_000
-#: largest adjacency or pinning weight of a schedule segment (the graph's own bound)
-from uav_attitude_env.graph import MAX_WEIGHT  # noqa: E402
 #: tolerance (in steps) for "a whole number of control steps"
 _WHOLE = 1e-6
 
