@@ -121,6 +121,12 @@ class ActorPolicy(Policy):
 
     def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
         obs = np.asarray(obs, dtype=np.float32)
+        if obs.shape[-1] > OBS_DIM and getattr(self.predictor, "width", None) in (
+                OBS_DIM, OBS_DIM * obs.shape[1]):
+            # a communication block follows the compiled entries (docs/communication.md):
+            # an agent trained without one acts on entries 0–20, which the env forms from
+            # what the follower receives, and sends no message
+            obs = obs[..., :OBS_DIM]
         B, N = obs.shape[:2]
         x = obs.reshape(B * N, -1) if self.layout == "shared" else obs.reshape(B, -1)
         a = np.clip(np.asarray(self.predictor(x), dtype=np.float64), -1.0, 1.0)
