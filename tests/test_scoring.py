@@ -112,23 +112,24 @@ def test_bang_bang_at_30x_effort_does_not_outrank_the_expert():
     assert cs["bang-bang"]["score"] < 1.0
 
 
-def test_committed_v1_results_rank_in_the_classical_order():
-    """The committed v1 files hold no ``state_cost`` (recorded since this version): their
-    cost is "–", and the ranking still puts the experts first and zero last of the
-    classical rows by the success rules; the re-evaluated files in results/v1-control
-    carry the cost and give the full order."""
-    files = sorted((ROOT / "results" / "v1-control").glob("*.json"))
-    if not files:
-        pytest.skip("results/v1-control not generated")
-    res = sc.load_results(files)
-    ok, apart = sc.screen(res)
+def test_v1_classical_results_rank_by_the_rules():
+    """The classical policies re-evaluated on v1 with the cost fields
+    (results/v1/rescored; the committed results/v1 files lack ``state_cost``): the
+    expert first, the three 6/8 controllers next, then pd, zero and random. Inside the 6/8
+    tier the cost ranks pd-ndo above rfc-a and rfc-b (docs/evaluation.md: on the
+    quadrotor entry, which all three fail, the paper-scale RFCs leave 6× pd-ndo's ∫θ²,
+    and rfc-b chatters at the 15 N·m limit), so issue 17's "rfc ≥ pd-ndo" does not hold
+    on v1."""
+    files = sorted((ROOT / "results" / "v1" / "rescored").glob("*.json"))
+    ok, apart = sc.screen(sc.load_results(files))
     assert apart == []
-    order = [r["policy"]["policy_id"] for r in sc.ranked(ok)]
-    want = ["fntsmc", "rfc-b", "pd-ndo", "pd", "zero", "random"]
-    pos = [order.index(p) for p in want]
-    # rfc-a and rfc-b share a tier: each ranks between the expert and pd-ndo
-    assert pos == sorted(pos)
-    assert order.index("fntsmc") < order.index("rfc-a") < order.index("pd-ndo")
+    ok = sc.with_references(ok)
+    order = [r["policy"]["policy_id"] for r in sc.ranked(ok) if r["policy"]["policy_id"]
+             in ("fntsmc", "rfc-a", "rfc-b", "pd-ndo", "pd", "zero", "random")]
+    assert order[0] == "fntsmc" and set(order[1:4]) == {"rfc-a", "rfc-b", "pd-ndo"}
+    assert order[4:] == ["pd", "zero", "random"]
+    cs = sc.cost_scores(ok)
+    assert all(cs[p]["score"] is not None for p in order)
 
 
 # ---------------------------------------------------------------------- verification

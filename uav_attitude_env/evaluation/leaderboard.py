@@ -206,15 +206,22 @@ def markdown_table(results: list[dict], metric: str = "itae") -> str:
 
 def _plots(results: list[dict], out: Path, fronts: list[dict] | None = None
            ) -> list[tuple[str, str]]:
-    """Write the PNGs; return ``[(file name, alt text)]``. Every string is drawn as plain
-    text: mathtext (``$…$``) and TeX are off, so no submitted id is parsed."""
+    """Write the PNGs; return ``[(file name, alt text)]``. Every submitted string (ids,
+    entry and axis names) goes through :func:`plain_text` and TeX is off, so none is
+    parsed as mathtext."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    with plt.rc_context({"text.parse_math": False, "text.usetex": False}):
+    with plt.rc_context({"text.usetex": False}):
         return _draw_plots(results, out, plt) + _pareto_plots(results, fronts or [], out, plt)
+
+
+def plain_text(s: str) -> str:
+    """``s`` as matplotlib shows it literally: every ``$`` escaped, so mathtext never
+    starts (a backslash outside mathtext is already literal)."""
+    return str(s).replace("$", r"\$")
 
 
 def pareto_points(results: list[dict], fronts: list[dict], entry: str, y: str
@@ -263,16 +270,16 @@ def _pareto_plots(results: list[dict], fronts: list[dict], out: Path, plt
             pts, lines = data[en]
             for expert, line in lines.items():
                 ax.plot([p[1] for p in line], [p[2] for p in line], "-", color="0.4", lw=1.2,
-                        zorder=1, label=f"{expert} gain sweep")
+                        zorder=1, label=plain_text(f"{expert} gain sweep"))
                 for m, x, v in line:
                     ax.annotate(f"×{m:g}", (x, v), fontsize=6, color="0.35",
                                 xytext=(3, 3), textcoords="offset points")
             for pid, x, v in pts:
                 c, mk = style[pid]
-                ax.scatter([x], [v], color=c, marker=mk, s=28, zorder=2, label=pid)
+                ax.scatter([x], [v], color=c, marker=mk, s=28, zorder=2, label=plain_text(pid))
             ax.set_xscale("log")
             ax.set_yscale("log")
-            ax.set_title(en, fontsize=9)
+            ax.set_title(plain_text(en), fontsize=9)
             ax.set_xlabel("control energy [N²·m²·s]", fontsize=8)
             ax.set_ylabel(label, fontsize=8)
             ax.tick_params(labelsize=7)
@@ -313,8 +320,8 @@ def _draw_plots(results: list[dict], out: Path, plt) -> list[tuple[str, str]]:
                 mean.append(v["mean"] if v else np.nan)
                 lo.append(v["mean"] - v["ci95"][0] if v else 0)
                 hi.append(v["ci95"][1] - v["mean"] if v else 0)
-            ax.bar(x + j * w - 0.4 + w / 2, mean, w, yerr=[lo, hi], label=pids[j], capsize=2)
-        ax.set_xticks(x, [m["name"] for m in meta], rotation=20, ha="right", fontsize=8)
+            ax.bar(x + j * w - 0.4 + w / 2, mean, w, yerr=[lo, hi], label=plain_text(pids[j]), capsize=2)
+        ax.set_xticks(x, [plain_text(m["name"]) for m in meta], rotation=20, ha="right", fontsize=8)
         ax.set_ylabel(f"{metric} [{METRIC_INFO[metric][0]}]")
         if log:
             ax.set_yscale("log")
@@ -332,16 +339,17 @@ def _draw_plots(results: list[dict], out: Path, plt) -> list[tuple[str, str]]:
         for r in results:
             xs = [v for v, en in pts if en in r["entries"]]
             ens = [en for v, en in pts if en in r["entries"]]
-            axs[0].plot(xs, [entry_mean(r, en, "success") for en in ens], "o-", label=r["policy"]["policy_id"])
+            axs[0].plot(xs, [entry_mean(r, en, "success") for en in ens], "o-",
+                        label=plain_text(r["policy"]["policy_id"]))
             axs[1].plot(xs, [entry_mean(r, en, "itae") for en in ens], "o-")
         axs[0].set_ylabel("success rate")
         axs[0].set_ylim(-0.05, 1.05)
         axs[1].set_ylabel("ITAE [deg·s²]")
         axs[1].set_yscale("log")
         for a in axs:
-            a.set_xlabel(axis.replace("_", " "))
+            a.set_xlabel(plain_text(axis.replace("_", " ")))
         axs[0].legend(fontsize=7)
-        fig.suptitle(f"robustness against {axis.replace('_', ' ')}")
+        fig.suptitle(plain_text(f"robustness against {axis.replace('_', ' ')}"))
         fig.tight_layout()
         name = f"robustness_{axis}.png"
         fig.savefig(out / name, dpi=90)

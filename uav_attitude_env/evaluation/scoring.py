@@ -271,22 +271,30 @@ def reference_ids(results: list[dict]) -> list[str]:
     return ids
 
 
-#: relative agreement a result claiming a reference's id needs with the packaged reference
-#: (a re-evaluation on another machine or batch size differs in the last digits only)
-SAME_RTOL = 1e-3
+#: relative agreement a result claiming a reference's id needs with the packaged reference,
+#: per seed, on :data:`SAME_METRICS` (a re-evaluation on another machine or batch size
+#: differs in the last digits, and chattering episodes a little more)
+SAME_RTOL = 1e-2
+
+#: the per-seed values compared by :func:`_same_values` (what the scores are made of)
+SAME_METRICS = ("success", "itae", "control_energy")
 
 
 def _same_values(a: dict, b: dict) -> bool:
-    """Whether ``a`` holds ``b``'s seeds and per-seed values (within :data:`SAME_RTOL`) on
-    every entry of ``b``, for every metric both record."""
+    """Whether ``a`` holds ``b``'s seeds and, per seed, its :data:`SAME_METRICS` values
+    (within :data:`SAME_RTOL`; success exactly) on every entry of ``b``."""
     for n, eb in b["entries"].items():
         ea = a["entries"].get(n)
         if ea is None or ea["seeds"] != eb["seeds"]:
             return False
         pa, pb = ea.get("per_seed", {}), eb.get("per_seed", {})
-        for k in set(pa) & set(pb):
-            if len(pa[k]) != len(pb[k]) or any(
-                    abs(x - y) > SAME_RTOL * max(abs(y), 1e-6) for x, y in zip(pa[k], pb[k])):
+        for k in SAME_METRICS:
+            if k not in pb:
+                continue
+            x, y = pa.get(k), pb[k]
+            tol = 0.0 if k == "success" else SAME_RTOL
+            if x is None or len(x) != len(y) or any(
+                    abs(u - v) > tol * max(abs(v), 1e-9) for u, v in zip(x, y)):
                 return False
     return True
 
@@ -485,8 +493,14 @@ def cost(r: dict, entry: str, rho: float = RHO) -> float | None:
 def cost_scores(results: list[dict], zero_id: str = "zero", rho: float = RHO
                 ) -> dict[str, dict[str, float | None]]:
     """``{policy_id: {entry: normalised cost, ..., "score": mean over core entries}}``:
-    ``(J_e(zero) − J_e(p)) / (J_e(zero) − J_e(expert_e))``, so zero = 0, expert = 1,
-    higher is better (< 0: worse than doing nothing)."""
+
+        s_e(p) = (ln J_e(zero) − ln J_e(p)) / (ln J_e(zero) − ln J_e(expert_e))
+
+    so zero = 0, the entry's expert = 1, higher is better (< 0: worse than doing nothing,
+    > 1: cheaper than the expert). The normalisation is on ln J because costs compare by
+    ratio: the zero policy's J is ~50× the expert's, so on a linear scale every policy
+    that converges at all (even one that never meets the success band) would land in
+    0.99–1.0; on ln J, twice the expert's cost scores the same on every entry."""
     by_id = {r["policy"]["policy_id"]: r for r in results}
     meta = entry_meta(results)
     out: dict[str, dict[str, float | None]] = {}
@@ -497,7 +511,11 @@ def cost_scores(results: list[dict], zero_id: str = "zero", rho: float = RHO
             z = cost(by_id[zero_id], en, rho) if zero_id in by_id else None
             x = cost(by_id[m["expert"]], en, rho) if m["expert"] in by_id else None
             v = cost(r, en, rho)
-            row[en] = None if None in (z, x, v) or z == x else (z - v) / (z - x)
+            if None in (z, x, v) or min(z, x, v) <= 0 or z == x:
+                row[en] = None
+            else:
+                lz, lx, lv = math.log(z), math.log(x), math.log(v)
+                row[en] = (lz - lv) / (lz - lx)
         core = [row[m["name"]] for m in meta if m["core"]]
         row["score"] = None if not core or None in core else sum(core) / len(core)
         out[pid] = row
