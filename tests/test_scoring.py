@@ -231,3 +231,16 @@ def test_the_v1_hash_is_pinned():
 
 #: the hash every committed v1 result carries (results/v1, the packaged references)
 V1_HASH = "47786306024deae0d80dc620e9590ecae85960894b09cffb5f9c9f865b24a215"
+
+
+def test_rescored_v1_files_reproduce_the_committed_ones():
+    """results/v1/rescored re-ran the committed results/v1 policies with this code: same
+    seeds, the same successes, ITAE and energy per seed within 1 % (in fact ≤ 1e-3), and
+    the packaged references/v1/rescored are copies of the rescored references."""
+    for f in sorted((ROOT / "results" / "v1").glob("*.json")):
+        new = json.loads((ROOT / "results" / "v1" / "rescored" / f.name).read_text())
+        assert sc._same_values(new, json.loads(f.read_text())), f.name
+    for f in sorted((sc.REFERENCES_DIR / "v1").glob("*.json")):
+        new = sc.REFERENCES_DIR / "v1" / "rescored" / f.name
+        assert sc._same_values(json.loads(new.read_text()), json.loads(f.read_text()))
+        assert new.read_bytes() == (ROOT / "results" / "v1" / "rescored" / f.name).read_bytes()

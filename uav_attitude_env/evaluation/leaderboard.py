@@ -43,7 +43,8 @@ from uav_attitude_env.metrics import METRIC_INFO
 __all__ = ["ResultFileError", "load_result", "load_results", "normalised_scores",
            "markdown_table", "views", "View", "write_leaderboard", "reference_ids",
            "with_references", "REFERENCES_DIR", "html_page", "energy_ratio",
-           "format_number", "load_board", "href"]
+           "format_number", "load_board", "href", "write_overview", "plain_text",
+           "pareto_points"]
 
 #: raw metrics shown per entry
 RAW_METRICS = ("success", "settling_time", "itae", "steady_state_error_deg", "peak_torque",
@@ -600,6 +601,9 @@ def write_leaderboard(paths: list[str | Path], out: str | Path, metric: str = "i
         date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d")
         (tmp / "index.html").write_text(html_page(results, out, title, intro, metric, imgs,
                                                   configs, date, apart))
+        ov = vs[0]
+        write_json(tmp / "overall.json", {"heading": f"{title}", "caption": ov.caption,
+                                          "headers": ov.headers, "rows": ov.rows})
         # every file is complete: move them into place (configs/ as one folder)
         if (tmp / "configs").is_dir():
             old = out / "configs"
@@ -608,7 +612,7 @@ def write_leaderboard(paths: list[str | Path], out: str | Path, metric: str = "i
                 os.replace(old, trash)
                 shutil.rmtree(trash, ignore_errors=True)
             os.replace(tmp / "configs", old)
-        for f in [n for n, _ in imgs] + ["leaderboard.md", "index.html"]:
+        for f in [n for n, _ in imgs] + ["leaderboard.md", "overall.json", "index.html"]:
             os.replace(tmp / f, out / f)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -620,3 +624,55 @@ def _md(text: str) -> str:
     """A string safe inside a Markdown table cell or code span."""
     return "".join(" " if ord(ch) < 0x20 else ch for ch in str(text)).replace(
         "`", "'").replace("|", "/")
+
+
+def write_overview(boards: list[tuple[str, str | Path | None]], out: str | Path,
+                   title: str = "uav-attitude-env leaderboards") -> Path:
+    """A page with the suites' overall tables side by side (``out/index.html``).
+
+    Args:
+        boards: ``(label, board folder)`` per suite, in page order; the folder is one
+            :func:`write_leaderboard` wrote (its ``overall.json`` is read), or None / a
+            folder without a board for a suite whose results are not in yet (an empty
+            slot that says so).
+        out: folder of the page; links to each board are relative to it.
+    """
+    import json
+
+    from uav_attitude_env.io import atomic_path
+
+    e = html.escape
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cols = []
+    for label, folder in boards:
+        data = None
+        if folder is not None and (Path(folder) / "overall.json").is_file():
+            try:
+                data = json.loads((Path(folder) / "overall.json").read_text())
+            except ValueError:
+                data = None
+        if not isinstance(data, dict) or not isinstance(data.get("rows"), list):
+            cols.append(f"<section><h2>{e(label)}</h2><p class='slot'>No results for this "
+                        "suite yet: its board appears here once it is built.</p></section>")
+            continue
+        view = View("overview-" + "".join(ch if ch.isalnum() else "-" for ch in label),
+                    str(data.get("heading", label)), str(data.get("caption", "")),
+                    [str(h) for h in data.get("headers", [])],
+                    [[(str(t), v if _isnum(v) else None) for t, v in row]
+                     for row in data["rows"] if isinstance(row, list)])
+        link = _link("full board", _rel(Path(folder) / "index.html", out))
+        cols.append(f"<section><h2>{e(label)}</h2><p>{link}</p>"
+                    + _view_html(view, {}, set()).split("\n", 1)[1] + "</section>")
+    page = ("<!doctype html>\n<html lang='en'><head><meta charset='utf-8'>"
+            "<meta name='viewport' content='width=device-width, initial-scale=1'>"
+            f"<title>{e(title)}</title><style>{_CSS}\n.side{{display:grid;"
+            "grid-template-columns:repeat(auto-fit,minmax(min(100%,520px),1fr));gap:16px}"
+            "\n.slot{color:#777;font-style:italic}</style></head><body>\n"
+            f"<header><h1>{e(title)}</h1><p>Each suite's overall table (ranked by core "
+            "scenarios solved, then success anywhere, then the normalised cost); click a "
+            "column header to sort.</p></header>\n<div class='side'>" + "\n".join(cols)
+            + f"</div>\n<script>{_JS}</script>\n</body></html>\n")
+    with atomic_path(out / "index.html") as tmp:
+        tmp.write_text(page)
+    return out / "index.html"

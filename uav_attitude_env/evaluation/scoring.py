@@ -3,19 +3,33 @@
 The rendering (Markdown, HTML, plots) lives in :mod:`uav_attitude_env.evaluation.leaderboard`
 and only formats what this module computes.
 
-**Normalised score** (D4RL style, per entry, on mean ITAE over the test seeds)::
+**Ranking** (:func:`ranked`, docs/evaluation.md has a worked example), lexicographic:
+
+1. the number of core entries **solved** (at least :data:`SOLVED_AT` of the test episodes
+   succeed), so a policy that fails on more entries never outranks one that succeeds on
+   them;
+2. whether it **succeeds anywhere** (some successful episode on a core entry), so a
+   policy with 0 % success ranks below every policy that succeeds somewhere;
+3. the **score**: the LQR-style cost ``J = ∫ (θ² + ρ ‖u ⊘ u_max‖²) dt`` (θ in rad,
+   ρ = :data:`RHO`, :func:`cost`), normalised per entry on ln J so that the zero policy
+   scores 0 and the entry's reference expert (``SuiteEntry.expert``: ``fntsmc``;
+   ``fntsmc-quadrotor`` on the quadrotor entry) scores 1 (:func:`cost_scores`), mean
+   over the core entries.
+
+**ITAE score** (D4RL style, the v1 headline before this version), per entry::
 
     score_e(p) = (ITAE_e(zero) − ITAE_e(p)) / (ITAE_e(zero) − ITAE_e(expert_e))
 
-so the zero policy scores 0 and the entry's reference expert (``SuiteEntry.expert``:
-``fntsmc``; ``fntsmc-quadrotor`` on the quadrotor entry) scores 1; higher is better and
-> 1 beats the expert. The **score** is the mean over the suite's core entries. Because the
-zero policy's ITAE is ~200× the expert's, every working controller lands in 0.9–1.0 on
-this linear scale; the **log-score** applies the same normalisation to ``ln ITAE`` and
-separates them.
+mean over the core entries; the **log-score** is the same on ``ln ITAE``. Both rank speed
+only (a bang-bang controller wins them), so they are columns, not the ranking.
+
+**Verification** (:func:`verify_result`): a result that was not produced under the suite
+(truncated episodes, other seeds or episode lengths, another split, means that disagree
+with the per-seed values, values out of range) is set apart with a one-line reason.
 
 **References.** The normalisation needs the zero policy's and the reference experts'
-results. They ship with the package (``uav_attitude_env/evaluation/references/<suite>/``),
+results. They ship with the package (``uav_attitude_env/evaluation/references/<suite>/``;
+``<suite>/rescored/`` holds them re-evaluated with the cost fields and is preferred),
 so a user's own result file is enough; a reference given on the command line takes
 precedence. If a reference is missing (or was made for another suite definition), a
 ``UserWarning`` names it and the command that makes it, and its columns show "–".
@@ -315,7 +329,10 @@ def with_references(results: list[dict], references_dir: str | Path | None = Non
     out = list(results)
     for pid in reference_ids(results):
         mine = [r for r in out if r["policy"]["policy_id"] == pid]
-        f = root / s["name"] / f"{pid}.json"
+        # the re-evaluation with the cost fields, if packaged, else the original
+        f = root / s["name"] / "rescored" / f"{pid}.json"
+        if not f.is_file():
+            f = root / s["name"] / f"{pid}.json"
         why = "is not packaged"
         ref = None
         if f.is_file():
