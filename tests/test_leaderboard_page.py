@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from uav_attitude_env.evaluation.leaderboard import write_leaderboard
+from uav_attitude_env.evaluation.leaderboard import write_leaderboard, write_overview
 
 ROOT = Path(__file__).resolve().parents[1]
 ENABLE = ("install Debian's chromium (`apt-get install -y chromium`, as root) and the "
@@ -54,15 +54,22 @@ def browser():
 
 @pytest.fixture(scope="module")
 def page_file(tmp_path_factory):
-    """The leaderboard of the committed results plus the packaged references, built the
-    way a user builds it."""
+    """The v1 board as results/v1/regenerate.sh builds it (the rescored results, the
+    learned agents, the packaged references, the expert's gain sweep as Pareto fronts),
+    plus the overview page with v1 beside an empty v2 slot."""
     out = tmp_path_factory.mktemp("board")
-    results = sorted((ROOT / "results" / "v1").glob("*.json"))
+    results = sorted((ROOT / "results" / "v1" / "rescored").glob("*.json"))
+    agents = ROOT / "results" / "v1" / "rescored" / "agents"
+    if not agents.is_dir():
+        agents = ROOT / "results" / "v1" / "agents"
+    results += sorted(agents.glob("*.json"))
+    fronts = sorted((ROOT / "results" / "v1" / "gain-sweep").glob("*.json"))
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no reference may be missing
-        write_leaderboard(results, out)
-    n_policies = len(results) + 3  # zero, fntsmc, fntsmc-quadrotor are the packaged references
-    return out / "index.html", n_policies
+        written = write_leaderboard(results, out / "v1", fronts=fronts)
+    assert written["set_apart"] == []
+    write_overview([("suite v1", out / "v1"), ("suite v2", out / "v2")], out)
+    return out / "v1" / "index.html", len(results)
 
 
 def test_page_in_a_real_browser(browser, page_file):
@@ -80,11 +87,17 @@ def test_page_in_a_real_browser(browser, page_file):
     names = rows.locator("td:first-child").all_inner_texts()
     assert len({n.split("result")[0].strip() for n in names}) == n_policies
 
+    # the rows come ranked: rank 1, 2, 3 …
+    ranks = page.locator("#table-overall tbody tr td:nth-child(2)").all_inner_texts()
+    assert ranks == [str(i) for i in range(1, n_policies + 1)]
+
     # click "score" twice: ascending, then descending, by the numeric value
-    header = page.locator("#table-overall th", has_text="score").first
+    heads = page.locator("#table-overall th").all_inner_texts()
+    col = [h.strip() for h in heads].index("score") + 1
+    header = page.locator(f"#table-overall th:nth-child({col})")
 
     def scores() -> list[float]:
-        vals = page.locator("#table-overall tbody tr td:nth-child(2)").evaluate_all(
+        vals = page.locator(f"#table-overall tbody tr td:nth-child({col})").evaluate_all(
             "cs => cs.map(c => c.getAttribute('data-v'))")
         return [float(v) for v in vals if v]
 
@@ -97,6 +110,8 @@ def test_page_in_a_real_browser(browser, page_file):
 
     imgs = page.locator("img")
     assert imgs.count() >= 3
+    srcs = imgs.evaluate_all("es => es.map(e => e.getAttribute('src'))")
+    assert {"pareto_cost.png", "pareto_itae.png"} <= set(srcs)
     for i in range(imgs.count()):
         img = imgs.nth(i)
         assert img.get_attribute("alt"), f"image {i} has no alt text"
@@ -115,5 +130,34 @@ def test_page_in_a_real_browser(browser, page_file):
     page.screenshot(path=str(art / "leaderboard-400px.png"), full_page=False)
     page.set_viewport_size({"width": 1280, "height": 900})
     page.screenshot(path=str(art / "leaderboard.png"), full_page=False)
+    assert errors == []
+    page.close()
+
+
+def test_overview_in_a_real_browser(browser, page_file):
+    """v1's overall table beside the v2 slot, sortable, its link reaching the v1 board,
+    no console errors."""
+    path, n_policies = page_file
+    errors: list[str] = []
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto((path.parent.parent / "index.html").as_uri())
+    page.wait_for_load_state("load")
+    sections = page.locator("section")
+    assert sections.count() == 2
+    assert "No results for this suite yet" in sections.nth(1).inner_text()
+    table = sections.nth(0).locator("table")
+    assert table.locator("tbody tr").count() == n_policies
+    link = sections.nth(0).locator("a").first.get_attribute("href")
+    assert (path.parent.parent / link).resolve() == path.resolve()
+    th = table.locator("th").nth(1)  # rank
+    th.click()
+    th.click()
+    vals = table.locator("tbody tr td:nth-child(2)").all_inner_texts()
+    assert vals == sorted(vals, key=int, reverse=True)
+    page.set_viewport_size({"width": 400, "height": 800})
+    assert page.evaluate("document.documentElement.scrollWidth - "
+                         "document.documentElement.clientWidth") <= 0
     assert errors == []
     page.close()
