@@ -2,7 +2,10 @@
 
 * :mod:`~uav_attitude_env.evaluation.runner` – :func:`evaluate` any policy on a suite
   (parallel, any backend), with bootstrap CIs, into a strict-JSON result file.
-* :mod:`~uav_attitude_env.evaluation.leaderboard` – result files → Markdown and an HTML page.
+* :mod:`~uav_attitude_env.evaluation.scoring` – result verification, the ranking and every
+  score (the one definition).
+* :mod:`~uav_attitude_env.evaluation.leaderboard` – scores → Markdown, an HTML page, plots.
+* :mod:`~uav_attitude_env.evaluation.gain_sweep` – the expert's gain sweep (Pareto front).
 
 What they use lives below them: the metrics in :mod:`uav_attitude_env.metrics`, the
 versioned suites, seed splits and the test-seed guard in :mod:`uav_attitude_env.suites`.

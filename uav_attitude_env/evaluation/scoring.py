@@ -392,6 +392,20 @@ def normalised_scores(results: list[dict], metric: str = "itae", zero_id: str = 
 
     With ``log=True`` the score is computed on ``ln(metric)`` (see module docstring).
     """
+    def value(r: dict, en: str) -> float | None:
+        return entry_mean(r, en, metric)
+
+    def transform(z: float, x: float, v: float) -> tuple[float, float, float]:
+        return tuple(math.log(max(a, 1e-12)) for a in (z, x, v)) if log else (z, x, v)
+
+    return _normalised(results, value, transform, zero_id)
+
+
+def _normalised(results: list[dict], value: Any, transform: Any, zero_id: str
+                ) -> dict[str, dict[str, float | None]]:
+    """``(T(zero) − T(p)) / (T(zero) − T(expert_e))`` per entry of ``T = transform`` of
+    ``value(result, entry)``, and the mean over the core entries as ``"score"``; None
+    where a value is missing, ``transform`` returns None, or zero and expert coincide."""
     by_id = {r["policy"]["policy_id"]: r for r in results}
     meta = entry_meta(results)
     out: dict[str, dict[str, float | None]] = {}
@@ -399,12 +413,11 @@ def normalised_scores(results: list[dict], metric: str = "itae", zero_id: str = 
         row: dict[str, float | None] = {}
         for m in meta:
             en = m["name"]
-            z = entry_mean(by_id[zero_id], en, metric) if zero_id in by_id else None
-            x = entry_mean(by_id[m["expert"]], en, metric) if m["expert"] in by_id else None
-            v = entry_mean(r, en, metric)
-            if log and None not in (z, x, v):
-                z, x, v = (math.log(max(a, 1e-12)) for a in (z, x, v))
-            row[en] = None if None in (z, x, v) or z == x else (z - v) / (z - x)
+            z = value(by_id[zero_id], en) if zero_id in by_id else None
+            x = value(by_id[m["expert"]], en) if m["expert"] in by_id else None
+            v = value(r, en)
+            t = None if None in (z, x, v) else transform(z, x, v)
+            row[en] = None if t is None or t[0] == t[1] else (t[0] - t[2]) / (t[0] - t[1])
         core = [row[m["name"]] for m in meta if m["core"]]
         row["score"] = None if not core or None in core else sum(core) / len(core)
         out[pid] = row
@@ -518,25 +531,13 @@ def cost_scores(results: list[dict], zero_id: str = "zero", rho: float = RHO
     ratio: the zero policy's J is ~50× the expert's, so on a linear scale every policy
     that converges at all (even one that never meets the success band) would land in
     0.99–1.0; on ln J, twice the expert's cost scores the same on every entry."""
-    by_id = {r["policy"]["policy_id"]: r for r in results}
-    meta = entry_meta(results)
-    out: dict[str, dict[str, float | None]] = {}
-    for pid, r in by_id.items():
-        row: dict[str, float | None] = {}
-        for m in meta:
-            en = m["name"]
-            z = cost(by_id[zero_id], en, rho) if zero_id in by_id else None
-            x = cost(by_id[m["expert"]], en, rho) if m["expert"] in by_id else None
-            v = cost(r, en, rho)
-            if None in (z, x, v) or min(z, x, v) <= 0 or z == x:
-                row[en] = None
-            else:
-                lz, lx, lv = math.log(z), math.log(x), math.log(v)
-                row[en] = (lz - lv) / (lz - lx)
-        core = [row[m["name"]] for m in meta if m["core"]]
-        row["score"] = None if not core or None in core else sum(core) / len(core)
-        out[pid] = row
-    return out
+    def value(r: dict, en: str) -> float | None:
+        return cost(r, en, rho)
+
+    def transform(z: float, x: float, v: float) -> tuple[float, float, float] | None:
+        return None if min(z, x, v) <= 0 else (math.log(z), math.log(x), math.log(v))
+
+    return _normalised(results, value, transform, zero_id)
 
 
 def solved_entries(r: dict, results: list[dict]) -> int:
