@@ -244,3 +244,25 @@ def test_rescored_v1_files_reproduce_the_committed_ones():
         new = sc.REFERENCES_DIR / "v1" / "rescored" / f.name
         assert sc._same_values(json.loads(new.read_text()), json.loads(f.read_text()))
         assert new.read_bytes() == (ROOT / "results" / "v1" / "rescored" / f.name).read_bytes()
+
+
+def test_cli_sets_tampered_files_apart_with_one_line_each(tmp_path, capsys):
+    from uav_attitude_env.cli import main
+
+    bad = tmp_path / "truncated.json"
+    bad.write_text(json.dumps(_tamper("max_steps")))
+    good = ROOT / "results" / "v1" / "rfc-a.json"
+    assert main(["leaderboard", str(good), str(bad), "--out", str(tmp_path / "b"),
+                 "--no-plots"]) == 0
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln]
+    assert err == [f"uav-attitude leaderboard: set apart {bad}: truncated episodes: evaluated "
+                   "with max_steps=20 (the suite runs every episode to its horizon)"]
+    page = (tmp_path / "b" / "index.html").read_text()
+    assert "Set apart (1)" in page and "truncated.json" in page
+    # nothing rankable: one line, exit 2, no board written
+    with pytest.raises(SystemExit) as e:
+        main(["leaderboard", str(bad), "--out", str(tmp_path / "c"), "--no-plots"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "no result file can be ranked" in err
+    assert not (tmp_path / "c" / "index.html").exists()
