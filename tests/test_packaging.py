@@ -34,8 +34,8 @@ def test_wheel_contents(wheel):
     need = ["uav_attitude_env/py.typed", "uav_attitude_env/agents/recipes.toml",
             "uav_attitude_env/baselines/fntsmc.py", "uav_attitude_env/agents/rllib.py",
             "uav_attitude_env/ray_backend.py"]
-    need += [f"uav_attitude_env/evaluation/references/v1/{p}.json"
-             for p in ("zero", "fntsmc", "fntsmc-quadrotor")]
+    need += [f"uav_attitude_env/evaluation/references/v1/{d}{p}.json"
+             for p in ("zero", "fntsmc", "fntsmc-quadrotor") for d in ("", "rescored/")]
     missing = [n for n in need if n not in names]
     assert not missing, missing
     assert any(re.search(r"dist-info/licenses/LICENSE$", n) for n in names)
@@ -54,7 +54,7 @@ def test_leaderboard_from_the_wheel_with_only_the_users_result(wheel, tmp_path):
     zipfile.ZipFile(wheel).extractall(site)
     work = tmp_path / "work"
     work.mkdir()
-    shutil.copy(ROOT / "results" / "v1" / "pd.json", work / "mine.json")
+    shutil.copy(ROOT / "results" / "v1" / "rescored" / "pd.json", work / "mine.json")
     env = dict(os.environ, PYTHONPATH=str(site))
     code = ("import runpy, sys, uav_attitude_env; "
             f"assert uav_attitude_env.__file__.startswith({str(site)!r}), uav_attitude_env.__file__; "
@@ -66,7 +66,8 @@ def test_leaderboard_from_the_wheel_with_only_the_users_result(wheel, tmp_path):
     md = (work / "board" / "leaderboard.md").read_text()
     row = next(line for line in md.splitlines() if line.startswith("| `pd` |"))
     assert "–" not in row, row
-    assert "| `zero` | 0.000 | 0.000 |" in md
+    zero = next(line for line in md.splitlines() if line.startswith("| `zero` |"))
+    assert "| 0/8 | 0 % | 0.000 | 0.000 | 0.000 |" in zero, zero
 
 
 def test_readme_links_are_absolute():
