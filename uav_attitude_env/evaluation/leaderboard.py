@@ -602,17 +602,19 @@ def write_leaderboard(paths: list[str | Path], out: str | Path, metric: str = "i
         (tmp / "index.html").write_text(html_page(results, out, title, intro, metric, imgs,
                                                   configs, date, apart))
         ov = vs[0]
-        write_json(tmp / "overall.json", {"heading": f"{title}", "caption": ov.caption,
-                                          "headers": ov.headers, "rows": ov.rows})
-        # every file is complete: move them into place (configs/ as one folder)
-        if (tmp / "configs").is_dir():
-            old = out / "configs"
-            if old.exists():
-                trash = out / f".configs.old{os.getpid()}"
-                os.replace(old, trash)
-                shutil.rmtree(trash, ignore_errors=True)
-            os.replace(tmp / "configs", old)
-        for f in [n for n, _ in imgs] + ["leaderboard.md", "overall.json", "index.html"]:
+        # beside the board, not among the result files a `*.json` glob picks up
+        write_json(tmp / "tables" / "overall.json", {"heading": title, "caption": ov.caption,
+                                                     "headers": ov.headers, "rows": ov.rows})
+        # every file is complete: move them into place (configs/, tables/ as folders)
+        for sub in ("configs", "tables"):
+            if (tmp / sub).is_dir():
+                old = out / sub
+                if old.exists():
+                    trash = out / f".{sub}.old{os.getpid()}"
+                    os.replace(old, trash)
+                    shutil.rmtree(trash, ignore_errors=True)
+                os.replace(tmp / sub, old)
+        for f in [n for n, _ in imgs] + ["leaderboard.md", "index.html"]:
             os.replace(tmp / f, out / f)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -632,7 +634,7 @@ def write_overview(boards: list[tuple[str, str | Path | None]], out: str | Path,
 
     Args:
         boards: ``(label, board folder)`` per suite, in page order; the folder is one
-            :func:`write_leaderboard` wrote (its ``overall.json`` is read), or None / a
+            :func:`write_leaderboard` wrote (its ``tables/overall.json`` is read), or None / a
             folder without a board for a suite whose results are not in yet (an empty
             slot that says so).
         out: folder of the page; links to each board are relative to it.
@@ -647,9 +649,10 @@ def write_overview(boards: list[tuple[str, str | Path | None]], out: str | Path,
     cols = []
     for label, folder in boards:
         data = None
-        if folder is not None and (Path(folder) / "overall.json").is_file():
+        table = Path(folder) / "tables" / "overall.json" if folder is not None else None
+        if table is not None and table.is_file():
             try:
-                data = json.loads((Path(folder) / "overall.json").read_text())
+                data = json.loads(table.read_text())
             except ValueError:
                 data = None
         if not isinstance(data, dict) or not isinstance(data.get("rows"), list):
