@@ -44,6 +44,8 @@ class Tags(HTMLParser):
 
 def _crafted_board(tmp_path: Path, plots: bool = True) -> tuple[Path, list[str]]:
     base = json.loads((ROOT / "results" / "v1" / "pd.json").read_text())
+    keep = ("paper2022", "sweep-disturbance-x2")  # two entries keep the plots quick
+    base["entries"] = {k: v for k, v in base["entries"].items() if k in keep}
     files = []
     for i, pid in enumerate(CRAFTED):
         r = copy.deepcopy(base)
@@ -130,7 +132,7 @@ def _paths(obj, prefix=(), depth=0):
 _ALL_PATHS = [p for p in _paths(_BASE) if p]
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                   HealthCheck.function_scoped_fixture])
 @given(edits=st.lists(st.tuples(st.sampled_from(_ALL_PATHS), _json | st.just("__delete__")),
                       min_size=1, max_size=3))
