@@ -159,3 +159,22 @@ def test_fuzzed_result_files_are_refused_with_a_reason_or_accepted(tmp_path_fact
     for _, why in apart:
         assert why and "\n" not in why
     lb.views(results)  # what is accepted renders
+
+
+def test_overview_slots_and_crafted_tables(tmp_path):
+    board = tmp_path / "v1"
+    (board / "tables").mkdir(parents=True)
+    (board / "tables" / "overall.json").write_text(json.dumps({
+        "heading": "<script>x</script>", "caption": "c", "headers": ["policy", "rank"],
+        "rows": [[["javascript:alert(1)", None], ["1", 1]], "junk", [["x"], 3]]}))
+    bad = tmp_path / "v3"
+    (bad / "tables").mkdir(parents=True)
+    (bad / "tables" / "overall.json").write_text("{not json")
+    page = lb.write_overview([("v1", board), ("<b>v2</b>", None), ("v3", bad)],
+                             tmp_path).read_text()
+    p = Tags()
+    p.feed(page)
+    assert p.scripts == 1 and "<script>x" not in page and "<b>v2" not in page
+    assert page.count("No results for this suite yet") == 2
+    assert "javascript:alert(1)" in page  # as text in a cell, never as a link
+    assert not any("javascript" in a.get("href", "") for _, a in p.tags)

@@ -266,3 +266,31 @@ def test_cli_sets_tampered_files_apart_with_one_line_each(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "no result file can be ranked" in err
     assert not (tmp_path / "c" / "index.html").exists()
+
+
+def test_expert_gain_sweep_is_a_front_and_is_cached(tmp_path):
+    """The sweep on a small suite: one file per multiplier with its time scale recorded, a
+    faster loop (larger multiplier) spends more energy for less ITAE, the files are
+    ordinary verified results, and a second call reuses them."""
+    from uav_attitude_env.evaluation import leaderboard as lb
+    from uav_attitude_env.evaluation.gain_sweep import expert_gain_sweep
+    from uav_attitude_env.suites import Suite, SuiteEntry
+
+    small = Suite("sweep-test", (SuiteEntry("paper", "paper2022", {"horizon": 4.0}, (0,),
+                                            (700, 701)),))
+    files = expert_gain_sweep(small, tmp_path, (0.5, 2.0), progress=False)
+    assert [f.name for f in files] == ["fntsmc-gain-x0.5.json", "fntsmc-gain-x2.json"]
+    res = sc.load_results(files)
+    ok, apart = sc.screen(res)
+    assert apart == []
+    assert [r["policy"]["gain_sweep"]["time_scale"] for r in res] == [0.5, 2.0]
+    (slow, fast) = res
+    e = {k: [sc.entry_mean(r, "paper", k) for r in res] for k in ("control_energy", "itae")}
+    assert e["control_energy"][1] > e["control_energy"][0] and e["itae"][1] < e["itae"][0]
+    pts, lines = lb.pareto_points([slow], res, "paper", "itae")
+    assert [m for m, _, _ in lines["fntsmc"]] == [0.5, 2.0]  # sorted by energy
+    mtimes = [f.stat().st_mtime_ns for f in files]
+    again = expert_gain_sweep(small, tmp_path, (0.5, 2.0), progress=False)
+    assert [f.stat().st_mtime_ns for f in again] == mtimes
+    with pytest.raises(ValueError, match="multipliers"):
+        expert_gain_sweep(small, tmp_path, (0.0,), progress=False)

@@ -662,8 +662,9 @@ def write_overview(boards: list[tuple[str, str | Path | None]], out: str | Path,
         view = View("overview-" + "".join(ch if ch.isalnum() else "-" for ch in label),
                     str(data.get("heading", label)), str(data.get("caption", "")),
                     [str(h) for h in data.get("headers", [])],
-                    [[(str(t), v if _isnum(v) else None) for t, v in row]
-                     for row in data["rows"] if isinstance(row, list)])
+                    [[(str(c[0]), c[1] if _isnum(c[1]) else None)
+                      if isinstance(c, list) and len(c) == 2 else (str(c), None) for c in row]
+                     for row in data["rows"] if isinstance(row, list) and row])
         link = _link("full board", _rel(Path(folder) / "index.html", out))
         cols.append(f"<section><h2>{e(label)}</h2><p>{link}</p>"
                     + _view_html(view, {}, set()).split("\n", 1)[1] + "</section>")
