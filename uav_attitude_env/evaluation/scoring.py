@@ -351,6 +351,8 @@ def with_references(results: list[dict], references_dir: str | Path | None = Non
                                        "another policy id)"))
             mine = []
         if mine:
+            if ref is not None:
+                mine[0]["_reference"] = True  # the reference itself, given again
             continue
         if ref is not None:
             ref["_reference"] = True
