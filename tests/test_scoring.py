@@ -112,23 +112,24 @@ def test_bang_bang_at_30x_effort_does_not_outrank_the_expert():
     assert cs["bang-bang"]["score"] < 1.0
 
 
-def test_committed_v1_results_rank_in_the_classical_order():
-    """The committed v1 files hold no ``state_cost`` (recorded since this version): their
-    cost is "–", and the ranking still puts the experts first and zero last of the
-    classical rows by the success rules; the re-evaluated files in results/v1-control
-    carry the cost and give the full order."""
-    files = sorted((ROOT / "results" / "v1-control").glob("*.json"))
-    if not files:
-        pytest.skip("results/v1-control not generated")
-    res = sc.load_results(files)
-    ok, apart = sc.screen(res)
+def test_v1_classical_results_rank_by_the_rules():
+    """The classical policies re-evaluated on v1 with the cost fields
+    (results/v1/rescored; the committed results/v1 files lack ``state_cost``): the
+    expert first, the three 6/8 controllers next, then pd, zero and random. Inside the 6/8
+    tier the cost ranks pd-ndo above rfc-a and rfc-b (docs/evaluation.md: on the
+    quadrotor entry, which all three fail, the paper-scale RFCs leave 6× pd-ndo's ∫θ²,
+    and rfc-b chatters at the 15 N·m limit), so issue 17's "rfc ≥ pd-ndo" does not hold
+    on v1."""
+    files = sorted((ROOT / "results" / "v1" / "rescored").glob("*.json"))
+    ok, apart = sc.screen(sc.load_results(files))
     assert apart == []
-    order = [r["policy"]["policy_id"] for r in sc.ranked(ok)]
-    want = ["fntsmc", "rfc-b", "pd-ndo", "pd", "zero", "random"]
-    pos = [order.index(p) for p in want]
-    # rfc-a and rfc-b share a tier: each ranks between the expert and pd-ndo
-    assert pos == sorted(pos)
-    assert order.index("fntsmc") < order.index("rfc-a") < order.index("pd-ndo")
+    ok = sc.with_references(ok)
+    order = [r["policy"]["policy_id"] for r in sc.ranked(ok) if r["policy"]["policy_id"]
+             in ("fntsmc", "rfc-a", "rfc-b", "pd-ndo", "pd", "zero", "random")]
+    assert order[0] == "fntsmc" and set(order[1:4]) == {"rfc-a", "rfc-b", "pd-ndo"}
+    assert order[4:] == ["pd", "zero", "random"]
+    cs = sc.cost_scores(ok)
+    assert all(cs[p]["score"] is not None for p in order)
 
 
 # ---------------------------------------------------------------------- verification
@@ -230,3 +231,66 @@ def test_the_v1_hash_is_pinned():
 
 #: the hash every committed v1 result carries (results/v1, the packaged references)
 V1_HASH = "47786306024deae0d80dc620e9590ecae85960894b09cffb5f9c9f865b24a215"
+
+
+def test_rescored_v1_files_reproduce_the_committed_ones():
+    """results/v1/rescored re-ran the committed results/v1 policies with this code: same
+    seeds, the same successes, ITAE and energy per seed within 1 % (in fact ≤ 1e-3), and
+    the packaged references/v1/rescored are copies of the rescored references."""
+    for f in sorted((ROOT / "results" / "v1").glob("*.json")):
+        new = json.loads((ROOT / "results" / "v1" / "rescored" / f.name).read_text())
+        assert sc._same_values(new, json.loads(f.read_text())), f.name
+    for f in sorted((sc.REFERENCES_DIR / "v1").glob("*.json")):
+        new = sc.REFERENCES_DIR / "v1" / "rescored" / f.name
+        assert sc._same_values(json.loads(new.read_text()), json.loads(f.read_text()))
+        assert new.read_bytes() == (ROOT / "results" / "v1" / "rescored" / f.name).read_bytes()
+
+
+def test_cli_sets_tampered_files_apart_with_one_line_each(tmp_path, capsys):
+    from uav_attitude_env.cli import main
+
+    bad = tmp_path / "truncated.json"
+    bad.write_text(json.dumps(_tamper("max_steps")))
+    good = ROOT / "results" / "v1" / "rfc-a.json"
+    assert main(["leaderboard", str(good), str(bad), "--out", str(tmp_path / "b"),
+                 "--no-plots"]) == 0
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln]
+    assert err == [f"uav-attitude leaderboard: set apart {bad}: truncated episodes: evaluated "
+                   "with max_steps=20 (the suite runs every episode to its horizon)"]
+    page = (tmp_path / "b" / "index.html").read_text()
+    assert "Set apart (1)" in page and "truncated.json" in page
+    # nothing rankable: one line, exit 2, no board written
+    with pytest.raises(SystemExit) as e:
+        main(["leaderboard", str(bad), "--out", str(tmp_path / "c"), "--no-plots"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "no result file can be ranked" in err
+    assert not (tmp_path / "c" / "index.html").exists()
+
+
+def test_expert_gain_sweep_is_a_front_and_is_cached(tmp_path):
+    """The sweep on a small suite: one file per multiplier with its time scale recorded, a
+    faster loop (larger multiplier) spends more energy for less ITAE, the files are
+    ordinary verified results, and a second call reuses them."""
+    from uav_attitude_env.evaluation import leaderboard as lb
+    from uav_attitude_env.evaluation.gain_sweep import expert_gain_sweep
+    from uav_attitude_env.suites import Suite, SuiteEntry
+
+    small = Suite("sweep-test", (SuiteEntry("paper", "paper2022", {"horizon": 4.0}, (0,),
+                                            (700, 701)),))
+    files = expert_gain_sweep(small, tmp_path, (0.5, 2.0), progress=False)
+    assert [f.name for f in files] == ["fntsmc-gain-x0.5.json", "fntsmc-gain-x2.json"]
+    res = sc.load_results(files)
+    ok, apart = sc.screen(res)
+    assert apart == []
+    assert [r["policy"]["gain_sweep"]["time_scale"] for r in res] == [0.5, 2.0]
+    (slow, fast) = res
+    e = {k: [sc.entry_mean(r, "paper", k) for r in res] for k in ("control_energy", "itae")}
+    assert e["control_energy"][1] > e["control_energy"][0] and e["itae"][1] < e["itae"][0]
+    pts, lines = lb.pareto_points([slow], res, "paper", "itae")
+    assert [m for m, _, _ in lines["fntsmc"]] == [0.5, 2.0]  # sorted by energy
+    mtimes = [f.stat().st_mtime_ns for f in files]
+    again = expert_gain_sweep(small, tmp_path, (0.5, 2.0), progress=False)
+    assert [f.stat().st_mtime_ns for f in again] == mtimes
+    with pytest.raises(ValueError, match="multipliers"):
+        expert_gain_sweep(small, tmp_path, (0.0,), progress=False)

@@ -43,7 +43,8 @@ from uav_attitude_env.metrics import METRIC_INFO
 __all__ = ["ResultFileError", "load_result", "load_results", "normalised_scores",
            "markdown_table", "views", "View", "write_leaderboard", "reference_ids",
            "with_references", "REFERENCES_DIR", "html_page", "energy_ratio",
-           "format_number", "load_board", "href"]
+           "format_number", "load_board", "href", "write_overview", "plain_text",
+           "pareto_points"]
 
 #: raw metrics shown per entry
 RAW_METRICS = ("success", "settling_time", "itae", "steady_state_error_deg", "peak_torque",
@@ -206,15 +207,22 @@ def markdown_table(results: list[dict], metric: str = "itae") -> str:
 
 def _plots(results: list[dict], out: Path, fronts: list[dict] | None = None
            ) -> list[tuple[str, str]]:
-    """Write the PNGs; return ``[(file name, alt text)]``. Every string is drawn as plain
-    text: mathtext (``$…$``) and TeX are off, so no submitted id is parsed."""
+    """Write the PNGs; return ``[(file name, alt text)]``. Every submitted string (ids,
+    entry and axis names) goes through :func:`plain_text` and TeX is off, so none is
+    parsed as mathtext."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    with plt.rc_context({"text.parse_math": False, "text.usetex": False}):
+    with plt.rc_context({"text.usetex": False}):
         return _draw_plots(results, out, plt) + _pareto_plots(results, fronts or [], out, plt)
+
+
+def plain_text(s: str) -> str:
+    """``s`` as matplotlib shows it literally: every ``$`` escaped, so mathtext never
+    starts (a backslash outside mathtext is already literal)."""
+    return str(s).replace("$", r"\$")
 
 
 def pareto_points(results: list[dict], fronts: list[dict], entry: str, y: str
@@ -263,16 +271,16 @@ def _pareto_plots(results: list[dict], fronts: list[dict], out: Path, plt
             pts, lines = data[en]
             for expert, line in lines.items():
                 ax.plot([p[1] for p in line], [p[2] for p in line], "-", color="0.4", lw=1.2,
-                        zorder=1, label=f"{expert} gain sweep")
+                        zorder=1, label=plain_text(f"{expert} gain sweep"))
                 for m, x, v in line:
                     ax.annotate(f"×{m:g}", (x, v), fontsize=6, color="0.35",
                                 xytext=(3, 3), textcoords="offset points")
             for pid, x, v in pts:
                 c, mk = style[pid]
-                ax.scatter([x], [v], color=c, marker=mk, s=28, zorder=2, label=pid)
+                ax.scatter([x], [v], color=c, marker=mk, s=28, zorder=2, label=plain_text(pid))
             ax.set_xscale("log")
             ax.set_yscale("log")
-            ax.set_title(en, fontsize=9)
+            ax.set_title(plain_text(en), fontsize=9)
             ax.set_xlabel("control energy [N²·m²·s]", fontsize=8)
             ax.set_ylabel(label, fontsize=8)
             ax.tick_params(labelsize=7)
@@ -313,8 +321,8 @@ def _draw_plots(results: list[dict], out: Path, plt) -> list[tuple[str, str]]:
                 mean.append(v["mean"] if v else np.nan)
                 lo.append(v["mean"] - v["ci95"][0] if v else 0)
                 hi.append(v["ci95"][1] - v["mean"] if v else 0)
-            ax.bar(x + j * w - 0.4 + w / 2, mean, w, yerr=[lo, hi], label=pids[j], capsize=2)
-        ax.set_xticks(x, [m["name"] for m in meta], rotation=20, ha="right", fontsize=8)
+            ax.bar(x + j * w - 0.4 + w / 2, mean, w, yerr=[lo, hi], label=plain_text(pids[j]), capsize=2)
+        ax.set_xticks(x, [plain_text(m["name"]) for m in meta], rotation=20, ha="right", fontsize=8)
         ax.set_ylabel(f"{metric} [{METRIC_INFO[metric][0]}]")
         if log:
             ax.set_yscale("log")
@@ -332,16 +340,17 @@ def _draw_plots(results: list[dict], out: Path, plt) -> list[tuple[str, str]]:
         for r in results:
             xs = [v for v, en in pts if en in r["entries"]]
             ens = [en for v, en in pts if en in r["entries"]]
-            axs[0].plot(xs, [entry_mean(r, en, "success") for en in ens], "o-", label=r["policy"]["policy_id"])
+            axs[0].plot(xs, [entry_mean(r, en, "success") for en in ens], "o-",
+                        label=plain_text(r["policy"]["policy_id"]))
             axs[1].plot(xs, [entry_mean(r, en, "itae") for en in ens], "o-")
         axs[0].set_ylabel("success rate")
         axs[0].set_ylim(-0.05, 1.05)
         axs[1].set_ylabel("ITAE [deg·s²]")
         axs[1].set_yscale("log")
         for a in axs:
-            a.set_xlabel(axis.replace("_", " "))
+            a.set_xlabel(plain_text(axis.replace("_", " ")))
         axs[0].legend(fontsize=7)
-        fig.suptitle(f"robustness against {axis.replace('_', ' ')}")
+        fig.suptitle(plain_text(f"robustness against {axis.replace('_', ' ')}"))
         fig.tight_layout()
         name = f"robustness_{axis}.png"
         fig.savefig(out / name, dpi=90)
@@ -592,14 +601,19 @@ def write_leaderboard(paths: list[str | Path], out: str | Path, metric: str = "i
         date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d")
         (tmp / "index.html").write_text(html_page(results, out, title, intro, metric, imgs,
                                                   configs, date, apart))
-        # every file is complete: move them into place (configs/ as one folder)
-        if (tmp / "configs").is_dir():
-            old = out / "configs"
-            if old.exists():
-                trash = out / f".configs.old{os.getpid()}"
-                os.replace(old, trash)
-                shutil.rmtree(trash, ignore_errors=True)
-            os.replace(tmp / "configs", old)
+        ov = vs[0]
+        # beside the board, not among the result files a `*.json` glob picks up
+        write_json(tmp / "tables" / "overall.json", {"heading": title, "caption": ov.caption,
+                                                     "headers": ov.headers, "rows": ov.rows})
+        # every file is complete: move them into place (configs/, tables/ as folders)
+        for sub in ("configs", "tables"):
+            if (tmp / sub).is_dir():
+                old = out / sub
+                if old.exists():
+                    trash = out / f".{sub}.old{os.getpid()}"
+                    os.replace(old, trash)
+                    shutil.rmtree(trash, ignore_errors=True)
+                os.replace(tmp / sub, old)
         for f in [n for n, _ in imgs] + ["leaderboard.md", "index.html"]:
             os.replace(tmp / f, out / f)
     finally:
@@ -612,3 +626,57 @@ def _md(text: str) -> str:
     """A string safe inside a Markdown table cell or code span."""
     return "".join(" " if ord(ch) < 0x20 else ch for ch in str(text)).replace(
         "`", "'").replace("|", "/")
+
+
+def write_overview(boards: list[tuple[str, str | Path | None]], out: str | Path,
+                   title: str = "uav-attitude-env leaderboards") -> Path:
+    """A page with the suites' overall tables side by side (``out/index.html``).
+
+    Args:
+        boards: ``(label, board folder)`` per suite, in page order; the folder is one
+            :func:`write_leaderboard` wrote (its ``tables/overall.json`` is read), or None / a
+            folder without a board for a suite whose results are not in yet (an empty
+            slot that says so).
+        out: folder of the page; links to each board are relative to it.
+    """
+    import json
+
+    from uav_attitude_env.io import atomic_path
+
+    e = html.escape
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cols = []
+    for label, folder in boards:
+        data = None
+        table = Path(folder) / "tables" / "overall.json" if folder is not None else None
+        if table is not None and table.is_file():
+            try:
+                data = json.loads(table.read_text())
+            except ValueError:
+                data = None
+        if not isinstance(data, dict) or not isinstance(data.get("rows"), list):
+            cols.append(f"<section><h2>{e(label)}</h2><p class='slot'>No results for this "
+                        "suite yet: its board appears here once it is built.</p></section>")
+            continue
+        view = View("overview-" + "".join(ch if ch.isalnum() else "-" for ch in label),
+                    str(data.get("heading", label)), str(data.get("caption", "")),
+                    [str(h) for h in data.get("headers", [])],
+                    [[(str(c[0]), c[1] if _isnum(c[1]) else None)
+                      if isinstance(c, list) and len(c) == 2 else (str(c), None) for c in row]
+                     for row in data["rows"] if isinstance(row, list) and row])
+        link = _link("full board", _rel(Path(folder) / "index.html", out))
+        cols.append(f"<section><h2>{e(label)}</h2><p>{link}</p>"
+                    + _view_html(view, {}, set()).split("\n", 1)[1] + "</section>")
+    page = ("<!doctype html>\n<html lang='en'><head><meta charset='utf-8'>"
+            "<meta name='viewport' content='width=device-width, initial-scale=1'>"
+            f"<title>{e(title)}</title><style>{_CSS}\n.side{{display:grid;"
+            "grid-template-columns:repeat(auto-fit,minmax(min(100%,520px),1fr));gap:16px}"
+            "\n.slot{color:#777;font-style:italic}</style></head><body>\n"
+            f"<header><h1>{e(title)}</h1><p>Each suite's overall table (ranked by core "
+            "scenarios solved, then success anywhere, then the normalised cost); click a "
+            "column header to sort.</p></header>\n<div class='side'>" + "\n".join(cols)
+            + f"</div>\n<script>{_JS}</script>\n</body></html>\n")
+    with atomic_path(out / "index.html") as tmp:
+        tmp.write_text(page)
+    return out / "index.html"

@@ -3,19 +3,33 @@
 The rendering (Markdown, HTML, plots) lives in :mod:`uav_attitude_env.evaluation.leaderboard`
 and only formats what this module computes.
 
-**Normalised score** (D4RL style, per entry, on mean ITAE over the test seeds)::
+**Ranking** (:func:`ranked`, docs/evaluation.md has a worked example), lexicographic:
+
+1. the number of core entries **solved** (at least :data:`SOLVED_AT` of the test episodes
+   succeed), so a policy that fails on more entries never outranks one that succeeds on
+   them;
+2. whether it **succeeds anywhere** (some successful episode on a core entry), so a
+   policy with 0 % success ranks below every policy that succeeds somewhere;
+3. the **score**: the LQR-style cost ``J = ∫ (θ² + ρ ‖u ⊘ u_max‖²) dt`` (θ in rad,
+   ρ = :data:`RHO`, :func:`cost`), normalised per entry on ln J so that the zero policy
+   scores 0 and the entry's reference expert (``SuiteEntry.expert``: ``fntsmc``;
+   ``fntsmc-quadrotor`` on the quadrotor entry) scores 1 (:func:`cost_scores`), mean
+   over the core entries.
+
+**ITAE score** (D4RL style, the v1 headline before this version), per entry::
 
     score_e(p) = (ITAE_e(zero) − ITAE_e(p)) / (ITAE_e(zero) − ITAE_e(expert_e))
 
-so the zero policy scores 0 and the entry's reference expert (``SuiteEntry.expert``:
-``fntsmc``; ``fntsmc-quadrotor`` on the quadrotor entry) scores 1; higher is better and
-> 1 beats the expert. The **score** is the mean over the suite's core entries. Because the
-zero policy's ITAE is ~200× the expert's, every working controller lands in 0.9–1.0 on
-this linear scale; the **log-score** applies the same normalisation to ``ln ITAE`` and
-separates them.
+mean over the core entries; the **log-score** is the same on ``ln ITAE``. Both rank speed
+only (a bang-bang controller wins them), so they are columns, not the ranking.
+
+**Verification** (:func:`verify_result`): a result that was not produced under the suite
+(truncated episodes, other seeds or episode lengths, another split, means that disagree
+with the per-seed values, values out of range) is set apart with a one-line reason.
 
 **References.** The normalisation needs the zero policy's and the reference experts'
-results. They ship with the package (``uav_attitude_env/evaluation/references/<suite>/``),
+results. They ship with the package (``uav_attitude_env/evaluation/references/<suite>/``;
+``<suite>/rescored/`` holds them re-evaluated with the cost fields and is preferred),
 so a user's own result file is enough; a reference given on the command line takes
 precedence. If a reference is missing (or was made for another suite definition), a
 ``UserWarning`` names it and the command that makes it, and its columns show "–".
@@ -271,22 +285,30 @@ def reference_ids(results: list[dict]) -> list[str]:
     return ids
 
 
-#: relative agreement a result claiming a reference's id needs with the packaged reference
-#: (a re-evaluation on another machine or batch size differs in the last digits only)
-SAME_RTOL = 1e-3
+#: relative agreement a result claiming a reference's id needs with the packaged reference,
+#: per seed, on :data:`SAME_METRICS` (a re-evaluation on another machine or batch size
+#: differs in the last digits, and chattering episodes a little more)
+SAME_RTOL = 1e-2
+
+#: the per-seed values compared by :func:`_same_values` (what the scores are made of)
+SAME_METRICS = ("success", "itae", "control_energy")
 
 
 def _same_values(a: dict, b: dict) -> bool:
-    """Whether ``a`` holds ``b``'s seeds and per-seed values (within :data:`SAME_RTOL`) on
-    every entry of ``b``, for every metric both record."""
+    """Whether ``a`` holds ``b``'s seeds and, per seed, its :data:`SAME_METRICS` values
+    (within :data:`SAME_RTOL`; success exactly) on every entry of ``b``."""
     for n, eb in b["entries"].items():
         ea = a["entries"].get(n)
         if ea is None or ea["seeds"] != eb["seeds"]:
             return False
         pa, pb = ea.get("per_seed", {}), eb.get("per_seed", {})
-        for k in set(pa) & set(pb):
-            if len(pa[k]) != len(pb[k]) or any(
-                    abs(x - y) > SAME_RTOL * max(abs(y), 1e-6) for x, y in zip(pa[k], pb[k])):
+        for k in SAME_METRICS:
+            if k not in pb:
+                continue
+            x, y = pa.get(k), pb[k]
+            tol = 0.0 if k == "success" else SAME_RTOL
+            if x is None or len(x) != len(y) or any(
+                    abs(u - v) > tol * max(abs(v), 1e-9) for u, v in zip(x, y)):
                 return False
     return True
 
@@ -307,7 +329,10 @@ def with_references(results: list[dict], references_dir: str | Path | None = Non
     out = list(results)
     for pid in reference_ids(results):
         mine = [r for r in out if r["policy"]["policy_id"] == pid]
-        f = root / s["name"] / f"{pid}.json"
+        # the re-evaluation with the cost fields, if packaged, else the original
+        f = root / s["name"] / "rescored" / f"{pid}.json"
+        if not f.is_file():
+            f = root / s["name"] / f"{pid}.json"
         why = "is not packaged"
         ref = None
         if f.is_file():
@@ -326,6 +351,8 @@ def with_references(results: list[dict], references_dir: str | Path | None = Non
                                        "another policy id)"))
             mine = []
         if mine:
+            if ref is not None:
+                mine[0]["_reference"] = True  # the reference itself, given again
             continue
         if ref is not None:
             ref["_reference"] = True
@@ -367,6 +394,20 @@ def normalised_scores(results: list[dict], metric: str = "itae", zero_id: str = 
 
     With ``log=True`` the score is computed on ``ln(metric)`` (see module docstring).
     """
+    def value(r: dict, en: str) -> float | None:
+        return entry_mean(r, en, metric)
+
+    def transform(z: float, x: float, v: float) -> tuple[float, float, float]:
+        return tuple(math.log(max(a, 1e-12)) for a in (z, x, v)) if log else (z, x, v)
+
+    return _normalised(results, value, transform, zero_id)
+
+
+def _normalised(results: list[dict], value: Any, transform: Any, zero_id: str
+                ) -> dict[str, dict[str, float | None]]:
+    """``(T(zero) − T(p)) / (T(zero) − T(expert_e))`` per entry of ``T = transform`` of
+    ``value(result, entry)``, and the mean over the core entries as ``"score"``; None
+    where a value is missing, ``transform`` returns None, or zero and expert coincide."""
     by_id = {r["policy"]["policy_id"]: r for r in results}
     meta = entry_meta(results)
     out: dict[str, dict[str, float | None]] = {}
@@ -374,12 +415,11 @@ def normalised_scores(results: list[dict], metric: str = "itae", zero_id: str = 
         row: dict[str, float | None] = {}
         for m in meta:
             en = m["name"]
-            z = entry_mean(by_id[zero_id], en, metric) if zero_id in by_id else None
-            x = entry_mean(by_id[m["expert"]], en, metric) if m["expert"] in by_id else None
-            v = entry_mean(r, en, metric)
-            if log and None not in (z, x, v):
-                z, x, v = (math.log(max(a, 1e-12)) for a in (z, x, v))
-            row[en] = None if None in (z, x, v) or z == x else (z - v) / (z - x)
+            z = value(by_id[zero_id], en) if zero_id in by_id else None
+            x = value(by_id[m["expert"]], en) if m["expert"] in by_id else None
+            v = value(r, en)
+            t = None if None in (z, x, v) else transform(z, x, v)
+            row[en] = None if t is None or t[0] == t[1] else (t[0] - t[2]) / (t[0] - t[1])
         core = [row[m["name"]] for m in meta if m["core"]]
         row["score"] = None if not core or None in core else sum(core) / len(core)
         out[pid] = row
@@ -485,23 +525,21 @@ def cost(r: dict, entry: str, rho: float = RHO) -> float | None:
 def cost_scores(results: list[dict], zero_id: str = "zero", rho: float = RHO
                 ) -> dict[str, dict[str, float | None]]:
     """``{policy_id: {entry: normalised cost, ..., "score": mean over core entries}}``:
-    ``(J_e(zero) − J_e(p)) / (J_e(zero) − J_e(expert_e))``, so zero = 0, expert = 1,
-    higher is better (< 0: worse than doing nothing)."""
-    by_id = {r["policy"]["policy_id"]: r for r in results}
-    meta = entry_meta(results)
-    out: dict[str, dict[str, float | None]] = {}
-    for pid, r in by_id.items():
-        row: dict[str, float | None] = {}
-        for m in meta:
-            en = m["name"]
-            z = cost(by_id[zero_id], en, rho) if zero_id in by_id else None
-            x = cost(by_id[m["expert"]], en, rho) if m["expert"] in by_id else None
-            v = cost(r, en, rho)
-            row[en] = None if None in (z, x, v) or z == x else (z - v) / (z - x)
-        core = [row[m["name"]] for m in meta if m["core"]]
-        row["score"] = None if not core or None in core else sum(core) / len(core)
-        out[pid] = row
-    return out
+
+        s_e(p) = (ln J_e(zero) − ln J_e(p)) / (ln J_e(zero) − ln J_e(expert_e))
+
+    so zero = 0, the entry's expert = 1, higher is better (< 0: worse than doing nothing,
+    > 1: cheaper than the expert). The normalisation is on ln J because costs compare by
+    ratio: the zero policy's J is ~50× the expert's, so on a linear scale every policy
+    that converges at all (even one that never meets the success band) would land in
+    0.99–1.0; on ln J, twice the expert's cost scores the same on every entry."""
+    def value(r: dict, en: str) -> float | None:
+        return cost(r, en, rho)
+
+    def transform(z: float, x: float, v: float) -> tuple[float, float, float] | None:
+        return None if min(z, x, v) <= 0 else (math.log(z), math.log(x), math.log(v))
+
+    return _normalised(results, value, transform, zero_id)
 
 
 def solved_entries(r: dict, results: list[dict]) -> int:
