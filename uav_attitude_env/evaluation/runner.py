@@ -14,6 +14,7 @@ numbers do not depend on how episodes are scheduled across worker processes.
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -98,6 +99,23 @@ def episodes_task(context: tuple[Suite, PolicySpec, int | None],
             for sd, tr in zip(seeds, trajs)]
 
 
+def refusal(entry: Any, factory: PolicySpec, seed: int) -> str | None:
+    """Why the policy cannot run on ``entry`` (its ``ValueError`` at reset or on the first
+    observation, e.g. a centralised law under limited links or an agent trained for another
+    N), or None if it can. Decided before any episode runs (docs/evaluation.md)."""
+    from uav_attitude_env.batched import BatchedCoopAttitude
+
+    env = BatchedCoopAttitude(entry.build(), 1, autoreset=False)
+    obs, _ = env.reset(seed=[seed])
+    try:
+        pol = factory()
+        pol.reset_batch(env.nominal_models(), [seed])
+        pol.act_batch(obs)
+    except ValueError as e:
+        return str(e).splitlines()[0] if str(e) else type(e).__name__
+    return None
+
+
 def start_method_for(factory: PolicySpec) -> str | None:
     """``spawn`` for saved agents (torch may already run threads in the parent, and forking
     those can deadlock), else the default (fork: fast, carries in-memory policies)."""
@@ -151,6 +169,15 @@ def evaluate(
     names = list(entries) if entries is not None else s.entry_names
     for n in names:
         s.entry(n)  # raises naming the entry
+    # entries the policy cannot run on are recorded with the reason, not run
+    refused = {}
+    for n in names:
+        why = refusal(s.entry(n), factory, s.seeds(n, split=split)[0])
+        if why is not None:
+            refused[n] = why
+            if progress:
+                print(f"evaluate: {factory.spec} refuses entry {n!r}: {why}", file=sys.stderr)
+    names = [n for n in names if n not in refused]
     index = {e.name: i for i, e in enumerate(s.entries)}
     bs = max(1, int(batch))
     tasks = []
@@ -195,6 +222,8 @@ def evaluate(
         "format": RESULT_FORMAT,
         "suite": {"name": s.name, "hash": s.hash, "split": split,
                   "entries_evaluated": names, "complete": names == s.entry_names},
+        # entries the policy refused to run on, with its reason (scored as not solved)
+        "refused": refused,
         "policy": desc,
         "package_version": __version__,
         "numpy_version": np.__version__,
