@@ -32,8 +32,10 @@ def _parse_sets(items: list[str] | None) -> dict:
 
 
 def _generate(args: argparse.Namespace) -> int:
-    from uav_attitude_env.data.generate import generate_native
+    from uav_attitude_env.data.generate import generate_native, generate_tier
+    from uav_attitude_env.data.tiers import TIERS, core_entries
     from uav_attitude_env.scenario import make_scenario
+    from uav_attitude_env.suites import SUITES
 
     fmts = [f.strip() for f in args.format.split(",") if f.strip()]
     if args.minari and "minari" not in fmts:
@@ -44,21 +46,49 @@ def _generate(args: argparse.Namespace) -> int:
     if args.address is not None and args.backend != "ray":
         fail(GEN, "--address needs --backend ray")
     overrides = _parse_sets(args.set)
-    make_scenario(args.scenario, **overrides)  # the scenario must build (ValueError → one line)
+    scenario = args.scenario
+    if args.tier is not None and args.policy is not None:
+        fail(GEN, "--tier chooses the policy (docs/datasets.md); give --tier or --policy")
+    if args.tier is not None and args.tier not in TIERS:
+        fail(GEN, f"--tier: unknown tier {args.tier!r}; tiers are {', '.join(TIERS)}")
+    if args.entry is not None or args.tier is not None:
+        entry = args.entry or "paper2022"
+        if entry not in core_entries():
+            fail(GEN, f"--entry: {entry!r} is not a core entry of suite v1 "
+                      f"({', '.join(core_entries())})")
+        if args.scenario is not None:
+            fail(GEN, "--entry (or --tier) sets the scenario; drop --scenario")
+        e = SUITES["v1"].entry(entry)
+        scenario, overrides = e.scenario, {**dict(e.overrides), **overrides}
+    scenario = scenario or "paper2022"
+    make_scenario(scenario, **overrides)  # the scenario must build (ValueError → one line)
     if "minari" in fmts:  # fail before generating if the scenario cannot be exported
         from uav_attitude_env.data.minari_export import gym_env_spec
 
-        gym_env_spec(args.scenario, overrides)
+        gym_env_spec(scenario, overrides)
     out = writable_dir(GEN, args.out)
-    rep = generate_native(args.policy, args.scenario, args.episodes, out / "native",
-                          overrides=overrides, seed_start=args.seed_start,
-                          workers=args.workers, progress=not args.no_progress,
-                          allow_test_seeds=args.allow_test_seeds, batch=args.batch,
-                          backend=args.backend, address=args.address, extras=args.extras)
+    common = dict(seed_start=args.seed_start, workers=args.workers,
+                  progress=not args.no_progress, allow_test_seeds=args.allow_test_seeds,
+                  batch=args.batch, backend=args.backend, address=args.address,
+                  extras=args.extras)
+    if args.tier is not None:
+        rep = generate_tier(args.tier, entry, args.episodes, out / "native",
+                            overrides=_parse_sets(args.set), **common)
+    else:
+        extra = {"entry": args.entry} if args.entry else None
+        rep = generate_native(args.policy or "fntsmc", scenario, args.episodes, out / "native",
+                              overrides=overrides, meta_extra=extra, **common)
     print(f"native: {rep.episodes} episodes in {rep.path} ({rep.generated} generated now, "
           f"{rep.transitions} joint transitions in {rep.wall_time_s:.2f} s = "
           f"{rep.transitions_per_s:,.0f} joint transitions/s, workers={args.workers}, "
           f"batch={args.batch})")
+    card = json.loads((rep.path / "card.json").read_text()) if (rep.path / "card.json").exists() else None
+    if card:
+        sc = card["normalized_score"]
+        print(f"card: {rep.path / 'card.md'} ({card['size']['bytes']:,} bytes, "
+              f"{card['size']['bytes_per_joint_transition']:.0f} B per joint transition"
+              + (f", normalised score {sc['mean']:.1f} ± {sc['std']:.1f} on {sc['entry']}"
+                 if sc else "") + f", sha256 {card['checksum']['sha256'][:16]}…)")
     if "minari" in fmts:
         from uav_attitude_env.data.minari_export import export_minari
 
@@ -87,8 +117,15 @@ def _inspect(args: argparse.Namespace) -> int:
 
 def register(sub) -> None:
     p = sub.add_parser("generate-data", help="roll out a policy into native / Minari datasets")
-    p.add_argument("--policy", default="fntsmc", help="registered name, module:attr or agent dir")
-    p.add_argument("--scenario", default="paper2022")
+    p.add_argument("--policy", default=None,
+                   help="registered name, module:attr or agent dir (default fntsmc)")
+    p.add_argument("--scenario", default=None, help="scenario-table name (default paper2022)")
+    p.add_argument("--tier", default=None, metavar="TIER",
+                   help="D4RL-style tier: random, medium, expert, medium-replay, medium-expert "
+                        "(on --entry; docs/datasets.md)")
+    p.add_argument("--entry", default=None,
+                   help="a core entry of suite v1 (its scenario and overrides; default "
+                        "paper2022 with --tier)")
     p.add_argument("--episodes", type=int_range(1, 1_000_000), required=True)
     p.add_argument("--out", required=True, help="output directory (native/ and minari/ inside)")
     p.add_argument("--workers", type=int_range(1, 256), default=1)

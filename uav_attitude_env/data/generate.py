@@ -30,7 +30,7 @@ from uav_attitude_env.registry import PolicySpec, resolve_policy
 from uav_attitude_env.scenario import make_scenario
 from uav_attitude_env.suites import SUITES
 
-__all__ = ["GenerationReport", "generate_native"]
+__all__ = ["GenerationReport", "generate_native", "generate_tier"]
 
 
 @dataclass
@@ -42,7 +42,7 @@ class GenerationReport:
         episodes: complete episodes in the directory after the run.
         generated: episodes written by this run.
         transitions: joint transitions (env steps of all agents) written by this run.
-        wall_time_s: wall time of the rollouts and writes, s.
+        wall_time_s: wall time of the rollouts, writes and the dataset card, s.
         cleaned: temporary files of an interrupted run removed on resume.
     """
 
@@ -181,8 +181,36 @@ def _generate_locked(out: Path, meta: dict, seeds: list[int], family: Any, facto
                                              f"{[s for _, s in t]})",
                           start_method=start_method_for(factory), backend=backend,
                           address=address, on_result=write))
+    ds = load_dataset(out, warn=False, verify=False)  # written by this run, under the lock
+    if ds.complete:
+        from uav_attitude_env.data.card import write_card
+
+        write_card(ds)
     wall = time.perf_counter() - t0
-    n = load_dataset(out, warn=False).num_episodes
-    return GenerationReport(out, n, len(todo), steps, wall, len(cleaned))
+    return GenerationReport(out, ds.num_episodes, len(todo), steps, wall, len(cleaned))
 
 
+
+
+def generate_tier(tier: str, entry: str, episodes: int, out: str | Path, **kwargs: Any
+                  ) -> GenerationReport:
+    """Generate a D4RL-style tier (:mod:`~uav_attitude_env.data.tiers`) on a core entry of
+    suite v1: the entry's scenario and overrides, the tier's policy, ``tier`` and
+    ``entry`` recorded in ``meta.json`` and the card. ``kwargs`` go to
+    :func:`generate_native`.
+
+    Raises:
+        ValueError: unknown tier or not a core entry.
+    """
+    from uav_attitude_env.data.tiers import TIERS, core_entries, tier_policy
+
+    if tier not in TIERS:
+        raise ValueError(f"unknown tier {tier!r}; tiers are {list(TIERS)}")
+    if entry not in core_entries():
+        raise ValueError(f"entry {entry!r}: tiers exist for the core entries of suite v1: "
+                         f"{core_entries()}")
+    e = SUITES["v1"].entry(entry)
+    extra = {**kwargs.pop("meta_extra", {}), "tier": tier, "entry": entry}
+    return generate_native(tier_policy(tier, e.expert), e.scenario, episodes, out,
+                           overrides={**dict(e.overrides), **kwargs.pop("overrides", {})},
+                           meta_extra=extra, **kwargs)

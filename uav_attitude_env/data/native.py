@@ -406,12 +406,15 @@ def _check_open(h: Any, path: Path, meta: dict[str, Any]) -> dict[str, Any]:
     return attrs
 
 
-def _read(path: Path, meta: dict[str, Any], data: bool) -> tuple[dict, dict[str, NDArray]]:
+def _read(path: Path, meta: dict[str, Any], data: bool | tuple[str, ...]
+          ) -> tuple[dict, dict[str, NDArray]]:
+    """Check, then read every array (``data=True``), the arrays named (a tuple) or none."""
     import h5py
 
     with h5py.File(path, "r") as h:
         attrs = _check_open(h, path, meta)
-        arrays = {k: np.moveaxis(h[k][()], -1, 0) for k in h.keys()} if data else {}
+        keys = list(h.keys()) if data is True else list(data or ())
+        arrays = {k: np.moveaxis(h[k][()], -1, 0) for k in keys}
     return attrs, arrays
 
 
@@ -427,15 +430,17 @@ def check_episode_file(path: str | Path, meta: dict[str, Any], data: bool = True
     return None
 
 
-def read_episode(path: str | Path, meta: dict[str, Any]) -> NativeEpisode:
-    """Load one episode file of the dataset ``meta`` describes (checked first).
+def read_episode(path: str | Path, meta: dict[str, Any],
+                 keys: tuple[str, ...] | None = None) -> NativeEpisode:
+    """Load one episode file of the dataset ``meta`` describes (checked first): every
+    array, or only those named in ``keys``.
 
     Raises:
         ValueError: the file is malformed or corrupted (naming the file and why).
     """
     path = Path(path)
     try:
-        attrs, d = _read(path, meta, True)
+        attrs, d = _read(path, meta, True if keys is None else tuple(keys))
     except (OSError, ValueError, KeyError, TypeError, RuntimeError) as e:
         raise ValueError(f"{path}: unreadable episode file ({' '.join(str(e).split())[:300]})"
                          ) from None
