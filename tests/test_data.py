@@ -90,31 +90,52 @@ def test_batched_generation_is_bit_identical(native, native_extras):
             assert np.array_equal(a[k], b[k]), k
 
 
-def test_minari_dataset_loads_offline(native_extras, tmp_path):
-    native = native_extras
+def test_minari_dataset_loads_offline(native, native_extras, tmp_path):
     minari = pytest.importorskip("minari")
+    import h5py
+
     from uav_attitude_env.data.minari_export import export_minari, minari_datasets_path
 
     root = tmp_path / "minari"
-    did = export_minari(native, root)
-    ds_native = load_dataset(native)
+    did = export_minari(native_extras, root)
+    ds_native = load_dataset(native_extras)
+    main = root.joinpath(*did.split("/"), "data", "main_data.hdf5")
+    with h5py.File(main) as h:  # compressed as the native format, every array
+        obs = h["episode_0/observations"]
+        assert obs.compression == "gzip" and obs.shuffle and obs.fletcher32
     with minari_datasets_path(root):
         d = minari.load_dataset(did)  # local only (download defaults to False)
         assert d.total_episodes == 3 and d.total_steps == 300
         eps = list(d.iterate_episodes())
         for ep_m, ep_n in zip(eps, ds_native):
-            assert np.array_equal(ep_m.observations, ep_n["observations"].reshape(101, 84))
-            assert np.array_equal(ep_m.actions, ep_n["actions"].reshape(100, 12))
-            assert np.allclose(ep_m.rewards, ep_n["rewards"].sum(axis=1))
-            assert ep_m.infos["agent_rewards"].shape == (101, 4)
+            # the team is one agent: per-agent blocks of the joint observation and action
+            T, N = ep_n["rewards"].shape
+            assert ep_m.id == ep_n.index and ep_m.observations.shape == (T + 1, 21 * N)
+            for i, name in enumerate(ds_native.agents):
+                own = ep_n.agent(name)
+                assert np.array_equal(ep_m.observations[:, 21 * i:21 * i + 21],
+                                      own["observations"])
+                assert np.array_equal(ep_m.actions[:, 3 * i:3 * i + 3], own["actions"])
+                assert np.array_equal(ep_m.infos["agent_rewards"][1:, i], own["rewards"])
+            assert np.allclose(ep_m.rewards, ep_n["rewards"].sum(axis=1), rtol=1e-6)
+            assert np.array_equal(ep_m.truncations, ep_n["truncations"].any(axis=1))
             assert np.array_equal(ep_m.infos["internals_dM_hat"][1:], ep_n.internals["dM_hat"])
+        # recover_environment + reset(seed) + the recorded actions replay the whole episode
         env = d.recover_environment()
-        obs, _ = env.reset(seed=ds_native[0].seed)
-        assert np.array_equal(obs, eps[0].observations[0])
-        for k in range(20):
-            obs, r, *_ = env.step(eps[0].actions[k])
-        assert np.array_equal(obs, eps[0].observations[20])
+        for ep_m, ep_n in zip(eps[:2], ds_native):
+            obs, _ = env.reset(seed=ep_n.seed)
+            assert np.array_equal(obs, ep_m.observations[0])
+            for k in range(ep_m.actions.shape[0]):
+                obs, r, term, trunc, info = env.step(ep_m.actions[k])
+                assert np.array_equal(obs, ep_m.observations[k + 1]), k
+                assert np.isclose(r, ep_m.rewards[k], rtol=1e-5, atol=1e-9), k
+            assert trunc and not term
         env.close()
+    # a dataset without extras exports too (agent rewards only in infos)
+    did2 = export_minari(native, root, dataset_id="uav_attitude_env/plain-v0")
+    with minari_datasets_path(root):
+        ep = next(minari.load_dataset(did2).iterate_episodes())
+        assert set(ep.infos) == {"agent_rewards"}
 
 
 def test_interrupted_run_leaves_exactly_the_complete_episodes(tmp_path):
