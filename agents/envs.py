@@ -1,17 +1,17 @@
 """Training environments: the SB3 ``VecEnv`` of a :class:`~uav_attitude_env.agents.config.TrainConfig`.
 
-=============  ====================================================================
-mode           what SB3 sees
-=============  ====================================================================
-``centralized`` ``DummyVecEnv`` of :class:`~uav_attitude_env.gym_env.CoopAttitudeEnv`:
-               obs ``D·N``, action ``3·N`` (normalised torques), team reward
-``shared``     :class:`~uav_attitude_env.agents.vec_env.SharedPolicyVecEnv`: one slot per
-               (env copy, follower), obs D, action 3, the follower's own reward
-``residual``   :class:`~uav_attitude_env.agents.residual_vec.ResidualVecEnv` (shared) or
-               the centralised residual env
-``gains``      ``DummyVecEnv`` of :class:`~uav_attitude_env.agents.gains.GainEnv`
-``bc``         the centralised env (supplies spaces; training is supervised)
-=============  ====================================================================
+===============  ==================================================================
+mode             what SB3 sees
+===============  ==================================================================
+``centralized``  ``DummyVecEnv`` of :class:`~uav_attitude_env.gym_env.CoopAttitudeEnv`:
+                 obs ``D·N``, action ``3·N`` (normalised torques), team reward
+``shared``       :class:`~uav_attitude_env.agents.vec_env.SharedPolicyVecEnv`: one slot
+                 per (env copy, follower), obs D, action 3, the follower's own reward
+``residual``     :class:`~uav_attitude_env.agents.residual_vec.ResidualVecEnv` (shared)
+                 or the centralised residual env
+``gains``        ``DummyVecEnv`` of :class:`~uav_attitude_env.agents.gains.GainEnv`
+``bc``           the centralised env (supplies spaces; training is supervised)
+===============  ==================================================================
 
 Wrappers, in this order: ``VecMonitor`` (episode returns of the env reward, as logged),
 ``VecNormalize`` (``normalize_obs``/``normalize_reward``), ``VecFrameStack``

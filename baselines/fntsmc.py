@@ -10,7 +10,7 @@ One control step (docs/spec.md §B.10), per environment of a batch, rows = agent
    (C) U = −X − ΔM̂ + (L+B)⁻¹w (paper-faithful, centralised, erratum E25),
    (D) uᵢ = −xᵢ − ΔM̂ᵢ − zσᵢ − βΦ(σᵢ) − α sig^r(σᵢ) (decentralised),
    (J) vᵢ[k] = (wᵢ[k] + Σⱼ a_ij vⱼ[k−1])/(dᵢ + bᵢ), uᵢ = −xᵢ − ΔM̂ᵢ + vᵢ[k]
-       (neighbours only, one-step-delay Jacobi iteration towards (L+B)⁻¹w).
+   (neighbours only, one-step-delay Jacobi iteration towards (L+B)⁻¹w).
 5. Clip u to the torque limit and step the observer with the applied torque.
 
 The command returned to the environment is the unclipped u, so the env can count

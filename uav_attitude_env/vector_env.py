@@ -39,7 +39,7 @@ class CoopAttitudeVectorEnv(VectorEnv):
     """B centralised envs stepped in one call (see the module docstring).
 
     Args:
-        scenario, num_envs, action_mode, **overrides: see
+        scenario, num_envs, action_mode, overrides: see
             :class:`~uav_attitude_env.batched.BatchedCoopAttitude`.
         autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default) or ``SAME_STEP`` (or their
             string values).

@@ -4,4 +4,5 @@ import sys
 
 from uav_attitude_env.cli import main
 
-sys.exit(main())
+if __name__ == "__main__":  # importing it (API docs) runs nothing
+    sys.exit(main())

@@ -29,13 +29,14 @@ key                        shape / dtype   meaning
 ``rewards``                (T, N) f4       per-agent rewards
 ``terminations``           (T, N) bool     per-agent termination flags
 ``truncations``            (T, N) bool     per-agent truncation flags
-*extras* (``extras=True``, ``generate-data --extras``):
-``torque``                 (T, N, 3) f4    applied torque, N·m
-``lumped_disturbance``     (T, N, 3) f4    exact ΔM_i(t_k), N·m
-``attitude_error_deg``     (T+1, N) f4     error angle to the leader, deg
-``internals.<name>``       (T, N, ...) f4  policy internals (expert: ``s``, ``sigma``,
-                                           ``dM_hat``), as returned before each step
+``torque``                 (T, N, 3) f4    extra: applied torque, N·m
+``lumped_disturbance``     (T, N, 3) f4    extra: exact ΔM_i(t_k), N·m
+``attitude_error_deg``     (T+1, N) f4     extra: error angle to the leader, deg
+``internals.<name>``       (T, N, ...) f4  extra: policy internals (expert: ``s``,
+                                           ``sigma``, ``dM_hat``), before each step
 =========================  ==============  ==========================================
+
+Extras are stored only with ``extras=True`` (``generate-data --extras``).
 
 File attributes: ``format``, ``seed`` (the reset seed), ``index`` (position in the
 dataset), ``scenario_json`` (the episode's concrete scenario), ``policy_json``
