@@ -25,6 +25,7 @@ os.environ.setdefault("RAY_AUTH_MODE", "token")
 ray = pytest.importorskip("ray", reason="the Ray backend needs the [ray] extra")
 
 from uav_attitude_env.data import generate_native, load_dataset  # noqa: E402
+from uav_attitude_env.data.native import read_episode  # noqa: E402
 from uav_attitude_env.evaluation import evaluate  # noqa: E402
 from uav_attitude_env.parallel import TaskError, run_tasks  # noqa: E402
 from uav_attitude_env.ray_backend import check_address  # noqa: E402
@@ -106,10 +107,11 @@ def test_generate_data_on_a_cluster_equals_local(head, tmp_path):
     assert da.meta == db.meta and da.complete and db.complete
     for fa, fb in zip(da.episode_files, db.episode_files, strict=True):
         assert fa.name == fb.name
-        with np.load(fa) as za, np.load(fb) as zb:
-            assert sorted(za.files) == sorted(zb.files)
-            for k in za.files:
-                np.testing.assert_array_equal(za[k], zb[k], err_msg=f"{fa.name}:{k}")
+        ea, eb = read_episode(fa, da.meta), read_episode(fb, db.meta)
+        assert (ea.seed, ea.scenario, ea.policy) == (eb.seed, eb.scenario, eb.policy)
+        assert sorted(ea.arrays) == sorted(eb.arrays)
+        for k in ea.arrays:
+            np.testing.assert_array_equal(ea[k], eb[k], err_msg=f"{fa.name}:{k}")
     # resume: a deleted episode is regenerated on Ray, the others are kept
     (tmp_path / "ray" / da.episode_files[2].name).unlink()
     c = generate_native("fntsmc", "ladder-1", 5, tmp_path / "ray", seed_start=10, workers=2,
