@@ -19,7 +19,7 @@ def _is_row(line: str) -> bool:
     return len(s) > 1 and s.startswith("|") and s.endswith("|")
 
 
-_KWARGS = re.compile(r"(?<![\\*])\*\*(?=[A-Za-z_])")
+_KWARGS = re.compile(r"(?<![\\*])\*\*(?=[A-Za-z_]\w*(?![\w*]))")  # **name, not **bold**
 
 
 def _escape(line: str) -> str:

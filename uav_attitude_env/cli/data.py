@@ -107,9 +107,19 @@ def _inspect(args: argparse.Namespace) -> int:
     ds = load_dataset(args.path, warn=False)
     m = ds.meta
     print(f"{ds.path}: {ds.summary()}")
-    print(f"  scenario {m.get('scenario_name')} {m.get('overrides') or ''}, policy "
-          f"{m.get('policy', {}).get('policy_id')}, agents {len(ds.agents)}, package "
-          f"{m.get('package_version')}")
+    tier = f", tier {m['tier']} on entry {m.get('entry')}" if m.get("tier") else ""
+    print(f"  scenario {m['scenario_name']} {m['overrides'] or ''}, policy "
+          f"{m['policy']['policy_id']}{tier}, agents {len(ds.agents)}, extras "
+          f"{'yes' if m['extras'] else 'no'}, package {m['package_version']}")
+    card = ds.path / "card.json"
+    if card.is_file():
+        try:
+            c = json.loads(card.read_text())
+            sc = c.get("normalized_score") or {}
+            print(f"  card: {c['size']['bytes']:,} bytes, sha256 {c['checksum']['sha256']}"
+                  + (f", normalised score {sc['mean']:.1f}" if sc else ""))
+        except (ValueError, KeyError, TypeError):
+            print(f"  card: {card} is malformed (regenerate it by re-running generate-data)")
     for p, why in ds.problems.items():
         print(f"  unreadable {p.name}: {why}")
     return 0 if ds.complete else 1
