@@ -140,3 +140,12 @@ def test_tier_arguments_are_refused_in_one_line(tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert e.value.code == 2 and len(err) == 1 and needle in err[0], (argv, err)
     assert not (tmp_path / "d").exists()
+
+
+def test_no_score_when_the_entry_conditions_are_changed(tmp_path):
+    generate_tier("expert", "paper2022", 1, tmp_path / "e", overrides={"horizon": 1.0},
+                  progress=False)
+    card = json.loads((tmp_path / "e" / "card.json").read_text())
+    assert card["normalized_score"] is None and card["what"]["entry"] is None
+    assert card["what"]["requested_entry"] == "paper2022"
+    assert "no normalised score" in (tmp_path / "e" / "card.md").read_text()

@@ -40,14 +40,15 @@ def file_sha256(path: str | Path) -> str:
 
 
 def entry_of(meta: dict[str, Any], suite: str = "v1") -> str | None:
-    """The core suite entry a dataset was generated on: ``meta["entry"]``, else the core
-    entry with the same scenario name and overrides, else None."""
+    """The core suite entry whose conditions a dataset was generated under: the core
+    entry with the same scenario name and overrides (``meta["entry"]`` first), else None
+    (then no normalised score: the references hold for the entry's conditions only)."""
     from uav_attitude_env.suites import get_suite
 
-    if isinstance(meta.get("entry"), str):
-        return meta["entry"]
-    for e in get_suite(suite).entries:
-        if e.core and e.scenario == meta["scenario_name"] and dict(e.overrides) == meta["overrides"]:
+    core = [e for e in get_suite(suite).entries if e.core]
+    core.sort(key=lambda e: e.name != meta.get("entry"))
+    for e in core:
+        if e.scenario == meta["scenario_name"] and dict(e.overrides) == meta["overrides"]:
             return e.name
     return None
 
@@ -88,7 +89,8 @@ def dataset_card(ds: NativeDataset | str | Path) -> dict[str, Any]:
     return {
         "name": ds.path.name if ds.path.name != "native" else ds.path.parent.name,
         "what": {"scenario": meta["scenario_name"], "overrides": meta["overrides"],
-                 "entry": entry, "tier": meta.get("tier"), "agents": meta["agents"],
+                 "entry": entry, "requested_entry": meta.get("entry"), "tier": meta.get("tier"),
+                 "agents": meta["agents"],
                  "episodes": ds.num_episodes, "joint_transitions": steps,
                  "agent_transitions": steps * len(meta["agents"]), "fields": fields,
                  "observation_width": meta["obs_dim"]},
@@ -113,7 +115,9 @@ def _markdown(c: dict[str, Any]) -> str:
         f"# Dataset card: {c['name']}", "",
         "## What", "",
         f"* scenario `{w['scenario']}` with overrides `{w['overrides']}`"
-        + (f" (suite v1 entry `{w['entry']}`)" if w["entry"] else ""),
+        + (f" (suite v1 entry `{w['entry']}`)" if w["entry"] else "")
+        + (f" (entry `{w['requested_entry']}` with changed overrides: no normalised score)"
+           if w["requested_entry"] and not w["entry"] else ""),
         f"* tier: {w['tier'] or '– (a policy of your choice)'}",
         f"* {w['episodes']} episodes, {w['joint_transitions']:,} joint transitions "
         f"({w['agent_transitions']:,} agent transitions), {len(w['agents'])} agents "
