@@ -29,13 +29,14 @@ key                        shape / dtype   meaning
 ``rewards``                (T, N) f4       per-agent rewards
 ``terminations``           (T, N) bool     per-agent termination flags
 ``truncations``            (T, N) bool     per-agent truncation flags
-*extras* (``extras=True``, ``generate-data --extras``):
-``torque``                 (T, N, 3) f4    applied torque, N·m
-``lumped_disturbance``     (T, N, 3) f4    exact ΔM_i(t_k), N·m
-``attitude_error_deg``     (T+1, N) f4     error angle to the leader, deg
-``internals.<name>``       (T, N, ...) f4  policy internals (expert: ``s``, ``sigma``,
-                                           ``dM_hat``), as returned before each step
+``torque``                 (T, N, 3) f4    extra: applied torque, N·m
+``lumped_disturbance``     (T, N, 3) f4    extra: exact ΔM_i(t_k), N·m
+``attitude_error_deg``     (T+1, N) f4     extra: error angle to the leader, deg
+``internals.<name>``       (T, N, ...) f4  extra: policy internals (expert: ``s``,
+                                           ``sigma``, ``dM_hat``), before each step
 =========================  ==============  ==========================================
+
+Extras are stored only with ``extras=True`` (``generate-data --extras``).
 
 File attributes: ``format``, ``seed`` (the reset seed), ``index`` (position in the
 dataset), ``scenario_json`` (the episode's concrete scenario), ``policy_json``
@@ -406,12 +407,15 @@ def _check_open(h: Any, path: Path, meta: dict[str, Any]) -> dict[str, Any]:
     return attrs
 
 
-def _read(path: Path, meta: dict[str, Any], data: bool) -> tuple[dict, dict[str, NDArray]]:
+def _read(path: Path, meta: dict[str, Any], data: bool | tuple[str, ...]
+          ) -> tuple[dict, dict[str, NDArray]]:
+    """Check, then read every array (``data=True``), the arrays named (a tuple) or none."""
     import h5py
 
     with h5py.File(path, "r") as h:
         attrs = _check_open(h, path, meta)
-        arrays = {k: np.moveaxis(h[k][()], -1, 0) for k in h.keys()} if data else {}
+        keys = list(h.keys()) if data is True else list(data or ())
+        arrays = {k: np.moveaxis(h[k][()], -1, 0) for k in keys}
     return attrs, arrays
 
 
@@ -427,15 +431,17 @@ def check_episode_file(path: str | Path, meta: dict[str, Any], data: bool = True
     return None
 
 
-def read_episode(path: str | Path, meta: dict[str, Any]) -> NativeEpisode:
-    """Load one episode file of the dataset ``meta`` describes (checked first).
+def read_episode(path: str | Path, meta: dict[str, Any],
+                 keys: tuple[str, ...] | None = None) -> NativeEpisode:
+    """Load one episode file of the dataset ``meta`` describes (checked first): every
+    array, or only those named in ``keys``.
 
     Raises:
         ValueError: the file is malformed or corrupted (naming the file and why).
     """
     path = Path(path)
     try:
-        attrs, d = _read(path, meta, True)
+        attrs, d = _read(path, meta, True if keys is None else tuple(keys))
     except (OSError, ValueError, KeyError, TypeError, RuntimeError) as e:
         raise ValueError(f"{path}: unreadable episode file ({' '.join(str(e).split())[:300]})"
                          ) from None
