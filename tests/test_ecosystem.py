@@ -95,3 +95,7 @@ def test_supersuit_vec_env_with_sb3():
     model = PPO("MlpPolicy", venv, n_steps=16, batch_size=64, n_epochs=1, device="cpu")
     model.learn(256)
     assert model.num_timesteps >= 256
+
+
+# tier: run with `pytest -m integration` (CI runs every tier, see .ci/run)
+pytestmark = pytest.mark.integration

@@ -161,3 +161,7 @@ def test_overview_in_a_real_browser(browser, page_file):
                          "document.documentElement.clientWidth") <= 0
     assert errors == []
     page.close()
+
+
+# tier: run with `pytest -m browser` (CI runs every tier, see .ci/run)
+pytestmark = pytest.mark.browser

@@ -84,3 +84,7 @@ def test_readme_links_are_absolute():
         if m:
             rel = link[m.end():].split("#")[0]
             assert (ROOT / rel).exists(), f"README links to a missing path: {rel}"
+
+
+# tier: run with `pytest -m packaging` (CI runs every tier, see .ci/run)
+pytestmark = pytest.mark.packaging

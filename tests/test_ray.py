@@ -244,3 +244,7 @@ def test_a_wrong_token_is_refused_in_one_line(head, tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="refused this process's token"):
         check_address(head)
     assert time.perf_counter() - t0 < 10
+
+
+# tier: run with `pytest -m ray` (CI runs every tier, see .ci/run)
+pytestmark = pytest.mark.ray

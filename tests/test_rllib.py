@@ -91,3 +91,7 @@ def test_package_runs_on_rllibs_gymnasium():
     assert obs.shape == env.observation_space.shape
     assert uav_attitude_env.parallel_env("ladder-1").possible_agents == ["follower_0"]
     print("gymnasium", gymnasium.__version__)
+
+
+# tier: run with `pytest -m ray` (CI runs every tier, see .ci/run)
+pytestmark = pytest.mark.ray

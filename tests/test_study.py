@@ -125,3 +125,7 @@ def test_optuna_search_records_space_trials_and_best(tmp_path):
     assert json.loads((out / "best.json").read_text()) == best
     assert best["objective"] == max(float(r["objective"]) for r in rows)
     assert best["overrides"]["net_arch"] == [best["params"]["width"]] * 2
+
+
+# tier: run with `pytest -m integration` (CI runs every tier, see .ci/run)
+pytestmark = pytest.mark.integration
