@@ -77,6 +77,11 @@ class DistributedObserverFNTSMC(Policy):
             self.policy_id = policy_id
         self._B = 0
 
+    @property
+    def time_scale(self) -> float:
+        """λ of the inner law (the gain sweep scales it)."""
+        return self.inner.time_scale
+
     def config(self) -> dict[str, Any]:
         return {**self.inner.config(), "policy": self.policy_id,
                 "leader_observer": "consensus, delay-compensated (docs/controller.md §9)"}
