@@ -344,3 +344,30 @@ def test_fntsmc_do_runs_every_form_of_limited_information():
             rollout_batched("pinned", make_policy(name), [0], max_steps=2)
     with pytest.raises(ValueError, match="pinned"):
         rollout_batched("pinned", make_policy("fntsmc-d"), [0], max_steps=2)
+
+
+def test_v2_graph_split_holds():
+    """Held-out graph families cannot be built from training code; train families can; no
+    v2 test graph equals a graph of a training family (same N, any of 50 graph seeds)."""
+    from uav_attitude_env.graph import TRAIN_GRAPH_FAMILIES, family_graph
+    from uav_attitude_env.suites import (
+        SUITE_V2,
+        V2_TEST_GRAPHS,
+        TestSeedAccessError,
+        training_context,
+    )
+
+    with training_context():
+        for fam, n, gs in V2_TEST_GRAPHS:
+            with pytest.raises(TestSeedAccessError, match="held out"):
+                make_scenario("graph", family=fam, num_followers=n, graph_seed=gs)
+        for fam in TRAIN_GRAPH_FAMILIES:
+            make_scenario("graph", family=fam, num_followers=6)
+    for fam, n, gs in V2_TEST_GRAPHS:
+        A, _ = family_graph(fam, n, gs)
+        for tf in TRAIN_GRAPH_FAMILIES:
+            for seed in range(50):
+                assert not np.array_equal(A, family_graph(tf, n, seed)[0]), (fam, tf, seed)
+    graph_entries = [e for e in SUITE_V2.entries if e.scenario == "graph"]
+    assert {e.overrides["family"] for e in graph_entries} <= {"cycle", "weighted-tree", "dense"}
+    assert SUITE_V2.hash != SUITE_V1.hash and SUITE_V1.hash == V1_HASH
