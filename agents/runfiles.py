@@ -15,13 +15,12 @@ run or person made; it is not a signature — whoever can write ``OUT`` can rewr
 
 from __future__ import annotations
 
-import hashlib
 import re
 import shutil
 from pathlib import Path
 from typing import Any
 
-from uav_attitude_env.io import read_json, write_json
+from uav_attitude_env.io import file_sha256, read_json, write_json
 
 __all__ = ["RECORD_FILE", "save_model", "check_resume", "remove_run", "sha256_of"]
 
@@ -36,13 +35,7 @@ _RLLIB_CKPT = re.compile(r"rllib_\d+")
 _LOG_SEGMENT = re.compile(r"from_\d{9}")
 
 
-def sha256_of(path: str | Path) -> str:
-    """SHA-256 hex digest of a file."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+sha256_of = file_sha256  # the one implementation is uav_attitude_env.io.file_sha256
 
 
 def _records(out: Path) -> dict[str, str]:

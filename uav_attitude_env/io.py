@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
 import os
@@ -24,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["to_jsonable", "dumps", "write_json", "read_json", "atomic_path", "check_writable"]
+__all__ = ["to_jsonable", "dumps", "write_json", "read_json", "atomic_path", "check_writable", "file_sha256"]
 
 
 def to_jsonable(x: Any) -> Any:
@@ -137,3 +138,12 @@ def check_writable(path: str | Path, directory: bool = False) -> Path:
     if not os.access(anc, os.W_OK | os.X_OK):
         raise ValueError(f"{path}: not writable (no write permission in {anc})")
     return path
+
+
+def file_sha256(path: str | Path) -> str:
+    """Hex SHA-256 of a file's bytes (read in 1 MiB blocks)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

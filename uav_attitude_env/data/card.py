@@ -26,17 +26,11 @@ from uav_attitude_env.data.native import (
     load_dataset,
     read_episode,
 )
+from uav_attitude_env.io import file_sha256
 
 __all__ = ["entry_of", "dataset_card", "write_card", "file_sha256"]
 
 
-def file_sha256(path: str | Path) -> str:
-    """Hex sha256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def entry_of(meta: dict[str, Any], suite: str = "v1") -> str | None:
