@@ -18,6 +18,9 @@ floats of its message. Every control step (docs/controller.md §9):
 4. **Track** the estimate with the paper's FNTSMC+NDO in its decentralised law (D): the
    observation row it sees is the one the env would give with ``x̂_i`` as the leader.
 
+With perfect links (no communication block in the observation) there is nothing to
+estimate and the policy is law (D) itself (``fntsmc-d``).
+
 Only the follower's own observation row is read (its measured state, the packets it
 holds, their ages); no other follower's row and no truth field.
 """
@@ -185,9 +188,12 @@ class DistributedObserverFNTSMC(Policy):
         o = np.asarray(obs, dtype=np.float64)
         if self._B == 0:
             raise RuntimeError("act_batch() before reset_batch()")
+        if o.ndim == 3 and o.shape[:2] == (self._B, self._N) and o.shape[2] == OBS_DIM:
+            return self.inner.act_batch(o)  # perfect links: the leader is in every row
         if o.ndim != 3 or o.shape[:2] != (self._B, self._N) or o.shape[2] < _SLOT:
-            raise ValueError(f"obs: expected shape ({self._B}, {self._N}, D >= {_SLOT}) with "
-                             f"a communication block, got {o.shape}")
+            raise ValueError(f"obs: expected shape ({self._B}, {self._N}, {OBS_DIM}) or "
+                             f"({self._B}, {self._N}, D >= {_SLOT}) with a communication "
+                             f"block, got {o.shape}")
         self._estimate(o)
         Qi, Wi = o[..., _OWN:_OWN + 4], o[..., _OWN + 4:_OWN + 7]
         # the observation row the env would give with x̂_i as the leader (task.features_rows)

@@ -356,8 +356,7 @@ def _v2_entries() -> list[SuiteEntry]:
     for fam, n, gs in V2_TEST_GRAPHS:
         add(f"graph-{fam}-n{n}", "graph",
             {"horizon": _H, "family": fam, "num_followers": n, "graph_seed": gs},
-            description=f"held-out graph family {fam!r}, N = {n} (graph seed {gs})",
-            expert="fntsmc")
+            description=f"held-out graph family {fam!r}, N = {n} (graph seed {gs})")
     # robustness curves (not in the score), pinned access so the links matter
     pin = {"leader_access": "pinned", "message_dim": 10}
     for d in (0.02, 0.1, 0.2):

@@ -10,11 +10,11 @@ refs=uav_attitude_env/evaluation/references/v2
 mkdir -p "$refs" results/v2/agents
 run() { uav-attitude evaluate "$1" --suite v2 --out "$2" --workers "${WORKERS:-2}" --batch 10 --no-progress; }
 # the references: the zero policy and each entry's expert
-for p in zero fntsmc-do fntsmc-do-quadrotor fntsmc; do
+for p in zero fntsmc-do fntsmc-do-quadrotor; do
   run "$p" "results/v2/$p.json"
   cp "results/v2/$p.json" "$refs/$p.json"
 done
-for p in random pd pd-ndo rfc-a-do rfc-b-do rfc-c-do rfc-b; do
+for p in random pd pd-ndo rfc-a-do rfc-b-do rfc-c-do fntsmc rfc-b; do
   run "$p" "results/v2/$p.json"
 done
 for a in results/pretrained/*/; do
