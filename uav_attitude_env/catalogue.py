@@ -212,16 +212,16 @@ def pinned(num_followers: int = 4, **fields) -> Scenario:
 
 
 def switching(num_followers: int = 4, **fields) -> Scenario:
-    """``pinned`` on a switching topology: every 5 s the links alternate between a chain
-    0 → 1 → … and a star from follower 0 (each has a spanning tree from the leader)."""
+    """``pinned`` on a switching topology: the links alternate between a chain
+    0 → 1 → … and a star from follower 0 every 5 s (a periodic schedule, period 10 s;
+    each graph has a spanning tree from the leader)."""
     fields.setdefault("name", "switching")
     n = num_followers
     chain_A, chain_b = _graph.chain(n)
     star_A, star_b = _graph.star(n)
-    horizon = float(fields.get("horizon", 30.0))
-    segs = [(t, *((chain_A, chain_b) if k % 2 == 0 else (star_A, star_b)))
-            for k, t in enumerate(np.arange(5.0, horizon, 5.0))]
-    return paper2022(n, **_comm(fields, leader_access="pinned", schedule=segs or None))
+    return paper2022(n, **_comm(fields, leader_access="pinned",
+                                schedule=((0.0, chain_A, chain_b), (5.0, star_A, star_b)),
+                                schedule_period=10.0))
 
 
 def motor_lag(num_followers: int = 4, **fields) -> Scenario:

@@ -157,6 +157,9 @@ class Communication:
         schedule: ``None`` or a sequence of ``(t_start, adjacency, pinning)`` segments
             (increasing ``t_start``): the links in force from each ``t_start`` on; before
             the first one the scenario's own graph is in force.
+        schedule_period: ``None`` or seconds (whole steps, after the last ``t_start``):
+            the schedule repeats with this period, so a switching topology needs a bounded
+            list of segments whatever the horizon.
     """
 
     delay: Any = 0.0
@@ -167,6 +170,7 @@ class Communication:
     message_dim: int = 0
     message_bound: float = 100.0
     schedule: tuple[Segment, ...] | None = None
+    schedule_period: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "delay", _per_link(self.delay, "communication.delay"))
@@ -212,6 +216,14 @@ class Communication:
                                      f"strictly increasing, got {segs[k - 1].t_start} then "
                                      f"{segs[k].t_start}")
             object.__setattr__(self, "schedule", segs)
+        if self.schedule_period is not None:
+            if self.schedule is None:
+                raise ValueError("communication.schedule_period: needs a schedule")
+            per = _real(self.schedule_period, "communication.schedule_period", 1e-9, 1e9)
+            if not per > self.schedule[-1].t_start:
+                raise ValueError(f"communication.schedule_period: {per} s must exceed the last "
+                                 f"t_start {self.schedule[-1].t_start} s")
+            object.__setattr__(self, "schedule_period", per)
 
     # ------------------------------------------------------------------ derived
     @property
@@ -256,6 +268,10 @@ class Communication:
         self.loss_matrix(n)
         if self.schedule is None:
             return
+        for k, seg in enumerate(self.schedule):
+            steps_of(seg.t_start, control_dt, f"communication.schedule[{k}].t_start")
+        if self.schedule_period is not None:
+            steps_of(self.schedule_period, control_dt, "communication.schedule_period")
         union_A, union_b = np.array(adjacency, float), np.array(pinning, float)
         for k, s in enumerate(self.schedule):
             if s.adjacency.shape != (n, n):

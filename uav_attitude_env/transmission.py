@@ -390,6 +390,8 @@ class LinkStage:
         self.lossy = bool(np.any(self.P > 0))
         sched = comm.schedule or ()
         self.seg_steps = np.array([int(round(s.t_start / dt)) for s in sched], dtype=np.int64)
+        self.period = (0 if comm.schedule_period is None
+                       else int(round(comm.schedule_period / dt)))
         self.seg_A = np.array([s.adjacency for s in sched]).reshape(len(sched), N, N)
         self.seg_b = np.array([s.pinning for s in sched]).reshape(len(sched), N)
         if family.randomization is not None:
@@ -444,7 +446,10 @@ class LinkStage:
             AF[rows] = self.base_A[rows]
             BF[rows] = self.base_b[rows]
             return
-        seg = np.searchsorted(self.seg_steps, np.asarray(k)[rows], side="right") - 1
+        kk = np.asarray(k)[rows]
+        if self.period:  # a periodic schedule
+            kk = kk % self.period
+        seg = np.searchsorted(self.seg_steps, kk, side="right") - 1
         for r, e in enumerate(rows):
             s = seg[r]
             AF[e] = self.base_A[e] if s < 0 else self.seg_A[s]
