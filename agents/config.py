@@ -126,6 +126,17 @@ def _real(v: Any, name: str, lo: float | None = None, hi: float | None = None,
     return float(v)
 
 
+def portable_path(path: str | Path) -> str:
+    """``path`` relative to the working directory if inside it, else its last two parts."""
+    p = Path(path)
+    if not p.is_absolute():
+        return p.as_posix()
+    try:
+        return p.relative_to(Path.cwd()).as_posix()
+    except ValueError:
+        return Path(*p.parts[-2:]).as_posix()
+
+
 @dataclass
 class TrainConfig:
     """Everything that defines a training run (saved as ``config.json``).
@@ -292,7 +303,13 @@ class TrainConfig:
         return {f.name for f in dataclasses.fields(cls)}
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """The configuration as JSON data. ``out`` is recorded as a portable path: relative
+        to the working directory when it lies inside it, else only its last two parts, so
+        committed agents and results carry no machine's absolute path."""
+        d = dataclasses.asdict(self)
+        if d.get("out"):
+            d["out"] = portable_path(d["out"])
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], what: str = "TrainConfig") -> TrainConfig:
