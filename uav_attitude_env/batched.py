@@ -47,7 +47,6 @@ from typing import Any
 
 import gymnasium
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from uav_attitude_env import dynamics as _dyn
@@ -67,6 +66,7 @@ from uav_attitude_env.inputs import (
     reset_options,
     where,
 )
+from uav_attitude_env.pipeline import fused_link_step, fused_step, obs32_rows
 from uav_attitude_env.scenario import NominalModel, Scenario, make_scenario
 from uav_attitude_env.task import (
     DEFAULT_TASK,
@@ -76,53 +76,10 @@ from uav_attitude_env.task import (
     outputs_rows,
     reward_info,
 )
-from uav_attitude_env.transmission import LinkStage, pipeline_rows
+from uav_attitude_env.transmission import LinkStage
 
 __all__ = ["BatchStep", "BatchedCoopAttitude", "batch_seeds", "ACTION_MODES", "RESET_OPTIONS",
            "MAX_NUM_ENVS", "agent_names"]
-
-@njit(cache=True, error_model="numpy")
-def _obs32_rows(obs, hi, obs32):
-    """float32 observations clipped to ``±hi`` (the reset path of ``outputs_rows``)."""
-    for e in range(obs.shape[0]):
-        for i in range(obs.shape[1]):
-            for j in range(obs.shape[2]):
-                v = np.float32(obs[e, i, j])
-                h = hi[j]
-                if v > h:
-                    v = h
-                elif v < -h:
-                    v = -h
-                obs32[e, i, j] = v
-
-
-@njit(cache=True, error_model="numpy")
-def _fused_step(s0, U, bias, P, s1, out, lag, O):
-    """``simulator.step_rows`` then ``task.outputs_rows`` in one compiled call (the step of
-    a batch without sensor noise, extension terms or a communication stage); composes them,
-    no new math. ``O = (w, torque, lim, wdiv, max_rate, num_steps, hi, obs32, reward, err,
-    team, term, trunc, div)``, the arguments of ``outputs_rows`` after ``obs, cost``."""
-    sim.step_rows(s0, U, bias, P, s1, out, lag)
-    w, torque, lim, wdiv, max_rate, num_steps, hi, obs32, reward, err, team, term, trunc, \
-        div = O
-    Q, W, _, k, _ = s1
-    dt = P[12]
-    return outputs_rows(out[2], out[3], w, torque, lim, Q, W, k, wdiv, dt, max_rate,
-                        num_steps, hi, obs32, reward, err, team, term, trunc, div)
-
-
-@njit(cache=True, error_model="numpy")
-def _fused_link_step(s0, U, bias, P, s1, out, lag, stage, msg, age, O):
-    """``transmission.pipeline_rows`` then ``task.outputs_rows``: the step of a batch with a
-    communication stage, one compiled call (the observations are written over the true
-    ones in ``out[2]``); composes them, no new math."""
-    pipeline_rows(s0, U, bias, P, s1, out, lag, stage, msg, out[2], age)
-    w, torque, lim, wdiv, max_rate, num_steps, hi, obs32, reward, err, team, term, trunc, \
-        div = O
-    Q, W, _, k, _ = s1
-    return outputs_rows(out[2], out[3], w, torque, lim, Q, W, k, wdiv, P[12], max_rate,
-                        num_steps, hi, obs32, reward, err, team, term, trunc, div)
-
 
 @dataclass(eq=False)
 class BatchStep:
@@ -478,7 +435,7 @@ class BatchedCoopAttitude:
                               np.zeros((len(idx), N, 3)), self._lim[idx], obs)
             self.task.fill_extensions(ctx, None, obs, np.zeros(obs.shape[:2] + (1,)))
         o32 = np.empty(obs.shape, dtype=np.float32)
-        _obs32_rows(obs, self.obs_high, o32)
+        obs32_rows(obs, self.obs_high, o32)
         out[idx] = o32
         return out
 
@@ -511,7 +468,7 @@ class BatchedCoopAttitude:
                               p.b[idx], np.zeros((len(idx), N, 3)), self._lim[idx], obs)
             self.task.fill_extensions(ctx, None, obs, np.zeros(obs.shape[:2] + (1,)))
         o32 = np.empty(obs.shape, dtype=np.float32)
-        _obs32_rows(obs, self.obs_high, o32)
+        obs32_rows(obs, self.obs_high, o32)
         out[idx] = o32
         return out
 
@@ -593,7 +550,7 @@ class BatchedCoopAttitude:
                 p.A[:], p.b[:] = link.graph
             state, res = sim.step_buffers(p, self.task)
             link_age = np.empty((B, N, N + 1), dtype=np.int64)
-            ndone = _fused_link_step(
+            ndone = fused_link_step(
                 (old.Q, old.W, old.Qd, old.t, old.k), torque.reshape(B * N, 3),
                 sim.bias_rows(p, noise), p.kernel_args,
                 (state.Q, state.W, state.Qd, state.k, state.t),
@@ -604,7 +561,7 @@ class BatchedCoopAttitude:
             cost = res.cost
         elif fused:
             state, res = sim.step_buffers(p, self.task)
-            ndone = _fused_step(
+            ndone = fused_step(
                 (old.Q, old.W, old.Qd, old.t, old.k), torque.reshape(B * N, 3),
                 sim.bias_rows(p, noise), p.kernel_args,
                 (state.Q, state.W, state.Qd, state.k, state.t),

@@ -28,8 +28,6 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from uav_attitude_env import dynamics as _dyn
-from uav_attitude_env import simulator as sim
 from uav_attitude_env.quaternion import qconjmul, qrot
 from uav_attitude_env.task import OBS_DIM, OBS_SLICES, ObsEntry
 
@@ -329,33 +327,6 @@ def link_age_rows(k, S, age):
         for i in range(S.shape[1]):
             for m in range(S.shape[2]):
                 age[e, i, m] = k[e] - S[e, i, m] if S[e, i, m] >= 0 else -1
-
-
-@njit(cache=True, error_model="numpy")
-def pipeline_rows(s0, U, bias, P, s1, out, lag, stage, msg, obs, age):
-    """Physics → measurement → transmission → observation of one step, one compiled call
-    (the fast path with a communication stage: no sensor noise, no extension terms).
-
-    ``stage = (hist, ds, rings, held, buf, lk, key, graph, pinned, slot_src, active,
-    first, Qm, Wm, lr)`` are :class:`LinkStage`'s buffers; ``obs (B, N, D)`` receives the
-    observations, ``age (B, N, N+1)`` the link ages. Composes the kernels above and
-    :func:`simulator.step_rows`; no new math.
-    """
-    hist, ds, rings, held, buf, lk, key, graph, pinned, slot_src, active, first, Qm, Wm, \
-        lr = stage
-    sim.step_rows(s0, U, bias, P, s1, out, lag)
-    Q, W, Qd, k, t1 = s1
-    _dyn.sinusoid_rows(P[6], P[7], P[8], P[9], t1, lr, True)
-    if ds > 0:
-        measure_rows(hist, Q, W, k, ds, active, Qm, Wm)
-        transmit_rows(k, active, first, Qm, Wm, msg, Qd, lr, rings, held, buf, lk, key,
-                      graph, pinned, slot_src)
-        observe_rows(k, active, Qm, Wm, held, buf[0], graph, slot_src, obs)
-    else:
-        transmit_rows(k, active, first, Q, W, msg, Qd, lr, rings, held, buf, lk, key,
-                      graph, pinned, slot_src)
-        observe_rows(k, active, Q, W, held, buf[0], graph, slot_src, obs)
-    link_age_rows(k, buf[0], age)
 
 
 # --------------------------------------------------------------------------------------
