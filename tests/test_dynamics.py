@@ -180,7 +180,7 @@ def _episode(scen, Q0_, W0_, policy):
             we = s.W[0] - quat.rotate(e, wd[0])
             u = -Jn * (2 * wn**2 * e[:, :3] + 1.4 * wn * we)
         else:  # fixed open-loop sinusoidal torques at 3 % of the limit
-            f = np.array([0.7, 1.1, 1.3]) * (10.0 if scen.name == "quadrotor" else 1.0)
+            f = np.array([0.7, 1.1, 1.3]) * (10.0 if "quadrotor" in scen.name else 1.0)
             u = 0.03 * lim * np.sin(f * s.t[0] + np.arange(scen.num_followers)[:, None])
         s, _ = sim.step(p, s, np.clip(u, -lim, lim)[None])
         max_w = max(max_w, np.abs(s.W).max())

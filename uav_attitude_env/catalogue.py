@@ -262,7 +262,7 @@ def realistic_quadrotor(num_followers: int = 4, **fields) -> Scenario:
                                             loss=0.1, loss_model="gilbert-elliott"))
 
 
-def graph_family(num_followers: int = 6, family: str = "tree", graph_seed: int = 0,
+def graph_family(num_followers: int = 4, family: str = "tree", graph_seed: int = 0,
                  **fields) -> Scenario:
     """``paper2022`` dynamics on a graph of a family (:func:`graph.family_graph`):
     ``family`` and ``graph_seed`` pick it. Held-out families are refused inside training
