@@ -6,25 +6,25 @@ The table is declared as the package's ``uav_attitude_env.policies`` entry point
 :class:`uav_attitude_env.policy.Policy` interface; the classical ones also have a
 batch-first ``reset_batch``/``act_batch`` pair.
 
-======================  =============================================================
-name                    controller
-======================  =============================================================
-``fntsmc``              FNTSMC+NDO, law (C), sat(·/0.05), observer O2 (recommended)
-``fntsmc-faithful``     law (C), sgn, O2 (the paper as corrected, docs/spec.md)
-``fntsmc-d``            law (D) decentralised, sat, O2
-``fntsmc-j``            law (J) neighbour-only Jacobi, sat, O2
-``fntsmc-o1``/``-o3``   law (C), sat, Chen NDO O1 / super-twisting O3
-``fntsmc-quadrotor``    ``fntsmc`` with time scale λ = 4 (Crazyflie-scale scenario)
-``fntsmc-do``           distributed leader observer + law (D), sat, O2: the expert under
-                        limited information (delays, loss, pinned access; messages)
-``fntsmc-do-quadrotor`` ``fntsmc-do`` at quadrotor scale with 60 ms motors: λ = 2 and
-                        φ = 0.2 (the λ = 4 tuning oscillates with that lag)
-``rfc-a/-b/-c``         FNTSMC without NDO (docs/spec.md §B.8), sgn
-``rfc-a-do`` …          the same RFC gains (no NDO, sgn) with ``fntsmc-do``'s distributed
-                        leader observer and law (D): the RFCs under limited information
-``pd``, ``pd-ndo``      quaternion PD floor, without / with the O2 observer
-``zero``, ``random``    floors (zero torque, seeded uniform torque)
-======================  =============================================================
+========================  =============================================================
+name                      controller
+========================  =============================================================
+``fntsmc``                FNTSMC+NDO, law (C), sat(·/0.05), observer O2 (recommended)
+``fntsmc-faithful``       law (C), sgn, O2 (the paper as corrected, docs/spec.md)
+``fntsmc-d``              law (D) decentralised, sat, O2
+``fntsmc-j``              law (J) neighbour-only Jacobi, sat, O2
+``fntsmc-o1``/``-o3``     law (C), sat, Chen NDO O1 / super-twisting O3
+``fntsmc-quadrotor``      ``fntsmc`` with time scale λ = 4 (Crazyflie-scale scenario)
+``fntsmc-do``             distributed leader observer + law (D), sat, O2: the expert under
+                          limited information (delays, loss, pinned access; messages)
+``fntsmc-do-quadrotor``   ``fntsmc-do`` at quadrotor scale with 60 ms motors: λ = 2 and
+                          φ = 0.2 (the λ = 4 tuning oscillates with that lag)
+``rfc-a/-b/-c``           FNTSMC without NDO (docs/spec.md §B.8), sgn
+``rfc-a-do`` …            the same RFC gains (no NDO, sgn) with ``fntsmc-do``'s distributed
+                          leader observer and law (D): the RFCs under limited information
+``pd``, ``pd-ndo``        quaternion PD floor, without / with the O2 observer
+``zero``, ``random``      floors (zero torque, seeded uniform torque)
+========================  =============================================================
 """
 
 from __future__ import annotations

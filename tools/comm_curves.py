@@ -73,7 +73,10 @@ def main() -> None:
            "consensus_delay_margin_s": consensus_margin(scen)}
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "curves.json").write_text(json.dumps(out, indent=1) + "\n")
-    lines = ["| sweep | value | access | success | ITAE [deg·s²] | ss error [deg] |",
+    lines = ["# Measured curves of the expert under limited information", "",
+             f"`python tools/comm_curves.py`: `fntsmc-do` on `{SCENARIO}`, {len(seeds)} seeds "
+             f"(seeds {seeds[0]}–{seeds[-1]}); see docs/communication.md §5.", "",
+             "| sweep | value | access | success | ITAE [deg·s²] | ss error [deg] |",
              "|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['sweep']} | {r['value']:g} | {r['access']} | {r['success']:.2f} "
