@@ -49,6 +49,8 @@ def _config(args: argparse.Namespace):
         kw["algo_kwargs"] = args.algo_kwargs
     if args.net_arch:
         kw["net_arch"] = args.net_arch
+    if args.fast:
+        kw["fast"] = args.fast
     if args.normalize:
         kw["normalize_obs"] = True
     kw["out"] = str(args.out)
@@ -103,8 +105,11 @@ def register(sub: Any) -> None:
                     "OUT/best/ (model selection on train seeds), OUT/checkpoints/, OUT/logs/.")
     p.add_argument("--recipe", default=None, help="start from this recipe (agents/recipes.toml)")
     p.add_argument("--list-recipes", action="store_true", help="list the recipes and exit")
-    p.add_argument("--framework", choices=("sb3", "rllib"), default=None,
-                   help="sb3 (default, every mode) or rllib (shared-policy PPO on Ray)")
+    p.add_argument("--framework", choices=("sb3", "rllib", "fast"), default=None,
+                   help="sb3 (default, every mode), rllib (shared-policy PPO on Ray) or fast "
+                        "(shared-policy PPO on the batched env, agents/fast_ppo.py)")
+    p.add_argument("--fast", type=json_object, default=None,
+                   help='fast trainer options, JSON, e.g. \'{"caps_temporal": 0.1}\'')
     p.add_argument("--num-env-runners", type=int_range(0, 4096), default=None,
                    help="rllib: sampling processes (0: sample in the driver)")
     p.add_argument("--address", default=None,

@@ -26,7 +26,7 @@ MODES = ("centralized", "shared", "residual", "gains", "bc")
 LAYOUTS = ("centralized", "shared")
 ALGO_NAMES = ("ppo", "sac", "td3")
 LR_SCHEDULES = ("constant", "linear")
-FRAMEWORKS = ("sb3", "rllib")
+FRAMEWORKS = ("sb3", "rllib", "fast")
 #: the PPO settings (SB3 names) that RLlib training maps onto its own
 #: (:mod:`uav_attitude_env.agents.rllib`); others are refused with ``framework="rllib"``
 RLLIB_PPO_KWARGS = {"n_steps", "batch_size", "n_epochs", "gamma", "learning_rate",
@@ -169,6 +169,9 @@ class TrainConfig:
             PPO with a shared policy, :mod:`~uav_attitude_env.agents.rllib`).
         num_env_runners: RLlib's sampling processes (0: sample in the driver); each runs
             ``n_envs`` env copies. ``rllib`` only.
+        fast: options of the fast trainer (``framework="fast"``,
+            :mod:`~uav_attitude_env.agents.fast_ppo`): action history, action-rate
+            penalty, CAPS regularisers, threads, snapshots.
     """
 
     algo: str = "ppo"
@@ -207,6 +210,7 @@ class TrainConfig:
     recipe: str | None = None
     framework: str = "sb3"
     num_env_runners: int = 0
+    fast: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.algo not in ALGO_NAMES:
@@ -265,6 +269,10 @@ class TrainConfig:
         if self.framework not in FRAMEWORKS:
             raise ValueError(f"framework: {self.framework!r} not in {list(FRAMEWORKS)}")
         _int(self.num_env_runners, "num_env_runners", 0, 4096)
+        if self.framework == "fast" or self.fast:
+            from uav_attitude_env.agents.fast_ppo import check_fast_config
+
+            check_fast_config(self)
         if self.framework == "rllib":
             self._check_rllib()
         elif self.num_env_runners:
@@ -363,7 +371,7 @@ def recipe(name: str, path: str | Path = RECIPES_FILE, **overrides: Any) -> Trai
         raise ValueError(f"unknown recipe {name!r}; recipes are {sorted(table)}")
     base = dict(table[name])
     base.setdefault("policy_id", name)
-    for k in ("algo_kwargs", "scenario_overrides", "expert_kwargs"):
+    for k in ("algo_kwargs", "scenario_overrides", "expert_kwargs", "fast"):
         if k in overrides and k in base:
             overrides[k] = {**base[k], **overrides[k]}
     return TrainConfig.from_dict({**base, **overrides, "recipe": name}, f"recipe {name!r}")

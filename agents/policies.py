@@ -138,6 +138,10 @@ def policy_from_description(meta: dict[str, Any], predictor: Predictor) -> Polic
     """The Policy an agent description asks for, around its predictor."""
     mode, layout, pid = meta["mode"], meta["layout"], meta["policy_id"]
     width = predictor.width if isinstance(predictor, ActorPredictor) else None
+    if meta.get("trainer") == "fast":  # action history, messages: agents/fast_policy.py
+        from uav_attitude_env.agents.fast_policy import fast_policy
+
+        return fast_policy(meta, predictor)
     if mode in ("centralized", "shared", "bc"):
         if layout == "shared" and width not in (None, OBS_DIM):
             raise AgentFileError(f"agent {pid!r}: a shared policy needs {OBS_DIM} inputs per "

@@ -301,6 +301,12 @@ def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: b
 
     from uav_attitude_env.suites import training_context
 
+    if cfg.framework == "fast":  # agents/fast_ppo.py
+        if resume not in (None, False) or address is not None:
+            raise ValueError("resume/address: not supported with framework 'fast'")
+        from uav_attitude_env.agents.fast_ppo import train_fast
+
+        return train_fast(cfg, progress=progress, overwrite=overwrite)
     if cfg.framework == "rllib":
         if resume not in (None, False):
             raise ValueError("resume: not supported with framework 'rllib' (start a new run; "

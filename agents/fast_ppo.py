@@ -1,0 +1,438 @@
+"""The fast trainer: a compact PPO in torch that steps the batched env directly.
+
+``TrainConfig(framework="fast", algo="ppo", mode="shared")`` (recipe
+``ppo-fast-paper2022``). One :class:`~uav_attitude_env.batched.BatchedCoopAttitude` of
+``n_envs`` environments is stepped with ``(B, N, A)`` arrays; its ``B·N`` follower rows
+are the rows of one shared-parameter network (no ``VecEnv``, no Python loop over envs or
+agents). Rollouts of ``n_steps`` control steps, GAE(λ) with the value of the final
+observation bootstrapped at time-limit ends (not at divergence), then ``n_epochs`` passes
+of clipped-surrogate minibatch updates (Schulman et al. 2017; the loss as in SB3's PPO:
+separate actor and critic MLPs, state-independent log-std, per-minibatch advantage
+normalisation, unclipped value loss, gradient-norm clipping, Adam with ε = 1e-5).
+
+Options beyond SB3's PPO (``TrainConfig.fast``, :data:`FAST_OPTIONS`):
+
+* ``action_history = k``: the input is the observation followed by the follower's own last
+  k actions (zeros at the start of an episode); the saved agent keeps the same history
+  (:mod:`~uav_attitude_env.agents.fast_policy`).
+* ``action_rate_penalty = w``: reward ``r_t − w·dt·‖a_t − a_{t−1}‖²`` (normalised
+  actions, ``a_{−1} = 0``), Markov when ``action_history ≥ 1``.
+* ``caps_temporal = λ_T``, ``caps_spatial = λ_S``, ``caps_sigma = σ``: the CAPS
+  regularisers (Mysore et al., ICRA 2021) added to the loss, ``λ_T ‖μ(s_t) − μ(s_{t+1})‖``
+  over consecutive steps of one episode and ``λ_S ‖μ(s) − μ(s̃)‖``, ``s̃ ~ N(s, σ²)`` in
+  the network's (normalised) input units; μ is the actor's mean action.
+* ``torch_threads``: intra-op threads (1 measured fastest on the loaded 2-core machine).
+* ``snapshot_every``: export the agent to ``OUT/snapshots/<steps>/`` every so many steps
+  with its wall time in ``OUT/snapshots.csv``, for time-to-success curves scored after
+  training (``tools/fast_curves.py``).
+
+Observation normalisation (``normalize_obs``) keeps running mean and variance over every
+row seen (VecNormalize's update and formula), frozen during each update and saved with the
+agent. Model selection (``select_every``) scores the exported agent on training seeds
+(:func:`~uav_attitude_env.agents.train.selection_round`); training runs inside
+``training_context()`` and refuses seeds that are suite test seeds. ``timesteps`` counts
+slot steps as SB3 does (one control step of N followers counts N times).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from uav_attitude_env.agents.actor import make_mlp_actor, save_agent
+from uav_attitude_env.agents.config import TrainConfig, description_of, write_config
+from uav_attitude_env.agents.fast_policy import FAST_TRAINER, MAX_ACTION_HISTORY, history_input
+
+__all__ = ["FAST_OPTIONS", "FAST_ALGO_KWARGS", "FAST_DEFAULTS", "FastOptions", "FastRun",
+           "check_fast_config", "train_fast", "RunningNorm"]
+
+#: ``TrainConfig.algo_kwargs`` the fast PPO reads (SB3's names and meanings)
+FAST_ALGO_KWARGS = {"n_steps", "batch_size", "n_epochs", "gamma", "learning_rate",
+                    "gae_lambda", "clip_range", "ent_coef", "vf_coef", "max_grad_norm",
+                    "target_kl", "normalize_advantage"}
+#: the defaults of those (SB3's PPO defaults, except a larger minibatch for 2 cores)
+FAST_DEFAULTS: dict[str, Any] = {"n_steps": 64, "batch_size": 4096, "n_epochs": 5,
+                                 "gamma": 0.99, "learning_rate": 3e-4, "gae_lambda": 0.95,
+                                 "clip_range": 0.2, "ent_coef": 0.0, "vf_coef": 0.5,
+                                 "max_grad_norm": 0.5, "target_kl": None,
+                                 "normalize_advantage": True}
+#: ``TrainConfig.fast`` keys: ``(kind, lo, hi, default)``
+FAST_OPTIONS: dict[str, tuple[str, float, float, Any]] = {
+    "action_history": ("int", 0, MAX_ACTION_HISTORY, 0),
+    "action_rate_penalty": ("real", 0.0, 1e6, 0.0),
+    "caps_temporal": ("real", 0.0, 1e6, 0.0),
+    "caps_spatial": ("real", 0.0, 1e6, 0.0),
+    "caps_sigma": ("real", 0.0, 1e3, 0.05),
+    "torch_threads": ("int", 1, 64, 1),
+    "snapshot_every": ("int", 0, 10**10, 0),
+}
+
+
+@dataclass(frozen=True)
+class FastOptions:
+    """The validated ``TrainConfig.fast`` settings (module docstring)."""
+
+    action_history: int = 0
+    action_rate_penalty: float = 0.0
+    caps_temporal: float = 0.0
+    caps_spatial: float = 0.0
+    caps_sigma: float = 0.05
+    torch_threads: int = 1
+    snapshot_every: int = 0
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> FastOptions:
+        """Validate ``d`` (``ValueError`` naming ``fast.<key>``)."""
+        if not isinstance(d, dict):
+            raise ValueError(f"fast: must be a JSON object, got {d!r}")
+        unknown = sorted(set(d) - set(FAST_OPTIONS))
+        if unknown:
+            raise ValueError(f"fast: unknown key(s) {unknown}; valid are {sorted(FAST_OPTIONS)}")
+        out = {}
+        for key, (kind, lo, hi, default) in FAST_OPTIONS.items():
+            v = d.get(key, default)
+            ok = not isinstance(v, bool) and (isinstance(v, int) if kind == "int" else
+                                              isinstance(v, (int, float)) and math.isfinite(v))
+            if not ok or not lo <= v <= hi:
+                raise ValueError(f"fast.{key}: must be {'an integer' if kind == 'int' else 'a number'}"
+                                 f" in [{lo:g}, {hi:g}], got {v!r}")
+            out[key] = v
+        return cls(**out)
+
+
+def check_fast_config(cfg: TrainConfig) -> None:
+    """What the fast trainer supports (called from ``TrainConfig``): PPO with a shared
+    policy, its own options, SB3's PPO names in ``algo_kwargs``; no SB3 wrappers."""
+    if cfg.algo != "ppo" or cfg.mode != "shared":
+        raise ValueError(f"framework 'fast': supports algo 'ppo' with mode 'shared', got "
+                         f"{cfg.algo!r}/{cfg.mode!r}")
+    for name, default in (("frame_stack", 1), ("normalize_reward", False)):
+        if getattr(cfg, name) != default:
+            raise ValueError(f"{name}: not supported with framework 'fast' (got "
+                             f"{getattr(cfg, name)!r}; use fast.action_history for memory)")
+    bad = sorted(set(cfg.algo_kwargs) - FAST_ALGO_KWARGS)
+    if bad:
+        raise ValueError(f"algo_kwargs: {bad} not supported with framework 'fast'; "
+                         f"supported are {sorted(FAST_ALGO_KWARGS)}")
+    FastOptions.from_dict(cfg.fast)
+    if cfg.fast and cfg.framework != "fast":
+        raise ValueError("fast: options only used with framework 'fast'")
+
+
+class RunningNorm:
+    """Running mean and variance of rows (SB3's ``RunningMeanStd`` update), and
+    VecNormalize's ``clip((x − mean)/sqrt(var + ε), ±clip)`` as float32 (the formula the
+    saved agent applies, :class:`~uav_attitude_env.agents.actor.ActorPredictor`)."""
+
+    def __init__(self, width: int, clip: float, epsilon: float = 1e-8) -> None:
+        self.mean = np.zeros(width)
+        self.var = np.ones(width)
+        self.count = 1e-4
+        self.clip, self.epsilon = float(clip), float(epsilon)
+
+    def update(self, x: np.ndarray) -> None:
+        bm, bv, bc = x.mean(axis=0), x.var(axis=0), x.shape[0]
+        delta, tot = bm - self.mean, self.count + bc
+        m2 = self.var * self.count + bv * bc + delta**2 * self.count * bc / tot
+        self.mean, self.var, self.count = self.mean + delta * bc / tot, m2 / tot, tot
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        y = (x - self.mean) / np.sqrt(self.var + self.epsilon)
+        return np.clip(y, -self.clip, self.clip).astype(np.float32)
+
+    def stats(self) -> dict[str, Any]:
+        return {"mean": self.mean.copy(), "var": self.var.copy(), "clip": self.clip,
+                "epsilon": self.epsilon}
+
+
+@dataclass
+class FastRun:
+    """What :func:`train_fast` returns: step count, wall time, the output directory."""
+
+    num_timesteps: int
+    wall_time_s: float
+    out: Path
+    steps_per_s: float
+
+
+class _Nets:
+    """Actor (:func:`make_mlp_actor`, raw mean from ``.net``), log-std, critic MLP."""
+
+    def __init__(self, torch, width: int, adim: int, cfg: TrainConfig) -> None:
+        act = cfg.activation or "tanh"
+        self.sizes = [width, *cfg.net_arch, adim]
+        self.activation = act
+        self.actor = make_mlp_actor(self.sizes, act, "clip")
+        self.critic = make_mlp_actor([width, *cfg.net_arch, 1], act, "clip").net
+        ls = -0.5 if cfg.log_std_init is None else float(cfg.log_std_init)
+        self.log_std = torch.nn.Parameter(torch.full((adim,), ls))
+        # SB3's initialisation: orthogonal, gains √2 (hidden), 0.01 (action), 1 (value)
+        for net, last in ((self.actor.net, 0.01), (self.critic, 1.0)):
+            lins = [m for m in net if isinstance(m, torch.nn.Linear)]
+            for k, lin in enumerate(lins):
+                torch.nn.init.orthogonal_(lin.weight, last if k == len(lins) - 1 else math.sqrt(2))
+                torch.nn.init.zeros_(lin.bias)
+        self.params = [*self.actor.parameters(), *self.critic.parameters(), self.log_std]
+
+
+def _export(nets: _Nets, norm: RunningNorm | None, cfg: TrainConfig, opts: FastOptions,
+            adim: int, out: Path, extra: dict[str, Any] | None = None) -> Path:
+    desc = {**description_of(cfg), "trainer": FAST_TRAINER,
+            "action_history": opts.action_history, "action_dim": adim, **(extra or {})}
+    tensors = {k: v for k, v in nets.actor.state_dict().items()}
+    spec = {"sizes": nets.sizes, "activation": nets.activation, "output": "clip"}
+    return save_agent(out, desc, spec, tensors, norm.stats() if norm is not None else None)
+
+
+def train_fast(cfg: TrainConfig, progress: bool = True, overwrite: bool = False) -> FastRun:
+    """Train ``cfg`` (``framework="fast"``) into ``cfg.out`` (see the module docstring).
+
+    Writes ``config.json`` (with ``steps_per_s`` and ``wall_time_s``), the final agent
+    (``agent.json`` + ``policy.pt``), ``best/`` and ``selection.csv`` with
+    ``select_every``, ``progress.csv`` (one row per update: steps, wall time, mean
+    training-episode return and losses) and, with ``fast.snapshot_every``, snapshots.
+
+    Raises:
+        FileExistsError: ``cfg.out`` holds a run and not ``overwrite``.
+        ValueError: a seed that is a suite test seed, or a bad config.
+    """
+    import torch
+
+    from uav_attitude_env.agents.envs import check_train_seeds, scenario_of
+    from uav_attitude_env.agents.train import SELECTION_SEED0, prepare_out, selection_round
+
+    from uav_attitude_env.batched import BatchedCoopAttitude
+    from uav_attitude_env.suites import training_context
+
+    opts = FastOptions.from_dict(cfg.fast)
+    hp = {**FAST_DEFAULTS, **cfg.algo_kwargs}
+    prepare_out(cfg, overwrite)
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(opts.torch_threads)
+    try:
+        with training_context():
+            check_train_seeds(list(range(cfg.seed, cfg.seed + cfg.n_envs)))
+            if cfg.select_every:
+                check_train_seeds(list(range(SELECTION_SEED0, SELECTION_SEED0 + cfg.select_seeds)))
+            env = BatchedCoopAttitude(scenario_of(cfg), cfg.n_envs)
+            write_config(cfg, status="training", start_timesteps=0)
+            run = _train(cfg, opts, hp, env, out, progress, torch, selection_round)
+    finally:
+        torch.set_num_threads(threads)
+    shutil.rmtree(out / ".selection", ignore_errors=True)
+    write_config(cfg, status="done", start_timesteps=0, num_timesteps=run.num_timesteps,
+                 wall_time_s=run.wall_time_s, steps_per_s=run.steps_per_s,
+                 best=str(out / "best") if (out / "best").exists() else None,
+                 torch_threads=opts.torch_threads)
+    return run
+
+
+def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun:
+    B, N = env.num_envs, env.num_followers
+    R = B * N
+    D = env.single_observation_space.shape[0]
+    A = env.single_action_space.shape[0]
+    k = opts.action_history
+    W = D + k * A
+    T = int(hp["n_steps"])
+    gamma, lam = float(hp["gamma"]), float(hp["gae_lambda"])
+    dt = env.family.control_dt
+    torch.manual_seed(cfg.seed)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    nets = _Nets(torch, W, A, cfg)
+    lr0 = float(hp["learning_rate"])
+    optim = torch.optim.Adam(nets.params, lr=lr0, eps=1e-5)
+    norm = RunningNorm(W, cfg.norm_clip) if cfg.normalize_obs else None
+
+    def prep(x64: np.ndarray) -> np.ndarray:
+        return norm(x64) if norm is not None else x64.astype(np.float32)
+
+    obs, _ = env.reset(seed=cfg.seed)
+    hist = np.zeros((R, k * A))
+    prev_a = np.zeros((R, A))
+    x_buf = np.empty((T, R, W), np.float32)
+    a_buf = np.empty((T, R, A), np.float32)
+    logp_buf = np.empty((T, R), np.float32)
+    v_buf = np.empty((T + 1, R), np.float32)
+    r_buf = np.empty((T, R), np.float32)
+    d_buf = np.empty((T, R), bool)  # the episode ended after step t (no bootstrap through)
+    ep_ret, ep_returns = np.zeros(B), []
+    per_iter = T * R
+    iters = max(1, -(-cfg.timesteps // per_iter))
+    steps, t0 = 0, time.time()
+    best, next_sel, next_snap = None, cfg.select_every, opts.snapshot_every
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=iters * per_iter, unit="step", desc="ppo/fast", dynamic_ncols=True)
+    log = open(out / "progress.csv", "w", newline="")
+    logw = csv.writer(log)
+    logw.writerow(["timesteps", "wall_s", "ep_return_mean", "pg_loss", "v_loss", "caps_t",
+                   "caps_s", "approx_kl", "std"])
+    try:
+        for it in range(iters):
+            if cfg.lr_schedule == "linear":
+                for g in optim.param_groups:
+                    g["lr"] = lr0 * (1.0 - it / iters)
+            # ---------------------------------------------------------- rollout
+            for t in range(T):
+                raw = history_input(obs.reshape(R, D), hist) if k else \
+                    obs.reshape(R, D).astype(np.float64)
+                if norm is not None:
+                    norm.update(raw)
+                x = prep(raw)
+                xt = torch.from_numpy(x)
+                with torch.no_grad():
+                    mu = nets.actor.net(xt)
+                    v = nets.critic(xt)[:, 0]
+                    std = nets.log_std.exp()
+                    a = mu + std * torch.randn(mu.shape, generator=gen)
+                    logp = (-((a - mu) ** 2) / (2 * std**2) - nets.log_std
+                            - 0.5 * math.log(2 * math.pi)).sum(-1)
+                a_np = a.numpy()
+                a_exec = np.clip(a_np.astype(np.float64), -1.0, 1.0)
+                r = env.step(a_exec.reshape(B, N, A))
+                rew = r.reward.reshape(R).copy()
+                if opts.action_rate_penalty:
+                    rew -= opts.action_rate_penalty * dt * ((a_exec - prev_a) ** 2).sum(-1)
+                done = np.repeat(r.done, N)
+                x_buf[t], a_buf[t], logp_buf[t], v_buf[t] = x, a_np, logp.numpy(), v.numpy()
+                if k:
+                    hist = np.concatenate([hist[:, A:], a_exec], axis=1)
+                prev_a = a_exec
+                ep_ret += r.reward.sum(axis=1) / N
+                if r.done.any():
+                    tl = np.repeat(r.truncated & ~r.terminated, N)
+                    if tl.any():  # bootstrap time-limit ends with V(final observation)
+                        fin = r.final_obs.reshape(R, D)[tl].astype(np.float64)
+                        if k:
+                            fin = history_input(fin, hist[tl])
+                        with torch.no_grad():
+                            vf = nets.critic(torch.from_numpy(prep(fin)))[:, 0].numpy()
+                        rew[tl] += gamma * vf
+                    for b in np.flatnonzero(r.done):
+                        ep_returns.append(float(ep_ret[b]))
+                    ep_ret[r.done] = 0.0
+                    hist[done] = 0.0
+                    prev_a[done] = 0.0
+                r_buf[t], d_buf[t] = rew, done
+                obs = r.obs
+            raw = history_input(obs.reshape(R, D), hist) if k else obs.reshape(R, D).astype(np.float64)
+            with torch.no_grad():
+                v_buf[T] = nets.critic(torch.from_numpy(prep(raw)))[:, 0].numpy()
+            # ---------------------------------------------------------- GAE
+            adv = np.empty((T, R), np.float32)
+            last = np.zeros(R, np.float32)
+            for t in reversed(range(T)):
+                nonterm = 1.0 - d_buf[t]
+                delta = r_buf[t] + gamma * v_buf[t + 1] * nonterm - v_buf[t]
+                last = delta + gamma * lam * nonterm * last
+                adv[t] = last
+            ret = adv + v_buf[:T]
+            stats = _update(torch, nets, optim, hp, opts, x_buf, a_buf, logp_buf, adv, ret,
+                            d_buf, gen)
+            steps += per_iter
+            wall = time.time() - t0
+            recent = ep_returns[-B:]
+            logw.writerow([steps, round(wall, 2), np.mean(recent) if recent else "",
+                           *[f"{s:.6g}" for s in stats],
+                           f"{float(nets.log_std.exp().mean()):.4g}"])
+            log.flush()
+            if bar is not None:
+                bar.update(per_iter)
+            if opts.snapshot_every and (steps >= next_snap or it == iters - 1):
+                _export(nets, norm, cfg, opts, A, out / "snapshots" / f"{steps:010d}",
+                        {"num_timesteps": steps})
+                _append_csv(out / "snapshots.csv", ["timesteps", "wall_s"], [steps, round(wall, 2)])
+                next_snap = (steps // opts.snapshot_every + 1) * opts.snapshot_every
+            if cfg.select_every and (steps >= next_sel or it == iters - 1):
+                _export(nets, norm, cfg, opts, A, out / ".selection", {"num_timesteps": steps})
+                _, best, _ = selection_round(cfg, out / ".selection", steps, wall, best)
+                next_sel = (steps // cfg.select_every + 1) * cfg.select_every
+    finally:
+        log.close()
+        if bar is not None:
+            bar.close()
+    wall = time.time() - t0
+    _export(nets, norm, cfg, opts, A, out, {"num_timesteps": steps})
+    return FastRun(steps, wall, out, steps / wall if wall > 0 else float("nan"))
+
+
+def _append_csv(path: Path, header: list[str], row: list[Any]) -> None:
+    new = not path.exists()
+    with open(path, "a", newline="") as f:
+        w = csv.writer(f)
+        if new:
+            w.writerow(header)
+        w.writerow(row)
+
+
+def _update(torch, nets, optim, hp, opts, x_buf, a_buf, logp_buf, adv, ret, d_buf, gen):
+    """``n_epochs`` passes of minibatch PPO (+ CAPS) over one rollout; mean losses."""
+    T, R, W = x_buf.shape
+    n = T * R
+    X = torch.from_numpy(x_buf.reshape(n, W))
+    Acts = torch.from_numpy(a_buf.reshape(n, -1))
+    LP = torch.from_numpy(logp_buf.reshape(n))
+    ADV = torch.from_numpy(adv.reshape(n))
+    RET = torch.from_numpy(ret.reshape(n))
+    # CAPS temporal pairs: sample i = t·R + r and its successor i + R in the same episode
+    has_next = torch.from_numpy(np.concatenate(
+        [~d_buf[:-1], np.zeros((1, R), bool)]).reshape(n))
+    mb = min(int(hp["batch_size"]), n)
+    clip = float(hp["clip_range"])
+    caps = opts.caps_temporal > 0 or opts.caps_spatial > 0
+    sums = np.zeros(5)
+    count = 0
+    for _ in range(int(hp["n_epochs"])):
+        perm = torch.randperm(n, generator=gen)
+        kl_epoch = []
+        for s in range(0, n - mb + 1, mb):
+            idx = perm[s:s + mb]
+            x = X[idx]
+            mu = nets.actor.net(x)
+            std = nets.log_std.exp()
+            logp = (-((Acts[idx] - mu) ** 2) / (2 * std**2) - nets.log_std
+                    - 0.5 * math.log(2 * math.pi)).sum(-1)
+            adv_b = ADV[idx]
+            if hp["normalize_advantage"] and len(idx) > 1:
+                adv_b = (adv_b - adv_b.mean()) / (adv_b.std() + 1e-8)
+            log_ratio = logp - LP[idx]
+            ratio = log_ratio.exp()
+            pg = -torch.min(adv_b * ratio, adv_b * ratio.clamp(1 - clip, 1 + clip)).mean()
+            v = nets.critic(x)[:, 0]
+            vl = ((RET[idx] - v) ** 2).mean()
+            entropy = (nets.log_std + 0.5 * math.log(2 * math.pi * math.e)).sum()
+            loss = pg + float(hp["vf_coef"]) * vl - float(hp["ent_coef"]) * entropy
+            lt = ls = torch.zeros(())
+            if caps:
+                if opts.caps_temporal > 0:
+                    sel = idx[has_next[idx]]
+                    if len(sel):
+                        lt = (nets.actor.net(X[sel + R]) - nets.actor.net(X[sel])).norm(dim=-1).mean()
+                        loss = loss + opts.caps_temporal * lt
+                if opts.caps_spatial > 0:
+                    xs = x + opts.caps_sigma * torch.randn(x.shape, generator=gen)
+                    ls = (nets.actor.net(xs) - mu).norm(dim=-1).mean()
+                    loss = loss + opts.caps_spatial * ls
+            optim.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(nets.params, float(hp["max_grad_norm"]))
+            optim.step()
+            with torch.no_grad():
+                kl = float(((ratio - 1) - log_ratio).mean())
+            kl_epoch.append(kl)
+            sums += [pg.item(), vl.item(), lt.item(), ls.item(), kl]
+            count += 1
+        if hp["target_kl"] is not None and np.mean(kl_epoch) > 1.5 * float(hp["target_kl"]):
+            break
+    return sums / max(count, 1)

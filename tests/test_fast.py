@@ -1,0 +1,195 @@
+"""The fast trainer (agents/fast_ppo.py) and its saved agents (agents/fast_policy.py)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from uav_attitude_env.agents.actor import AgentFileError  # noqa: E402
+from uav_attitude_env.agents.config import TrainConfig, recipe  # noqa: E402
+from uav_attitude_env.agents.fast_ppo import RunningNorm, train_fast  # noqa: E402
+from uav_attitude_env.agents.policies import load_policy  # noqa: E402
+
+from uav_attitude_env.batched import BatchedCoopAttitude  # noqa: E402
+
+
+def _cfg(tmp_path, name="run", **kw):
+    base = dict(algo="ppo", mode="shared", framework="fast", scenario="ladder-2",
+                scenario_overrides={"horizon": 0.5}, timesteps=4000, n_envs=4,
+                net_arch=[16, 16], normalize_obs=True, out=str(tmp_path / name),
+                algo_kwargs={"n_steps": 25, "batch_size": 100, "n_epochs": 2})
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def _reference_actions(out, obs, history):
+    """Deterministic actions rebuilt from policy.pt by hand: normalise, run the MLP (tanh
+    between Linear layers), clip; the input is [obs, own last k actions]."""
+    meta = json.loads((out / "agent.json").read_text())
+    t = torch.load(out / "policy.pt", weights_only=True)
+    n = len(meta["actor"]["sizes"]) - 1
+    k, A = meta["action_history"], meta["action_dim"]
+    R, D = obs.shape
+    hist = np.zeros((R, k * A))
+    acts = []
+    for x in list(obs[None]) * history:
+        z = np.concatenate([x, hist], axis=1) if k else x.astype(np.float64)
+        m, v = t["obs_norm.mean"].numpy(), t["obs_norm.var"].numpy()
+        z = np.clip((z - m) / np.sqrt(v + meta["obs_norm"]["epsilon"]), -10, 10)
+        h = torch.as_tensor(z, dtype=torch.float32)
+        for j in range(n):
+            h = h @ t[f"net.{2 * j}.weight"].T + t[f"net.{2 * j}.bias"]
+            if j < n - 1:
+                h = torch.tanh(h)
+        a = np.clip(h.numpy().astype(np.float64), -1, 1)
+        acts.append(a)
+        if k:
+            hist = np.concatenate([hist[:, A:], a], axis=1)
+    return acts
+
+
+@pytest.mark.parametrize("history", [0, 2])
+def test_fast_trainer_runs_and_its_agent_round_trips(tmp_path, history):
+    cfg = _cfg(tmp_path, fast={"action_history": history, "action_rate_penalty": 1.0,
+                               "caps_temporal": 0.1, "caps_spatial": 0.1})
+    run = train_fast(cfg, progress=False)
+    out = tmp_path / "run"
+    assert run.num_timesteps >= 4000 and run.steps_per_s > 0
+    done = json.loads((out / "config.json").read_text())
+    assert done["status"] == "done" and done["num_timesteps"] == run.num_timesteps
+    rows = (out / "progress.csv").read_text().splitlines()
+    assert len(rows) == 1 + run.num_timesteps // (25 * 4 * 4)
+    pol = load_policy(out)
+    env = BatchedCoopAttitude("ladder-2", 2, horizon=0.5)
+    obs, _ = env.reset(seed=3)
+    pol.reset_batch(env.nominal_models(), [3, 4])
+    lim = env.torque_limits[:, None, :]
+    # the same observation three times: with a history the actions differ, and must match
+    # the hand-built reference that feeds the own last actions back
+    x = obs.reshape(-1, obs.shape[-1])
+    ref = _reference_actions(out, x, 3)
+    got = [pol.act_batch(obs) / lim for _ in range(3)]
+    for g, r in zip(got, ref):
+        np.testing.assert_allclose(g.reshape(r.shape), r, atol=1e-5)
+    if history:
+        assert not np.allclose(got[0], got[1])  # the history changes the input
+        pol.reset_envs(np.array([True, True]))
+        np.testing.assert_allclose(pol.act_batch(obs) / lim, got[0], atol=1e-6)
+
+
+def test_fast_recipe_from_the_cli(tmp_path):
+    out = tmp_path / "cli"
+    p = subprocess.run(
+        [sys.executable, "-m", "uav_attitude_env.cli", "train", "--recipe", "ppo-fast-paper2022",
+         "--seed", "0", "--out", str(out), "--timesteps", "3000", "--n-envs", "2",
+         "--horizon", "0.3", "--select-every", "0", "--no-progress",
+         "--algo-kwargs", '{"n_steps": 10, "batch_size": 64, "n_epochs": 1}',
+         "--fast", '{"action_history": 1}'], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert (out / "agent.json").exists() and (out / "policy.pt").exists()
+    meta = json.loads((out / "agent.json").read_text())
+    assert meta["trainer"] == "fast" and meta["action_history"] == 1
+    assert meta["train_config"]["fast"] == {"torch_threads": 1, "action_history": 1}
+    from uav_attitude_env.rollout import rollout_batched
+
+    tr = rollout_batched("paper2022", load_policy(out), [0, 1], max_steps=20)
+    assert all(np.isfinite(t.torque).all() for t in tr)
+
+
+def test_bad_fast_settings_are_refused_naming_them(tmp_path):
+    with pytest.raises(ValueError, match="fast: unknown key"):
+        _cfg(tmp_path, fast={"caps": 1})
+    with pytest.raises(ValueError, match="fast.caps_sigma"):
+        _cfg(tmp_path, fast={"caps_sigma": -1})
+    with pytest.raises(ValueError, match="fast.action_history"):
+        _cfg(tmp_path, fast={"action_history": 1.5})
+    with pytest.raises(ValueError, match="frame_stack"):
+        _cfg(tmp_path, frame_stack=2)
+    with pytest.raises(ValueError, match="use_sde"):
+        _cfg(tmp_path, algo_kwargs={"use_sde": True})
+    with pytest.raises(ValueError, match="mode 'shared'"):
+        _cfg(tmp_path, mode="centralized")
+    with pytest.raises(ValueError, match="only used with framework 'fast'"):
+        _cfg(tmp_path, framework="sb3", fast={"action_history": 1})
+    with pytest.raises(ValueError, match="test seeds"):
+        train_fast(_cfg(tmp_path, seed=100_000), progress=False)
+
+
+def test_a_tampered_fast_agent_is_refused(tmp_path):
+    train_fast(_cfg(tmp_path, timesteps=400, fast={"action_history": 1}), progress=False)
+    out = tmp_path / "run"
+    meta = json.loads((out / "agent.json").read_text())
+    for field, bad in (("action_history", -1), ("action_dim", 4), ("action_history", True)):
+        (out / "agent.json").write_text(json.dumps({**meta, field: bad}))
+        with pytest.raises(AgentFileError, match=field):
+            load_policy(out)
+
+
+def test_running_norm_matches_the_moments_of_all_rows():
+    rng = np.random.default_rng(0)
+    chunks = [rng.normal(3.0, 2.0, (n, 4)) for n in (7, 100, 1)]
+    norm = RunningNorm(4, clip=10.0)
+    for c in chunks:
+        norm.update(c)
+    allx = np.concatenate(chunks)
+    np.testing.assert_allclose(norm.mean, allx.mean(0), rtol=1e-5)
+    np.testing.assert_allclose(norm.var, allx.var(0), rtol=1e-4)
+
+
+def test_caps_spatial_makes_the_policy_locally_smooth(tmp_path):
+    """A heavy spatial CAPS weight flattens the mean action around visited states."""
+    out = {}
+    for name, fast in (("plain", {}), ("caps", {"caps_spatial": 50.0, "caps_sigma": 0.5})):
+        train_fast(_cfg(tmp_path, name, timesteps=6000, fast=fast, seed=1,
+                        algo_kwargs={"n_steps": 25, "batch_size": 100, "n_epochs": 4,
+                                     "learning_rate": 3e-3}), progress=False)
+        out[name] = load_policy(tmp_path / name)
+    env = BatchedCoopAttitude("ladder-2", 8, horizon=0.5)
+    obs, _ = env.reset(seed=11)
+    rng = np.random.default_rng(0)
+    spread = {}
+    for name, pol in out.items():
+        pol.reset_batch(env.nominal_models())
+        a0 = pol.act_batch(obs)
+        a1 = pol.act_batch(obs + rng.normal(0, 0.05, obs.shape).astype(np.float32))
+        spread[name] = float(np.abs(a1 - a0).mean())
+    assert spread["caps"] < 0.5 * spread["plain"], spread
+
+
+# ======================================================================================
+# Learning (slow)
+# ======================================================================================
+
+
+def _success_and_return(pol, scenario, seeds):
+    from uav_attitude_env.metrics import episode_metrics
+    from uav_attitude_env.rollout import rollout_batched
+
+    tr = rollout_batched(scenario, pol, seeds)
+    ms = [episode_metrics(t) for t in tr]
+    return (float(np.mean([m["success"] for m in ms])),
+            float(np.mean([t.rewards.sum() for t in tr])))
+
+
+@pytest.mark.slow
+def test_fast_recipe_beats_zero_and_random_on_ladder1_within_a_minute(tmp_path):
+    from uav_attitude_env.policy import RandomPolicy, ZeroPolicy
+
+    cfg = recipe("ppo-fast-paper2022", scenario="ladder-1", out=str(tmp_path / "l1"),
+                 timesteps=600_000, select_every=0, seed=0)
+    t0 = time.time()
+    train_fast(cfg, progress=False)
+    wall = time.time() - t0
+    seeds = list(range(10))  # training seeds of the suite (v1 train split)
+    _, r_agent = _success_and_return(load_policy(tmp_path / "l1"), "ladder-1", seeds)
+    _, r_zero = _success_and_return(ZeroPolicy(), "ladder-1", seeds)
+    _, r_rand = _success_and_return(RandomPolicy(), "ladder-1", seeds)
+    assert wall < 60.0 * 1.5, wall  # a minute on a quiet machine; slack for load
+    assert r_agent > max(r_zero, r_rand), (r_agent, r_zero, r_rand)
