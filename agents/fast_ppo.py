@@ -21,6 +21,10 @@ Options beyond SB3's PPO (``TrainConfig.fast``, :data:`FAST_OPTIONS`):
   regularisers (Mysore et al., ICRA 2021) added to the loss, ``λ_T ‖μ(s_t) − μ(s_{t+1})‖``
   over consecutive steps of one episode and ``λ_S ‖μ(s) − μ(s̃)‖``, ``s̃ ~ N(s, σ²)`` in
   the network's (normalised) input units; μ is the actor's mean action.
+* ``reward_scale = c``: the learner sees ``c·r`` (value targets of order one; the
+  returns logged in ``progress.csv`` are the env's own).
+* ``stagger`` (default on): spread the B episodes over the episode length before the
+  first rollout (:func:`_stagger`), so each rollout mixes transient and steady state.
 * ``torch_threads``: intra-op threads (1 measured fastest on the loaded 2-core machine).
 * ``snapshot_every``: export the agent to ``OUT/snapshots/<steps>/`` every so many steps
   with its wall time in ``OUT/snapshots.csv``, for time-to-success curves scored after
@@ -66,9 +70,11 @@ FAST_DEFAULTS: dict[str, Any] = {"n_steps": 64, "batch_size": 4096, "n_epochs": 
 FAST_OPTIONS: dict[str, tuple[str, float, float, Any]] = {
     "action_history": ("int", 0, MAX_ACTION_HISTORY, 0),
     "action_rate_penalty": ("real", 0.0, 1e6, 0.0),
+    "reward_scale": ("real", 1e-6, 1e6, 1.0),
     "caps_temporal": ("real", 0.0, 1e6, 0.0),
     "caps_spatial": ("real", 0.0, 1e6, 0.0),
     "caps_sigma": ("real", 0.0, 1e3, 0.05),
+    "stagger": ("bool", 0, 1, True),
     "torch_threads": ("int", 1, 64, 1),
     "snapshot_every": ("int", 0, 10**10, 0),
 }
@@ -80,9 +86,11 @@ class FastOptions:
 
     action_history: int = 0
     action_rate_penalty: float = 0.0
+    reward_scale: float = 1.0
     caps_temporal: float = 0.0
     caps_spatial: float = 0.0
     caps_sigma: float = 0.05
+    stagger: bool = True
     torch_threads: int = 1
     snapshot_every: int = 0
 
@@ -97,6 +105,11 @@ class FastOptions:
         out = {}
         for key, (kind, lo, hi, default) in FAST_OPTIONS.items():
             v = d.get(key, default)
+            if kind == "bool":
+                if not isinstance(v, bool):
+                    raise ValueError(f"fast.{key}: must be true or false, got {v!r}")
+                out[key] = v
+                continue
             ok = not isinstance(v, bool) and (isinstance(v, int) if kind == "int" else
                                               isinstance(v, (int, float)) and math.isfinite(v))
             if not ok or not lo <= v <= hi:
@@ -203,7 +216,6 @@ def train_fast(cfg: TrainConfig, progress: bool = True, overwrite: bool = False)
         ValueError: a seed that is a suite test seed, or a bad config.
     """
     import torch
-
     from uav_attitude_env.agents.envs import check_train_seeds, scenario_of
     from uav_attitude_env.agents.train import SELECTION_SEED0, prepare_out, selection_round
 
@@ -256,6 +268,8 @@ def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun
         return norm(x64) if norm is not None else x64.astype(np.float32)
 
     obs, _ = env.reset(seed=cfg.seed)
+    if opts.stagger:
+        obs = _stagger(env, obs)
     hist = np.zeros((R, k * A))
     prev_a = np.zeros((R, A))
     x_buf = np.empty((T, R, W), np.float32)
@@ -301,9 +315,10 @@ def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun
                 a_np = a.numpy()
                 a_exec = np.clip(a_np.astype(np.float64), -1.0, 1.0)
                 r = env.step(a_exec.reshape(B, N, A))
-                rew = r.reward.reshape(R).copy()
+                rew = r.reward.reshape(R) * opts.reward_scale
                 if opts.action_rate_penalty:
-                    rew -= opts.action_rate_penalty * dt * ((a_exec - prev_a) ** 2).sum(-1)
+                    rate = ((a_exec - prev_a) ** 2).sum(-1)
+                    rew -= opts.reward_scale * opts.action_rate_penalty * dt * rate
                 done = np.repeat(r.done, N)
                 x_buf[t], a_buf[t], logp_buf[t], v_buf[t] = x, a_np, logp.numpy(), v.numpy()
                 if k:
@@ -345,7 +360,7 @@ def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun
             recent = ep_returns[-B:]
             logw.writerow([steps, round(wall, 2), np.mean(recent) if recent else "",
                            *[f"{s:.6g}" for s in stats],
-                           f"{float(nets.log_std.exp().mean()):.4g}"])
+                           f"{float(nets.log_std.detach().exp().mean()):.4g}"])
             log.flush()
             if bar is not None:
                 bar.update(per_iter)
@@ -365,6 +380,22 @@ def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun
     wall = time.time() - t0
     _export(nets, norm, cfg, opts, A, out, {"num_timesteps": steps})
     return FastRun(steps, wall, out, steps / wall if wall > 0 else float("nan"))
+
+
+def _stagger(env, obs: np.ndarray) -> np.ndarray:
+    """Spread the environments over the episode: env ``b`` first runs ``⌊b·H/B⌋`` steps
+    with zero torque (``H`` the episode length; not counted as training steps). Without
+    it all B episodes start and end together and every rollout of ``n_steps ≪ H`` holds
+    states of one phase only (the transient, or the steady state), so consecutive updates
+    fit different data."""
+    B, H = env.num_envs, env.family.num_steps
+    offsets = (np.arange(B) * H) // B
+    zero = np.zeros((B, env.num_followers, env.single_action_space.shape[0]))
+    for j in range(int(offsets.max())):
+        r = env.step(zero, mask=offsets > j)
+        live = offsets > j
+        obs = np.where(live[:, None, None], r.obs, obs)
+    return obs
 
 
 def _append_csv(path: Path, header: list[str], row: list[Any]) -> None:

@@ -193,3 +193,56 @@ def test_fast_recipe_beats_zero_and_random_on_ladder1_within_a_minute(tmp_path):
     _, r_rand = _success_and_return(RandomPolicy(), "ladder-1", seeds)
     assert wall < 60.0 * 1.5, wall  # a minute on a quiet machine; slack for load
     assert r_agent > max(r_zero, r_rand), (r_agent, r_zero, r_rand)
+
+
+def test_a_message_emitting_agent_runs_in_every_env_form(tmp_path):
+    """A fast agent trained on 'pinned' (message_dim 10: actions of 3 + 10) acts through
+    the batched rollout, the ParallelEnv, the AEC env, the centralised Gymnasium env and
+    the Gymnasium VectorEnv."""
+    import uav_attitude_env as u
+    from uav_attitude_env.gym_env import CoopAttitudeEnv
+    from uav_attitude_env.rollout import rollout_batched
+    from uav_attitude_env.vector_env import CoopAttitudeVectorEnv
+
+    train_fast(_cfg(tmp_path, scenario="pinned", timesteps=800), progress=False)
+    pol = load_policy(tmp_path / "run")
+    assert pol.A == 13
+    tr = rollout_batched("pinned", pol, [0, 1], max_steps=15)
+    assert all(t.torque.shape == (15, 4, 3) and np.isfinite(t.torque).all() for t in tr)
+
+    par = u.parallel_env("pinned", action_mode="torque", max_cycles=5)
+    obs, _ = par.reset(seed=0)
+    pol.reset(seed=0, nominal=par.core.nominal_models()[0])
+    while par.agents:
+        acts = pol.act(obs)
+        assert all(a.shape == (13,) for a in acts.values())
+        obs, *_ = par.step(acts)
+
+    aec = u.env("pinned", action_mode="torque", max_cycles=5)
+    aec.reset(seed=0)
+    pol.reset(seed=0, nominal=aec.unwrapped.core.nominal_models()[0])
+    acts = {}
+    for agent in aec.agent_iter():
+        _, _, term, trunc, _ = aec.last()
+        if term or trunc:
+            aec.step(None)
+            continue
+        if not acts:  # one joint decision per cycle, from every follower's observation
+            acts = pol.act({a: aec.observe(a) for a in aec.agents})
+        aec.step(acts.pop(agent))
+
+    genv = CoopAttitudeEnv("pinned", max_cycles=5)
+    o, _ = genv.reset(seed=0)
+    N, D = 4, genv.observation_space.shape[0] // 4
+    pol.reset_batch(par.core.nominal_models())
+    lim = np.asarray(par.core.nominal_models()[0].torque_limit)
+    for _ in range(5):
+        u_ = pol.act_batch(o.reshape(1, N, D))[0]
+        u_[:, :3] /= lim  # the centralised env takes normalised torques, then messages
+        o, *_ = genv.step(u_.reshape(-1).astype(np.float32))
+
+    venv = CoopAttitudeVectorEnv("pinned", num_envs=2, action_mode="torque", max_cycles=5)
+    o, _ = venv.reset(seed=0)
+    pol.reset_batch(venv.core.nominal_models())
+    for _ in range(5):
+        o, *_ = venv.step(pol.act_batch(o).astype(np.float32))
