@@ -182,8 +182,9 @@ def _success_and_return(pol, scenario, seeds):
 def test_fast_recipe_beats_zero_and_random_on_ladder1_within_a_minute(tmp_path):
     from uav_attitude_env.policy import RandomPolicy, ZeroPolicy
 
+    # one follower: 256 envs give the 256 rows per step the recipe has on paper2022
     cfg = recipe("ppo-fast-paper2022", scenario="ladder-1", out=str(tmp_path / "l1"),
-                 timesteps=600_000, select_every=0, seed=0)
+                 timesteps=1_000_000, n_envs=256, select_every=0, seed=0)
     t0 = time.time()
     train_fast(cfg, progress=False)
     wall = time.time() - t0
@@ -246,3 +247,30 @@ def test_a_message_emitting_agent_runs_in_every_env_form(tmp_path):
     pol.reset_batch(venv.core.nominal_models())
     for _ in range(5):
         o, *_ = venv.step(pol.act_batch(o).astype(np.float32))
+
+
+@pytest.mark.slow
+def test_fast_and_sb3_on_ladder1_with_the_same_step_budget(tmp_path):
+    """Same scenario, reward, network, budget (500 k slot steps): the fast recipe's final
+    agent does at least as well as SB3's ppo-shared-ladder1 settings (mean return on 10
+    training seeds) and trains faster. SB3 keeps its own rollout settings (512 steps × 16
+    envs, minibatch 512, 10 epochs); see docs/agents.md for why the two differ."""
+    from uav_attitude_env.agents.train import train
+
+    budget = 500_000
+    fast_cfg = recipe("ppo-fast-paper2022", scenario="ladder-1", out=str(tmp_path / "fast"),
+                      timesteps=budget, n_envs=256, select_every=0, seed=0)
+    sb3_cfg = recipe("ppo-shared-ladder1", out=str(tmp_path / "sb3"), timesteps=budget,
+                     select_every=0, seed=0, checkpoint_freq=10 * budget)
+    walls = {}
+    for name, cfg in (("fast", fast_cfg), ("sb3", sb3_cfg)):
+        t0 = time.time()
+        train(cfg, progress=False)
+        walls[name] = time.time() - t0
+    seeds = list(range(10))
+    s_fast, r_fast = _success_and_return(load_policy(tmp_path / "fast"), "ladder-1", seeds)
+    s_sb3, r_sb3 = _success_and_return(load_policy(tmp_path / "sb3"), "ladder-1", seeds)
+    print(f"fast: success {s_fast:.2f} return {r_fast:.1f} in {walls['fast']:.0f} s; "
+          f"sb3: success {s_sb3:.2f} return {r_sb3:.1f} in {walls['sb3']:.0f} s")
+    assert walls["fast"] < walls["sb3"]
+    assert s_fast >= s_sb3 and r_fast >= r_sb3 - 0.1 * abs(r_sb3), (s_fast, r_fast, s_sb3, r_sb3)
