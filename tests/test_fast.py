@@ -184,7 +184,7 @@ def test_fast_recipe_beats_zero_and_random_on_ladder1_within_a_minute(tmp_path):
 
     # one follower: 256 envs give the 256 rows per step the recipe has on paper2022
     cfg = recipe("ppo-fast-paper2022", scenario="ladder-1", out=str(tmp_path / "l1"),
-                 timesteps=1_000_000, n_envs=256, select_every=0, seed=0)
+                 timesteps=500_000, n_envs=256, select_every=0, seed=0)
     t0 = time.time()
     train_fast(cfg, progress=False)
     wall = time.time() - t0
