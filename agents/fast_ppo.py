@@ -122,6 +122,8 @@ class FastOptions:
 def check_fast_config(cfg: TrainConfig) -> None:
     """What the fast trainer supports (called from ``TrainConfig``): PPO with a shared
     policy, its own options, SB3's PPO names in ``algo_kwargs``; no SB3 wrappers."""
+    if cfg.framework != "fast":
+        raise ValueError("fast: options only used with framework 'fast'")
     if cfg.algo != "ppo" or cfg.mode != "shared":
         raise ValueError(f"framework 'fast': supports algo 'ppo' with mode 'shared', got "
                          f"{cfg.algo!r}/{cfg.mode!r}")
@@ -134,8 +136,6 @@ def check_fast_config(cfg: TrainConfig) -> None:
         raise ValueError(f"algo_kwargs: {bad} not supported with framework 'fast'; "
                          f"supported are {sorted(FAST_ALGO_KWARGS)}")
     FastOptions.from_dict(cfg.fast)
-    if cfg.fast and cfg.framework != "fast":
-        raise ValueError("fast: options only used with framework 'fast'")
 
 
 class RunningNorm:
