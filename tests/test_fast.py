@@ -245,8 +245,10 @@ def test_a_message_emitting_agent_runs_in_every_env_form(tmp_path):
     venv = CoopAttitudeVectorEnv("pinned", num_envs=2, action_mode="torque", max_cycles=5)
     o, _ = venv.reset(seed=0)
     pol.reset_batch(venv.core.nominal_models())
-    for _ in range(5):
-        o, *_ = venv.step(pol.act_batch(o).astype(np.float32))
+    for _ in range(5):  # the vector env's observations are flat (B, N·D)
+        u_ = pol.act_batch(o.reshape(2, N, D))
+        o, *_ = venv.step(u_.reshape(venv.action_space.shape).astype(np.float32))
+    assert np.isfinite(o).all()
 
 
 @pytest.mark.slow

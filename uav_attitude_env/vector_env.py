@@ -124,7 +124,7 @@ class CoopAttitudeVectorEnv(VectorEnv):
 
     def step(self, actions):
         B, N = self.num_envs, self.core.num_followers
-        a = _flat_actions(actions, B, N)
+        a = _flat_actions(actions, B, N, self.core.single_action_space.shape[0])
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
             r = self.core.step(a)
             vals = self._step_values(r)
@@ -174,14 +174,15 @@ def _error_deg(s) -> NDArray:
     return np.rad2deg(quat.error_angle(s.Qd[:, None, :], s.Q))
 
 
-def _flat_actions(actions: Any, B: int, N: int) -> Any:
-    """Centralised ``(B, 3·N)`` actions → ``(B, N, 3)`` (bad shapes go to the diagnoser)."""
+def _flat_actions(actions: Any, B: int, N: int, A: int = 3) -> Any:
+    """Centralised ``(B, A·N)`` actions → ``(B, N, A)``, ``A = 3 + message_dim`` (bad
+    shapes go to the diagnoser)."""
     try:
         a = np.asarray(actions, dtype=np.float64)
     except (TypeError, ValueError):
         return actions
-    if a.shape == (B, 3 * N):
-        return a.reshape(B, N, 3)
+    if a.shape == (B, A * N):
+        return a.reshape(B, N, A)
     if a.ndim == 2:
         return list(a)  # per-env flat rows; the diagnoser names env and agent
     return actions
