@@ -101,11 +101,6 @@ def _uniform(key, k, link):
     return np.float64(_mix64(z) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
 
 
-def uniforms(key: int, k: int, links: NDArray) -> NDArray[np.float64]:
-    """The loss draws of ``links`` at step ``k`` for an env key (for tests and docs)."""
-    return np.array([_uniform(np.uint64(key), int(k), int(x)) for x in links])
-
-
 # --------------------------------------------------------------------------------------
 # Kernels
 # --------------------------------------------------------------------------------------
@@ -487,13 +482,3 @@ class LinkStage:
         age = np.empty(self.S.shape, dtype=np.int64)
         link_age_rows(np.asarray(k, dtype=np.int64), self.S, age)
         return age
-
-    def snapshot(self, rows: NDArray) -> tuple:
-        """Copies of the per-env buffers of ``rows`` (to undo a masked-out env's step)."""
-        arrs = (*self.rings, *self.held, self.S, self.GB, *self.hist, *self.graph, self.msg)
-        return tuple(a[rows].copy() for a in arrs)
-
-    def restore(self, rows: NDArray, snap: tuple) -> None:
-        arrs = (*self.rings, *self.held, self.S, self.GB, *self.hist, *self.graph, self.msg)
-        for a, s in zip(arrs, snap):
-            a[rows] = s
