@@ -205,10 +205,11 @@ def comm_loss(num_followers: int = 4, **fields) -> Scenario:
 
 
 def pinned(num_followers: int = 4, **fields) -> Scenario:
-    """``paper2022`` where only the pinned follower (b = diag(1, 0, 0, 0)) hears the
-    leader: the others learn it only through their neighbours."""
+    """``paper2022-tv`` where only the pinned follower (b = diag(1, 0, 0, 0)) hears the
+    leader: the others learn it only through their neighbours. The leader moves
+    (``ω_d ≠ 0``), so a follower cannot succeed by regulating to a constant attitude."""
     fields.setdefault("name", "pinned")
-    return paper2022(num_followers, **_comm(fields, leader_access="pinned"))
+    return paper2022_tv(num_followers, **_comm(fields, leader_access="pinned"))
 
 
 def switching(num_followers: int = 4, **fields) -> Scenario:
@@ -219,9 +220,9 @@ def switching(num_followers: int = 4, **fields) -> Scenario:
     n = num_followers
     chain_A, chain_b = _graph.chain(n)
     star_A, star_b = _graph.star(n)
-    return paper2022(n, **_comm(fields, leader_access="pinned",
-                                schedule=((0.0, chain_A, chain_b), (5.0, star_A, star_b)),
-                                schedule_period=10.0))
+    return paper2022_tv(n, **_comm(fields, leader_access="pinned",
+                                   schedule=((0.0, chain_A, chain_b), (5.0, star_A, star_b)),
+                                   schedule_period=10.0))
 
 
 def motor_lag(num_followers: int = 4, **fields) -> Scenario:
