@@ -11,14 +11,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from uav_attitude_env.data import tiers as tiers_mod
 from uav_attitude_env.data.generate import generate_tier
 from uav_attitude_env.data.tiers import (
     MEDIUM_EPSILON,
     TIER_SCORE_RANGES,
+    TIER_SETTINGS,
     TIERS,
     EpsilonExpert,
+    StaleReferenceError,
     normalized_score,
     reference_returns,
+    references,
+    tier_entries,
+    write_random_reference,
 )
 from uav_attitude_env.registry import make_policy
 from uav_attitude_env.rollout import run_episode
@@ -38,6 +44,37 @@ def test_references_are_the_suites_result_files():
         assert np.isclose(normalized_score((r0 + r1) / 2, entry), 50.0)
     with pytest.raises(ValueError, match="not a core entry"):
         reference_returns("ladder-1")
+
+
+def test_stale_references_are_refused(tmp_path, monkeypatch):
+    """A reference file made on another definition of the suite (its hash) is refused,
+    naming the file; a random reference rewritten from a result file of the current
+    hash is accepted and equals that result."""
+    rnd = json.loads((ROOT / "results/v1/random.json").read_text())
+    out = write_random_reference(ROOT / "results/v1/random.json", tmp_path / "random-v1.json")
+    monkeypatch.setattr(tiers_mod, "_REFS", tmp_path)
+    assert reference_returns("inertia-30")[0] == \
+        rnd["entries"]["inertia-30"]["metrics"]["episode_return"]["mean"]
+    stale = json.loads(out.read_text())
+    stale["suite_hash"] = "0" * 64
+    out.write_text(json.dumps(stale))
+    with pytest.raises(StaleReferenceError, match="random-v1.json: made for suite v1 "
+                                                  "000000000000….*stale"):
+        references("paper2022")
+    rnd["suite"]["hash"] = "1" * 64
+    (tmp_path / "old.json").write_text(json.dumps(rnd))
+    with pytest.raises(StaleReferenceError, match="old.json"):
+        write_random_reference(tmp_path / "old.json", tmp_path / "x.json")
+    with pytest.raises(ValueError, match="'files' or 'recompute'"):
+        references("paper2022", source="guess")
+
+
+def test_v2_tier_entries_leave_out_the_held_out_graphs():
+    assert tier_entries("v2") == ["pinned", "comm-delay", "comm-loss", "switching", "motor-lag",
+                                  "sensor-delay", "realistic", "realistic-quadrotor"]
+    assert "graph-cycle-n6" not in tier_entries("v2")
+    with pytest.raises(ValueError, match="tiers exist for these core entries of suite v2"):
+        generate_tier("expert", "graph-cycle-n6", 1, "/nonexistent", suite="v2")
 
 
 @pytest.fixture(scope="module")
@@ -131,7 +168,11 @@ def test_tier_arguments_are_refused_in_one_line(tmp_path, capsys):
     for argv, needle in (
         (["--tier", "mediocre"], "--tier: unknown tier 'mediocre'"),
         (["--tier", "medium", "--policy", "pd"], "give --tier or --policy"),
-        (["--tier", "medium", "--entry", "ladder-1"], "not a core entry of suite v1"),
+        (["--tier", "medium", "--entry", "ladder-1"], "not a tier entry of any suite"),
+        (["--tier", "medium", "--entry", "pinned", "--suite", "v1"],
+         "not a core entry of suite v1 with tiers"),
+        (["--suite", "v2"], "it needs --tier"),
+        (["--references", "recompute"], "it needs --tier"),
         (["--tier", "medium", "--scenario", "paper2022"], "drop --scenario"),
         (["--tier", "medium", "--entry", "inertia-30", "--minari"], "nested overrides"),
     ):
@@ -149,3 +190,85 @@ def test_no_score_when_the_entry_conditions_are_changed(tmp_path):
     assert card["normalized_score"] is None and card["what"]["entry"] is None
     assert card["what"]["requested_entry"] == "paper2022"
     assert "no normalised score" in (tmp_path / "e" / "card.md").read_text()
+
+
+V2_ENTRY = "pinned"  # the entry the v2 medium ε was tuned on
+
+
+@pytest.fixture(scope="module")
+def v2_tiers(tmp_path_factory):
+    """The five tiers on suite v2's pinned entry, 2 full episodes each; the references
+    recomputed once on the entry's test seeds (the packaged files may be of another v2
+    hash while the suite changes; the card records the source)."""
+    root = tmp_path_factory.mktemp("v2tiers")
+    refs = references(V2_ENTRY, "v2", "recompute")
+    for t in TIERS:
+        generate_tier(t, V2_ENTRY, 2, root / t, suite="v2", references=refs, batch=2,
+                      progress=False)
+    return root, refs
+
+
+def test_v2_tiers_score_what_their_cards_say(v2_tiers):
+    from uav_attitude_env.suites import get_suite
+
+    root, refs = v2_tiers
+    s = get_suite("v2")
+    assert refs["suite_hash"] == s.hash and refs["expert_policy"] == "fntsmc-do"
+    assert refs["random"] < refs["expert"]
+    scores = {}
+    for t in TIERS:
+        card = json.loads((root / t / "card.json").read_text())
+        w, sc = card["what"], card["normalized_score"]
+        assert (w["suite"], w["entry"], w["tier"]) == ("v2", V2_ENTRY, t)
+        assert w["action_width"] == 3 + s.entry(V2_ENTRY).build().communication.message_dim
+        assert sc["suite"] == "v2" and sc["references"]["source"] == "recompute"
+        # the score is D4RL's formula on the card's own returns and references
+        r = card["episode_return"]["mean"]
+        assert np.isclose(sc["mean"], 100 * (r - refs["random"]) / (refs["expert"] - refs["random"]))
+        lo, hi = TIER_SETTINGS["v2"].score_ranges[t]
+        assert lo <= sc["mean"] <= hi, (t, sc["mean"])
+        scores[t] = sc["mean"]
+        pol = card["how"]["policy"]
+        if t in ("random", "expert"):
+            assert pol["policy_id"] == {"random": "random", "expert": "fntsmc-do"}[t]
+        else:
+            assert pol["config"]["expert"]["policy"] == "fntsmc-do"
+            assert TIER_SETTINGS["v2"].medium_epsilon in (pol["config"]["epsilon"],
+                                                          pol["config"]["low"])
+        md = (root / t / "card.md").read_text()
+        assert f"suite v2 entry `{V2_ENTRY}`" in md and "recomputed" in md
+    assert scores["random"] < scores["medium"] < scores["medium-expert"] < scores["expert"]
+
+
+def test_v2_degraded_expert_keeps_the_messages():
+    """On a v2 entry the ε-random expert replaces a fraction ε of the torques and none of
+    the messages: replayed beside a plain fntsmc-do kept in sync with the applied
+    torque, its message columns are the plain expert's at every step."""
+    sc = make_scenario(V2_ENTRY, horizon=1.0)
+    eps = 0.5
+    obs = run_episode(sc, EpsilonExpert("fntsmc-do", eps), seed=4,
+                      record=("observations",)).observations
+    nom = sc.nominal()
+    lim = np.asarray(nom.torque_limit)
+    pol, ref = EpsilonExpert("fntsmc-do", eps), make_policy("fntsmc-do")
+    pol.reset_batch([nom], [4])
+    ref.reset_batch([nom], [4])
+    diff = total = 0
+    for k in range(obs.shape[0] - 1):
+        u = pol.act_batch(obs[k][None])
+        u_ref = ref.act_batch(obs[k][None])
+        assert u.shape[-1] == 3 + sc.communication.message_dim > 3
+        assert np.array_equal(u[..., 3:], u_ref[..., 3:]), k
+        ref.correct_applied_torque(np.clip(u[..., :3], -lim, lim)
+                                   - np.clip(u_ref[..., :3], -lim, lim))
+        diff += int(np.sum(np.any(u[0, :, :3] != u_ref[0, :, :3], axis=1)))
+        total += u.shape[1]
+    assert abs(diff - eps * total) < 4 * np.sqrt(total * eps * (1 - eps)), (diff, total)
+
+
+@pytest.mark.slow
+def test_recomputed_references_equal_the_files():
+    """The packaged references are what the evaluation runner gives on the test seeds."""
+    a, b = references("saturation-15"), references("saturation-15", source="recompute")
+    assert np.isclose(a["random"], b["random"], rtol=0, atol=1e-9)
+    assert np.isclose(a["expert"], b["expert"], rtol=0, atol=1e-9)

@@ -41,7 +41,7 @@ def _parse_sets(items: list[str] | None) -> dict:
 def _generate(args: argparse.Namespace) -> int:
     from uav_attitude_env.budget import check_generate
     from uav_attitude_env.data.generate import generate_native, generate_tier
-    from uav_attitude_env.data.tiers import TIERS, core_entries
+    from uav_attitude_env.data.tiers import TIERS, suite_of_entry, tier_entries
     from uav_attitude_env.scenario import make_scenario
     from uav_attitude_env.suites import SUITES
 
@@ -63,14 +63,25 @@ def _generate(args: argparse.Namespace) -> int:
         fail(GEN, "--tier chooses the policy (docs/datasets.md); give --tier or --policy")
     if args.tier is not None and args.tier not in TIERS:
         fail(GEN, f"--tier: unknown tier {args.tier!r}; tiers are {', '.join(TIERS)}")
+    if args.suite is not None and args.tier is None:
+        fail(GEN, "--suite picks the tiers' suite; it needs --tier")
+    if args.references != "files" and args.tier is None:
+        fail(GEN, "--references is the normalised score's source for a tier; it needs --tier")
     if args.entry is not None or args.tier is not None:
-        entry = args.entry or "paper2022"
-        if entry not in core_entries():
-            fail(GEN, f"--entry: {entry!r} is not a core entry of suite v1 "
-                      f"({', '.join(core_entries())})")
+        entry = args.entry or ("paper2022" if args.suite in (None, "v1") else "pinned")
+        if args.suite is not None:
+            suite = args.suite
+        else:
+            try:
+                suite = suite_of_entry(entry)
+            except ValueError as e:
+                fail(GEN, f"--entry: {e}")
+        if entry not in tier_entries(suite):
+            fail(GEN, f"--entry: {entry!r} is not a core entry of suite {suite} with tiers "
+                      f"({', '.join(tier_entries(suite))})")
         if args.scenario is not None:
             fail(GEN, "--entry (or --tier) sets the scenario; drop --scenario")
-        e = SUITES["v1"].entry(entry)
+        e = SUITES[suite].entry(entry)
         scenario, overrides = e.scenario, {**dict(e.overrides), **overrides}
     scenario = scenario or "paper2022"
     scen = make_scenario(scenario, **overrides)  # must build (ValueError → one line)
@@ -85,8 +96,9 @@ def _generate(args: argparse.Namespace) -> int:
                   batch=args.batch, backend=args.backend, address=args.address,
                   extras=args.extras)
     if args.tier is not None:
-        rep = generate_tier(args.tier, entry, args.episodes, out / "native",
-                            overrides=_parse_sets(args.set), **common)
+        rep = generate_tier(args.tier, entry, args.episodes, out / "native", suite=suite,
+                            references=args.references, overrides=_parse_sets(args.set),
+                            **common)
     else:
         extra = {"entry": args.entry} if args.entry else None
         rep = generate_native(args.policy or "fntsmc", scenario, args.episodes, out / "native",
@@ -101,6 +113,7 @@ def _generate(args: argparse.Namespace) -> int:
         print(f"card: {rep.path / 'card.md'} ({card['size']['bytes']:,} bytes, "
               f"{card['size']['bytes_per_joint_transition']:.0f} B per joint transition"
               + (f", normalised score {sc['mean']:.1f} ± {sc['std']:.1f} on {sc['entry']}"
+                 + f" of suite {sc['suite']} (references: {sc['references']['source']})"
                  if sc else "") + f", sha256 {card['checksum']['sha256'][:16]}…)")
     if "minari" in fmts:
         from uav_attitude_env.data.minari_export import export_minari
@@ -149,8 +162,14 @@ def register(sub) -> None:
                    help="D4RL-style tier: random, medium, expert, medium-replay, medium-expert "
                         "(on --entry; docs/datasets.md)")
     p.add_argument("--entry", default=None,
-                   help="a core entry of suite v1 (its scenario and overrides; default "
-                        "paper2022 with --tier)")
+                   help="a core entry of suite v1 or v2 (its scenario and overrides; default "
+                        "paper2022 with --tier, pinned with --suite v2)")
+    p.add_argument("--suite", choices=["v1", "v2"], default=None,
+                   help="the suite of --entry (default: the one that has it) whose expert, "
+                        "ε and references the tier uses")
+    p.add_argument("--references", choices=["files", "recompute"], default="files",
+                   help="normalised score's references: the suite's reference files "
+                        "(hash-checked; default) or recomputed now on the entry's test seeds")
     p.add_argument("--episodes", type=int_range(1, 1_000_000), required=True)
     p.add_argument("--out", required=True, help="output directory (native/ and minari/ inside)")
     p.add_argument("--workers", type=int_range(1, 256), default=1)

@@ -95,6 +95,7 @@ def generate_native(
     address: str | None = None,
     extras: bool = False,
     meta_extra: dict[str, Any] | None = None,
+    references: dict[str, Any] | None = None,
 ) -> GenerationReport:
     """Generate ``episodes`` episodes with seeds ``seed_start, seed_start+1, …`` into ``out``.
 
@@ -117,13 +118,15 @@ def generate_native(
         extras: also store torque, lumped disturbance, error angle and the policy's
             internals (:data:`~uav_attitude_env.data.native.EXTRA_KEYS`; about 3× the size).
         meta_extra: more ``meta.json`` fields (e.g. the tier; part of the dataset's identity).
+        references: the normalised score's references for the card
+            (:func:`uav_attitude_env.data.tiers.references`; default the suite's files).
 
     Raises:
         ValueError: a seed is a suite test seed, or ``out`` holds a different dataset.
         RuntimeError: another run holds ``out``'s writer lock.
     """
     from uav_attitude_env import __version__
-    from uav_attitude_env.task import OBS_DIM
+    from uav_attitude_env.batched import BatchedCoopAttitude
 
     overrides = dict(overrides or {})
     seeds = list(range(int(seed_start), int(seed_start) + int(episodes)))
@@ -137,24 +140,28 @@ def generate_native(
     factory = resolve_policy(policy)
     desc = factory.describe()
     family = make_scenario(scenario, **overrides)
+    spaces = BatchedCoopAttitude(family, 1)  # the per-agent widths (suite v2: messages)
+    obs_dim = int(spaces.single_observation_space.shape[0])
+    act_dim = int(spaces.single_action_space.shape[0])
     out = Path(out)
     meta = to_jsonable({
         "scenario_name": scenario, "overrides": overrides, "scenario": family.to_dict(),
         "policy": desc, "package_version": __version__,
         "agents": [f"follower_{i}" for i in range(family.num_followers)],
         "episodes_requested": len(seeds), "seeds": seeds, "max_steps": family.num_steps,
-        "obs_dim": OBS_DIM, "extras": bool(extras), "allow_test_seeds": bool(allow_test_seeds),
+        "obs_dim": obs_dim, "action_dim": act_dim, "extras": bool(extras), "allow_test_seeds": bool(allow_test_seeds),
         **(meta_extra or {}),
     })
     with dataset_lock(out):
         return _generate_locked(out, meta, seeds, family, factory, desc, scenario, extras,
-                                batch, workers, progress, backend, address, __version__)
+                                batch, workers, progress, backend, address, __version__,
+                                references)
 
 
 def _generate_locked(out: Path, meta: dict, seeds: list[int], family: Any, factory: PolicySpec,
                      desc: dict, scenario: str, extras: bool, batch: int, workers: int,
-                     progress: bool, backend: str, address: str | None, version: str
-                     ) -> GenerationReport:
+                     progress: bool, backend: str, address: str | None, version: str,
+                     references: dict[str, Any] | None = None) -> GenerationReport:
     if (out / "meta.json").exists():
         old = load_dataset(out, warn=False, verify=False).meta
         differ = [k for k in meta if k not in ("package_version",) and old.get(k) != meta[k]]
@@ -185,32 +192,55 @@ def _generate_locked(out: Path, meta: dict, seeds: list[int], family: Any, facto
     if ds.complete:
         from uav_attitude_env.data.card import write_card
 
-        write_card(ds)
+        write_card(ds, references)
     wall = time.perf_counter() - t0
     return GenerationReport(out, ds.num_episodes, len(todo), steps, wall, len(cleaned))
 
 
 
 
-def generate_tier(tier: str, entry: str, episodes: int, out: str | Path, **kwargs: Any
+def generate_tier(tier: str, entry: str, episodes: int, out: str | Path, *,
+                  suite: str | None = None, references: str | dict[str, Any] = "files",
+                  **kwargs: Any
                   ) -> GenerationReport:
-    """Generate a D4RL-style tier (:mod:`~uav_attitude_env.data.tiers`) on a core entry of
-    suite v1: the entry's scenario and overrides, the tier's policy, ``tier`` and
-    ``entry`` recorded in ``meta.json`` and the card. ``kwargs`` go to
-    :func:`generate_native`.
+    """Generate a D4RL-style tier (:mod:`~uav_attitude_env.data.tiers`) on a tier entry of
+    ``suite`` (default: the suite whose tier entries hold ``entry``, v1 first): the entry's
+    scenario and overrides, the tier's policy with the entry's expert, ``tier``, ``entry``
+    and ``suite`` recorded in ``meta.json`` and the card. ``references``: ``"files"`` (the
+    suite's packaged reference results, hash-checked; checked before any episode runs) or
+    ``"recompute"`` (evaluated now on the entry's test seeds), or a record
+    :func:`~uav_attitude_env.data.tiers.references` returned for this entry and the
+    suite's current hash (to compute them once for several tiers); recorded in the card.
+    ``kwargs`` go to :func:`generate_native`.
 
     Raises:
-        ValueError: unknown tier or not a core entry.
+        ValueError: unknown tier, suite or reference source, or not a tier entry.
+        StaleReferenceError: ``references="files"`` and the suite's files are stale.
     """
-    from uav_attitude_env.data.tiers import TIERS, core_entries, tier_policy
+    from uav_attitude_env.data.tiers import TIERS, suite_of_entry, tier_entries, tier_policy
+    from uav_attitude_env.data.tiers import references as refs_of
 
     if tier not in TIERS:
         raise ValueError(f"unknown tier {tier!r}; tiers are {list(TIERS)}")
-    if entry not in core_entries():
-        raise ValueError(f"entry {entry!r}: tiers exist for the core entries of suite v1: "
-                         f"{core_entries()}")
-    e = SUITES["v1"].entry(entry)
-    extra = {**kwargs.pop("meta_extra", {}), "tier": tier, "entry": entry}
-    return generate_native(tier_policy(tier, e.expert), e.scenario, episodes, out,
-                           overrides={**dict(e.overrides), **kwargs.pop("overrides", {})},
-                           meta_extra=extra, **kwargs)
+    suite = suite or suite_of_entry(entry)
+    if suite not in SUITES:
+        raise ValueError(f"suite {suite!r}: suites are {list(SUITES)}")
+    if entry not in tier_entries(suite):
+        raise ValueError(f"entry {entry!r}: tiers exist for these core entries of suite "
+                         f"{suite}: {tier_entries(suite)}")
+    e = SUITES[suite].entry(entry)
+    overrides = {**dict(e.overrides), **kwargs.pop("overrides", {})}
+    refs = None
+    if overrides == dict(e.overrides):  # the entry's conditions: a score, references first
+        if isinstance(references, dict):
+            refs = dict(references)
+            if (refs.get("entry"), refs.get("suite"), refs.get("suite_hash")) != \
+                    (entry, suite, SUITES[suite].hash):
+                raise ValueError(f"references: a record for {refs.get('suite')}/"
+                                 f"{refs.get('entry')} hash {str(refs.get('suite_hash'))[:12]}…,"
+                                 f" not for {suite}/{entry} hash {SUITES[suite].hash[:12]}…")
+        else:
+            refs = refs_of(entry, suite, references, progress=kwargs.get("progress", True))
+    extra = {**kwargs.pop("meta_extra", {}), "tier": tier, "entry": entry, "suite": suite}
+    return generate_native(tier_policy(tier, e.expert, suite), e.scenario, episodes, out,
+                           overrides=overrides, meta_extra=extra, references=refs, **kwargs)

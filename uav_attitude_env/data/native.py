@@ -25,7 +25,8 @@ difference a learner sees; ``docs/environment.md``):
 key                        shape / dtype   meaning
 =========================  ==============  ==========================================
 ``observations``           (T+1, N, D) f4  per-agent observations, incl. the reset one
-``actions``                (T, N, 3) f4    env actions (``u / torque_limit``)
+``actions``                (T, N, A) f4    env actions: ``u / torque_limit``, then the
+                                           ``M = A − 3`` message floats (suite v2)
 ``rewards``                (T, N) f4       per-agent rewards
 ``terminations``           (T, N) bool     per-agent termination flags
 ``truncations``            (T, N) bool     per-agent truncation flags
@@ -78,7 +79,7 @@ from numpy.typing import NDArray
 from uav_attitude_env.scenario import Scenario
 
 __all__ = ["NATIVE_FORMAT", "EPISODE_KEYS", "EXTRA_KEYS", "SCHEMA", "COMPRESSION",
-           "CHUNK_STEPS", "MAX_DEFLATE_RATIO", "write_meta", "check_meta", "write_episode",
+           "CHUNK_STEPS", "MAX_DEFLATE_RATIO", "write_meta", "check_meta", "action_dim", "write_episode",
            "episode_arrays", "dataset_lock", "clean_partial_files", "NativeEpisode",
            "NativeDataset", "load_dataset", "check_episode_file", "read_episode"]
 
@@ -88,10 +89,10 @@ EPISODE_KEYS = ("observations", "actions", "rewards", "terminations", "truncatio
 #: opt-in arrays (``extras=True``), besides ``internals.<name>``
 EXTRA_KEYS = ("torque", "lumped_disturbance", "attitude_error_deg")
 #: ``key: (dtype, rows, trailing axes)``; rows ``"T"``: steps, ``"T1"``: steps + 1;
-#: ``"N"`` agents, ``"D"`` the observation width
+#: ``"N"`` agents, ``"D"`` the observation width, ``"A"`` the action width
 SCHEMA: dict[str, tuple[str, str, tuple]] = {
     "observations": ("float32", "T1", ("N", "D")),
-    "actions": ("float32", "T", ("N", 3)),
+    "actions": ("float32", "T", ("N", "A")),
     "rewards": ("float32", "T", ("N",)),
     "terminations": ("bool", "T", ("N",)),
     "truncations": ("bool", "T", ("N",)),
@@ -123,6 +124,14 @@ _META: dict[str, type | tuple[type, ...]] = {
     "package_version": str, "agents": list, "episodes_requested": int, "seeds": list,
     "max_steps": int, "obs_dim": int, "extras": bool, "allow_test_seeds": bool,
 }
+#: optional ``meta.json`` fields: type and the value when absent (``action_dim``: 3 + the
+#: message width; datasets written before suite v2 data have torque-only actions)
+_META_OPTIONAL: dict[str, tuple[type, Any]] = {"action_dim": (int, 3)}
+
+
+def action_dim(meta: dict[str, Any]) -> int:
+    """The stored action width ``A`` of a dataset (``3 + message_dim``)."""
+    return int(meta.get("action_dim", _META_OPTIONAL["action_dim"][1]))
 
 
 def write_meta(out: str | Path, meta: dict[str, Any]) -> Path:
@@ -146,6 +155,10 @@ def check_meta(meta: Any, where: str | Path) -> dict[str, Any]:
         if not isinstance(v, t) or (t is int and isinstance(v, bool)):
             raise ValueError(f"{where}: field {k!r} must be {t.__name__}, got "
                              f"{type(v).__name__ if k in meta else 'nothing'}")
+    for k, (t, _) in _META_OPTIONAL.items():
+        if k in meta and (not isinstance(meta[k], t) or isinstance(meta[k], bool)):
+            raise ValueError(f"{where}: field {k!r} must be {t.__name__}, got "
+                             f"{type(meta[k]).__name__}")
     agents, seeds = meta["agents"], meta["seeds"]
     if not agents or not all(isinstance(a, str) for a in agents) or len(set(agents)) < len(agents):
         raise ValueError(f"{where}: field 'agents' must be a non-empty list of distinct names")
@@ -166,6 +179,9 @@ def check_meta(meta: Any, where: str | Path) -> dict[str, Any]:
     for k in ("max_steps", "obs_dim"):
         if meta[k] < 1:
             raise ValueError(f"{where}: field {k!r} must be ≥ 1, got {meta[k]}")
+    if not 3 <= action_dim(meta) <= 4096:
+        raise ValueError(f"{where}: field 'action_dim' must be in [3, 4096], got "
+                         f"{action_dim(meta)}")
     if not isinstance(meta["policy"].get("policy_id"), str):
         raise ValueError(f"{where}: field 'policy.policy_id' must be a string")
     return meta
@@ -304,7 +320,7 @@ class NativeEpisode:
         return self.arrays[key]
 
     def agent(self, name: str) -> dict[str, NDArray]:
-        """Per-agent view: ``{"observations": (T+1, 21), "actions": (T, 3), ...,
+        """Per-agent view: ``{"observations": (T+1, D), "actions": (T, A), ...,
         "internals.dM_hat": (T, 3)}`` for agent ``name``."""
         if name not in self.agents:
             raise KeyError(f"agent {name!r} not in {self.agents}")
@@ -363,7 +379,7 @@ def _check_open(h: Any, path: Path, meta: dict[str, Any]) -> dict[str, Any]:
     extra = sorted(k for k in keys - want if not (meta["extras"] and k.startswith("internals.")))
     if extra:
         raise ValueError(f"unexpected field(s) {extra}")
-    n, D = len(meta["agents"]), meta["obs_dim"]
+    n, D, A = len(meta["agents"]), meta["obs_dim"], action_dim(meta)
     T = None
     file_size = path.stat().st_size
     stored = 0
@@ -386,12 +402,12 @@ def _check_open(h: Any, path: Path, meta: dict[str, Any]) -> dict[str, Any]:
         if tail[-1] is None:  # internals: (N, any..., T)
             ok = len(shape) >= 2 and shape[0] == n and shape[-1] == want_rows
         else:
-            full = tuple({"N": n, "D": D}.get(a, a) for a in tail) + (want_rows,)
+            full = tuple({"N": n, "D": D, "A": A}.get(a, a) for a in tail) + (want_rows,)
             ok = shape == full
         if not ok:
             expect = f"(N={n}, ..., {want_rows})" if tail[-1] is None else str(full)
             raise ValueError(f"field {k!r}: stored shape {shape}, expected {expect} (agents, "
-                             f"{'width, ' if 'D' in tail else ''}"
+                             f"{'width, ' if 'D' in tail or 'A' in tail else ''}"
                              f"{'T+1' if rows == 'T1' else 'T'} steps, time last)")
         size = d.id.get_storage_size()
         stored += size
