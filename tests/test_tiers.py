@@ -117,31 +117,40 @@ def test_each_tier_scores_what_its_card_says(tiers):
         < scores["medium-expert"] < scores["expert"]
 
 
-def test_epsilon_expert_replaces_the_stated_fraction():
+def test_epsilon_expert_is_the_expert_at_zero():
     sc = make_scenario("paper2022", horizon=2.0)
-    # ε = 0 is the expert, bit for bit
     a = run_episode(sc, EpsilonExpert("fntsmc", 0.0), seed=3, record=("observations",))
     b = run_episode(sc, make_policy("fntsmc"), seed=3, record=("observations",))
     assert np.array_equal(a.observations, b.observations)
-    # replay a degraded episode's observations beside a plain expert kept in sync with the
-    # applied torque: the follower-steps whose torque differs from the expert's own
-    # command are a fraction ε of all (binomial, 4 σ)
-    eps = 0.4
-    obs = run_episode(sc, EpsilonExpert("fntsmc", eps), seed=3,
+
+
+@pytest.mark.parametrize("scenario,expert,eps,seed", [("paper2022", "fntsmc", 0.4, 3),
+                                                      ("pinned", "fntsmc-do", 0.5, 4)])
+def test_epsilon_expert_replaces_the_stated_fraction(scenario, expert, eps, seed):
+    """Replay a degraded episode's observations beside a plain expert kept in sync with
+    the applied torque: the follower-steps whose torque differs from the expert's own
+    command are a fraction ε of all (binomial, 4 σ), and on suite v2 (messages in the
+    action) the message columns are the plain expert's at every step."""
+    sc = make_scenario(scenario, horizon=1.0)
+    obs = run_episode(sc, EpsilonExpert(expert, eps), seed=seed,
                       record=("observations",)).observations
     nom = sc.nominal()
     lim = np.asarray(nom.torque_limit)
-    pol, ref = EpsilonExpert("fntsmc", eps), make_policy("fntsmc")
-    pol.reset_batch([nom], [3])
-    ref.reset_batch([nom], [3])
+    pol, ref = EpsilonExpert(expert, eps), make_policy(expert)
+    pol.reset_batch([nom], [seed])
+    ref.reset_batch([nom], [seed])
     diff = total = 0
     for k in range(obs.shape[0] - 1):
         u = pol.act_batch(obs[k][None])
         u_ref = ref.act_batch(obs[k][None])
-        ref.correct_applied_torque(np.clip(u, -lim, lim) - np.clip(u_ref, -lim, lim))
-        diff += int(np.sum(np.any(u[0] != u_ref[0], axis=1)))
+        assert u.shape[-1] == 3 + sc.communication.message_dim
+        assert np.array_equal(u[..., 3:], u_ref[..., 3:]), k
+        ref.correct_applied_torque(np.clip(u[..., :3], -lim, lim)
+                                   - np.clip(u_ref[..., :3], -lim, lim))
+        diff += int(np.sum(np.any(u[0, :, :3] != u_ref[0, :, :3], axis=1)))
         total += u.shape[1]
     assert abs(diff - eps * total) < 4 * np.sqrt(total * eps * (1 - eps)), (diff, total)
+    assert (sc.communication.message_dim > 0) == (scenario == "pinned")  # v2: messages
 
 
 def test_expert_tier_gives_bc_the_experts_data(tmp_path):
@@ -215,6 +224,13 @@ def test_v2_tiers_score_what_their_cards_say(v2_tiers):
     s = get_suite("v2")
     assert refs["suite_hash"] == s.hash and refs["expert_policy"] == "fntsmc-do"
     assert refs["random"] < refs["expert"]
+    # the packaged random reference is what the runner recomputed, or refused as stale
+    packaged = json.loads((ROOT / "uav_attitude_env/data/references/random-v2.json").read_text())
+    if packaged["suite_hash"] == s.hash:
+        assert packaged["episode_return"][V2_ENTRY] == refs["random"]
+    else:
+        with pytest.raises(StaleReferenceError, match="random-v2.json"):
+            references(V2_ENTRY, "v2")
     scores = {}
     for t in TIERS:
         card = json.loads((root / t / "card.json").read_text())
@@ -240,35 +256,41 @@ def test_v2_tiers_score_what_their_cards_say(v2_tiers):
     assert scores["random"] < scores["medium"] < scores["medium-expert"] < scores["expert"]
 
 
-def test_v2_degraded_expert_keeps_the_messages():
-    """On a v2 entry the ε-random expert replaces a fraction ε of the torques and none of
-    the messages: replayed beside a plain fntsmc-do kept in sync with the applied
-    torque, its message columns are the plain expert's at every step."""
-    sc = make_scenario(V2_ENTRY, horizon=1.0)
-    eps = 0.5
-    obs = run_episode(sc, EpsilonExpert("fntsmc-do", eps), seed=4,
-                      record=("observations",)).observations
-    nom = sc.nominal()
-    lim = np.asarray(nom.torque_limit)
-    pol, ref = EpsilonExpert("fntsmc-do", eps), make_policy("fntsmc-do")
-    pol.reset_batch([nom], [4])
-    ref.reset_batch([nom], [4])
-    diff = total = 0
-    for k in range(obs.shape[0] - 1):
-        u = pol.act_batch(obs[k][None])
-        u_ref = ref.act_batch(obs[k][None])
-        assert u.shape[-1] == 3 + sc.communication.message_dim > 3
-        assert np.array_equal(u[..., 3:], u_ref[..., 3:]), k
-        ref.correct_applied_torque(np.clip(u[..., :3], -lim, lim)
-                                   - np.clip(u_ref[..., :3], -lim, lim))
-        diff += int(np.sum(np.any(u[0, :, :3] != u_ref[0, :, :3], axis=1)))
-        total += u.shape[1]
-    assert abs(diff - eps * total) < 4 * np.sqrt(total * eps * (1 - eps)), (diff, total)
-
-
 @pytest.mark.slow
 def test_recomputed_references_equal_the_files():
     """The packaged references are what the evaluation runner gives on the test seeds."""
     a, b = references("saturation-15"), references("saturation-15", source="recompute")
     assert np.isclose(a["random"], b["random"], rtol=0, atol=1e-9)
     assert np.isclose(a["expert"], b["expert"], rtol=0, atol=1e-9)
+
+
+@pytest.mark.slow
+def test_bc_on_a_small_expert_tier_beats_zero_and_medium(tmp_path):
+    """Offline BC (no DAgger) on 4 expert-tier episodes of paper2022, 2,000 gradient steps:
+    on 4 other training seeds its normalised score beats the zero policy's and the
+    medium tier policy's by at least 25 points (docs/datasets.md: the full-size run)."""
+    pytest.importorskip("torch")
+    pytest.importorskip("stable_baselines3")
+    from uav_attitude_env.agents import load_policy
+
+    from uav_attitude_env.cli import main
+    from uav_attitude_env.data.tiers import episode_return, tier_policy
+    from uav_attitude_env.rollout import rollout_batched
+
+    generate_tier("expert", "paper2022", 4, tmp_path / "expert", batch=4, progress=False)
+    assert main(["train", "--mode", "bc", "--algo", "ppo", "--scenario", "paper2022",
+                 "--horizon", "20", "--timesteps", "2000", "--net-arch", "256,256",
+                 "--bc-episodes", "4", "--checkpoint-freq", "2000", "--dataset",
+                 str(tmp_path / "expert"), "--out", str(tmp_path / "bc"),
+                 "--no-progress"]) == 0
+    sc = make_scenario("paper2022", horizon=20.0)
+    seeds = [50, 51, 52, 53]  # training seeds the dataset does not hold
+
+    def score(policy):
+        trajs = rollout_batched(sc, policy, seeds, record=("rewards",))
+        return float(normalized_score(np.mean([episode_return(t.rewards) for t in trajs]),
+                                      "paper2022"))
+
+    bc = score(load_policy(tmp_path / "bc"))
+    zero, medium = score(make_policy("zero")), score(tier_policy("medium"))
+    assert bc > max(zero, medium) + 25, (bc, zero, medium)

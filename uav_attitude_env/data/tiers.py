@@ -375,9 +375,9 @@ def write_random_reference(result: str | Path, out: str | Path | None = None) ->
     out = Path(out) if out is not None else _REFS / f"random-{name}.json"
     return write_json(out, {
         "about": f"mean episode_return of the registered 'random' policy on the test seeds "
-                 f"of each core entry of suite {name} (from results/{name}/random.json, "
-                 f"suite hash {s.hash}); the 0 of the D4RL normalised score "
-                 "(uav_attitude_env.data.tiers)",
+                 f"of each core entry of suite {name} evaluated (its result on the test "
+                 f"split, as results/{name}/random.json holds it; suite hash {s.hash}); the "
+                 "0 of the D4RL normalised score (uav_attitude_env.data.tiers)",
         "suite": name, "suite_hash": s.hash, "policy_id": "random",
         "episode_return": {e: d["entries"][e]["metrics"]["episode_return"]["mean"]
                            for e in core_entries(name) if e in d["entries"]},
