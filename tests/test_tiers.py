@@ -207,10 +207,13 @@ V2_ENTRY = "pinned"  # the entry the v2 medium ε was tuned on
 @pytest.fixture(scope="module")
 def v2_tiers(tmp_path_factory):
     """The five tiers on suite v2's pinned entry, 2 full episodes each; the references
-    recomputed once on the entry's test seeds (the packaged files may be of another v2
-    hash while the suite changes; the card records the source)."""
+    from the packaged files, or recomputed once on the entry's test seeds where a file
+    is of another v2 hash (the card records the source)."""
     root = tmp_path_factory.mktemp("v2tiers")
-    refs = references(V2_ENTRY, "v2", "recompute")
+    try:
+        refs = references(V2_ENTRY, "v2")
+    except StaleReferenceError:
+        refs = references(V2_ENTRY, "v2", "recompute")
     for t in TIERS:
         generate_tier(t, V2_ENTRY, 2, root / t, suite="v2", references=refs, batch=2,
                       progress=False)
@@ -224,20 +227,13 @@ def test_v2_tiers_score_what_their_cards_say(v2_tiers):
     s = get_suite("v2")
     assert refs["suite_hash"] == s.hash and refs["expert_policy"] == "fntsmc-do"
     assert refs["random"] < refs["expert"]
-    # the packaged random reference is what the runner recomputed, or refused as stale
-    packaged = json.loads((ROOT / "uav_attitude_env/data/references/random-v2.json").read_text())
-    if packaged["suite_hash"] == s.hash:
-        assert packaged["episode_return"][V2_ENTRY] == refs["random"]
-    else:
-        with pytest.raises(StaleReferenceError, match="random-v2.json"):
-            references(V2_ENTRY, "v2")
     scores = {}
     for t in TIERS:
         card = json.loads((root / t / "card.json").read_text())
         w, sc = card["what"], card["normalized_score"]
         assert (w["suite"], w["entry"], w["tier"]) == ("v2", V2_ENTRY, t)
         assert w["action_width"] == 3 + s.entry(V2_ENTRY).build().communication.message_dim
-        assert sc["suite"] == "v2" and sc["references"]["source"] == "recompute"
+        assert sc["suite"] == "v2" and sc["references"] == refs
         # the score is D4RL's formula on the card's own returns and references
         r = card["episode_return"]["mean"]
         assert np.isclose(sc["mean"], 100 * (r - refs["random"]) / (refs["expert"] - refs["random"]))
@@ -252,16 +248,26 @@ def test_v2_tiers_score_what_their_cards_say(v2_tiers):
             assert TIER_SETTINGS["v2"].medium_epsilon in (pol["config"]["epsilon"],
                                                           pol["config"]["low"])
         md = (root / t / "card.md").read_text()
-        assert f"suite v2 entry `{V2_ENTRY}`" in md and "recomputed" in md
+        assert f"suite v2 entry `{V2_ENTRY}`" in md
+        assert ("recomputed" if refs["source"] == "recompute" else "fntsmc-do.json") in md
     assert scores["random"] < scores["medium"] < scores["medium-expert"] < scores["expert"]
 
 
 @pytest.mark.slow
-def test_recomputed_references_equal_the_files():
-    """The packaged references are what the evaluation runner gives on the test seeds."""
-    a, b = references("saturation-15"), references("saturation-15", source="recompute")
-    assert np.isclose(a["random"], b["random"], rtol=0, atol=1e-9)
-    assert np.isclose(a["expert"], b["expert"], rtol=0, atol=1e-9)
+@pytest.mark.parametrize("entry,suite", [("saturation-15", "v1"), ("pinned", "v2")])
+def test_recomputed_references_equal_the_files(entry, suite):
+    """The packaged references are what the evaluation runner gives on the test seeds
+    (or are refused as stale)."""
+    b = references(entry, suite, source="recompute")
+    try:
+        a = references(entry, suite)
+    except StaleReferenceError:  # a file of another hash: the random one must be fresh
+        a = json.loads((ROOT / f"uav_attitude_env/data/references/random-{suite}.json"
+                        ).read_text())
+        assert a["suite_hash"] == b["suite_hash"]
+        assert a["episode_return"][entry] == b["random"]
+        return
+    assert a["random"] == b["random"] and a["expert"] == b["expert"]
 
 
 @pytest.mark.slow

@@ -100,7 +100,8 @@ def dataset_card(ds: NativeDataset | str | Path, refs: dict[str, Any] | None = N
                  "agent_transitions": steps * len(meta["agents"]), "fields": fields,
                  "observation_width": meta["obs_dim"], "action_width": action_dim(meta)},
         "how": {"policy": meta["policy"],
-                "tier_policy": tier_doc(meta["tier"], suite) if meta.get("tier") else None,
+                "tier_policy": tier_doc(meta["tier"], suite, meta.get("entry"))
+                if meta.get("tier") else None,
                 "tier_doc": "uav_attitude_env/data/tiers.py, docs/datasets.md",
                 "seeds": f"{seeds[0]}…{seeds[-1]}" if seeds else "", "seed_list": seeds,
                 "generator": "uav-attitude generate-data (uav_attitude_env.data.generate)"},

@@ -242,5 +242,5 @@ def generate_tier(tier: str, entry: str, episodes: int, out: str | Path, *,
         else:
             refs = refs_of(entry, suite, references, progress=kwargs.get("progress", True))
     extra = {**kwargs.pop("meta_extra", {}), "tier": tier, "entry": entry, "suite": suite}
-    return generate_native(tier_policy(tier, e.expert, suite), e.scenario, episodes, out,
+    return generate_native(tier_policy(tier, e.expert, suite, entry), e.scenario, episodes, out,
                            overrides=overrides, meta_extra=extra, references=refs, **kwargs)

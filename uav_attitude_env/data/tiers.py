@@ -8,9 +8,10 @@ tier               policy that generates the episodes (of the entry's expert: ``
 ``random``         the registered ``random`` policy (torques uniform in ±torque limit)
 ``expert``         the entry's expert
 ``medium``         the expert, degraded: at every step each follower's torque is replaced,
-                   with probability ε (:data:`TIER_SETTINGS`: 0.92 on v1, 0.93 on v2), by a
-                   uniform random torque (ε-random expert); ε tuned so that the normalised
-                   score is about a third of the expert's (D4RL's medium)
+                   with probability ε (:data:`TIER_SETTINGS`: 0.92 on v1, 0.93 on v2; 0.8
+                   and 0.57 on the quadrotor-scale entries), by a uniform random torque
+                   (ε-random expert); ε tuned so that the normalised score is about a third
+                   of the expert's (D4RL's medium)
 ``medium-replay``  what a learner's replay buffer holds on its way to medium: each episode
                    draws its own ε uniformly in [ε_medium, 1] (from random to medium)
 ``medium-expert``  half medium, half expert episodes (D4RL concatenates the two datasets):
@@ -47,7 +48,7 @@ estimate on other seeds of the same entry.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -75,36 +76,45 @@ class TierSettings:
         score_ranges: the normalised-score range each tier's episodes fall in on average
             on ``tuned_on`` (tested).
         tuned_on: the entry ε was tuned on.
+        entry_epsilon: the entries with their own ε (the quadrotor-scale ones: at a 4×
+            faster time scale a random torque undoes more of the expert's work per step).
     """
 
     medium_epsilon: float
     score_ranges: Mapping[str, tuple[float, float]]
     tuned_on: str
+    entry_epsilon: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.medium_epsilon <= 1.0:
-            raise ValueError(f"medium_epsilon: {self.medium_epsilon}, expected a value in [0, 1]")
+        for name, v in (("medium_epsilon", self.medium_epsilon), *self.entry_epsilon.items()):
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f"TierSettings {name}: ε = {v}, expected a value in [0, 1]")
         if set(self.score_ranges) != set(TIERS):
             raise ValueError(f"score_ranges: keys {sorted(self.score_ranges)}, expected {TIERS}")
+
+    def epsilon(self, entry: str | None = None) -> float:
+        """The medium ε on ``entry`` (default: the suite's)."""
+        return float(self.entry_epsilon.get(entry, self.medium_epsilon))
 
 
 #: per suite (docs/datasets.md: how ε was tuned)
 TIER_SETTINGS = {
     "v1": TierSettings(0.92, {"random": (-15.0, 15.0), "medium": (20.0, 45.0),
                               "expert": (85.0, 115.0), "medium-replay": (0.0, 40.0),
-                              "medium-expert": (55.0, 80.0)}, "paper2022"),
+                              "medium-expert": (55.0, 80.0)}, "paper2022", {"quadrotor": 0.8}),
     "v2": TierSettings(0.93, {"random": (-15.0, 15.0), "medium": (20.0, 45.0),
                               "expert": (85.0, 115.0), "medium-replay": (0.0, 40.0),
-                              "medium-expert": (55.0, 80.0)}, "pinned"),
+                              "medium-expert": (55.0, 80.0)}, "pinned",
+                       {"realistic-quadrotor": 0.57}),
 }
 #: suite v1's medium ε and score ranges (the names of the first tiers release)
 MEDIUM_EPSILON = TIER_SETTINGS["v1"].medium_epsilon
 TIER_SCORE_RANGES = TIER_SETTINGS["v1"].score_ranges
 
 
-def tier_doc(tier: str, suite: str = "v1") -> str:
-    """One line: how ``tier``'s policy is made on ``suite`` (dataset cards)."""
-    eps = TIER_SETTINGS[suite].medium_epsilon
+def tier_doc(tier: str, suite: str = "v1", entry: str | None = None) -> str:
+    """One line: how ``tier``'s policy is made on ``suite``'s ``entry`` (dataset cards)."""
+    eps = TIER_SETTINGS[suite].epsilon(entry)
     expert = {"v1": "FNTSMC+NDO", "v2": "FNTSMC+NDO behind the distributed leader observer, "
               "fntsmc-do"}[suite]
     keep = "; the messages stay the expert's" if suite != "v1" else ""
@@ -212,16 +222,17 @@ class EpsilonExpert(Policy):
         return self.expert.internals_batch()
 
 
-def tier_policy(tier: str, expert: str = "fntsmc", suite: str = "v1") -> str | Policy:
-    """The policy of ``tier`` with ``expert`` and the ε of ``suite`` (a registered name,
-    or an :class:`EpsilonExpert`).
+def tier_policy(tier: str, expert: str = "fntsmc", suite: str = "v1",
+                entry: str | None = None) -> str | Policy:
+    """The policy of ``tier`` with ``expert`` and the ε of ``suite``'s ``entry`` (a
+    registered name, or an :class:`EpsilonExpert`).
 
     Raises:
         ValueError: unknown tier or suite.
     """
     if suite not in TIER_SETTINGS:
         raise ValueError(f"suite {suite!r}: tiers exist for suites {list(TIER_SETTINGS)}")
-    eps = TIER_SETTINGS[suite].medium_epsilon
+    eps = TIER_SETTINGS[suite].epsilon(entry)
     if tier == "random":
         return "random"
     if tier == "expert":
