@@ -134,7 +134,8 @@ def _inspect(args: argparse.Namespace) -> int:
     m = ds.meta
     pol = m.get("policy") if isinstance(m.get("policy"), dict) else {}
     print(printable(f"{ds.path}: {ds.summary()}"))
-    tier = f", tier {m['tier']} on entry {m.get('entry')}" if m.get("tier") else ""
+    tier = (f", tier {m['tier']} on suite {m.get('suite', 'v1')} entry {m.get('entry')}"
+            if m.get("tier") else "")
     print("  " + printable(f"scenario {m.get('scenario_name')} {m.get('overrides') or ''}, "
                            f"policy {pol.get('policy_id')}{tier}, agents {len(ds.agents)}, "
                            f"extras {'yes' if m.get('extras') else 'no'}, package "
