@@ -271,10 +271,11 @@ def test_recomputed_references_equal_the_files(entry, suite):
 
 
 @pytest.mark.slow
-def test_bc_on_a_small_expert_tier_beats_zero_and_medium(tmp_path):
-    """Offline BC (no DAgger) on 4 expert-tier episodes of paper2022, 2,000 gradient steps:
-    on 4 other training seeds its normalised score beats the zero policy's and the
-    medium tier policy's by at least 25 points (docs/datasets.md: the full-size run)."""
+def test_bc_on_the_expert_tier_beats_zero_and_medium(tmp_path):
+    """Offline BC (no DAgger) as in docs/datasets.md (20 expert-tier episodes of paper2022,
+    6,000 gradient steps; 4 episodes and 2,000 steps are not enough: BC then scores below
+    the zero policy): on 4 other training seeds its normalised score beats the zero
+    policy's and the medium tier policy's by at least 25 points."""
     pytest.importorskip("torch")
     pytest.importorskip("stable_baselines3")
     from uav_attitude_env.agents import load_policy
@@ -283,14 +284,14 @@ def test_bc_on_a_small_expert_tier_beats_zero_and_medium(tmp_path):
     from uav_attitude_env.data.tiers import episode_return, tier_policy
     from uav_attitude_env.rollout import rollout_batched
 
-    generate_tier("expert", "paper2022", 4, tmp_path / "expert", batch=4, progress=False)
+    generate_tier("expert", "paper2022", 20, tmp_path / "expert", batch=20, progress=False)
     assert main(["train", "--mode", "bc", "--algo", "ppo", "--scenario", "paper2022",
-                 "--horizon", "20", "--timesteps", "2000", "--net-arch", "256,256",
-                 "--bc-episodes", "4", "--checkpoint-freq", "2000", "--dataset",
+                 "--horizon", "20", "--timesteps", "6000", "--net-arch", "256,256",
+                 "--bc-episodes", "20", "--checkpoint-freq", "6000", "--dataset",
                  str(tmp_path / "expert"), "--out", str(tmp_path / "bc"),
                  "--no-progress"]) == 0
     sc = make_scenario("paper2022", horizon=20.0)
-    seeds = [50, 51, 52, 53]  # training seeds the dataset does not hold
+    seeds = [50, 51, 52, 53]  # training seeds the dataset (0–19) does not hold
 
     def score(policy):
         trajs = rollout_batched(sc, policy, seeds, record=("rewards",))
