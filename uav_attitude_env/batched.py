@@ -46,6 +46,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import gymnasium
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -63,10 +64,17 @@ from uav_attitude_env.inputs import (
     agent_names,
     batch_seeds,
     check_actions,
+    check_threads,
     reset_options,
     where,
 )
-from uav_attitude_env.pipeline import fused_link_step, fused_step, obs32_rows
+from uav_attitude_env.pipeline import (
+    fused_link_step,
+    fused_link_step_par,
+    fused_step,
+    fused_step_par,
+    obs32_rows,
+)
 from uav_attitude_env.scenario import NominalModel, Scenario, make_scenario
 from uav_attitude_env.task import (
     DEFAULT_TASK,
@@ -154,6 +162,10 @@ class BatchedCoopAttitude:
         task: the observation layout and reward terms (:mod:`uav_attitude_env.task`).
         max_cycles: episode length in control steps; sets ``horizon = max_cycles ·
             control_dt`` (an explicit ``horizon`` override as well is refused).
+        threads: numba threads of the fused step (1: serial, the default). With n ≥ 2
+            the blocks of environments run on numba's thread pool
+            (``pipeline.fused_step_par``); results are bit for bit those of ``threads=1``.
+            At most ``numba.config.NUMBA_NUM_THREADS``.
         **overrides: scenario field overrides (``make_scenario``).
 
     Attributes:
@@ -173,7 +185,7 @@ class BatchedCoopAttitude:
     def __init__(self, scenario: str | Scenario = "paper2022", num_envs: int = 1,
                  action_mode: str = "normalized", autoreset: bool = True,
                  task: Task = DEFAULT_TASK, max_cycles: int | None = None,
-                 **overrides: Any) -> None:
+                 threads: int = 1, **overrides: Any) -> None:
         if (isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer))
                 or not 1 <= num_envs <= MAX_NUM_ENVS):
             raise ValueError(f"num_envs: must be an integer in [1, {MAX_NUM_ENVS}], "
@@ -251,6 +263,9 @@ class BatchedCoopAttitude:
         self._D, self._K = task.obs_dim, len(task.step_terms)
         self._dt, self._max_rate, self._num_steps = (family.control_dt, family.max_rate,
                                                      family.num_steps)
+        self._lr = np.empty((B, 6))  # leader rates at the step end (fused steps)
+        self.threads = check_threads(threads)
+        self._par = self.threads > 1
 
     # ------------------------------------------------------------------ properties
     @property
@@ -540,6 +555,8 @@ class BatchedCoopAttitude:
         link = self._link
         # the fast paths, chosen here only: one compiled call per step
         fused = not (self._sensor or self._ext or partial)
+        if fused and self._par:
+            numba.set_num_threads(self.threads)
         if fused and link is not None:
             lag = sim.NO_LAG
             if self._tau > 0:  # the applied torque is a state (docs/communication.md §4)
@@ -550,22 +567,22 @@ class BatchedCoopAttitude:
                 p.A[:], p.b[:] = link.graph
             state, res = sim.step_buffers(p, self.task)
             link_age = np.empty((B, N, N + 1), dtype=np.int64)
-            ndone = fused_link_step(
+            ndone = (fused_link_step_par if self._par else fused_link_step)(
                 (old.Q, old.W, old.Qd, old.t, old.k), torque.reshape(B * N, 3),
                 sim.bias_rows(p, noise), p.kernel_args,
                 (state.Q, state.W, state.Qd, state.k, state.t),
-                (res.disturbance, res.lumped, res.obs, res.cost), lag, link.stage,
+                (res.disturbance, res.lumped, res.obs, res.cost), lag, self._lr, link.stage,
                 np.zeros((B, N, 0)) if msg is None else msg, link_age,
                 (self._w, applied, self._lim, self._wdiv, self._max_rate, self._num_steps,
                  self.obs_high, obs32, reward, err, team, term, trunc, div))
             cost = res.cost
         elif fused:
             state, res = sim.step_buffers(p, self.task)
-            ndone = fused_step(
+            ndone = (fused_step_par if self._par else fused_step)(
                 (old.Q, old.W, old.Qd, old.t, old.k), torque.reshape(B * N, 3),
                 sim.bias_rows(p, noise), p.kernel_args,
                 (state.Q, state.W, state.Qd, state.k, state.t),
-                (res.disturbance, res.lumped, res.obs, res.cost), sim.NO_LAG,
+                (res.disturbance, res.lumped, res.obs, res.cost), sim.NO_LAG, self._lr,
                 (self._w, torque, self._lim, self._wdiv, self._max_rate, self._num_steps,
                  self.obs_high, obs32, reward, err, team, term, trunc, div))
             cost = res.cost

@@ -73,21 +73,6 @@ def _kin_rhs(q, w, dq):
 
 
 @njit(inline="always", cache=True, error_model="numpy")
-def _rigid_body_rhs(q, w, u, J, Jinv, d, dq, dw, tmp):
-    """Right-hand side of eq. (2) for one body (writes dq, dw)."""
-    _kin_rhs(q, w, dq)
-    wx, wy, wz = w[0], w[1], w[2]
-    hx = J[0, 0] * wx + J[0, 1] * wy + J[0, 2] * wz
-    hy = J[1, 0] * wx + J[1, 1] * wy + J[1, 2] * wz
-    hz = J[2, 0] * wx + J[2, 1] * wy + J[2, 2] * wz
-    tmp[0] = u[0] + d[0] - (wy * hz - wz * hy)
-    tmp[1] = u[1] + d[1] - (wz * hx - wx * hz)
-    tmp[2] = u[2] + d[2] - (wx * hy - wy * hx)
-    for a in range(3):
-        dw[a] = Jinv[a, 0] * tmp[0] + Jinv[a, 1] * tmp[1] + Jinv[a, 2] * tmp[2]
-
-
-@njit(inline="always", cache=True, error_model="numpy")
 def _axpy(x, c, k, out):
     """out = x + c·k (an RK4 stage point)."""
     for i in range(x.shape[0]):
@@ -106,48 +91,107 @@ def _eval_sinusoids(amp, freq, phase, offset, t, out):
         out[a] = offset[a] + sinusoid_axis(amp[a], freq[a], phase[a], t)
 
 
+@njit(inline="always", cache=True, error_model="numpy")
+def _rhs(q0, q1, q2, q3, w0, w1, w2, u0, u1, u2, d0, d1, d2, J, Ji, m):
+    """Eq. (2) for body ``m`` on scalars: ``(Q̇ (4), ω̇ (3))``; the operations and their
+    order are part of the env's reproducibility: do not reorder them."""
+    dq0 = 0.5 * (q3 * w0 + q1 * w2 - q2 * w1)
+    dq1 = 0.5 * (q3 * w1 + q2 * w0 - q0 * w2)
+    dq2 = 0.5 * (q3 * w2 + q0 * w1 - q1 * w0)
+    dq3 = -0.5 * (q0 * w0 + q1 * w1 + q2 * w2)
+    hx = J[m, 0, 0] * w0 + J[m, 0, 1] * w1 + J[m, 0, 2] * w2
+    hy = J[m, 1, 0] * w0 + J[m, 1, 1] * w1 + J[m, 1, 2] * w2
+    hz = J[m, 2, 0] * w0 + J[m, 2, 1] * w1 + J[m, 2, 2] * w2
+    t0 = u0 + d0 - (w1 * hz - w2 * hy)
+    t1 = u1 + d1 - (w2 * hx - w0 * hz)
+    t2 = u2 + d2 - (w0 * hy - w1 * hx)
+    return (dq0, dq1, dq2, dq3,
+            Ji[m, 0, 0] * t0 + Ji[m, 0, 1] * t1 + Ji[m, 0, 2] * t2,
+            Ji[m, 1, 0] * t0 + Ji[m, 1, 1] * t1 + Ji[m, 1, 2] * t2,
+            Ji[m, 2, 0] * t0 + Ji[m, 2, 1] * t1 + Ji[m, 2, 2] * t2)
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def _dist(amp, freq, phase, bias, m, t):
+    """``d(t)`` of row ``m`` (3 scalars), as :func:`_eval_sinusoids` forms it."""
+    return (bias[m, 0] + sinusoid_axis(amp[m, 0], freq[m, 0], phase[m, 0], t),
+            bias[m, 1] + sinusoid_axis(amp[m, 1], freq[m, 1], phase[m, 1], t),
+            bias[m, 2] + sinusoid_axis(amp[m, 2], freq[m, 2], phase[m, 2], t))
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def _follower_row(Q, W, Ua, Uc, r, lag, J, Jinv, m, t, h, nsub, amp, freq, phase, bias,
+                  d0, d1, d2):
+    """RK4 of body ``m`` over ``nsub`` substeps of ``h`` s from ``t``, in place; ``(d0, d1,
+    d2) = d(t)`` is given by the caller.
+
+    The one RK4 stage structure of the followers. Without lag (``lag`` False) the torque
+    ``Ua[m] = Uc[m]`` is held; with lag the applied torque ``Ua[m]`` is a state,
+    ``u̇ = r (u_cmd − u)`` with ``r = 1/τ``, integrated in the same stages (docs/
+    communication.md §4). ``d`` at the end of a substep is the next substep's ``d(t)``
+    (the same time ``t + h``), so it is evaluated once.
+    """
+    q0, q1, q2, q3 = Q[m, 0], Q[m, 1], Q[m, 2], Q[m, 3]
+    w0, w1, w2 = W[m, 0], W[m, 1], W[m, 2]
+    u0, u1, u2 = Ua[m, 0], Ua[m, 1], Ua[m, 2]
+    c0, c1, c2 = Uc[m, 0], Uc[m, 1], Uc[m, 2]
+    c = 0.5 * h
+    g = h / 6.0
+    for _ in range(nsub):
+        a0, a1, a2, a3, a4, a5, a6 = _rhs(q0, q1, q2, q3, w0, w1, w2, u0, u1, u2,
+                                          d0, d1, d2, J, Jinv, m)
+        s0, s1, s2 = u0, u1, u2
+        if lag:
+            ka0, ka1, ka2 = r * (c0 - u0), r * (c1 - u1), r * (c2 - u2)
+            s0, s1, s2 = u0 + c * ka0, u1 + c * ka1, u2 + c * ka2
+        d0, d1, d2 = _dist(amp, freq, phase, bias, m, t + 0.5 * h)
+        b0, b1, b2, b3, b4, b5, b6 = _rhs(q0 + c * a0, q1 + c * a1, q2 + c * a2, q3 + c * a3,
+                                          w0 + c * a4, w1 + c * a5, w2 + c * a6,
+                                          s0, s1, s2, d0, d1, d2, J, Jinv, m)
+        if lag:
+            kb0, kb1, kb2 = r * (c0 - s0), r * (c1 - s1), r * (c2 - s2)
+            s0, s1, s2 = u0 + c * kb0, u1 + c * kb1, u2 + c * kb2
+        e0, e1, e2, e3, e4, e5, e6 = _rhs(q0 + c * b0, q1 + c * b1, q2 + c * b2, q3 + c * b3,
+                                          w0 + c * b4, w1 + c * b5, w2 + c * b6,
+                                          s0, s1, s2, d0, d1, d2, J, Jinv, m)
+        if lag:
+            kc0, kc1, kc2 = r * (c0 - s0), r * (c1 - s1), r * (c2 - s2)
+            s0, s1, s2 = u0 + h * kc0, u1 + h * kc1, u2 + h * kc2
+        d0, d1, d2 = _dist(amp, freq, phase, bias, m, t + h)
+        f0, f1, f2, f3, f4, f5, f6 = _rhs(q0 + h * e0, q1 + h * e1, q2 + h * e2, q3 + h * e3,
+                                          w0 + h * e4, w1 + h * e5, w2 + h * e6,
+                                          s0, s1, s2, d0, d1, d2, J, Jinv, m)
+        q0 += g * (a0 + 2.0 * b0 + 2.0 * e0 + f0)
+        q1 += g * (a1 + 2.0 * b1 + 2.0 * e1 + f1)
+        q2 += g * (a2 + 2.0 * b2 + 2.0 * e2 + f2)
+        q3 += g * (a3 + 2.0 * b3 + 2.0 * e3 + f3)
+        w0 += g * (a4 + 2.0 * b4 + 2.0 * e4 + f4)
+        w1 += g * (a5 + 2.0 * b5 + 2.0 * e5 + f5)
+        w2 += g * (a6 + 2.0 * b6 + 2.0 * e6 + f6)
+        if lag:
+            kd0, kd1, kd2 = r * (c0 - s0), r * (c1 - s1), r * (c2 - s2)
+            u0 += g * (ka0 + 2.0 * kb0 + 2.0 * kc0 + kd0)
+            u1 += g * (ka1 + 2.0 * kb1 + 2.0 * kc1 + kd1)
+            u2 += g * (ka2 + 2.0 * kb2 + 2.0 * kc2 + kd2)
+        n = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)  # quaternion.qnormalize
+        q0 /= n
+        q1 /= n
+        q2 /= n
+        q3 /= n
+        t += h
+    Q[m, 0], Q[m, 1], Q[m, 2], Q[m, 3] = q0, q1, q2, q3
+    W[m, 0], W[m, 1], W[m, 2] = w0, w1, w2
+    if lag:
+        Ua[m, 0], Ua[m, 1], Ua[m, 2] = u0, u1, u2
+
+
 @njit(cache=True, error_model="numpy")
 def follower_rk4_rows(Q, W, U, J, Jinv, t0, h, nsub, amp, freq, phase, bias):
     """In-place RK4 of M bodies over ``nsub`` substeps of size ``h`` (s)."""
-    M = Q.shape[0]
-    k1q = np.empty(4)
-    k2q = np.empty(4)
-    k3q = np.empty(4)
-    k4q = np.empty(4)
-    k1w = np.empty(3)
-    k2w = np.empty(3)
-    k3w = np.empty(3)
-    k4w = np.empty(3)
-    qs = np.empty(4)
-    ws = np.empty(3)
-    d = np.empty(3)
-    tmp = np.empty(3)
-    for m in range(M):
-        q = Q[m]
-        w = W[m]
-        u = U[m]
-        Jm = J[m]
-        Ji = Jinv[m]
-        a_, f_, p_, b_ = amp[m], freq[m], phase[m], bias[m]
-        t = t0[m]
-        for _ in range(nsub):
-            _eval_sinusoids(a_, f_, p_, b_, t, d)
-            _rigid_body_rhs(q, w, u, Jm, Ji, d, k1q, k1w, tmp)
-            _axpy(q, 0.5 * h, k1q, qs)
-            _axpy(w, 0.5 * h, k1w, ws)
-            _eval_sinusoids(a_, f_, p_, b_, t + 0.5 * h, d)
-            _rigid_body_rhs(qs, ws, u, Jm, Ji, d, k2q, k2w, tmp)
-            _axpy(q, 0.5 * h, k2q, qs)
-            _axpy(w, 0.5 * h, k2w, ws)
-            _rigid_body_rhs(qs, ws, u, Jm, Ji, d, k3q, k3w, tmp)
-            _axpy(q, h, k3q, qs)
-            _axpy(w, h, k3w, ws)
-            _eval_sinusoids(a_, f_, p_, b_, t + h, d)
-            _rigid_body_rhs(qs, ws, u, Jm, Ji, d, k4q, k4w, tmp)
-            _rk4_update(q, h, k1q, k2q, k3q, k4q)
-            _rk4_update(w, h, k1w, k2w, k3w, k4w)
-            qnormalize(q)
-            t += h
+    for m in range(Q.shape[0]):
+        d0, d1, d2 = _dist(amp, freq, phase, bias, m, t0[m])
+        _follower_row(Q, W, U, U, 0.0, False, J, Jinv, m, t0[m], h, nsub, amp, freq, phase,
+                      bias, d0, d1, d2)
 
 
 @njit(cache=True, error_model="numpy")
@@ -157,64 +201,49 @@ def follower_lag_rk4_rows(Q, W, Ua, Uc, tau, J, Jinv, t0, h, nsub, amp, freq, ph
     The applied torque ``Ua (M, 3)`` is a state: ``τ u̇ = u_cmd − u`` with the saturated
     command ``Uc`` held over the step, integrated in the same RK4 stages as the rigid body
     (``J ω̇ = u − ω × Jω + d``), so the lag is part of the continuous dynamics."""
-    M = Q.shape[0]
-    k1q = np.empty(4)
-    k2q = np.empty(4)
-    k3q = np.empty(4)
-    k4q = np.empty(4)
-    k1w = np.empty(3)
-    k2w = np.empty(3)
-    k3w = np.empty(3)
-    k4w = np.empty(3)
-    k1u = np.empty(3)
-    k2u = np.empty(3)
-    k3u = np.empty(3)
-    k4u = np.empty(3)
-    qs = np.empty(4)
-    ws = np.empty(3)
-    us = np.empty(3)
-    d = np.empty(3)
-    tmp = np.empty(3)
     r = 1.0 / tau
-    for m in range(M):
-        q = Q[m]
-        w = W[m]
-        u = Ua[m]
-        uc = Uc[m]
-        Jm = J[m]
-        Ji = Jinv[m]
-        a_, f_, p_, b_ = amp[m], freq[m], phase[m], bias[m]
+    for m in range(Q.shape[0]):
+        d0, d1, d2 = _dist(amp, freq, phase, bias, m, t0[m])
+        _follower_row(Q, W, Ua, Uc, r, True, J, Jinv, m, t0[m], h, nsub, amp, freq, phase,
+                      bias, d0, d1, d2)
+
+
+@njit(cache=True, error_model="numpy")
+def follower_step_rows(Q, W, U, Ua, tau, J, Jinv, Js, t0, h, nsub, amp, freq, phase, bias,
+                       d, lumped):
+    """One control step of M bodies, each row in one pass: the true ``d(t_k)`` into
+    ``d (M, 3)``, ``ΔM(t_k)`` into ``lumped (M, 3)`` (:func:`lumped_rows`, with the
+    applied torque), then RK4 (:func:`follower_rk4_rows`, or with ``tau > 0``
+    :func:`follower_lag_rk4_rows` with ``Ua`` the applied torque and ``U`` the command).
+
+    The sines of ``d(t_k)`` are evaluated once for the output and the first RK4 stage:
+    the output sums them onto the offset (:func:`sinusoid_rows`), the stage onto 0.0 then
+    adds the offset (:func:`_eval_sinusoids`), so both keep their own bits.
+    """
+    lag = tau > 0.0
+    r = 1.0 / tau if lag else 0.0
+    Uapp = Ua if lag else U
+    K = amp.shape[2]
+    for m in range(Q.shape[0]):
         t = t0[m]
-        for _ in range(nsub):
-            _eval_sinusoids(a_, f_, p_, b_, t, d)
-            _rigid_body_rhs(q, w, u, Jm, Ji, d, k1q, k1w, tmp)
-            for a in range(3):
-                k1u[a] = r * (uc[a] - u[a])
-            _axpy(q, 0.5 * h, k1q, qs)
-            _axpy(w, 0.5 * h, k1w, ws)
-            _axpy(u, 0.5 * h, k1u, us)
-            _eval_sinusoids(a_, f_, p_, b_, t + 0.5 * h, d)
-            _rigid_body_rhs(qs, ws, us, Jm, Ji, d, k2q, k2w, tmp)
-            for a in range(3):
-                k2u[a] = r * (uc[a] - us[a])
-            _axpy(q, 0.5 * h, k2q, qs)
-            _axpy(w, 0.5 * h, k2w, ws)
-            _axpy(u, 0.5 * h, k2u, us)
-            _rigid_body_rhs(qs, ws, us, Jm, Ji, d, k3q, k3w, tmp)
-            for a in range(3):
-                k3u[a] = r * (uc[a] - us[a])
-            _axpy(q, h, k3q, qs)
-            _axpy(w, h, k3w, ws)
-            _axpy(u, h, k3u, us)
-            _eval_sinusoids(a_, f_, p_, b_, t + h, d)
-            _rigid_body_rhs(qs, ws, us, Jm, Ji, d, k4q, k4w, tmp)
-            for a in range(3):
-                k4u[a] = r * (uc[a] - us[a])
-            _rk4_update(q, h, k1q, k2q, k3q, k4q)
-            _rk4_update(w, h, k1w, k2w, k3w, k4w)
-            _rk4_update(u, h, k1u, k2u, k3u, k4u)
-            qnormalize(q)
-            t += h
+        d0 = d1 = d2 = 0.0
+        for a in range(3):
+            so = bias[m, a]
+            sr = 0.0
+            for k in range(K):
+                v = amp[m, a, k] * np.sin(freq[m, a, k] * t + phase[m, a, k])
+                so += v
+                sr += v
+            d[m, a] = so
+            if a == 0:
+                d0 = bias[m, a] + sr
+            elif a == 1:
+                d1 = bias[m, a] + sr
+            else:
+                d2 = bias[m, a] + sr
+        _lumped_row(W, Uapp, d, J, Jinv, Js, lumped, m)
+        _follower_row(Q, W, Uapp, U, r, lag, J, Jinv, m, t, h, nsub, amp, freq, phase, bias,
+                      d0, d1, d2)
 
 
 @njit(cache=True, error_model="numpy")
@@ -352,31 +381,40 @@ def disturbance_torque(disturbance: SinusoidParams, t: ArrayLike) -> NDArray[np.
     return out[:, :3].reshape(lead + (3,))
 
 
+@njit(inline="always", cache=True, error_model="numpy")
+def _lumped_row(W, U, D, J, Jinv, Js, out, m):
+    """ΔM of row ``m`` into ``out[m]`` (docs/spec.md §B.5); see :func:`lumped_disturbance`."""
+    w0, w1, w2 = W[m, 0], W[m, 1], W[m, 2]
+    h0 = J[m, 0, 0] * w0 + J[m, 0, 1] * w1 + J[m, 0, 2] * w2
+    h1 = J[m, 1, 0] * w0 + J[m, 1, 1] * w1 + J[m, 1, 2] * w2
+    h2 = J[m, 2, 0] * w0 + J[m, 2, 1] * w1 + J[m, 2, 2] * w2
+    cx = w1 * h2 - w2 * h1
+    cy = w2 * h0 - w0 * h2
+    cz = w0 * h1 - w1 * h0
+    t0 = U[m, 0] + D[m, 0] - cx
+    t1 = U[m, 1] + D[m, 1] - cy
+    t2 = U[m, 2] + D[m, 2] - cz
+    # ω̇ = J⁻¹(u + d − ω×Jω)
+    a0 = Jinv[m, 0, 0] * t0 + Jinv[m, 0, 1] * t1 + Jinv[m, 0, 2] * t2
+    a1 = Jinv[m, 1, 0] * t0 + Jinv[m, 1, 1] * t1 + Jinv[m, 1, 2] * t2
+    a2 = Jinv[m, 2, 0] * t0 + Jinv[m, 2, 1] * t1 + Jinv[m, 2, 2] * t2
+    # J*ω̇ + ω × J*ω − u
+    s0 = Js[m, 0, 0] * w0 + Js[m, 0, 1] * w1 + Js[m, 0, 2] * w2
+    s1 = Js[m, 1, 0] * w0 + Js[m, 1, 1] * w1 + Js[m, 1, 2] * w2
+    s2 = Js[m, 2, 0] * w0 + Js[m, 2, 1] * w1 + Js[m, 2, 2] * w2
+    out[m, 0] = (Js[m, 0, 0] * a0 + Js[m, 0, 1] * a1 + Js[m, 0, 2] * a2
+                 + w1 * s2 - w2 * s1 - U[m, 0])
+    out[m, 1] = (Js[m, 1, 0] * a0 + Js[m, 1, 1] * a1 + Js[m, 1, 2] * a2
+                 + w2 * s0 - w0 * s2 - U[m, 1])
+    out[m, 2] = (Js[m, 2, 0] * a0 + Js[m, 2, 1] * a1 + Js[m, 2, 2] * a2
+                 + w0 * s1 - w1 * s0 - U[m, 2])
+
+
 @njit(cache=True, error_model="numpy")
 def lumped_rows(W, U, D, J, Jinv, Js, out):
     """ΔM rows (docs/spec.md §B.5); see :func:`lumped_disturbance`."""
-    tmp = np.empty(3)
-    acc = np.empty(3)
     for m in range(W.shape[0]):
-        w = W[m]
-        for a in range(3):
-            tmp[a] = J[m, a, 0] * w[0] + J[m, a, 1] * w[1] + J[m, a, 2] * w[2]
-        cx = w[1] * tmp[2] - w[2] * tmp[1]
-        cy = w[2] * tmp[0] - w[0] * tmp[2]
-        cz = w[0] * tmp[1] - w[1] * tmp[0]
-        tmp[0] = U[m, 0] + D[m, 0] - cx
-        tmp[1] = U[m, 1] + D[m, 1] - cy
-        tmp[2] = U[m, 2] + D[m, 2] - cz
-        for a in range(3):  # ω̇ = J⁻¹(u + d − ω×Jω)
-            acc[a] = Jinv[m, a, 0] * tmp[0] + Jinv[m, a, 1] * tmp[1] + Jinv[m, a, 2] * tmp[2]
-        for a in range(3):  # J*ω̇ and J*ω
-            tmp[a] = Js[m, a, 0] * w[0] + Js[m, a, 1] * w[1] + Js[m, a, 2] * w[2]
-        out[m, 0] = (Js[m, 0, 0] * acc[0] + Js[m, 0, 1] * acc[1] + Js[m, 0, 2] * acc[2]
-                     + w[1] * tmp[2] - w[2] * tmp[1] - U[m, 0])
-        out[m, 1] = (Js[m, 1, 0] * acc[0] + Js[m, 1, 1] * acc[1] + Js[m, 1, 2] * acc[2]
-                     + w[2] * tmp[0] - w[0] * tmp[2] - U[m, 1])
-        out[m, 2] = (Js[m, 2, 0] * acc[0] + Js[m, 2, 1] * acc[1] + Js[m, 2, 2] * acc[2]
-                     + w[0] * tmp[1] - w[1] * tmp[0] - U[m, 2])
+        _lumped_row(W, U, D, J, Jinv, Js, out, m)
 
 
 def lumped_disturbance(

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from uav_attitude_env.errors import check_real
 
 __all__ = ["SeedArg", "ACTION_MODES", "RESET_OPTIONS", "MAX_NUM_ENVS", "agent_names",
-           "batch_seeds", "check_array", "numeric", "where", "check_actions",
+           "batch_seeds", "check_array", "check_threads", "numeric", "where", "check_actions",
            "diagnose_actions", "reset_options", "option_array", "first_nonfinite",
            "scale_clip_rows", "actions_rows", "actions_msg_rows"]
 
@@ -86,6 +86,18 @@ def numeric(x: Any) -> bool:
     except (TypeError, ValueError):
         return False
     return True
+
+
+def check_threads(threads: Any) -> int:
+    """The ``threads`` argument of the env: an integer in ``[1, NUMBA_NUM_THREADS]``."""
+    import numba
+
+    top = int(numba.config.NUMBA_NUM_THREADS)
+    if (isinstance(threads, bool) or not isinstance(threads, (int, np.integer))
+            or not 1 <= threads <= top):
+        raise ValueError(f"threads: must be an integer in [1, {top}] (numba's thread pool, "
+                         f"NUMBA_NUM_THREADS), got {threads!r}")
+    return int(threads)
 
 
 def where(e: int, i: int | None, B: int, agents: list[str]) -> str:

@@ -10,47 +10,73 @@ between these fast paths and the staged one (sensor noise, extension terms, mask
 They compose the kernels of :mod:`~uav_attitude_env.simulator`,
 :mod:`~uav_attitude_env.transmission` and :mod:`~uav_attitude_env.task`; no new math. Arrays
 travel grouped in tuples (state in, state out, constants, outputs, stage buffers).
+
+**Chunks and threads.** Every stage acts on each environment independently, so the fused
+steps run the whole pipeline over blocks of :data:`CHUNK` environments, one block after
+the other (the block's arrays stay in cache from one stage to the next). The ``*_par``
+forms (``BatchedCoopAttitude(threads=n)``, n ≥ 2) hand the blocks to numba's thread pool
+(``parallel=True``, ``prange``); a block is computed by the same code in either form, so
+the results are bit for bit the same for any number of threads (docs/communication.md).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
-from uav_attitude_env import dynamics as _dyn
 from uav_attitude_env import simulator as sim
 from uav_attitude_env.task import outputs_rows
-from uav_attitude_env.transmission import link_age_rows, measure_rows, observe_rows, transmit_rows
+from uav_attitude_env.transmission import (
+    link_age_rows,
+    measure_rows,
+    observe32_rows,
+    observe_rows,
+    transmit_rows,
+)
 
-__all__ = ["obs32_rows", "fused_step", "fused_link_step", "pipeline_rows"]
+__all__ = ["CHUNK", "obs32_rows", "fused_step", "fused_step_par", "fused_link_step",
+           "fused_link_step_par", "pipeline_rows"]
+
+#: environments per block of the fused steps (their arrays fit in a core's L2 cache)
+CHUNK = 64
 
 
 @njit(cache=True, error_model="numpy")
-def pipeline_rows(s0, U, bias, P, s1, out, lag, stage, msg, obs, age):
+def pipeline_rows(s0, U, bias, P, s1, out, lag, lr, stage, msg, obs, age):
     """Physics → measurement → transmission → observation of one step, one compiled call
     (the fast path with a communication stage: no sensor noise, no extension terms).
 
     ``stage = (hist, ds, rings, held, buf, lk, key, graph, pinned, slot_src, active,
-    first, Qm, Wm, lr)`` are :class:`LinkStage`'s buffers; ``obs (B, N, D)`` receives the
-    observations, ``age (B, N, N+1)`` the link ages. Composes the transmission kernels
-    and :func:`simulator.step_rows`; no new math.
+    first, Qm, Wm)`` are :class:`LinkStage`'s buffers; ``lr (B, 6)`` receives the leader
+    rates at the step end; ``obs (B, N, D)`` receives the float64 observations, ``age
+    (B, N, N+1)`` the link ages. Composes the transmission kernels and
+    :func:`simulator.step_rows`; no new math.
     """
-    hist, ds, rings, held, buf, lk, key, graph, pinned, slot_src, active, first, Qm, Wm, \
-        lr = stage
-    sim.step_rows(s0, U, bias, P, s1, out, lag)
+    sim.step_rows(s0, U, bias, P, s1, out, lag, lr)
+    _link_rows(s1, lr, stage, msg, age)
+    hist, ds, rings, held, buf, lk, key, graph, pinned, slot_src, active, first, Qm, Wm = \
+        stage
     Q, W, Qd, k, t1 = s1
-    _dyn.sinusoid_rows(P[6], P[7], P[8], P[9], t1, lr, True)
+    if ds > 0:
+        observe_rows(k, active, Qm, Wm, held, buf[0], graph, slot_src, obs)
+    else:
+        observe_rows(k, active, Q, W, held, buf[0], graph, slot_src, obs)
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def _link_rows(s1, lr, stage, msg, age):
+    """Measurement and transmission of the step that ended in state ``s1``, link ages."""
+    hist, ds, rings, held, buf, lk, key, graph, pinned, slot_src, active, first, Qm, Wm = \
+        stage
+    Q, W, Qd, k, t1 = s1
     if ds > 0:
         measure_rows(hist, Q, W, k, ds, active, Qm, Wm)
         transmit_rows(k, active, first, Qm, Wm, msg, Qd, lr, rings, held, buf, lk, key,
                       graph, pinned, slot_src)
-        observe_rows(k, active, Qm, Wm, held, buf[0], graph, slot_src, obs)
     else:
         transmit_rows(k, active, first, Q, W, msg, Qd, lr, rings, held, buf, lk, key,
                       graph, pinned, slot_src)
-        observe_rows(k, active, Q, W, held, buf[0], graph, slot_src, obs)
     link_age_rows(k, buf[0], age)
-
 
 
 @njit(cache=True, error_model="numpy")
@@ -68,29 +94,134 @@ def obs32_rows(obs, hi, obs32):
                 obs32[e, i, j] = v
 
 
-@njit(cache=True, error_model="numpy")
-def fused_step(s0, U, bias, P, s1, out, lag, O):
-    """``simulator.step_rows`` then ``task.outputs_rows`` in one compiled call (the step of
-    a batch without sensor noise, extension terms or a communication stage); composes them,
-    no new math. ``O = (w, torque, lim, wdiv, max_rate, num_steps, hi, obs32, reward, err,
-    team, term, trunc, div)``, the arguments of ``outputs_rows`` after ``obs, cost``."""
-    sim.step_rows(s0, U, bias, P, s1, out, lag)
-    w, torque, lim, wdiv, max_rate, num_steps, hi, obs32, reward, err, team, term, trunc, \
+# --------------------------------------------------------------------------------------
+# One block of environments [lo, hi): every grouped argument cut to its rows
+# --------------------------------------------------------------------------------------
+
+
+@njit(inline="always", cache=True)
+def _cut_phys(lo, hi, N, s0, U, bias, P, s1, out, lag, lr):
+    Q0, W0, Qd0, t, k0 = s0
+    Q, W, Qd, k, t1 = s1
+    J, Jinv, Js, amp, freq, phase, la, lf, lp, lo_, A, b, dt, nsub = P
+    d, lumped, obs, cost = out
+    Ua, tau = lag
+    r0, r1 = lo * N, hi * N
+    return ((Q0[lo:hi], W0[lo:hi], Qd0[lo:hi], t[lo:hi], k0[lo:hi]), U[r0:r1],
+            bias[r0:r1],
+            (J[r0:r1], Jinv[r0:r1], Js[r0:r1], amp[r0:r1], freq[r0:r1], phase[r0:r1],
+             la[lo:hi], lf[lo:hi], lp[lo:hi], lo_[lo:hi], A[lo:hi], b[lo:hi], dt, nsub),
+            (Q[lo:hi], W[lo:hi], Qd[lo:hi], k[lo:hi], t1[lo:hi]),
+            (d[lo:hi], lumped[lo:hi], obs[lo:hi], cost[lo:hi]),
+            (Ua[r0:r1] if tau > 0.0 else Ua, tau), lr[lo:hi])
+
+
+@njit(inline="always", cache=True)
+def _cut_out(lo, hi, O):
+    w, torque, lim, wdiv, max_rate, num_steps, hi_, obs32, reward, err, team, term, trunc, \
         div = O
-    Q, W, _, k, _ = s1
-    dt = P[12]
-    return outputs_rows(out[2], out[3], w, torque, lim, Q, W, k, wdiv, dt, max_rate,
-                        num_steps, hi, obs32, reward, err, team, term, trunc, div)
+    return (w, torque[lo:hi], lim[lo:hi], wdiv, max_rate, num_steps, hi_, obs32[lo:hi],
+            reward[lo:hi], err[lo:hi], team[lo:hi], term[lo:hi], trunc[lo:hi], div[lo:hi])
 
 
-@njit(cache=True, error_model="numpy")
-def fused_link_step(s0, U, bias, P, s1, out, lag, stage, msg, age, O):
-    """``transmission.pipeline_rows`` then ``task.outputs_rows``: the step of a batch with a
-    communication stage, one compiled call (the observations are written over the true
-    ones in ``out[2]``); composes them, no new math."""
-    pipeline_rows(s0, U, bias, P, s1, out, lag, stage, msg, out[2], age)
+@njit(inline="always", cache=True)
+def _cut_stage(lo, hi, stage):
+    hist, ds, rings, held, buf, lk, key, graph, pinned, slot_src, active, first, Qm, Wm = \
+        stage
+    return ((hist[0][lo:hi], hist[1][lo:hi]), ds, (rings[0][lo:hi], rings[1][lo:hi]),
+            (held[0][lo:hi], held[1][lo:hi]), (buf[0][lo:hi], buf[1][lo:hi]), lk,
+            key[lo:hi], (graph[0][lo:hi], graph[1][lo:hi]), pinned, slot_src[lo:hi],
+            active[lo:hi], first[lo:hi], Qm[lo:hi], Wm[lo:hi])
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def _outputs(out, s1, P, O, obs_done):
+    """``task.outputs_rows`` of one block (``obs_done``: the float32 observations are
+    already written)."""
     w, torque, lim, wdiv, max_rate, num_steps, hi, obs32, reward, err, team, term, trunc, \
         div = O
     Q, W, _, k, _ = s1
     return outputs_rows(out[2], out[3], w, torque, lim, Q, W, k, wdiv, P[12], max_rate,
-                        num_steps, hi, obs32, reward, err, team, term, trunc, div)
+                        num_steps, hi, obs32, reward, err, team, term, trunc, div, obs_done)
+
+
+@njit(cache=True, error_model="numpy")
+def _step_block(lo, hi, s0, U, bias, P, s1, out, lag, lr, O):
+    N = s0[0].shape[1]
+    a = _cut_phys(lo, hi, N, s0, U, bias, P, s1, out, lag, lr)
+    sim.step_rows(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7])
+    return _outputs(a[5], a[4], a[3], _cut_out(lo, hi, O), False)
+
+
+@njit(cache=True, error_model="numpy")
+def _link_block(lo, hi, s0, U, bias, P, s1, out, lag, lr, stage, msg, age, O):
+    N = s0[0].shape[1]
+    a = _cut_phys(lo, hi, N, s0, U, bias, P, s1, out, lag, lr)
+    st = _cut_stage(lo, hi, stage)
+    o = _cut_out(lo, hi, O)
+    sim.step_rows(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7])
+    _link_rows(a[4], a[7], st, msg[lo:hi], age[lo:hi])
+    hist, ds, rings, held, buf, lk, key, graph, pinned, slot_src, active, first, Qm, Wm = st
+    Q, W, Qd, k, t1 = a[4]
+    # the observations go straight to float32 (outputs_rows then skips them)
+    if ds > 0:
+        observe32_rows(k, active, Qm, Wm, held, buf[0], graph, slot_src, o[6], o[7])
+    else:
+        observe32_rows(k, active, Q, W, held, buf[0], graph, slot_src, o[6], o[7])
+    return _outputs(a[5], a[4], a[3], o, True)
+
+
+# --------------------------------------------------------------------------------------
+# The fused steps: serial and threaded drivers over the blocks
+# --------------------------------------------------------------------------------------
+
+
+@njit(cache=True, error_model="numpy")
+def fused_step(s0, U, bias, P, s1, out, lag, lr, O):
+    """``simulator.step_rows`` then ``task.outputs_rows`` in one compiled call (the step of
+    a batch without sensor noise, extension terms or a communication stage); composes them,
+    no new math. ``O = (w, torque, lim, wdiv, max_rate, num_steps, hi, obs32, reward, err,
+    team, term, trunc, div)``, the arguments of ``outputs_rows`` after ``obs, cost``;
+    ``lr (B, 6)`` a buffer for the leader rates. Returns the number of envs that ended."""
+    B = s0[0].shape[0]
+    ndone = 0
+    for c in range((B + CHUNK - 1) // CHUNK):
+        ndone += _step_block(c * CHUNK, min(B, (c + 1) * CHUNK), s0, U, bias, P, s1, out,
+                             lag, lr, O)
+    return ndone
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def fused_step_par(s0, U, bias, P, s1, out, lag, lr, O):
+    """:func:`fused_step` with the blocks on numba's threads (same bits)."""
+    B = s0[0].shape[0]
+    ndone = 0
+    for c in prange((B + CHUNK - 1) // CHUNK):
+        ndone += _step_block(c * CHUNK, min(B, (c + 1) * CHUNK), s0, U, bias, P, s1, out,
+                             lag, lr, O)
+    return ndone
+
+
+@njit(cache=True, error_model="numpy")
+def fused_link_step(s0, U, bias, P, s1, out, lag, lr, stage, msg, age, O):
+    """The step of a batch with a communication stage in one compiled call: physics,
+    measurement, transmission, observation (:func:`pipeline_rows`'s stages; the
+    observations written as float32 directly) then ``task.outputs_rows``; composes them,
+    no new math. Returns the number of envs that ended."""
+    B = s0[0].shape[0]
+    ndone = 0
+    for c in range((B + CHUNK - 1) // CHUNK):
+        ndone += _link_block(c * CHUNK, min(B, (c + 1) * CHUNK), s0, U, bias, P, s1, out,
+                             lag, lr, stage, msg, age, O)
+    return ndone
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def fused_link_step_par(s0, U, bias, P, s1, out, lag, lr, stage, msg, age, O):
+    """:func:`fused_link_step` with the blocks on numba's threads (same bits)."""
+    B = s0[0].shape[0]
+    ndone = 0
+    for c in prange((B + CHUNK - 1) // CHUNK):
+        ndone += _link_block(c * CHUNK, min(B, (c + 1) * CHUNK), s0, U, bias, P, s1, out,
+                             lag, lr, stage, msg, age, O)
+    return ndone

@@ -198,7 +198,7 @@ def observe(p: EpisodeParams, s: SimState, Q: NDArray | None = None, W: NDArray 
 
 
 @njit(cache=True, error_model="numpy")
-def step_rows(s0, U, bias, P, s1, out, lag):
+def step_rows(s0, U, bias, P, s1, out, lag, lr):
     """Fused physics step over all rows: d(t_k), ΔM(t_k), RK4 of followers and leader,
     then observations/costs of the true state at t_k + dt. Composes the module kernels.
 
@@ -211,7 +211,8 @@ def step_rows(s0, U, bias, P, s1, out, lag):
     * ``out = (d, lumped, obs, cost)`` written;
     * ``lag = (Ua, tau)``: with ``tau > 0`` the applied torque ``Ua (B·N, 3)`` is a state
       that lags the command (docs/communication.md §4), updated in place; ΔM(t_k) then
-      uses the applied ``Ua(t_k)``. With ``tau = 0`` ``Ua`` is not touched.
+      uses the applied ``Ua(t_k)``. With ``tau = 0`` ``Ua`` is not touched;
+    * ``lr (B, 6)`` receives ``(ω_d, ω̇_d)`` at ``t1`` (leader frame), for later stages.
     """
     Q0, W0, Qd0, t, k0 = s0
     Q, W, Qd, k, t1 = s1
@@ -236,22 +237,10 @@ def step_rows(s0, U, bias, P, s1, out, lag):
     for e in range(B):
         for i in range(N):
             t_rows[e * N + i] = t[e]
-    tmp = np.empty((M, 6))
-    _dyn.sinusoid_rows(amp, freq, phase, bias, t_rows, tmp, False)
-    dr = d.reshape(M, 3)
-    for m in range(M):
-        for a in range(3):
-            dr[m, a] = tmp[m, a]
     h = dt / nsub
-    if tau > 0.0:
-        _dyn.lumped_rows(Wr, Ua, dr, J, Jinv, Js, lumped.reshape(M, 3))
-        _dyn.follower_lag_rk4_rows(Qr, Wr, Ua, U, tau, J, Jinv, t_rows, h, nsub, amp, freq,
-                                   phase, bias)
-    else:
-        _dyn.lumped_rows(Wr, U, dr, J, Jinv, Js, lumped.reshape(M, 3))
-        _dyn.follower_rk4_rows(Qr, Wr, U, J, Jinv, t_rows, h, nsub, amp, freq, phase, bias)
+    _dyn.follower_step_rows(Qr, Wr, U, Ua, tau, J, Jinv, Js, t_rows, h, nsub, amp, freq,
+                            phase, bias, d.reshape(M, 3), lumped.reshape(M, 3))
     _dyn.leader_rk4_rows(Qd, t, h, nsub, leader_amp, leader_freq, leader_phase, leader_offset)
-    lr = np.empty((B, 6))
     _dyn.sinusoid_rows(leader_amp, leader_freq, leader_phase, leader_offset, t1, lr, True)
     features_rows(Q, W, Qd, lr[:, :3], lr[:, 3:], A, b, obs, cost)
 
@@ -289,7 +278,7 @@ def step(
     new, res = step_buffers(p, task)
     step_rows((s.Q, s.W, s.Qd, s.t, s.k), U, bias_rows(p, noise), p.kernel_args,
               (new.Q, new.W, new.Qd, new.k, new.t),
-              (res.disturbance, res.lumped, res.obs, res.cost), lag)
+              (res.disturbance, res.lumped, res.obs, res.cost), lag, np.empty((p.B, 6)))
     return new, res
 
 

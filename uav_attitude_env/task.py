@@ -453,9 +453,26 @@ def features(Q, W, Qd, wd, wdd, A, b, task: Task = DEFAULT_TASK):
     return obs, cost
 
 
+@njit(inline="always", cache=True, error_model="numpy")
+def clip32_row(o, hi, o32):
+    """``o32 = float32(o)`` clipped to ``±hi``; NaN → 0 and ±inf → ±hi (one observation
+    row, ``(D,)``)."""
+    for j in range(o.shape[0]):
+        v = np.float32(o[j])
+        h = hi[j]
+        if not np.isfinite(v):
+            v = np.float32(0.0) if np.isnan(v) else (h if v > 0 else -h)
+        elif v > h:
+            v = h
+        elif v < -h:
+            v = -h
+        o32[j] = v
+
+
 @njit(cache=True, error_model="numpy")
 def outputs_rows(obs, cost, w, torque, lim, Q, W, k, wdiv, dt, max_rate, num_steps, hi,
-                  obs32, reward, err_deg, team, terminated, truncated, divergence):
+                  obs32, reward, err_deg, team, terminated, truncated, divergence,
+                  obs_done=False):
     """Effort column, end flags, rewards, error angle and float32 observations of a step;
     returns the number of environments that ended.
 
@@ -468,7 +485,8 @@ def outputs_rows(obs, cost, w, torque, lim, Q, W, k, wdiv, dt, max_rate, num_ste
     before any reward is formed). A diverging step's per-step terms are replaced by the
     charge ``divergence = π²·(num_steps − k + 1)·dt`` (rad²·s, the rest of the horizon from
     the start of this step) times ``wdiv``; non-finite costs are reported as 0. Non-finite
-    observation entries become 0 and every entry is clipped to ``±hi``.
+    observation entries become 0 and every entry is clipped to ``±hi``
+    (:func:`clip32_row`; skipped with ``obs_done``, where the caller wrote ``obs32``).
     """
     B, N, K = cost.shape[0], cost.shape[1], cost.shape[2]
     deg = 180.0 / np.pi
@@ -508,16 +526,8 @@ def outputs_rows(obs, cost, w, torque, lim, Q, W, k, wdiv, dt, max_rate, num_ste
             s += r
             ca = cost[e, i, _C_ATT]
             err_deg[e, i] = np.sqrt(ca) * deg if np.isfinite(ca) else 180.0
-            for j in range(obs.shape[2]):
-                v = np.float32(obs[e, i, j])
-                h = hi[j]
-                if not np.isfinite(v):
-                    v = np.float32(0.0) if np.isnan(v) else (h if v > 0 else -h)
-                elif v > h:
-                    v = h
-                elif v < -h:
-                    v = -h
-                obs32[e, i, j] = v
+            if not obs_done:
+                clip32_row(obs[e, i], hi, obs32[e, i])
         team[e] = s
     return ndone
 

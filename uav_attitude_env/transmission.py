@@ -29,7 +29,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from uav_attitude_env.quaternion import qconjmul, qrot
-from uav_attitude_env.task import OBS_DIM, OBS_SLICES, ObsEntry
+from uav_attitude_env.task import OBS_DIM, OBS_SLICES, ObsEntry, clip32_row
 
 __all__ = ["LinkStage", "comm_entries", "LEADER_PACKET", "SLOT_FIELDS"]
 
@@ -228,6 +228,22 @@ def observe_rows(k, active, Qm, Wm, held, S, graph, slot_src, obs):
     zeros without one) and the neighbour packets it holds on the links in force; then the
     communication block (:func:`comm_entries`).
     """
+    _observe(k, active, Qm, Wm, held, S, graph, slot_src, obs, np.empty(0, np.float32),
+             np.empty((0, 0, 0), np.float32), False)
+
+
+@njit(cache=True, error_model="numpy")
+def observe32_rows(k, active, Qm, Wm, held, S, graph, slot_src, hi, obs32):
+    """:func:`observe_rows` written straight into ``obs32 (B, N, D)`` float32, clipped to
+    ``±hi`` as ``task.outputs_rows`` does (the fused step's path: no float64 copy)."""
+    _observe(k, active, Qm, Wm, held, S, graph, slot_src,
+             np.empty((0, 0, obs32.shape[2])), hi, obs32, True)
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def _observe(k, active, Qm, Wm, held, S, graph, slot_src, obs, hi, obs32, f32):
+    """The observation stage into ``obs`` float64, or (``f32``) through one float64 row
+    into ``obs32`` (``task.clip32_row``)."""
     HF, HL = held
     AF, BF = graph
     B, N = Qm.shape[0], Qm.shape[1]
@@ -239,12 +255,13 @@ def observe_rows(k, active, Qm, Wm, held, S, graph, slot_src, obs):
     qd = np.empty(4)
     wd = np.empty(3)
     wdd = np.empty(3)
+    row = np.empty(obs.shape[2])
     for e in range(B):
         if not active[e]:
             continue
         kk = k[e]
         for i in range(N):
-            o = obs[e, i]
+            o = row if f32 else obs[e, i]
             have = S[e, i, 0] >= 0
             if have:
                 for a in range(4):
@@ -313,6 +330,8 @@ def observe_rows(k, active, Qm, Wm, held, S, graph, slot_src, obs):
             for a in range(3):
                 o[_O_LEAD + 6 + a] = wd[a]
                 o[_O_LEAD + 9 + a] = wdd[a]
+            if f32:
+                clip32_row(o, hi, obs32[e, i])
 
 
 @njit(cache=True, error_model="numpy")
@@ -381,8 +400,8 @@ class LinkStage:
         self._lk = (self.D, self.P, self.PGB, self.PBG, self.ge)
         self._all = np.ones(B, dtype=np.bool_)
         self._none = np.zeros(B, dtype=np.bool_)
-        self._QW = (np.zeros((B, N, 4)), np.zeros((B, N, 3)), np.zeros((B, 6)))
-        #: the arguments of :func:`pipeline_rows` after the physics ones
+        self._QW = (np.zeros((B, N, 4)), np.zeros((B, N, 3)))
+        #: the stage buffers of the fused step (``pipeline.fused_link_step``)
         self.stage = (self.hist, self.ds, self.rings, self.held, (self.S, self.GB), self._lk,
                       self.key, self.graph, self.pinned, self.slot_src, self._all,
                       self._none, *self._QW)
