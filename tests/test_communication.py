@@ -371,3 +371,66 @@ def test_v2_graph_split_holds():
     graph_entries = [e for e in SUITE_V2.entries if e.scenario == "graph"]
     assert {e.overrides["family"] for e in graph_entries} <= {"cycle", "weighted-tree", "dense"}
     assert SUITE_V2.hash != SUITE_V1.hash and SUITE_V1.hash == V1_HASH
+
+
+_FAST_VS_STAGED = [
+    ("paper2022", {"communication": {"delay": 0.05, "loss": 0.1, "message_dim": 4}}),
+    ("comm-loss", {}),
+    ("switching", {}),
+    ("motor-lag", {}),
+    ("sensor-delay", {}),
+]
+
+
+@pytest.mark.parametrize("name,kw", _FAST_VS_STAGED)
+def test_fused_link_step_matches_the_staged_stages(name, kw):
+    """The fused compiled step (one call over blocks of envs, float32 observations written
+    directly) against the staged path (``LinkStage.measure / transmit / observe`` called
+    one by one, then ``outputs_rows``): env 0 of a batch stepped with ``mask=[True,
+    False]`` takes the staged path; a single env with the same seed takes the fused one
+    (both auto-reset at step 40)."""
+    fused = BatchedCoopAttitude(name, 1, max_cycles=40, **kw)
+    staged = BatchedCoopAttitude(name, 2, max_cycles=40, **kw)
+    o1, i1 = fused.reset(seed=4)
+    o2, i2 = staged.reset(seed=4)
+    assert np.array_equal(o1[0], o2[0])
+    rng = np.random.default_rng(2)
+    A = fused.single_action_space.shape[0]
+    mask = np.array([True, False])
+    for k in range(60):
+        a = rng.uniform(-1, 1, (1, N, A))
+        r1 = fused.step(a)
+        r2 = staged.step(np.concatenate([a, np.zeros_like(a)]), mask=mask)
+        for f in ("obs", "reward", "attitude", "angular_velocity", "torque", "cost",
+                  "lumped_disturbance", "link_age", "terminated", "truncated"):
+            assert np.array_equal(getattr(r1, f)[0], getattr(r2, f)[0]), (k, f)
+
+
+@pytest.mark.parametrize("kw", [{}, {"communication": {"delay": 0.03, "loss": 0.2,
+                                                        "message_dim": 2}}])
+def test_threads_give_the_same_bits(kw):
+    """``threads=n`` splits the blocks of envs over n threads: every output is the same
+    bit for bit as the serial step, through auto-resets (3 blocks of 64 envs and a
+    partial one)."""
+    B = 150
+    envs = [BatchedCoopAttitude("paper2022-tv", B, max_cycles=12, threads=t, **kw)
+            for t in (1, 2, 3)]
+    obs = [e.reset(seed=9)[0] for e in envs]
+    assert all(np.array_equal(obs[0], o) for o in obs[1:])
+    rng = np.random.default_rng(0)
+    A = envs[0].single_action_space.shape[0]
+    for _ in range(30):
+        a = rng.uniform(-1.5, 1.5, (B, N, A))
+        rs = [e.step(a) for e in envs]
+        for f in ("obs", "final_obs", "reward", "team_reward", "attitude", "cost",
+                  "disturbance", "lumped_disturbance", "terminated", "truncated"):
+            for r in rs[1:]:
+                assert np.array_equal(getattr(rs[0], f), getattr(r, f)), f
+        if kw:
+            assert all(np.array_equal(rs[0].link_age, r.link_age) for r in rs[1:])
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2", 10_000])
+def test_bad_threads_names_the_field(bad):
+    with pytest.raises(ValueError, match="threads"):
+        BatchedCoopAttitude("paper2022", 2, threads=bad)

@@ -42,17 +42,16 @@ passes ``options={"options": 1}``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import gymnasium
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from uav_attitude_env import dynamics as _dyn
 from uav_attitude_env import quaternion as quat
 from uav_attitude_env import simulator as sim
+from uav_attitude_env.batch_step import BatchStep
 from uav_attitude_env.budget import check_env_batch
 from uav_attitude_env.inputs import (
     ACTION_MODES,
@@ -68,86 +67,13 @@ from uav_attitude_env.inputs import (
     reset_options,
     where,
 )
-from uav_attitude_env.pipeline import (
-    fused_link_step,
-    fused_link_step_par,
-    fused_step,
-    fused_step_par,
-    obs32_rows,
-)
+from uav_attitude_env.pipeline import link_blocks, obs32_rows, run_blocks, step_blocks
 from uav_attitude_env.scenario import NominalModel, Scenario, make_scenario
-from uav_attitude_env.task import (
-    DEFAULT_TASK,
-    Task,
-    TaskContext,
-    features,
-    outputs_rows,
-    reward_info,
-)
+from uav_attitude_env.task import DEFAULT_TASK, Task, TaskContext, features, outputs_rows
 from uav_attitude_env.transmission import LinkStage
 
 __all__ = ["BatchStep", "BatchedCoopAttitude", "batch_seeds", "ACTION_MODES", "RESET_OPTIONS",
            "MAX_NUM_ENVS", "agent_names"]
-
-@dataclass(eq=False)
-class BatchStep:
-    """Result of :meth:`BatchedCoopAttitude.step` for B environments of N followers.
-
-    Attributes:
-        obs: ``(B, N, D)`` float32 observations to act on next; for environments that
-            were auto-reset this step (``done``) the first observation of their new episode.
-        reward: ``(B, N)`` per-agent rewards of the step.
-        team_reward: ``(B,)`` sum over agents (the centralised reward).
-        terminated: ``(B,)`` divergence (non-finite state or ``|ω| > max_rate``).
-        truncated: ``(B,)`` time limit reached (``scenario.num_steps`` steps).
-        final_obs: ``(B, N, D)`` float32 observation at the end of the step, before any
-            auto-reset (equal to ``obs`` where not ``done``).
-        attitude: ``(B, N, 4)`` true attitude at the end of the step (before auto-reset).
-        angular_velocity: ``(B, N, 3)`` body rates, rad/s, same time.
-        torque: ``(B, N, 3)`` applied (clipped) torque, body frame, N·m.
-        saturated: ``(B, N)`` a torque axis was clipped.
-        disturbance: ``(B, N, 3)`` true ``d_i(t_k)``, N·m (step start).
-        lumped_disturbance: ``(B, N, 3)`` exact ``ΔM_i(t_k)``, N·m (docs/spec.md §B.5).
-        cost: ``(B, N, K)`` unweighted per-step reward terms (the task's step terms).
-        attitude_error_deg: ``(B, N)`` error angle to the leader at the step end, deg.
-        t: ``(B,)`` time at the step end, s.
-        divergence: ``(B,)`` the divergence term ``π²·(horizon − t_k)`` (0 unless diverged).
-        active: ``(B,)`` environments that were advanced (all unless ``step(mask=...)``).
-        leader_attitude: ``(B, 4)`` leader attitude at the step end.
-        link_age: ``(B, N, N+1)`` steps since the packet in use on each in-link was sent
-            (``[..., 0]`` the leader link), −1 where there is none; ``None`` with perfect
-            information (docs/communication.md).
-    """
-
-    obs: NDArray[np.float32]
-    reward: NDArray[np.float64]
-    team_reward: NDArray[np.float64]
-    terminated: NDArray[np.bool_]
-    truncated: NDArray[np.bool_]
-    final_obs: NDArray[np.float32]
-    attitude: NDArray[np.float64]
-    angular_velocity: NDArray[np.float64]
-    torque: NDArray[np.float64]
-    saturated: NDArray[np.bool_]
-    disturbance: NDArray[np.float64]
-    lumped_disturbance: NDArray[np.float64]
-    cost: NDArray[np.float64]
-    attitude_error_deg: NDArray[np.float64]
-    t: NDArray[np.float64]
-    divergence: NDArray[np.float64]
-    active: NDArray[np.bool_]
-    leader_attitude: NDArray[np.float64]
-    task: Task = DEFAULT_TASK
-    link_age: NDArray[np.int64] | None = None
-
-    @property
-    def done(self) -> NDArray[np.bool_]:
-        """``terminated | truncated``, ``(B,)``."""
-        return self.terminated | self.truncated
-
-    def reward_info(self) -> dict[str, NDArray[np.float64]]:
-        """``{"reward/<term>": (B, N)}``: the unweighted terms (the infos' ``reward/*``)."""
-        return reward_info(self.task, self.cost, self.divergence)
 
 
 class BatchedCoopAttitude:
@@ -162,10 +88,10 @@ class BatchedCoopAttitude:
         task: the observation layout and reward terms (:mod:`uav_attitude_env.task`).
         max_cycles: episode length in control steps; sets ``horizon = max_cycles ·
             control_dt`` (an explicit ``horizon`` override as well is refused).
-        threads: numba threads of the fused step (1: serial, the default). With n ≥ 2
-            the blocks of environments run on numba's thread pool
-            (``pipeline.fused_step_par``); results are bit for bit those of ``threads=1``.
-            At most ``numba.config.NUMBA_NUM_THREADS``.
+        threads: threads of the fused step (1: serial, the default). With n ≥ 2 the
+            blocks of environments run on n threads (:func:`pipeline.run_blocks`);
+            results are bit for bit those of ``threads=1``. At most
+            :data:`~uav_attitude_env.inputs.MAX_THREADS`.
         **overrides: scenario field overrides (``make_scenario``).
 
     Attributes:
@@ -265,7 +191,6 @@ class BatchedCoopAttitude:
                                                      family.num_steps)
         self._lr = np.empty((B, 6))  # leader rates at the step end (fused steps)
         self.threads = check_threads(threads)
-        self._par = self.threads > 1
 
     # ------------------------------------------------------------------ properties
     @property
@@ -555,8 +480,6 @@ class BatchedCoopAttitude:
         link = self._link
         # the fast paths, chosen here only: one compiled call per step
         fused = not (self._sensor or self._ext or partial)
-        if fused and self._par:
-            numba.set_num_threads(self.threads)
         if fused and link is not None:
             lag = sim.NO_LAG
             if self._tau > 0:  # the applied torque is a state (docs/communication.md §4)
@@ -567,7 +490,8 @@ class BatchedCoopAttitude:
                 p.A[:], p.b[:] = link.graph
             state, res = sim.step_buffers(p, self.task)
             link_age = np.empty((B, N, N + 1), dtype=np.int64)
-            ndone = (fused_link_step_par if self._par else fused_link_step)(
+            ndone = run_blocks(
+                link_blocks, B, self.threads,
                 (old.Q, old.W, old.Qd, old.t, old.k), torque.reshape(B * N, 3),
                 sim.bias_rows(p, noise), p.kernel_args,
                 (state.Q, state.W, state.Qd, state.k, state.t),
@@ -578,7 +502,8 @@ class BatchedCoopAttitude:
             cost = res.cost
         elif fused:
             state, res = sim.step_buffers(p, self.task)
-            ndone = (fused_step_par if self._par else fused_step)(
+            ndone = run_blocks(
+                step_blocks, B, self.threads,
                 (old.Q, old.W, old.Qd, old.t, old.k), torque.reshape(B * N, 3),
                 sim.bias_rows(p, noise), p.kernel_args,
                 (state.Q, state.W, state.Qd, state.k, state.t),

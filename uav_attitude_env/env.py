@@ -203,9 +203,9 @@ class CoopAttitudeParallelEnv(ParallelEnv):
             d.update(zip(keys, c))
             d[dkey] = dv
             infos[a] = d
-        if r.link_age is not None:
-            for i, a in enumerate(agents):
-                infos[a]["link_age"] = r.link_age[0, i].copy()
+        if r.link_age is not None:  # rows of a fresh array: each agent's own view
+            for a, row in zip(agents, r.link_age[0]):
+                infos[a]["link_age"] = row
         if self.render_mode:
             self._history.append(r.attitude_error_deg[0])
         diverged, truncated = bool(r.terminated[0]), bool(r.truncated[0])

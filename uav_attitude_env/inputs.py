@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from uav_attitude_env.errors import check_real
 
-__all__ = ["SeedArg", "ACTION_MODES", "RESET_OPTIONS", "MAX_NUM_ENVS", "agent_names",
+__all__ = ["SeedArg", "ACTION_MODES", "RESET_OPTIONS", "MAX_NUM_ENVS", "MAX_THREADS", "agent_names",
            "batch_seeds", "check_array", "check_threads", "numeric", "where", "check_actions",
            "diagnose_actions", "reset_options", "option_array", "first_nonfinite",
            "scale_clip_rows", "actions_rows", "actions_msg_rows"]
@@ -30,6 +30,8 @@ ACTION_MODES = ("normalized", "torque")
 RESET_OPTIONS = ("attitude", "angular_velocity")
 #: largest batch (memory of B·N rows of per-step arrays)
 MAX_NUM_ENVS = 1_000_000
+#: most threads of the fused step (``BatchedCoopAttitude(threads=...)``)
+MAX_THREADS = 256
 
 
 def agent_names(n: int) -> list[str]:
@@ -89,14 +91,11 @@ def numeric(x: Any) -> bool:
 
 
 def check_threads(threads: Any) -> int:
-    """The ``threads`` argument of the env: an integer in ``[1, NUMBA_NUM_THREADS]``."""
-    import numba
-
-    top = int(numba.config.NUMBA_NUM_THREADS)
+    """The ``threads`` argument of the env: an integer in ``[1, MAX_THREADS]``."""
     if (isinstance(threads, bool) or not isinstance(threads, (int, np.integer))
-            or not 1 <= threads <= top):
-        raise ValueError(f"threads: must be an integer in [1, {top}] (numba's thread pool, "
-                         f"NUMBA_NUM_THREADS), got {threads!r}")
+            or not 1 <= threads <= MAX_THREADS):
+        raise ValueError(f"threads: must be an integer in [1, {MAX_THREADS}], got "
+                         f"{threads!r}")
     return int(threads)
 
 

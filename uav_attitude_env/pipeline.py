@@ -3,26 +3,29 @@
 ``BatchedCoopAttitude.step`` (:mod:`uav_attitude_env.batched`) chooses, in one place,
 between these fast paths and the staged one (sensor noise, extension terms, masked steps):
 
-* :func:`fused_step`: physics then outputs, with perfect information;
-* :func:`fused_link_step`: physics → measurement → transmission → observation
-  (:func:`pipeline_rows`) then outputs, with a communication stage.
+* :func:`step_blocks`: physics then outputs, with perfect information;
+* :func:`link_blocks`: physics → measurement → transmission → observation
+  (the stages of :func:`pipeline_rows`) then outputs, with a communication stage.
 
 They compose the kernels of :mod:`~uav_attitude_env.simulator`,
 :mod:`~uav_attitude_env.transmission` and :mod:`~uav_attitude_env.task`; no new math. Arrays
 travel grouped in tuples (state in, state out, constants, outputs, stage buffers).
 
-**Chunks and threads.** Every stage acts on each environment independently, so the fused
+**Blocks and threads.** Every stage acts on each environment independently, so the fused
 steps run the whole pipeline over blocks of :data:`CHUNK` environments, one block after
-the other (the block's arrays stay in cache from one stage to the next). The ``*_par``
-forms (``BatchedCoopAttitude(threads=n)``, n ≥ 2) hand the blocks to numba's thread pool
-(``parallel=True``, ``prange``); a block is computed by the same code in either form, so
-the results are bit for bit the same for any number of threads (docs/communication.md).
+the other (the block's arrays stay in cache from one stage to the next). With
+``BatchedCoopAttitude(threads=n)``, n ≥ 2, :func:`run_blocks` splits the blocks into n
+runs on Python threads; the kernels release the GIL (``nogil=True``), so the runs go in
+parallel. A block is computed by the same code either way, so the results are bit for
+bit the same for any number of threads (docs/communication.md).
 """
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from uav_attitude_env import simulator as sim
 from uav_attitude_env.task import outputs_rows
@@ -34,8 +37,8 @@ from uav_attitude_env.transmission import (
     transmit_rows,
 )
 
-__all__ = ["CHUNK", "obs32_rows", "fused_step", "fused_step_par", "fused_link_step",
-           "fused_link_step_par", "pipeline_rows"]
+__all__ = ["CHUNK", "obs32_rows", "num_blocks", "step_blocks", "link_blocks", "run_blocks",
+           "pipeline_rows"]
 
 #: environments per block of the fused steps (their arrays fit in a core's L2 cache)
 CHUNK = 64
@@ -176,52 +179,57 @@ def _link_block(lo, hi, s0, U, bias, P, s1, out, lag, lr, stage, msg, age, O):
 # --------------------------------------------------------------------------------------
 
 
-@njit(cache=True, error_model="numpy")
-def fused_step(s0, U, bias, P, s1, out, lag, lr, O):
-    """``simulator.step_rows`` then ``task.outputs_rows`` in one compiled call (the step of
-    a batch without sensor noise, extension terms or a communication stage); composes them,
-    no new math. ``O = (w, torque, lim, wdiv, max_rate, num_steps, hi, obs32, reward, err,
-    team, term, trunc, div)``, the arguments of ``outputs_rows`` after ``obs, cost``;
-    ``lr (B, 6)`` a buffer for the leader rates. Returns the number of envs that ended."""
+def num_blocks(B: int) -> int:
+    """Blocks of :data:`CHUNK` environments in a batch of ``B``."""
+    return (B + CHUNK - 1) // CHUNK
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def step_blocks(c0, c1, s0, U, bias, P, s1, out, lag, lr, O):
+    """``simulator.step_rows`` then ``task.outputs_rows`` for the blocks ``c0 … c1 − 1``
+    (one compiled call, no new math; the GIL is released). ``O = (w, torque, lim, wdiv,
+    max_rate, num_steps, hi, obs32, reward, err, team, term, trunc, div)``, the arguments
+    of ``outputs_rows`` after ``obs, cost``; ``lr (B, 6)`` a buffer for the leader rates.
+    Returns the number of envs that ended."""
     B = s0[0].shape[0]
     ndone = 0
-    for c in range((B + CHUNK - 1) // CHUNK):
+    for c in range(c0, c1):
         ndone += _step_block(c * CHUNK, min(B, (c + 1) * CHUNK), s0, U, bias, P, s1, out,
                              lag, lr, O)
     return ndone
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
-def fused_step_par(s0, U, bias, P, s1, out, lag, lr, O):
-    """:func:`fused_step` with the blocks on numba's threads (same bits)."""
+@njit(cache=True, error_model="numpy", nogil=True)
+def link_blocks(c0, c1, s0, U, bias, P, s1, out, lag, lr, stage, msg, age, O):
+    """The step with a communication stage for the blocks ``c0 … c1 − 1``: physics,
+    measurement, transmission, observation (:func:`pipeline_rows`'s stages, the
+    observations written as float32 directly) then ``task.outputs_rows``; one compiled
+    call, no new math, the GIL released. Returns the number of envs that ended."""
     B = s0[0].shape[0]
     ndone = 0
-    for c in prange((B + CHUNK - 1) // CHUNK):
-        ndone += _step_block(c * CHUNK, min(B, (c + 1) * CHUNK), s0, U, bias, P, s1, out,
-                             lag, lr, O)
-    return ndone
-
-
-@njit(cache=True, error_model="numpy")
-def fused_link_step(s0, U, bias, P, s1, out, lag, lr, stage, msg, age, O):
-    """The step of a batch with a communication stage in one compiled call: physics,
-    measurement, transmission, observation (:func:`pipeline_rows`'s stages; the
-    observations written as float32 directly) then ``task.outputs_rows``; composes them,
-    no new math. Returns the number of envs that ended."""
-    B = s0[0].shape[0]
-    ndone = 0
-    for c in range((B + CHUNK - 1) // CHUNK):
+    for c in range(c0, c1):
         ndone += _link_block(c * CHUNK, min(B, (c + 1) * CHUNK), s0, U, bias, P, s1, out,
                              lag, lr, stage, msg, age, O)
     return ndone
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
-def fused_link_step_par(s0, U, bias, P, s1, out, lag, lr, stage, msg, age, O):
-    """:func:`fused_link_step` with the blocks on numba's threads (same bits)."""
-    B = s0[0].shape[0]
-    ndone = 0
-    for c in prange((B + CHUNK - 1) // CHUNK):
-        ndone += _link_block(c * CHUNK, min(B, (c + 1) * CHUNK), s0, U, bias, P, s1, out,
-                             lag, lr, stage, msg, age, O)
-    return ndone
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+
+
+def run_blocks(kernel, B: int, threads: int, *args) -> int:
+    """Run ``kernel`` (:func:`step_blocks` or :func:`link_blocks`) over every block of a
+    batch of ``B`` environments: in this thread for ``threads = 1``, else split into
+    ``threads`` contiguous runs of blocks on a shared pool of Python threads (the
+    kernels release the GIL). Blocks are disjoint rows and each is computed by the same
+    code, so the result does not depend on ``threads``. Returns the number that ended."""
+    n = num_blocks(B)
+    if threads <= 1 or n <= 1:
+        return kernel(0, n, *args)
+    parts = min(threads, n)
+    cuts = [n * k // parts for k in range(parts + 1)]
+    pool = _POOLS.get(parts)
+    if pool is None:
+        pool = _POOLS[parts] = ThreadPoolExecutor(parts, thread_name_prefix="uav-step")
+    futs = [pool.submit(kernel, cuts[k], cuts[k + 1], *args) for k in range(1, parts)]
+    ndone = kernel(cuts[0], cuts[1], *args)  # the first run in the calling thread
+    return ndone + sum(f.result() for f in futs)

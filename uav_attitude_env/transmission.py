@@ -401,7 +401,7 @@ class LinkStage:
         self._all = np.ones(B, dtype=np.bool_)
         self._none = np.zeros(B, dtype=np.bool_)
         self._QW = (np.zeros((B, N, 4)), np.zeros((B, N, 3)))
-        #: the stage buffers of the fused step (``pipeline.fused_link_step``)
+        #: the stage buffers of the fused step (``pipeline.link_blocks``)
         self.stage = (self.hist, self.ds, self.rings, self.held, (self.S, self.GB), self._lk,
                       self.key, self.graph, self.pinned, self.slot_src, self._all,
                       self._none, *self._QW)
