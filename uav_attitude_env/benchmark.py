@@ -17,7 +17,8 @@ observations/rewards) and the ratio to it.
 Every configuration is timed ``--repeats`` times for about ``--seconds`` each; printed are
 the best and the median wall time and, in brackets, the best CPU time of this process
 (``time.process_time``), which on a shared machine is the closest estimate of one
-dedicated core. Everything runs on one core (the numba kernels are serial).
+dedicated core. Everything runs on one core (the numba kernels are serial), except the
+threaded rows of ``--communication`` (``BatchedCoopAttitude(threads=n)``), printed apart.
 """
 
 from __future__ import annotations
@@ -260,13 +261,19 @@ def bench_rollouts(n: int = 16, scenario: str = "paper2022", steps: int = 500,
 
 
 def bench_communication(scenario: str = "paper2022", B: int = 1024, seconds: float = 0.5,
-                        repeats: int = 3) -> dict[str, Timing]:
+                        repeats: int = 3, threads: int | None = None) -> dict[str, Timing]:
     """:class:`Timing` of a step with the communication stage off and on (:data:`COMM_BENCH`):
     the single ParallelEnv (N = 4 for the paper) and the batched env with ``B`` envs, zero
-    actions (messages included)."""
+    actions (messages included). The batched env is timed serial (``"batched off"``,
+    ``"batched on"``, the default ``threads=1``) and with ``threads`` threads
+    (``"threaded off"``, ``"threaded on"``; default: the machine's cores, at least 2), each
+    pair off/on in the same process, one after the other."""
+    import os
+
     from uav_attitude_env.batched import BatchedCoopAttitude
     from uav_attitude_env.env import CoopAttitudeParallelEnv
 
+    threads = max(2, os.cpu_count() or 1) if threads is None else int(threads)
     out: dict[str, Timing] = {}
     for tag, kw in (("off", {}), ("on", COMM_BENCH)):
         env = CoopAttitudeParallelEnv(scenario, **kw)
@@ -280,9 +287,12 @@ def bench_communication(scenario: str = "paper2022", B: int = 1024, seconds: flo
             env.step(zero)
 
         out[f"single {tag}"] = time_call(env_step, seconds, repeats)
-        core = BatchedCoopAttitude(scenario, B, **kw)
-        core.reset(seed=0)
-        za = np.zeros((B, core.num_followers) + core.single_action_space.shape, np.float32)
-        out[f"batched {tag}"] = time_call(lambda core=core, za=za: core.step(za), seconds,
-                                          repeats)
+        for name, th in (("batched", 1), ("threaded", threads)):
+            core = BatchedCoopAttitude(scenario, B, threads=th, **kw)
+            core.reset(seed=0)
+            za = np.zeros((B, core.num_followers) + core.single_action_space.shape,
+                          np.float32)
+            out[f"{name} {tag}"] = time_call(lambda core=core, za=za: core.step(za),
+                                             seconds, repeats)
+    out["threads"] = threads  # type: ignore[assignment]
     return out

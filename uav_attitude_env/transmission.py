@@ -130,19 +130,18 @@ def measure_rows(hist, Q, W, k, ds, active, Qm, Wm):
 
 
 @njit(inline="always", cache=True, error_model="numpy")
-def _deliver(e, i, link, c, first, buf, lk, key, kk, ring, src, held):
-    """Receive (or drop) the candidate packet sent at step ``c`` on one link; returns the
-    new 'sent step' of the packet held (−1: none)."""
+def _deliver(e, i, link, c, first, buf, lk, key, kk):
+    """Receive (or drop) the candidate packet sent at step ``c`` on one link: returns the
+    new 'sent step' of the packet held (−1: none) and whether the candidate is taken (the
+    caller then copies it into the held packet)."""
     S, GB = buf
     D, P, PGB, PBG, ge = lk
     cur = S[e, i, link]
     if first:
-        for a in range(held.shape[0]):
-            held[a] = ring[a]
         GB[e, i, link] = 0
-        return c
+        return c, True
     if c <= cur:
-        return cur
+        return cur, False
     lost = False
     p = P[i, link]
     if p > 0.0:
@@ -157,10 +156,8 @@ def _deliver(e, i, link, c, first, buf, lk, key, kk, ring, src, held):
         else:
             lost = u < p
     if lost:
-        return cur
-    for a in range(held.shape[0]):
-        held[a] = ring[a]
-    return c
+        return cur, False
+    return c, True
 
 
 @njit(cache=True, error_model="numpy")
@@ -203,8 +200,11 @@ def transmit_rows(k, active, first, Qm, Wm, msg, Qd, lr, rings, held, buf, lk, k
             # leader → i
             if (not pinned) or BF[e, i] > 0.0:
                 c = max(kk - D[i, 0], 0)
-                S[e, i, 0] = _deliver(e, i, 0, c, first[e], buf, lk, key, kk, RL[e, c % H],
-                                      0, HL[e, i])
+                S[e, i, 0], take = _deliver(e, i, 0, c, first[e], buf, lk, key, kk)
+                if take:
+                    r = c % H
+                    for a in range(LEADER_PACKET):
+                        HL[e, i, a] = RL[e, r, a]
             else:
                 S[e, i, 0] = -1
             for s in range(slot_src.shape[2]):
@@ -213,8 +213,12 @@ def transmit_rows(k, active, first, Qm, Wm, msg, Qd, lr, rings, held, buf, lk, k
                     break
                 if AF[e, i, j] > 0.0:
                     c = max(kk - D[i, 1 + j], 0)
-                    S[e, i, 1 + j] = _deliver(e, i, 1 + j, c, first[e], buf, lk, key, kk,
-                                              RF[e, c % H, j], j, HF[e, i, j])
+                    S[e, i, 1 + j], take = _deliver(e, i, 1 + j, c, first[e], buf, lk, key,
+                                                    kk)
+                    if take:
+                        r = c % H
+                        for a in range(7 + M):
+                            HF[e, i, j, a] = RF[e, r, j, a]
                 else:
                     S[e, i, 1 + j] = -1
 
@@ -255,6 +259,9 @@ def _observe(k, active, Qm, Wm, held, S, graph, slot_src, obs, hi, obs32, f32):
     qd = np.empty(4)
     wd = np.empty(3)
     wdd = np.empty(3)
+    qi = np.empty(4)
+    pj = np.empty(4)
+    wj = np.empty(3)
     row = np.empty(obs.shape[2])
     for e in range(B):
         if not active[e]:
@@ -277,7 +284,9 @@ def _observe(k, active, Qm, Wm, held, S, graph, slot_src, obs, hi, obs32, f32):
                 for a in range(3):
                     wd[a] = 0.0
                     wdd[a] = 0.0
-            qconjmul(qd, Qm[e, i], qe)  # eq. (4) corrected (erratum E9)
+            for a in range(4):
+                qi[a] = Qm[e, i, a]
+            qconjmul(qd, qi, qe)  # eq. (4) corrected (erratum E9)
             for a in range(4):
                 o[_O_ATT + a] = qe[a]
             qrot(qe, wd, v)
@@ -303,9 +312,13 @@ def _observe(k, active, Qm, Wm, held, S, graph, slot_src, obs, hi, obs32, f32):
                     for a in range(9 + M):
                         o[base + a] = 0.0
                     continue
-                qconjmul(HF[e, i, j, :4], Qm[e, i], qij)
+                for a in range(4):
+                    pj[a] = HF[e, i, j, a]
+                for a in range(3):
+                    wj[a] = HF[e, i, j, 4 + a]
+                qconjmul(pj, qi, qij)
                 sgn = 1.0 if qij[3] >= 0.0 else -1.0
-                qrot(qij, HF[e, i, j, 4:7], v)
+                qrot(qij, wj, v)
                 o[base] = 1.0
                 o[base + 1] = aij
                 o[base + 2] = float(kk - S[e, i, 1 + j])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 
 import numpy as np
 
@@ -28,9 +29,12 @@ def _cli(args: argparse.Namespace) -> int:
     from uav_attitude_env.budget import check_benchmark
 
     # four timed columns per size (batched) or four timed kernels (single env)
-    check_benchmark(args.seconds, args.repeats, 4 * (len(args.sizes) if args.batched else 1))
+    check_benchmark(args.seconds, args.repeats,
+                    6 if args.communication else 4 * (len(args.sizes) if args.batched else 1))
 
-    print(f"numpy {np.__version__}, numba {numba.__version__}; one core, serial kernels; "
+    cores = ("one core, serial kernels" if not args.communication else
+             "serial kernels, except the rows marked threaded")
+    print(f"numpy {np.__version__}, numba {numba.__version__}; {cores}; "
           f"best (median) of {args.repeats} runs of ~{args.seconds:.2f} s")
     if args.communication:
         B = args.sizes[-1] if args.batched else 1024
@@ -44,10 +48,15 @@ def _cli(args: argparse.Namespace) -> int:
                   f"({t.median * 1e6:.1f}) [{t.cpu * 1e6:.1f}]")
         on, off = out["single on"], out["single off"]
         print(f"  single env on/off: {on.best / off.best:.2f}x (CPU {on.cpu / off.cpu:.2f}x)")
-        for tag in ("off", "on"):
-            t = out[f"batched {tag}"]
-            n = N or 4
-            print(f"  batched B={B}, {tag:3s}       {_fmt_rate(B, n, t)} agent-steps/s")
+        n = N or 4
+        th = out["threads"]
+        for name, label in (("batched", "serial (threads=1, the default)"),
+                            ("threaded", f"threaded (threads={th}, "
+                                         f"{os.cpu_count()} cores here)")):
+            print(f"  batched B={B}, {label}: wall [CPU time of all threads]")
+            for tag in ("off", "on"):
+                t = out[f"{name} {tag}"]
+                print(f"    {tag:3s}  {_fmt_rate(B, n, t)} agent-steps/s")
         return 0
     if not args.batched:
         out = bench_single(args.scenario, args.seconds, args.repeats)
