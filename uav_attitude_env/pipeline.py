@@ -5,7 +5,7 @@ between these fast paths and the staged one (sensor noise, extension terms, mask
 
 * :func:`step_blocks`: physics then outputs, with perfect information;
 * :func:`link_blocks`: physics → measurement → transmission → observation
-  (the stages of :func:`pipeline_rows`) then outputs, with a communication stage.
+  then outputs, with a communication stage.
 
 They compose the kernels of :mod:`~uav_attitude_env.simulator`,
 :mod:`~uav_attitude_env.transmission` and :mod:`~uav_attitude_env.task`; no new math. Arrays
@@ -33,37 +33,13 @@ from uav_attitude_env.transmission import (
     link_age_rows,
     measure_rows,
     observe32_rows,
-    observe_rows,
     transmit_rows,
 )
 
-__all__ = ["CHUNK", "obs32_rows", "num_blocks", "step_blocks", "link_blocks", "run_blocks",
-           "pipeline_rows"]
+__all__ = ["CHUNK", "obs32_rows", "num_blocks", "step_blocks", "link_blocks", "run_blocks"]
 
 #: environments per block of the fused steps (their arrays fit in a core's L2 cache)
 CHUNK = 64
-
-
-@njit(cache=True, error_model="numpy")
-def pipeline_rows(s0, U, bias, P, s1, out, lag, lr, stage, msg, obs, age):
-    """Physics → measurement → transmission → observation of one step, one compiled call
-    (the fast path with a communication stage: no sensor noise, no extension terms).
-
-    ``stage = (hist, ds, rings, held, buf, lk, key, graph, pinned, slot_src, active,
-    first, Qm, Wm)`` are :class:`LinkStage`'s buffers; ``lr (B, 6)`` receives the leader
-    rates at the step end; ``obs (B, N, D)`` receives the float64 observations, ``age
-    (B, N, N+1)`` the link ages. Composes the transmission kernels and
-    :func:`simulator.step_rows`; no new math.
-    """
-    sim.step_rows(s0, U, bias, P, s1, out, lag, lr)
-    _link_rows(s1, lr, stage, msg, age)
-    hist, ds, rings, held, buf, lk, key, graph, pinned, slot_src, active, first, Qm, Wm = \
-        stage
-    Q, W, Qd, k, t1 = s1
-    if ds > 0:
-        observe_rows(k, active, Qm, Wm, held, buf[0], graph, slot_src, obs)
-    else:
-        observe_rows(k, active, Q, W, held, buf[0], graph, slot_src, obs)
 
 
 @njit(inline="always", cache=True, error_model="numpy")
@@ -202,8 +178,8 @@ def step_blocks(c0, c1, s0, U, bias, P, s1, out, lag, lr, O):
 @njit(cache=True, error_model="numpy", nogil=True)
 def link_blocks(c0, c1, s0, U, bias, P, s1, out, lag, lr, stage, msg, age, O):
     """The step with a communication stage for the blocks ``c0 … c1 − 1``: physics,
-    measurement, transmission, observation (:func:`pipeline_rows`'s stages, the
-    observations written as float32 directly) then ``task.outputs_rows``; one compiled
+    measurement, transmission, observation (the observations written as float32
+    directly) then ``task.outputs_rows``; one compiled
     call, no new math, the GIL released. Returns the number of envs that ended."""
     B = s0[0].shape[0]
     ndone = 0
