@@ -42,7 +42,6 @@ passes ``options={"options": 1}``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import gymnasium
@@ -52,6 +51,7 @@ from numpy.typing import NDArray
 from uav_attitude_env import dynamics as _dyn
 from uav_attitude_env import quaternion as quat
 from uav_attitude_env import simulator as sim
+from uav_attitude_env.batch_step import BatchStep
 from uav_attitude_env.budget import check_env_batch
 from uav_attitude_env.inputs import (
     ACTION_MODES,
@@ -63,83 +63,17 @@ from uav_attitude_env.inputs import (
     agent_names,
     batch_seeds,
     check_actions,
+    check_threads,
     reset_options,
     where,
 )
-from uav_attitude_env.pipeline import fused_link_step, fused_step, obs32_rows
+from uav_attitude_env.pipeline import link_blocks, obs32_rows, run_blocks, step_blocks
 from uav_attitude_env.scenario import NominalModel, Scenario, make_scenario
-from uav_attitude_env.task import (
-    DEFAULT_TASK,
-    Task,
-    TaskContext,
-    features,
-    outputs_rows,
-    reward_info,
-)
+from uav_attitude_env.task import DEFAULT_TASK, Task, TaskContext, features, outputs_rows
 from uav_attitude_env.transmission import LinkStage
 
 __all__ = ["BatchStep", "BatchedCoopAttitude", "batch_seeds", "ACTION_MODES", "RESET_OPTIONS",
            "MAX_NUM_ENVS", "agent_names"]
-
-@dataclass(eq=False)
-class BatchStep:
-    """Result of :meth:`BatchedCoopAttitude.step` for B environments of N followers.
-
-    Attributes:
-        obs: ``(B, N, D)`` float32 observations to act on next; for environments that
-            were auto-reset this step (``done``) the first observation of their new episode.
-        reward: ``(B, N)`` per-agent rewards of the step.
-        team_reward: ``(B,)`` sum over agents (the centralised reward).
-        terminated: ``(B,)`` divergence (non-finite state or ``|ω| > max_rate``).
-        truncated: ``(B,)`` time limit reached (``scenario.num_steps`` steps).
-        final_obs: ``(B, N, D)`` float32 observation at the end of the step, before any
-            auto-reset (equal to ``obs`` where not ``done``).
-        attitude: ``(B, N, 4)`` true attitude at the end of the step (before auto-reset).
-        angular_velocity: ``(B, N, 3)`` body rates, rad/s, same time.
-        torque: ``(B, N, 3)`` applied (clipped) torque, body frame, N·m.
-        saturated: ``(B, N)`` a torque axis was clipped.
-        disturbance: ``(B, N, 3)`` true ``d_i(t_k)``, N·m (step start).
-        lumped_disturbance: ``(B, N, 3)`` exact ``ΔM_i(t_k)``, N·m (docs/spec.md §B.5).
-        cost: ``(B, N, K)`` unweighted per-step reward terms (the task's step terms).
-        attitude_error_deg: ``(B, N)`` error angle to the leader at the step end, deg.
-        t: ``(B,)`` time at the step end, s.
-        divergence: ``(B,)`` the divergence term ``π²·(horizon − t_k)`` (0 unless diverged).
-        active: ``(B,)`` environments that were advanced (all unless ``step(mask=...)``).
-        leader_attitude: ``(B, 4)`` leader attitude at the step end.
-        link_age: ``(B, N, N+1)`` steps since the packet in use on each in-link was sent
-            (``[..., 0]`` the leader link), −1 where there is none; ``None`` with perfect
-            information (docs/communication.md).
-    """
-
-    obs: NDArray[np.float32]
-    reward: NDArray[np.float64]
-    team_reward: NDArray[np.float64]
-    terminated: NDArray[np.bool_]
-    truncated: NDArray[np.bool_]
-    final_obs: NDArray[np.float32]
-    attitude: NDArray[np.float64]
-    angular_velocity: NDArray[np.float64]
-    torque: NDArray[np.float64]
-    saturated: NDArray[np.bool_]
-    disturbance: NDArray[np.float64]
-    lumped_disturbance: NDArray[np.float64]
-    cost: NDArray[np.float64]
-    attitude_error_deg: NDArray[np.float64]
-    t: NDArray[np.float64]
-    divergence: NDArray[np.float64]
-    active: NDArray[np.bool_]
-    leader_attitude: NDArray[np.float64]
-    task: Task = DEFAULT_TASK
-    link_age: NDArray[np.int64] | None = None
-
-    @property
-    def done(self) -> NDArray[np.bool_]:
-        """``terminated | truncated``, ``(B,)``."""
-        return self.terminated | self.truncated
-
-    def reward_info(self) -> dict[str, NDArray[np.float64]]:
-        """``{"reward/<term>": (B, N)}``: the unweighted terms (the infos' ``reward/*``)."""
-        return reward_info(self.task, self.cost, self.divergence)
 
 
 class BatchedCoopAttitude:
@@ -154,6 +88,10 @@ class BatchedCoopAttitude:
         task: the observation layout and reward terms (:mod:`uav_attitude_env.task`).
         max_cycles: episode length in control steps; sets ``horizon = max_cycles ·
             control_dt`` (an explicit ``horizon`` override as well is refused).
+        threads: threads of the fused step (1: serial, the default). With n ≥ 2 the
+            blocks of environments run on n threads (:func:`pipeline.run_blocks`);
+            results are bit for bit those of ``threads=1``. At most
+            :data:`~uav_attitude_env.inputs.MAX_THREADS`.
         **overrides: scenario field overrides (``make_scenario``).
 
     Attributes:
@@ -173,7 +111,7 @@ class BatchedCoopAttitude:
     def __init__(self, scenario: str | Scenario = "paper2022", num_envs: int = 1,
                  action_mode: str = "normalized", autoreset: bool = True,
                  task: Task = DEFAULT_TASK, max_cycles: int | None = None,
-                 **overrides: Any) -> None:
+                 threads: int = 1, **overrides: Any) -> None:
         if (isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer))
                 or not 1 <= num_envs <= MAX_NUM_ENVS):
             raise ValueError(f"num_envs: must be an integer in [1, {MAX_NUM_ENVS}], "
@@ -251,6 +189,8 @@ class BatchedCoopAttitude:
         self._D, self._K = task.obs_dim, len(task.step_terms)
         self._dt, self._max_rate, self._num_steps = (family.control_dt, family.max_rate,
                                                      family.num_steps)
+        self._lr = np.empty((B, 6))  # leader rates at the step end (fused steps)
+        self.threads = check_threads(threads)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -550,22 +490,24 @@ class BatchedCoopAttitude:
                 p.A[:], p.b[:] = link.graph
             state, res = sim.step_buffers(p, self.task)
             link_age = np.empty((B, N, N + 1), dtype=np.int64)
-            ndone = fused_link_step(
+            ndone = run_blocks(
+                link_blocks, B, self.threads,
                 (old.Q, old.W, old.Qd, old.t, old.k), torque.reshape(B * N, 3),
                 sim.bias_rows(p, noise), p.kernel_args,
                 (state.Q, state.W, state.Qd, state.k, state.t),
-                (res.disturbance, res.lumped, res.obs, res.cost), lag, link.stage,
+                (res.disturbance, res.lumped, res.obs, res.cost), lag, self._lr, link.stage,
                 np.zeros((B, N, 0)) if msg is None else msg, link_age,
                 (self._w, applied, self._lim, self._wdiv, self._max_rate, self._num_steps,
                  self.obs_high, obs32, reward, err, team, term, trunc, div))
             cost = res.cost
         elif fused:
             state, res = sim.step_buffers(p, self.task)
-            ndone = fused_step(
+            ndone = run_blocks(
+                step_blocks, B, self.threads,
                 (old.Q, old.W, old.Qd, old.t, old.k), torque.reshape(B * N, 3),
                 sim.bias_rows(p, noise), p.kernel_args,
                 (state.Q, state.W, state.Qd, state.k, state.t),
-                (res.disturbance, res.lumped, res.obs, res.cost), sim.NO_LAG,
+                (res.disturbance, res.lumped, res.obs, res.cost), sim.NO_LAG, self._lr,
                 (self._w, torque, self._lim, self._wdiv, self._max_rate, self._num_steps,
                  self.obs_high, obs32, reward, err, team, term, trunc, div))
             cost = res.cost
