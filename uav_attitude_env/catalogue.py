@@ -254,8 +254,11 @@ def realistic_quadrotor(num_followers: int = 4, **fields) -> Scenario:
     """``quadrotor`` with the realistic effects at Crazyflie scale: τ = 0.06 s motors
     (identified Crazyflie-class values are 0.05–0.07 s), 10 ms links with 10 % bursty loss,
     4 ms sensor latency, pinned leader; 10 s (the expert's λ = 2 tuning needs ~2.5 s to
-    settle, see docs/communication.md)."""
+    settle, see docs/communication.md). The leader moves as in ``paper2022-tv``
+    (``ω_d = 0.1·[sin .2t, cos .2t, sin .1t]`` rad/s, about 1 rad in 10 s), so, as on
+    ``pinned``, a follower cannot succeed by regulating to a constant attitude."""
     fields.setdefault("name", "realistic-quadrotor")
+    fields.setdefault("leader", LeaderReference.paper_time_varying())
     fields.setdefault("horizon", 10.0)
     fields.setdefault("actuator", Actuator(0.06))
     fields.setdefault("sensor_delay", 0.004)

@@ -340,17 +340,20 @@ def _v2_entries() -> list[SuiteEntry]:
 
     # one effect each, at paper scale, then all of them (docs/communication.md §6)
     for name, what in (
-            ("pinned", "only follower 0 hears the leader; the others through the graph"),
+            ("pinned", "time-varying leader; only follower 0 hears it, the others through "
+                       "the graph"),
             ("comm-delay", "time-varying leader, 50 ms on every link"),
             ("comm-loss", "time-varying leader, 20 % bursty packet loss"),
-            ("switching", "pinned, links alternating chain / star every 5 s"),
+            ("switching", "pinned (time-varying leader), links alternating chain / star "
+                          "every 5 s"),
             ("motor-lag", "first-order actuators, τ = 0.05 s"),
             ("sensor-delay", "own state 20 ms old"),
             ("realistic", "pinned, 30 ms links, 10 % bursty loss, τ = 0.05 s, 10 ms sensors, "
                           "sensor noise")):
         add(name, name, {"horizon": _H}, description=what)
     add("realistic-quadrotor", "realistic-quadrotor", {},
-        description="Crazyflie scale: pinned, 10 ms links, 10 % loss, τ = 0.06 s, 4 ms sensors",
+        description="Crazyflie scale: time-varying leader, pinned, 10 ms links, 10 % loss, "
+                    "τ = 0.06 s, 4 ms sensors",
         expert="fntsmc-do-quadrotor")
     # graph generalisation on held-out families (broadcast leader, perfect links)
     for fam, n, gs in V2_TEST_GRAPHS:
