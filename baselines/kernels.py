@@ -34,9 +34,11 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from uav_attitude_env.task import OBS_SLICES
+from uav_attitude_env.quaternion import hamilton, qrot
+from uav_attitude_env.task import OBS_DIM, OBS_SLICES
 
-__all__ = ["OBSERVERS", "h_fun", "h_prime", "sliding_terms", "fntsmc_rows", "pd_rows"]
+__all__ = ["OBSERVERS", "h_fun", "h_prime", "sliding_terms", "fntsmc_rows", "pd_rows",
+           "leader_observer_rows"]
 
 #: observer name -> kernel code (0 = no observer, ΔM̂ ≡ 0)
 OBSERVERS: dict[str | None, int] = {None: 0, "none": 0, "O1": 1, "O2": 2, "O3": 3}
@@ -46,6 +48,10 @@ _QA = OBS_SLICES["attitude_error"].start
 _WE = OBS_SLICES["rate_error"].start
 _WD = OBS_SLICES["leader_rate"].start
 _AD = OBS_SLICES["leader_acceleration"].start
+_PIN = OBS_SLICES["pinning"].start
+# communication block of a limited-information observation (docs/communication.md §4):
+# own measured state (7), leader mask, age and packet (12), then K neighbour slots
+_OWN, _LEAD, _SLOT = OBS_DIM, OBS_DIM + 7, OBS_DIM + 19
 
 
 # --------------------------------------------------------------------------------------
@@ -368,4 +374,155 @@ def pd_rows(obs, Js, lim, dt, kp, kd, og, okind, init, p1, p2, U, DMH):
                 lo = lim[e, a]
                 ua[a] = lo if u > lo else (-lo if u < -lo else u)
             _observer_update(okind, jwe, f, ua, DMH[e, i], og[e], dt, p1[e, i], p2[e, i])
+        init[e] = False
+
+
+# --------------------------------------------------------------------------------------
+# The distributed leader observer of ``fntsmc-do`` (baselines/distributed.py,
+# docs/controller.md §9), one control step over a batch.
+# --------------------------------------------------------------------------------------
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def _predict_est(q, w, a, steps, dt, qo, wo):
+    """Propagate an estimate ``steps`` control steps ahead with constant acceleration:
+    ``q ⊙ exp((ω + ½ a h) h)``, ``ω + a h``, ``h = steps·dt`` (exact for the rate part)."""
+    h = steps * dt
+    r0 = (w[0] + 0.5 * a[0] * h) * h
+    r1 = (w[1] + 0.5 * a[1] * h) * h
+    r2 = (w[2] + 0.5 * a[2] * h) * h
+    th = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    # exp of a rotation vector, sin(θ/2)/θ with its limit ½ at θ = 0
+    k = np.sin(0.5 * th) / th if th > 1e-12 else 0.5
+    qo[0], qo[1], qo[2], qo[3] = hamilton(q[0], q[1], q[2], q[3], k * r0, k * r1, k * r2,
+                                          np.cos(0.5 * th))
+    for c in range(3):
+        wo[c] = w[c] + a[c] * h
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def _aligned_sign(q, ref):
+    """−1 where ``q`` lies in the other hemisphere from ``ref``, else 1."""
+    d = q[0] * ref[0] + q[1] * ref[1] + q[2] * ref[2] + q[3] * ref[3]
+    return -1.0 if d < 0.0 else 1.0
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def _unit(q):
+    """``q / ‖q‖`` in place."""
+    n = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    for c in range(4):
+        q[c] = q[c] / n
+
+
+@njit(cache=True, error_model="numpy")
+def leader_observer_rows(obs, init, pinned, dt, M, K, q, w, a, v, est):
+    """One step of the distributed leader observer for B environments of N followers.
+
+    obs ``(B, N, D)`` with the communication block; init ``(B,)`` bool (first step of
+    an episode, cleared here); pinned ``(B,)`` bool (leader access); M message floats,
+    K neighbour slots. The estimate ``q (B,N,4)``, ``w, a (B,N,3)`` (leader frame) is
+    updated in place; writes the virtual observation rows ``v (B, N, OBS_DIM)`` (the row
+    the env would give with the estimate as the leader) and ``est (B, N, 10)`` =
+    ``[q̂, ω̂, â]``, the message sent. Steps 1–3 of baselines/distributed.py.
+    """
+    B, N = obs.shape[0], obs.shape[1]
+    ql = np.empty(4)
+    wl = np.empty(3)
+    qp = np.empty(4)
+    wp = np.empty(3)
+    qj = np.empty(4)
+    wj = np.empty(3)
+    aq = np.empty(4)
+    aw = np.empty(3)
+    aa = np.empty(3)
+    qe = np.empty(4)
+    r = np.empty(3)
+    for e in range(B):
+        for i in range(N):
+            o = obs[e, i]
+            qi, wi, ai = q[e, i], w[e, i], a[e, i]
+            lmask = o[_LEAD] > 0.5
+            lp = o[_LEAD + 2:_LEAD + 12]
+            # the leader packet predicted over its age
+            _predict_est(lp[0:4], lp[4:7], lp[7:10], o[_LEAD + 1], dt, ql, wl)
+            # step 1: predict one step (on the first step: start from the packet or Qᵢ)
+            if init[e]:
+                for c in range(4):
+                    qi[c] = ql[c] if lmask else o[_OWN + c]
+                for c in range(3):
+                    wi[c] = wl[c] if lmask else 0.0
+                    ai[c] = lp[7 + c] if lmask else 0.0
+            else:
+                _predict_est(qi, wi, ai, 1.0, dt, qp, wp)
+                for c in range(4):
+                    qi[c] = qp[c]
+                for c in range(3):
+                    wi[c] = wp[c]
+            _unit(qi)
+            # step 3: consensus over the packets held (weights in force, from obs)
+            wsum = o[_PIN] if lmask else 0.0
+            sg = _aligned_sign(ql, qi)
+            for c in range(4):
+                aq[c] = wsum * (ql[c] * sg)
+            for c in range(3):
+                aw[c] = wsum * wl[c]
+                aa[c] = wsum * lp[7 + c]
+            if M >= 10:
+                for s in range(K):
+                    base = _SLOT + s * (9 + M)
+                    msg = o[base + 9:base + 19]
+                    nm = np.sqrt(msg[0] * msg[0] + msg[1] * msg[1] + msg[2] * msg[2]
+                                 + msg[3] * msg[3])
+                    # a held packet whose message is not an estimate yet (the step-0
+                    # packet carries a zero message) does not count
+                    mk = (o[base] > 0.5) and (nm > 0.5)
+                    wt = o[base + 1] if mk else 0.0
+                    _predict_est(msg[0:4], msg[4:7], msg[7:10], o[base + 2] + 1.0, dt, qj, wj)
+                    if not mk:
+                        for c in range(4):
+                            qj[c] = qi[c]
+                    _unit(qj)
+                    sg = _aligned_sign(qj, qi)
+                    for c in range(4):
+                        aq[c] += wt * (qj[c] * sg)
+                    for c in range(3):
+                        aw[c] += wt * wj[c]
+                        aa[c] += wt * msg[7 + c]
+                    wsum = wsum + wt
+            if wsum > 0.0:
+                for c in range(4):
+                    qi[c] = aq[c] / wsum
+                _unit(qi)
+                for c in range(3):
+                    wi[c] = aw[c] / wsum
+                    ai[c] = aa[c] / wsum
+            # with the leader broadcast, a held packet is the best estimate there is
+            if (not pinned[e]) and lmask:
+                sg = _aligned_sign(ql, qi)
+                for c in range(4):
+                    qi[c] = ql[c] * sg
+                for c in range(3):
+                    wi[c] = wl[c]
+                    ai[c] = lp[7 + c]
+            # the observation row with the estimate as the leader (task.features_rows)
+            vi = v[e, i]
+            for c in range(OBS_DIM):
+                vi[c] = o[c]
+            qe[0], qe[1], qe[2], qe[3] = hamilton(-qi[0], -qi[1], -qi[2], qi[3], o[_OWN],
+                                                  o[_OWN + 1], o[_OWN + 2], o[_OWN + 3])
+            for c in range(4):
+                vi[_QA + c] = qe[c]
+            qrot(qe, wi, r)
+            for c in range(3):
+                vi[_WD + c] = r[c]
+                vi[_WE + c] = o[_OWN + 4 + c] - r[c]
+            qrot(qe, ai, r)
+            for c in range(3):
+                vi[_AD + c] = r[c]
+            for c in range(4):
+                est[e, i, c] = qi[c]
+            for c in range(3):
+                est[e, i, 4 + c] = wi[c]
+                est[e, i, 7 + c] = ai[c]
         init[e] = False

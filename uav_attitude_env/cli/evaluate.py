@@ -22,6 +22,7 @@ from uav_attitude_env.cli.args import (
 
 EVAL = "uav-attitude evaluate"
 BOARD = "uav-attitude leaderboard"
+TIME = "uav-attitude time-suites"
 
 
 def _evaluate(args: argparse.Namespace) -> int:
@@ -74,6 +75,48 @@ def _leaderboard(args: argparse.Namespace) -> int:
     return 0
 
 
+def _suite_run(text: str) -> tuple[str, str]:
+    """``SUITE:POLICY`` of ``time-suites --run``."""
+    from uav_attitude_env.suites import SUITES
+
+    suite, sep, policy = text.partition(":")
+    if not sep or not policy or suite not in SUITES:
+        raise argparse.ArgumentTypeError(
+            f"expected SUITE:POLICY with SUITE in {sorted(SUITES)}, got {text!r}")
+    return suite, policy
+
+
+def _time_suites(args: argparse.Namespace) -> int:
+    import resource
+    import time
+
+    from uav_attitude_env.evaluation.runner import evaluate
+
+    def cpu() -> float:
+        own, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF,
+                                                      resource.RUSAGE_CHILDREN))
+        return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+    runs = args.run or [("v1", "fntsmc"), ("v2", "fntsmc-do")]
+    # compile (or load) every kernel first, so no run pays for it
+    for suite, policy in runs:
+        evaluate(policy, suite, split=args.split, max_steps=2, progress=False, batch=args.batch)
+    rows = []
+    for suite, policy in runs:
+        w0, c0 = time.perf_counter(), cpu()
+        res = evaluate(policy, suite, split=args.split, workers=args.workers, batch=args.batch,
+                       progress=not args.no_progress)
+        rows.append((suite, policy, res["run"]["episodes"], len(res["refused"]),
+                     time.perf_counter() - w0, cpu() - c0))
+    print(f"evaluate, split {args.split}, --workers {args.workers} --batch {args.batch} "
+          "(wall s; CPU s of this process and its workers; ratio to the first run)")
+    w1, c1 = rows[0][4], rows[0][5]
+    for suite, policy, n, nref, w, c in rows:
+        print(f"  {suite:4s} {printable(policy):24s} {n:5d} episodes ({nref} entries refused)  "
+              f"wall {w:7.1f} s ({w / w1:4.2f}x)  CPU {c:7.1f} s ({c / c1:4.2f}x)")
+    return 0
+
+
 def register(sub) -> None:
     from uav_attitude_env.suites import SUITES
 
@@ -99,6 +142,17 @@ def register(sub) -> None:
                         "only for files you made yourself)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=guard(EVAL, _evaluate))
+
+    t = sub.add_parser("time-suites", help="time evaluate over whole suites in one run "
+                                           "(default: v1 with fntsmc against v2 with fntsmc-do)")
+    t.add_argument("--run", action="append", type=_suite_run, metavar="SUITE:POLICY",
+                   help="a suite and the policy to evaluate on it, repeatable; ratios are "
+                        "to the first (default: v1:fntsmc v2:fntsmc-do)")
+    t.add_argument("--split", default="test", choices=["train", "test"])
+    t.add_argument("--workers", type=int_range(1, 256), default=1)
+    t.add_argument("--batch", type=int_range(1, 1000), default=10)
+    t.add_argument("--no-progress", action="store_true")
+    t.set_defaults(func=guard(TIME, _time_suites))
 
     q = sub.add_parser("leaderboard", help="render result files as Markdown + an HTML page")
     q.add_argument("results", nargs="+", help="result JSON files (the packaged references "
