@@ -8,7 +8,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 refs=uav_attitude_env/evaluation/references/v2
 mkdir -p "$refs" results/v2/agents
-run() { uav-attitude evaluate "$1" --suite v2 --out "$2" --workers "${WORKERS:-2}" --batch 10 --no-progress; }
+run() { uav-attitude evaluate "$1" --suite v2 --out "$2" --workers "${WORKERS:-2}" --batch 20 --no-progress; }
 # the references: the zero policy and each entry's expert
 for p in zero fntsmc-do fntsmc-do-quadrotor; do
   [ -f "results/v2/$p.json" ] || run "$p" "results/v2/$p.json"
@@ -18,8 +18,9 @@ classical() {
   for p in random pd pd-ndo rfc-a-do rfc-b-do fntsmc; do
     run "$p" "results/v2/$p.json"
   done
-  # the expert's gain sweep at half and twice its time scale (the Pareto front's ends)
-  python -c "from uav_attitude_env.evaluation.gain_sweep import expert_gain_sweep as s; s('v2', 'results/v2/gain-sweep', multipliers=(0.5, 2.0), workers=${WORKERS:-2}, progress=False)"
+  # the expert's gain sweep, time scale ×1/4 to ×4 in steps of about √2 (the Pareto front;
+  # ×1 is the expert itself, so the front passes through its point)
+  python -c "from uav_attitude_env.evaluation.gain_sweep import expert_gain_sweep as s; s('v2', 'results/v2/gain-sweep', multipliers=(0.25, 0.35, 0.5, 0.71, 1.0, 1.41, 2.0, 2.83, 4.0), workers=${WORKERS:-2}, batch=20, progress=False)"
 }
 learned() {
   for a in results/pretrained/*/; do
