@@ -34,6 +34,11 @@ def _cases(p):
         (["evaluate", "fntsmc", "--out", str(t), "--entries", "paper2022"], "is a directory"),
         (["evaluate", str(t / "missing_agent"), "--out", res], "does not exist"),
         (["evaluate", "fntsmc", "--out", res, "--address", "1.2.3.4:6379"], "--address needs"),
+        # time-suites
+        (["time-suites", "--run", "v9:fntsmc"], "--run"),
+        (["time-suites", "--run", "v1"], "--run"),
+        (["time-suites", "--run", "v1:nope-policy"], "unknown policy 'nope-policy'"),
+        (["time-suites", "--workers", "0"], "--workers"),
         # leaderboard
         (["leaderboard", str(t / "none.json"), "--out", str(t / "lb")], "does not exist"),
         (["leaderboard", str(t / "none.json"), "--out", str(t / "lb"), "--metric", "succes"],
