@@ -1,7 +1,8 @@
 #!/bin/bash
-# Compute the suite-v2 results, the expert's gain sweep and the leaderboard (about 40 min on
-# 2 cores). Every classical baseline is scored; laws that cannot run under limited
-# information (the centralised law C, law D under pinned access) and agents trained for
+# Compute the suite-v2 results, the expert's gain sweep and the leaderboard (35 min with
+# WORKERS=1 on 2 cores shared with other jobs, load average 6-8). Every classical baseline
+# is scored; laws that cannot run under limited information (the centralised law C, law D
+# under pinned access) and agents trained for
 # another N record those entries as refused, with the reason. The v1 pretrained agents are
 # scored as they are (their v2 rows show what v1 training misses).
 set -euo pipefail
