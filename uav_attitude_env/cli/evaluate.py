@@ -128,9 +128,9 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, help="result JSON path")
     p.add_argument("--workers", type=int_range(1, 256), default=1,
                    help="worker processes (local) or concurrent tasks (ray)")
-    p.add_argument("--batch", type=int_range(1, 1000), default=10,
+    p.add_argument("--batch", type=int_range(1, 1000), default=20,
                    help="seeds of one entry simulated together in a batched env "
-                        "(bit-identical to one at a time)")
+                        "(bit-identical to one at a time; 20 = every test seed of an entry)")
     p.add_argument("--entries", nargs="*", default=None, help="only these suite entries")
     p.add_argument("--backend", choices=["local", "ray"], default="local",
                    help="where episodes run: local processes, or Ray tasks ([ray] extra)")
@@ -150,7 +150,7 @@ def register(sub) -> None:
                         "to the first (default: v1:fntsmc v2:fntsmc-do)")
     t.add_argument("--split", default="test", choices=["train", "test"])
     t.add_argument("--workers", type=int_range(1, 256), default=1)
-    t.add_argument("--batch", type=int_range(1, 1000), default=10)
+    t.add_argument("--batch", type=int_range(1, 1000), default=20)
     t.add_argument("--no-progress", action="store_true")
     t.set_defaults(func=guard(TIME, _time_suites))
 
