@@ -29,6 +29,8 @@ learned() {
   done
 }
 classical & learned & wait
+# the 0 of the datasets' normalised score (uav_attitude_env.data.tiers), at this suite hash
+python -c "from uav_attitude_env.data.tiers import write_random_reference as w; w('results/v2/random.json')"
 # a policy that refused every entry (ppo-gains wraps the centralised law C) has no row
 files=$(python -c "import json,sys; print(' '.join(f for f in sys.argv[1:] if json.load(open(f))['entries']))" results/v2/*.json results/v2/agents/*.json)
 uav-attitude leaderboard $files \
