@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from uav_attitude_env.agents.constants import ALGO_NAMES, FRAMEWORKS, LAYOUTS, MODES
+
 from uav_attitude_env.cli.args import (
     existing_path,
     fail,
@@ -24,8 +26,6 @@ from uav_attitude_env.cli.args import (
 __all__ = ["register"]
 
 PROG = "uav-attitude train"
-_ALGOS = ("ppo", "sac", "td3")
-_MODES = ("centralized", "shared", "residual", "gains", "bc")
 
 #: flag → TrainConfig field, for the flags that map one to one (None = not given)
 _FIELDS = ("algo", "mode", "scenario", "timesteps", "seed", "n_envs", "layout",
@@ -105,7 +105,7 @@ def register(sub: Any) -> None:
                     "OUT/best/ (model selection on train seeds), OUT/checkpoints/, OUT/logs/.")
     p.add_argument("--recipe", default=None, help="start from this recipe (agents/recipes.toml)")
     p.add_argument("--list-recipes", action="store_true", help="list the recipes and exit")
-    p.add_argument("--framework", choices=("sb3", "rllib", "fast"), default=None,
+    p.add_argument("--framework", choices=FRAMEWORKS, default=None,
                    help="sb3 (default, every mode), rllib (shared-policy PPO on Ray) or fast "
                         "(shared-policy PPO on the batched env, agents/fast_ppo.py)")
     p.add_argument("--fast", type=json_object, default=None,
@@ -114,15 +114,15 @@ def register(sub: Any) -> None:
                    help="rllib: sampling processes (0: sample in the driver)")
     p.add_argument("--address", default=None,
                    help="rllib: Ray cluster HOST:PORT (default: a private local instance)")
-    p.add_argument("--algo", choices=_ALGOS, default=None)
-    p.add_argument("--mode", choices=_MODES, default=None)
+    p.add_argument("--algo", choices=ALGO_NAMES, default=None)
+    p.add_argument("--mode", choices=MODES, default=None)
     p.add_argument("--scenario", default=None)
     p.add_argument("--timesteps", type=int_range(1, 10**10), default=None,
                    help="total training steps (slot steps; gradient steps for bc)")
     p.add_argument("--out", default=None, help="output directory (required)")
     p.add_argument("--seed", type=int_range(0, 2**31 - 1), default=None)
     p.add_argument("--n-envs", type=int_range(1, 4096), default=None, help="env copies")
-    p.add_argument("--layout", choices=("centralized", "shared"), default=None,
+    p.add_argument("--layout", choices=LAYOUTS, default=None,
                    help="residual mode only (default shared)")
     p.add_argument("--residual-scale", type=positive_float, default=None,
                    help="residual authority, fraction of the torque limit")

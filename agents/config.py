@@ -16,22 +16,32 @@ import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+from uav_attitude_env.agents.constants import (
+    ACTIVATIONS,
+    ALGO_NAMES,
+    DEFAULT_LAYOUT,
+    EXPERT_MODES,
+    FIXED_LAYOUT,
+    FRAMEWORK_CHECKS,
+    FRAMEWORKS,
+    LAYOUTS,
+    LR_SCHEDULES,
+    MODES,
+)
+
+if TYPE_CHECKING:
+    from uav_attitude_env.scenario import Scenario
 
 __all__ = ["TrainConfig", "FRAMEWORKS", "RLLIB_PPO_KWARGS", "MODES", "LAYOUTS", "ALGO_NAMES", "ALGO_DEFAULTS", "RECIPES_FILE",
-           "load_recipes", "recipe", "list_recipes", "description_of", "write_config",
+           "load_recipes", "recipe", "list_recipes", "description_of", "write_config", "scenario_of",
            "load_config"]
 
-MODES = ("centralized", "shared", "residual", "gains", "bc")
-LAYOUTS = ("centralized", "shared")
-ALGO_NAMES = ("ppo", "sac", "td3")
-LR_SCHEDULES = ("constant", "linear")
-FRAMEWORKS = ("sb3", "rllib", "fast")
 #: the PPO settings (SB3 names) that RLlib training maps onto its own
 #: (:mod:`uav_attitude_env.agents.rllib`); others are refused with ``framework="rllib"``
 RLLIB_PPO_KWARGS = {"n_steps", "batch_size", "n_epochs", "gamma", "learning_rate",
                     "gae_lambda", "clip_range", "ent_coef", "vf_coef", "max_grad_norm"}
-ACTIVATIONS = ("tanh", "relu")
 
 #: algorithm defaults (overridden by ``TrainConfig.algo_kwargs``)
 ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
@@ -155,7 +165,7 @@ class TrainConfig:
         n_envs: env copies.
         layout: ``centralized``/``shared``; for ``residual`` only (others are fixed).
         residual_scale, residual_penalty, residual_gate: residual RL
-            (:mod:`~uav_attitude_env.agents.residual`).
+            (:mod:`~uav_attitude_env.agents.methods.residual`).
         gain_bounds: ``{gain: ratio}`` for gain tuning (None: the defaults).
         expert, expert_kwargs: the classical expert (residual, gains, bc).
         net_arch: hidden layer sizes of actor and critic.
@@ -229,13 +239,12 @@ class TrainConfig:
         if self.mode not in MODES:
             raise ValueError(f"unknown mode {self.mode!r}; valid modes are {list(MODES)}")
         if self.layout is None:
-            self.layout = {"shared": "shared", "residual": "shared"}.get(self.mode, "centralized")
+            self.layout = DEFAULT_LAYOUT[self.mode]
         if self.layout not in LAYOUTS:
             raise ValueError(f"unknown layout {self.layout!r}; valid layouts are {list(LAYOUTS)}")
-        fixed = {"centralized": "centralized", "shared": "shared", "gains": "centralized",
-                 "bc": "centralized"}
-        if self.mode in fixed and self.layout != fixed[self.mode]:
-            raise ValueError(f"mode {self.mode!r} needs layout {fixed[self.mode]!r}, got {self.layout!r}")
+        fixed = FIXED_LAYOUT.get(self.mode)
+        if fixed is not None and self.layout != fixed:
+            raise ValueError(f"mode {self.mode!r} needs layout {fixed!r}, got {self.layout!r}")
         if not isinstance(self.scenario, str) or not self.scenario:
             raise ValueError(f"scenario: must be a scenario name, got {self.scenario!r}")
         for name in ("scenario_overrides", "expert_kwargs", "algo_kwargs"):
@@ -280,10 +289,11 @@ class TrainConfig:
         if self.framework not in FRAMEWORKS:
             raise ValueError(f"framework: {self.framework!r} not in {list(FRAMEWORKS)}")
         _int(self.num_env_runners, "num_env_runners", 0, 4096)
-        if self.framework == "fast" or self.fast:
-            from uav_attitude_env.agents.fast_ppo import check_fast_config
+        checks = {self.framework} | ({"fast"} if self.fast else set())
+        for fw in sorted(checks & set(FRAMEWORK_CHECKS)):  # e.g. agents/fast_ppo.py
+            from uav_attitude_env.registry import import_attr
 
-            check_fast_config(self)
+            import_attr(FRAMEWORK_CHECKS[fw])(self)
         if self.framework == "rllib":
             self._check_rllib()
         elif self.num_env_runners:
@@ -394,17 +404,25 @@ def recipe(name: str, path: str | Path = RECIPES_FILE, **overrides: Any) -> Trai
     return TrainConfig.from_dict({**base, **overrides, "recipe": name}, f"recipe {name!r}")
 
 
+def scenario_of(cfg: TrainConfig) -> Scenario:
+    """The training scenario (JSON overrides as in suites: nested dicts replace fields of
+    a dataclass field, e.g. ``{"reward_weights": {"attitude_abs": 5.0}}``)."""
+    from uav_attitude_env.scenario import make_scenario
+
+    return make_scenario(cfg.scenario, **cfg.scenario_overrides)
+
+
 def description_of(cfg: TrainConfig) -> dict[str, Any]:
     """The behaviour-defining part of an exported agent's ``agent.json`` for ``cfg``."""
     d: dict[str, Any] = {"policy_id": cfg.policy_id, "mode": cfg.mode, "layout": cfg.layout,
                          "algo": cfg.algo, "frame_stack": cfg.frame_stack,
                          "train_config": cfg.to_dict()}
-    if cfg.mode in ("residual", "gains"):
+    if cfg.mode in EXPERT_MODES:
         d["expert"], d["expert_kwargs"] = cfg.expert, dict(cfg.expert_kwargs)
     if cfg.mode == "residual":
         d["residual_scale"], d["residual_gate"] = cfg.residual_scale, cfg.residual_gate
     if cfg.mode == "gains":
-        from uav_attitude_env.agents.gains import DEFAULT_GAIN_BOUNDS
+        from uav_attitude_env.agents.methods.gains import DEFAULT_GAIN_BOUNDS
 
         d["gain_bounds"] = dict(cfg.gain_bounds or DEFAULT_GAIN_BOUNDS)
     return d

@@ -1,7 +1,7 @@
 """Agents of the fast trainer (:mod:`~uav_attitude_env.agents.fast_ppo`) as Policies.
 
 A fast agent is an ordinary exported agent (``agent.json`` + ``policy.pt``, read without
-unpickling by :func:`~uav_attitude_env.agents.actor.read_agent`) whose description carries
+unpickling by :func:`~uav_attitude_env.agents.saved.format.read_agent`) whose description carries
 ``"trainer": "fast"`` and two fields of its own:
 
 * ``action_history`` (k ≥ 0): the network's input is the follower's observation followed by
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from uav_attitude_env.agents.actor import ActorPredictor, AgentFileError
+from uav_attitude_env.agents.saved import ActorPredictor, AgentFileError
 
 from uav_attitude_env.policy import Policy
 
@@ -109,7 +109,7 @@ class FastActorPolicy(Policy):
 
 def fast_policy(meta: dict[str, Any], predictor: Any) -> FastActorPolicy:
     """The Policy of a fast agent's description (``trainer == "fast"``), its fields
-    checked (:class:`~uav_attitude_env.agents.actor.AgentFileError` naming the field)."""
+    checked (:class:`~uav_attitude_env.agents.saved.format.AgentFileError` naming the field)."""
     pid = meta["policy_id"]
     where = f"agent {pid!r}"
     k, A = meta.get("action_history", 0), meta.get("action_dim", 3)

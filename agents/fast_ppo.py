@@ -33,7 +33,7 @@ Options beyond SB3's PPO (``TrainConfig.fast``, :data:`FAST_OPTIONS`):
 Observation normalisation (``normalize_obs``) keeps running mean and variance over every
 row seen (VecNormalize's update and formula), frozen during each update and saved with the
 agent. Model selection (``select_every``) scores the exported agent on training seeds
-(:func:`~uav_attitude_env.agents.train.selection_round`); training runs inside
+(:func:`~uav_attitude_env.agents.runs.selection_round`); training runs inside
 ``training_context()`` and refuses seeds that are suite test seeds. ``timesteps`` counts
 slot steps as SB3 does (one control step of N followers counts N times).
 """
@@ -49,9 +49,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from uav_attitude_env.agents.actor import make_mlp_actor, save_agent
 from uav_attitude_env.agents.config import TrainConfig, description_of, write_config
 from uav_attitude_env.agents.fast_policy import FAST_TRAINER, MAX_ACTION_HISTORY, history_input
+from uav_attitude_env.agents.saved import make_mlp_actor, save_agent
 
 __all__ = ["FAST_OPTIONS", "FAST_ALGO_KWARGS", "FAST_DEFAULTS", "FastOptions", "FastRun",
            "check_fast_config", "train_fast", "RunningNorm"]
@@ -141,7 +141,7 @@ def check_fast_config(cfg: TrainConfig) -> None:
 class RunningNorm:
     """Running mean and variance of rows (SB3's ``RunningMeanStd`` update), and
     VecNormalize's ``clip((x − mean)/sqrt(var + ε), ±clip)`` as float32 (the formula the
-    saved agent applies, :class:`~uav_attitude_env.agents.actor.ActorPredictor`)."""
+    saved agent applies, :class:`~uav_attitude_env.agents.saved.predictor.ActorPredictor`)."""
 
     def __init__(self, width: int, clip: float, epsilon: float = 1e-8) -> None:
         self.mean = np.zeros(width)
@@ -216,8 +216,13 @@ def train_fast(cfg: TrainConfig, progress: bool = True, overwrite: bool = False)
         ValueError: a seed that is a suite test seed, or a bad config.
     """
     import torch
-    from uav_attitude_env.agents.envs import check_train_seeds, scenario_of
-    from uav_attitude_env.agents.train import SELECTION_SEED0, prepare_out, selection_round
+    from uav_attitude_env.agents.config import scenario_of
+    from uav_attitude_env.agents.runs import (
+        SELECTION_SEED0,
+        check_train_seeds,
+        prepare_out,
+        selection_round,
+    )
 
     from uav_attitude_env.batched import BatchedCoopAttitude
     from uav_attitude_env.suites import training_context

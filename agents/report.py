@@ -157,8 +157,7 @@ def plot_training_returns(runs: dict[str, list[str | Path]], out_png: str | Path
             m = np.isfinite(prog["rollout/ep_rew_mean"])
             y = prog["rollout/ep_rew_mean"][m]
             if per is None:  # centralised: the team's summed return -> per follower
-                from uav_attitude_env.agents.config import TrainConfig
-                from uav_attitude_env.agents.envs import scenario_of
+                from uav_attitude_env.agents.config import TrainConfig, scenario_of
 
                 keys = TrainConfig.field_names()
                 y = y / scenario_of(TrainConfig(**{k2: v for k2, v in cfg.items()

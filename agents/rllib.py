@@ -37,9 +37,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from uav_attitude_env.agents.actor import save_agent
-from uav_attitude_env.agents.config import TrainConfig, description_of, write_config
-from uav_attitude_env.agents.envs import check_train_seeds, scenario_of
+from uav_attitude_env.agents.config import TrainConfig, description_of, scenario_of, write_config
+from uav_attitude_env.agents.runs import check_train_seeds
+from uav_attitude_env.agents.saved import save_agent
 
 __all__ = ["train_rllib", "actor_from_rllib", "RLLIB_NAMES", "RllibRun", "ENV_NAME",
            "POLICY_ID"]
@@ -114,7 +114,7 @@ def actor_from_rllib(module: Any, act_dim: int) -> tuple[dict[str, Any], dict[st
     """``(actor spec, {name: tensor})`` of an RLlib default PPO torch RLModule's
     deterministic action (the Gaussian's mean, clipped to the action box, as RLlib's
     action unsquashing does for a [−1, 1] space), in
-    :func:`~uav_attitude_env.agents.actor.make_mlp_actor`'s layout.
+    :func:`~uav_attitude_env.agents.saved.format.make_mlp_actor`'s layout.
 
     Raises:
         ValueError: a module this exporter does not know (naming what it found).
@@ -166,7 +166,7 @@ def train_rllib(cfg: TrainConfig, progress: bool = True, overwrite: bool = False
         ValueError: a test seed, a bad config, an unreachable address.
         FileExistsError: ``cfg.out`` holds a run and ``overwrite`` is False.
     """
-    from uav_attitude_env.agents.train import SELECTION_SEED0, prepare_out, selection_round
+    from uav_attitude_env.agents.runs import check_run_seeds, prepare_out, selection_round
 
     from uav_attitude_env.ray_backend import start_ray, stop_ray
     from uav_attitude_env.suites import TRAINING_ENV_VAR, training_context
@@ -183,9 +183,7 @@ def train_rllib(cfg: TrainConfig, progress: bool = True, overwrite: bool = False
     out.mkdir(parents=True, exist_ok=True)
     n = scenario_of(cfg).num_followers
     with training_context():
-        check_train_seeds(list(range(cfg.seed, cfg.seed + max(1, cfg.num_env_runners) + 1)))
-        if cfg.select_every:
-            check_train_seeds(list(range(SELECTION_SEED0, SELECTION_SEED0 + cfg.select_seeds)))
+        check_run_seeds(cfg, range(cfg.seed, cfg.seed + max(1, cfg.num_env_runners) + 1))
         owned = start_ray(cfg.num_env_runners + 1, address, {TRAINING_ENV_VAR: "1"})
         algo = None
         try:

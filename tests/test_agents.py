@@ -16,14 +16,15 @@ pytest.importorskip("stable_baselines3")
 
 from uav_attitude_env.agents import load_policy  # noqa: E402
 from uav_attitude_env.agents.config import TrainConfig  # noqa: E402
-from uav_attitude_env.agents.gains import GainEnv, GainPolicy, GainSchedule  # noqa: E402
-from uav_attitude_env.agents.residual import (  # noqa: E402
+from uav_attitude_env.agents.methods.gains import GainEnv, GainPolicy, GainSchedule  # noqa: E402
+from uav_attitude_env.agents.methods.residual import (  # noqa: E402
     ResidualParallelEnv,
     ResidualPolicy,
     make_expert,
     sync_applied_torque,
 )
-from uav_attitude_env.agents.train import latest_checkpoint, train  # noqa: E402
+from uav_attitude_env.agents.runs import latest_checkpoint  # noqa: E402
+from uav_attitude_env.agents.train import train  # noqa: E402
 
 from uav_attitude_env.registry import make_policy  # noqa: E402
 from uav_attitude_env.rollout import run_episode  # noqa: E402
@@ -211,7 +212,7 @@ def test_zero_residual_policy_reproduces_expert_exactly():
 
 
 def test_zero_residual_vec_env_reproduces_expert_exactly():
-    from uav_attitude_env.agents.residual_vec import ResidualVecEnv
+    from uav_attitude_env.agents.methods.residual_vec import ResidualVecEnv
 
     v = ResidualVecEnv("paper2022", 2, scale=0.1, **SHORT)
     v.seed(11)
@@ -288,7 +289,7 @@ def test_residual_torque_is_expert_plus_scaled_residual():
 
 
 def test_residual_gate_scales_residual_and_removes_steady_state_bias():
-    from uav_attitude_env.agents.residual import error_gate
+    from uav_attitude_env.agents.methods.residual import error_gate
 
     env = ResidualParallelEnv("paper2022", scale=0.1, gate=0.1)
     obs, _ = env.reset(seed=0)
@@ -320,7 +321,7 @@ def test_residual_penalty_is_subtracted_from_reward():
         _, r, *_ = env.step({ag: a for ag in env.agents})
         rewards.append(r["follower_0"])
     assert rewards[0] - rewards[1] == pytest.approx(2.0 * 0.01 * float(a @ a), rel=1e-9)
-    from uav_attitude_env.agents.residual_vec import ResidualVecEnv
+    from uav_attitude_env.agents.methods.residual_vec import ResidualVecEnv
 
     v = ResidualVecEnv("paper2022", 1, scale=0.1, penalty=2.0)
     v.seed(0)
@@ -374,13 +375,16 @@ def test_unknown_algo_mode_layout():
 
 
 def test_cli_rejects_unknown_algo_and_mode(tmp_path):
-    from uav_attitude_env.agents import cli as acli
     from uav_attitude_env.agents import config as acfg
+    from uav_attitude_env.agents import constants, saved
+    from uav_attitude_env.agents.saved import format as fmt
 
     from uav_attitude_env.cli import main
 
-    assert acli._MODES == acfg.MODES  # the light CLI copy stays in sync
-    assert acli._ALGOS == acfg.ALGO_NAMES
+    # one list of modes and algorithms: the config, the saved-agent format and the CLI
+    # (which reads agents.constants) all use the same objects
+    assert acfg.MODES is constants.MODES and fmt.MODES is constants.MODES
+    assert acfg.ALGO_NAMES is constants.ALGO_NAMES and saved.format.LAYOUTS is constants.LAYOUTS
 
     for args in (["--algo", "a2c"], ["--mode", "imitation"]):
         with pytest.raises(SystemExit):

@@ -101,7 +101,9 @@ def test_a_failure_leaves_the_previous_board_intact(tmp_path, monkeypatch):
     def boom(*a, **k):
         raise RuntimeError("plotting failed")
 
-    monkeypatch.setattr(lb, "_draw_plots", boom)
+    from uav_attitude_env.evaluation import plots
+
+    monkeypatch.setattr(plots, "draw_plots", boom)
     with pytest.raises(RuntimeError, match="plotting failed"):
         lb.write_leaderboard(files + [str(ROOT / "results" / "v1" / "rfc-a.json")], out)
     after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}

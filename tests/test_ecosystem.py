@@ -62,7 +62,7 @@ def test_benchmarl_task_runs_an_iteration():
     from benchmarl.algorithms import MappoConfig
     from benchmarl.experiment import Experiment, ExperimentConfig
     from benchmarl.models.mlp import MlpConfig
-    from uav_attitude_env.agents.benchmarl_task import CoopAttitudeTask
+    from uav_attitude_env.agents.benchmarl import CoopAttitudeTask
 
     task = CoopAttitudeTask.LADDER_1.get_task(config={"max_cycles": 50})
     cfg = ExperimentConfig.get_from_yaml()

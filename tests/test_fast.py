@@ -12,10 +12,10 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from uav_attitude_env.agents.actor import AgentFileError  # noqa: E402
 from uav_attitude_env.agents.config import TrainConfig, recipe  # noqa: E402
 from uav_attitude_env.agents.fast_ppo import RunningNorm, train_fast  # noqa: E402
-from uav_attitude_env.agents.policies import load_policy  # noqa: E402
+from uav_attitude_env.agents.saved import AgentFileError  # noqa: E402
+from uav_attitude_env.agents.saved.loading import load_policy  # noqa: E402
 
 from uav_attitude_env.batched import BatchedCoopAttitude  # noqa: E402
 

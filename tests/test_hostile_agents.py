@@ -21,14 +21,14 @@ import pytest
 import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from uav_attitude_env.agents.actor import (
+from uav_attitude_env.agents.saved.format import (
     AGENT_FORMAT,
     MAX_AGENT_PARAMS,
     AgentFileError,
     expected_tensors,
     read_agent,
 )
-from uav_attitude_env.agents.policies import load_policy
+from uav_attitude_env.agents.saved.loading import load_policy
 
 from uav_attitude_env.task import OBS_DIM
 
@@ -272,7 +272,7 @@ def test_fuzz_policy_pt(tmp_path_factory, spec, junk):
 
 
 def test_export_removes_temporaries_a_killed_writer_left(tmp_path):
-    from uav_attitude_env.agents.actor import save_agent
+    from uav_attitude_env.agents.saved import save_agent
 
     stale = [tmp_path / ".policy.pt.k1ll3d.tmp", tmp_path / ".agent.json.x.tmp"]
     for p in stale:

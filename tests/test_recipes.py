@@ -22,9 +22,9 @@ from uav_attitude_env.agents.config import (  # noqa: E402
     load_recipes,
     recipe,
 )
-from uav_attitude_env.agents.envs import make_vec_env_for  # noqa: E402
-from uav_attitude_env.agents.policies import load_policy  # noqa: E402
-from uav_attitude_env.agents.sb3 import export_model, new_model  # noqa: E402
+from uav_attitude_env.agents.saved.loading import load_policy  # noqa: E402
+from uav_attitude_env.agents.sb3.envs import make_vec_env_for  # noqa: E402
+from uav_attitude_env.agents.sb3.model import export_model, new_model  # noqa: E402
 
 torch.set_num_threads(1)
 
@@ -93,7 +93,7 @@ def test_saved_agent_acts_like_the_sb3_model(tmp_path, algo, mode, stack):
     venv.reset()
     for _ in range(50):  # move the running statistics away from (0, 1)
         venv.step(np.stack([venv.action_space.sample() for _ in range(venv.num_envs)]))
-    from uav_attitude_env.agents.envs import vecnormalize_of
+    from uav_attitude_env.agents.sb3.envs import vecnormalize_of
 
     vn = vecnormalize_of(venv)
     assert not np.allclose(vn.obs_rms.mean, 0.0)
@@ -149,7 +149,7 @@ def test_crafted_sb3_zip_runs_nothing_and_is_refused(tmp_path):
 
 
 def test_crafted_weights_file_runs_nothing_and_is_refused(tmp_path):
-    from uav_attitude_env.agents.actor import AgentFileError
+    from uav_attitude_env.agents.saved import AgentFileError
 
     cfg = TrainConfig(algo="ppo", mode="shared", timesteps=64, n_envs=1, net_arch=[8],
                       out=str(tmp_path / "a"), algo_kwargs={"n_steps": 32, "batch_size": 32})

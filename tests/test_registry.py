@@ -44,11 +44,13 @@ def test_core_imports_neither_baselines_nor_agents():
         print(json.dumps(sorted(m for m in sys.modules
                                 if m.split('.')[:2] in (['uav_attitude_env', 'baselines'],
                                                         ['uav_attitude_env', 'agents'])
-                                and m != 'uav_attitude_env.agents.cli'
-                                and m != 'uav_attitude_env.agents')))
+                                and m not in ('uav_attitude_env.agents.cli',
+                                              'uav_attitude_env.agents.constants',
+                                              'uav_attitude_env.agents'))))
     """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    # building the parser registers `train` (agents.cli, argparse only) and nothing else
+    # building the parser registers `train` (agents.cli: argparse and the lists of
+    # agents.constants, no code of its own) and nothing else
     assert json.loads(out.stdout.strip().splitlines()[-1]) == []
 
 

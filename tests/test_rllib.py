@@ -61,7 +61,7 @@ def test_exported_actor_is_rllibs_deterministic_action(run):
     ``forward_inference``'s Gaussian mean, clipped to the [−1, 1] action box."""
     import torch
     from ray.rllib.core.rl_module.rl_module import RLModule
-    from uav_attitude_env.agents.actor import read_agent
+    from uav_attitude_env.agents.saved import read_agent
 
     out, res = run
     ck = out / "checkpoints" / f"rllib_{res.num_timesteps}"

@@ -1,21 +1,35 @@
-"""The learning study's tooling (agents/study.py, agents/report.py): statistics against
+"""The learning study's tooling (tools/study.py, tools/search.py, agents/report.py): statistics against
 numpy on synthetic result files, the whole pipeline on a tiny run, and (marked slow) a few
 minutes of each from-scratch recipe on ladder-1 beating the zero and random policies."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from uav_attitude_env.agents import load_policy, report, study  # noqa: E402
+from uav_attitude_env.agents import load_policy, report  # noqa: E402
 from uav_attitude_env.agents.config import TrainConfig, recipe  # noqa: E402
 from uav_attitude_env.agents.train import train  # noqa: E402
 
 from uav_attitude_env.evaluation import evaluate  # noqa: E402
+
+
+def load_tool(name: str):
+    """A repository script of tools/ (not installed with the package) as a module."""
+    path = Path(__file__).resolve().parents[1] / "tools" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"tools_{name}", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+study = load_tool("study")
 
 
 def _result(path, per_seed: dict[str, list[float]], seeds=(1, 2, 3, 4)):
@@ -110,7 +124,7 @@ def test_optuna_search_records_space_trials_and_best(tmp_path):
     pytest.importorskip("optuna")
     import csv
 
-    from uav_attitude_env.agents import search
+    search = load_tool("search")
 
     out = tmp_path / "search"
     best = search.search("ppo-shared-ladder1", trials=2, timesteps=1024, out=out,

@@ -109,7 +109,7 @@ def test_epsilon_expert_replaces_the_stated_fraction():
 
 def test_expert_tier_gives_bc_the_experts_data(tmp_path):
     pytest.importorskip("torch")
-    from uav_attitude_env.agents.bc import dataset_arrays
+    from uav_attitude_env.agents.methods.bc import dataset_arrays
 
     generate_tier("expert", "paper2022", 2, tmp_path / "e", seed_start=5,
                   overrides={"horizon": 1.0}, progress=False)

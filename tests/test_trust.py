@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from uav_attitude_env.agents.config import _ALGO_KWARG_RULES, ALGO_KWARGS, TrainConfig
-from uav_attitude_env.agents.runfiles import check_resume, save_model
+from uav_attitude_env.agents.runs import check_resume, save_model
 
 import uav_attitude_env as U
 from uav_attitude_env import ray_backend as rb
@@ -219,7 +219,7 @@ def test_resume_refuses_a_checkpoint_the_run_did_not_write(tmp_path):
 
 
 def test_overwrite_deletes_only_what_the_run_made(tmp_path):
-    from uav_attitude_env.agents.train import prepare_out
+    from uav_attitude_env.agents.runs import prepare_out
 
     out = tmp_path / "run"
     mine = {"logs/notes.txt": "keep", "checkpoints/dataset.bin": "keep",

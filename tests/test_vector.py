@@ -1,4 +1,4 @@
-"""Batched envs (uav_attitude_env.batched, .vector_env, agents.vec_env) against references.
+"""Batched envs (uav_attitude_env.batched, .vector_env, agents.sb3.shared_vec_env) against references.
 
 The reference for every number is the single env: B ``CoopAttitudeParallelEnv`` objects
 seeded ``seed + b`` (and, for the Gymnasium form, ``gymnasium.vector.SyncVectorEnv`` over
@@ -274,7 +274,7 @@ def test_vector_env_matches_sync_vector_env(mode):
 
 def test_sb3_vec_env_truncation_and_seeding():
     pytest.importorskip("stable_baselines3")
-    from uav_attitude_env.agents.vec_env import SharedPolicyVecEnv
+    from uav_attitude_env.agents.sb3.shared_vec_env import SharedPolicyVecEnv
 
     v = SharedPolicyVecEnv("paper2022", num_envs=2, horizon=0.03)
     assert v.num_envs == 8
@@ -317,7 +317,7 @@ def test_sb3_ppo_learns_a_few_steps():
     pytest.importorskip("stable_baselines3")
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor
-    from uav_attitude_env.agents.vec_env import SharedPolicyVecEnv
+    from uav_attitude_env.agents.sb3.shared_vec_env import SharedPolicyVecEnv
 
     venv = VecMonitor(SharedPolicyVecEnv("randomized", num_envs=2, horizon=0.2))
     model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")

@@ -16,7 +16,10 @@ from importlib.metadata import PackageNotFoundError, version
 
 import gymnasium
 
-from uav_attitude_env import _jit_cache  # noqa: F401  (before any kernel is defined)
+from uav_attitude_env import (
+    _jit_cache,  # noqa: F401  (before any kernel is defined)
+    catalogue,  # registers the named scenarios (scenario.py's table)
+)
 from uav_attitude_env.env import CoopAttitudeParallelEnv
 from uav_attitude_env.scenario import Scenario, list_scenarios, make_scenario
 
@@ -43,13 +46,9 @@ def env(scenario="paper2022", render_mode=None, **overrides):
     return parallel_to_aec(parallel_env(scenario, render_mode=render_mode, **overrides))
 
 
-#: Registered Gymnasium ids and the scenario each one uses.
-GYM_IDS = {
-    "uav_attitude_env/CoopAttitude-v0": "paper2022",
-    "uav_attitude_env/CoopAttitudeTV-v0": "paper2022-tv",
-    "uav_attitude_env/CoopAttitudeRandomized-v0": "randomized",
-    "uav_attitude_env/CoopAttitudeQuadrotor-v0": "quadrotor",
-}
+#: Registered Gymnasium ids and the scenario each one uses (from
+#: :data:`uav_attitude_env.catalogue.PUBLISHED`).
+GYM_IDS = {f"uav_attitude_env/{name}-v0": scen for scen, name in catalogue.PUBLISHED.items()}
 
 for _id, _scen in GYM_IDS.items():
     if _id not in gymnasium.registry:

@@ -22,9 +22,10 @@ from uav_attitude_env.scenario import (
     Randomization,
     Scenario,
     SensorNoise,
+    register_scenario,
 )
 
-__all__ = ["SCENARIOS", "PAPER_INERTIA", "CRAZYFLIE_INERTIA", "CRAZYFLIE_TORQUE_LIMIT",
+__all__ = ["SCENARIOS", "PUBLISHED", "PAPER_INERTIA", "CRAZYFLIE_INERTIA", "CRAZYFLIE_TORQUE_LIMIT",
            "LADDER_HORIZON", "COMM_MESSAGE_DIM"]
 
 #: The paper's eq. (28) inertias (kg·m²), *as printed* (J2–J4 are not symmetric).
@@ -297,3 +298,15 @@ SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "realistic-quadrotor": realistic_quadrotor,
     "graph": graph_family,
 }
+
+#: The scenarios published as Gymnasium ids ``uav_attitude_env/<name>-v0`` and as
+#: BenchMARL tasks (``uav_attitude_env.GYM_IDS``, ``agents.benchmarl.CoopAttitudeTask``).
+PUBLISHED: dict[str, str] = {
+    "paper2022": "CoopAttitude",
+    "paper2022-tv": "CoopAttitudeTV",
+    "randomized": "CoopAttitudeRandomized",
+    "quadrotor": "CoopAttitudeQuadrotor",
+}
+
+for _name, _builder in SCENARIOS.items():
+    register_scenario(_name, _builder)

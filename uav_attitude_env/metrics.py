@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "DEFAULT_PARAMS",
+    "window_samples",
     "final_window",
     "settling_time",
     "iae",
@@ -249,7 +250,7 @@ def control_energy(torque: ArrayLike, dt: float) -> float:
     return float(np.sum(u**2) * dt / u.shape[1])
 
 
-def _window_samples(average: float, dt: float) -> int:
+def window_samples(average: float, dt: float) -> int:
     """``m = round(average / Δt)`` samples, rounded up to an odd number (a centred average)."""
     m = max(1, int(round(average / dt)))
     return m + 1 if m % 2 == 0 else m
@@ -291,7 +292,7 @@ def chatter_index(torque: ArrayLike, dt: float, window: float = 10.0,
     """
     u = np.asarray(torque, dtype=np.float64)
     T = u.shape[0]
-    m = _window_samples(average, dt)
+    m = window_samples(average, dt)
     if T < m:
         return 0.0
     ma, valid = moving_average(u, m)
@@ -477,7 +478,7 @@ def observer_error(t_steps: ArrayLike, true: ArrayLike, estimate: ArrayLike,
     t = np.asarray(t_steps, dtype=np.float64)
     d = np.asarray(true, dtype=np.float64) - np.asarray(estimate, dtype=np.float64)
     if average is not None and len(t) > 1:
-        m = _window_samples(average, float(t[1] - t[0]))
+        m = window_samples(average, float(t[1] - t[0]))
         if len(t) >= m:
             d, valid = moving_average(d, m)
             t = t[valid]

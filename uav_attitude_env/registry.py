@@ -43,7 +43,8 @@ if TYPE_CHECKING:
 
 __all__ = ["POLICY_GROUP", "LOADER_GROUP", "COMMAND_GROUP", "UnrecognizedAgent",
            "policy_factories", "list_policies", "make_policy", "register_policy",
-           "agent_loaders", "load_agent", "command_registrars", "PolicySpec", "resolve_policy"]
+           "agent_loaders", "load_agent", "command_registrars", "PolicySpec", "resolve_policy",
+           "import_attr"]
 
 POLICY_GROUP = "uav_attitude_env.policies"
 LOADER_GROUP = "uav_attitude_env.agent_loaders"
@@ -178,7 +179,7 @@ class PolicySpec:
             return make_policy(self.spec)
         if self.kind == "agent":
             return load_agent(self.spec, **dict(self.options))
-        target = self.obj if self.kind == "object" else _import_attr(self.spec)
+        target = self.obj if self.kind == "object" else import_attr(self.spec)
         return _instantiate(target, self.spec)
 
     def describe(self) -> dict[str, Any]:
@@ -190,7 +191,9 @@ class PolicySpec:
                 "config": to_jsonable(p.config())}
 
 
-def _import_attr(spec: str) -> Any:
+def import_attr(spec: str) -> Any:
+    """The object an import path ``package.module:attribute`` names (``ValueError`` naming
+    the path if it is malformed or does not resolve)."""
     if not _IMPORT_PATH.match(spec):
         raise ValueError(
             f"malformed import path {spec!r}: expected 'package.module:attribute' "

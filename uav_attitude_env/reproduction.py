@@ -394,7 +394,7 @@ def make_figures(traces: dict[str, dict[str, np.ndarray]], out: Path, scenario: 
         if tr is None or tr.get("dM_hat") is None:
             continue
         e = np.abs(tr["dM"] - tr["dM_hat"]).max(axis=(1, 2))
-        m = M._window_samples(0.1, float(tr["t"][1] - tr["t"][0]))
+        m = M.window_samples(0.1, float(tr["t"][1] - tr["t"][0]))
         avg, valid = M.moving_average((tr["dM"] - tr["dM_hat"]).reshape(len(e), -1), m)
         ax.semilogy(tr["t"][:-1][valid], np.abs(avg).max(axis=1), lw=0.9,
                     label=f"{lab}, 0.1 s avg")

@@ -31,10 +31,12 @@ from uav_attitude_env.disturbances import (
     random_sinusoid_disturbance,
 )
 from uav_attitude_env.dynamics import SinusoidParams
+from uav_attitude_env.errors import check_int, check_number, frozen_array
 from uav_attitude_env.task import RewardWeights
 
 __all__ = [
     "Scenario",
+    "register_scenario",
     "NominalModel",
     "LeaderReference",
     "InitialStateSpec",
@@ -57,43 +59,6 @@ MAX_RATE_LIMIT = 1e4  # rad/s: max_rate (the observation bound is 4·max_rate, f
 MAX_TORQUE_LIMIT = 1e9  # N·m
 INERTIA_RANGE = (1e-9, 1e9)  # kg·m², eigenvalues of J and J*
 MAX_NOISE = {"attitude_std": 10.0, "rate_std": 1e4}  # rad, rad/s
-
-
-def _check_int(v: Any, name: str, lo: int, hi: int) -> int:
-    """An integer (not a bool, not a float) in ``[lo, hi]``, or ``ValueError`` naming ``name``."""
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-        raise ValueError(f"{name}: must be an integer, got {v!r}")
-    if not lo <= int(v) <= hi:
-        raise ValueError(f"{name}: must lie in [{lo}, {hi}], got {v}")
-    return int(v)
-
-
-def _check_real(v: Any, name: str, lo: float | None = None, hi: float | None = None,
-                lo_open: bool = False) -> float:
-    """A finite real number (not a bool) within bounds, or ``ValueError`` naming ``name``."""
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name}: must be a number, got {v!r}")
-    v = float(v)
-    if not np.isfinite(v):
-        raise ValueError(f"{name}: must be finite, got {v}")
-    if lo is not None and (v <= lo if lo_open else v < lo):
-        raise ValueError(f"{name}: must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
-    if hi is not None and v > hi:
-        raise ValueError(f"{name}: must be <= {hi:g}, got {v:g}")
-    return v
-
-
-def _frozen_array(x, name: str, shape: tuple[int, ...] | None = None) -> NDArray[np.float64]:
-    try:
-        a = np.array(x, dtype=np.float64)
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"{name}: not a numeric array ({e})") from None
-    if shape is not None and a.shape != shape:
-        raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name}: contains NaN or inf")
-    a.setflags(write=False)
-    return a
 
 
 def _check_spd(J: NDArray, name: str) -> None:
@@ -127,17 +92,17 @@ class LeaderReference:
     offset: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
 
     def __post_init__(self) -> None:
-        q = _frozen_array(self.initial_attitude, "leader.initial_attitude", (4,))
+        q = frozen_array(self.initial_attitude, "leader.initial_attitude", (4,))
         if abs(np.linalg.norm(q) - 1.0) > 1e-6:
             raise ValueError(f"leader.initial_attitude: not a unit quaternion (norm {np.linalg.norm(q)})")
         object.__setattr__(self, "initial_attitude", q)
-        amp = _frozen_array(self.amplitude, "leader.amplitude")
+        amp = frozen_array(self.amplitude, "leader.amplitude")
         if amp.ndim != 2 or amp.shape[0] != 3:
             raise ValueError(f"leader.amplitude: expected shape (3, K), got {amp.shape}")
         object.__setattr__(self, "amplitude", amp)
         for n in ("frequency", "phase"):
-            object.__setattr__(self, n, _frozen_array(getattr(self, n), f"leader.{n}", amp.shape))
-        object.__setattr__(self, "offset", _frozen_array(self.offset, "leader.offset", (3,)))
+            object.__setattr__(self, n, frozen_array(getattr(self, n), f"leader.{n}", amp.shape))
+        object.__setattr__(self, "offset", frozen_array(self.offset, "leader.offset", (3,)))
 
     def params(self) -> SinusoidParams:
         return SinusoidParams(self.amplitude, self.frequency, self.phase, self.offset)
@@ -178,9 +143,9 @@ class InitialStateSpec:
     max_rate: float = 0.1
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "max_euler_deg", _check_real(
+        object.__setattr__(self, "max_euler_deg", check_number(
             self.max_euler_deg, "initial_state.max_euler_deg", 0.0, 180.0))
-        object.__setattr__(self, "max_rate", _check_real(
+        object.__setattr__(self, "max_rate", check_number(
             self.max_rate, "initial_state.max_rate", 0.0, MAX_RATE_LIMIT))
 
     def sample(self, rng: np.random.Generator, n: int) -> tuple[NDArray, NDArray]:
@@ -207,7 +172,7 @@ class SensorNoise:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            object.__setattr__(self, f.name, _check_real(
+            object.__setattr__(self, f.name, check_number(
                 getattr(self, f.name), f"sensor_noise.{f.name}", 0.0, MAX_NOISE[f.name]))
 
     @property
@@ -239,24 +204,24 @@ class Randomization:
     disturbance_bias: float = 0.0
 
     def __post_init__(self) -> None:
-        u = _check_real(self.inertia_uncertainty, "randomization.inertia_uncertainty", 0.0)
+        u = check_number(self.inertia_uncertainty, "randomization.inertia_uncertainty", 0.0)
         if not u < 0.5:
             raise ValueError(
                 f"randomization.inertia_uncertainty: must lie in [0, 0.5) so that 0 < J* < 2J, "
                 f"got {u}")
         object.__setattr__(self, "inertia_uncertainty", u)
         for n in ("edge_prob", "pin_prob"):
-            object.__setattr__(self, n, _check_real(getattr(self, n), f"randomization.{n}", 0.0, 1.0))
+            object.__setattr__(self, n, check_number(getattr(self, n), f"randomization.{n}", 0.0, 1.0))
         for n in ("disturbance_amplitude", "disturbance_bias"):
-            object.__setattr__(self, n, _check_real(getattr(self, n), f"randomization.{n}", 0.0, 1e9))
-        object.__setattr__(self, "disturbance_terms", _check_int(
+            object.__setattr__(self, n, check_number(getattr(self, n), f"randomization.{n}", 0.0, 1e9))
+        object.__setattr__(self, "disturbance_terms", check_int(
             self.disturbance_terms, "randomization.disturbance_terms", 1, 100))
         f = self.disturbance_frequency
         if not isinstance(f, (tuple, list)) or len(f) != 2:
             raise ValueError(f"randomization.disturbance_frequency: expected (low, high) rad/s, "
                              f"got {f!r}")
-        lo = _check_real(f[0], "randomization.disturbance_frequency[0]", 0.0, 1e6)
-        hi = _check_real(f[1], "randomization.disturbance_frequency[1]", lo, 1e6)
+        lo = check_number(f[0], "randomization.disturbance_frequency[0]", 0.0, 1e6)
+        hi = check_number(f[1], "randomization.disturbance_frequency[1]", lo, 1e6)
         object.__setattr__(self, "disturbance_frequency", (lo, hi))
 
 
@@ -336,12 +301,12 @@ class Scenario:
     _LATE_FIELDS = ("communication", "actuator", "sensor_delay")
 
     def __post_init__(self) -> None:
-        n = _check_int(self.num_followers, "num_followers", 1, MAX_FOLLOWERS)
+        n = check_int(self.num_followers, "num_followers", 1, MAX_FOLLOWERS)
         object.__setattr__(self, "num_followers", n)
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"name: must be a non-empty string, got {self.name!r}")
-        J = _frozen_array(self.inertia, "inertia", (n, 3, 3))
-        Js = _frozen_array(self.nominal_inertia, "nominal_inertia", (n, 3, 3))
+        J = frozen_array(self.inertia, "inertia", (n, 3, 3))
+        Js = frozen_array(self.nominal_inertia, "nominal_inertia", (n, 3, 3))
         _check_spd(J, "inertia")
         _check_spd(Js, "nominal_inertia")
         for name, M in (("inertia", J), ("nominal_inertia", Js)):
@@ -359,8 +324,8 @@ class Scenario:
                 )
         object.__setattr__(self, "inertia", J)
         object.__setattr__(self, "nominal_inertia", Js)
-        A = _frozen_array(self.adjacency, "adjacency", (n, n))
-        b = _frozen_array(self.pinning, "pinning", (n,))
+        A = frozen_array(self.adjacency, "adjacency", (n, n))
+        b = frozen_array(self.pinning, "pinning", (n,))
         _graph.validate_graph(A, b)
         object.__setattr__(self, "adjacency", A)
         object.__setattr__(self, "pinning", b)
@@ -377,9 +342,9 @@ class Scenario:
         if self.randomization is not None and not isinstance(self.randomization, Randomization):
             raise ValueError("randomization: expected a Randomization or None")
         for name, hi in (("control_dt", None), ("horizon", None), ("max_rate", MAX_RATE_LIMIT)):
-            object.__setattr__(self, name, _check_real(getattr(self, name), name, 0.0, hi,
+            object.__setattr__(self, name, check_number(getattr(self, name), name, 0.0, hi,
                                                        lo_open=True))
-        object.__setattr__(self, "physics_substeps", _check_int(
+        object.__setattr__(self, "physics_substeps", check_int(
             self.physics_substeps, "physics_substeps", 1, MAX_SUBSTEPS))
         if self.horizon < self.control_dt:
             raise ValueError(f"horizon: {self.horizon} s is shorter than control_dt {self.control_dt} s")
@@ -530,14 +495,36 @@ def _check_keys(given, valid: set[str], what: str) -> None:
 
 
 
-def _table() -> dict[str, Callable[..., Scenario]]:
-    from uav_attitude_env.catalogue import SCENARIOS  # the catalogue builds on this schema
+#: ``{name: builder}`` of the named scenarios: the catalogue's
+#: (:data:`uav_attitude_env.catalogue.SCENARIOS`, registered when the package is imported)
+#: and any added with :func:`register_scenario`. The schema imports no catalogue.
+_REGISTRY: dict[str, Callable[..., Scenario]] = {}
 
-    return SCENARIOS
+
+def register_scenario(name: str, builder: Callable[..., Scenario], *,
+                      replace: bool = False) -> None:
+    """Add a named scenario: ``builder(num_followers=..., **fields) -> Scenario``, its
+    keyword arguments becoming the overrides :func:`make_scenario` accepts.
+
+    Raises:
+        ValueError: an empty name, a builder that is not callable, or a name already
+            taken (unless ``replace``).
+    """
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"scenario name: must be a non-empty string, got {name!r}")
+    if not callable(builder):
+        raise ValueError(f"scenario {name!r}: builder must be callable, got {builder!r}")
+    if name in _REGISTRY and not replace and _REGISTRY[name] is not builder:
+        raise ValueError(f"scenario {name!r} is already registered (pass replace=True)")
+    _REGISTRY[name] = builder
+
+
+def _table() -> dict[str, Callable[..., Scenario]]:
+    return _REGISTRY
 
 
 def list_scenarios() -> list[str]:
-    """Names accepted by :func:`make_scenario` (:data:`uav_attitude_env.catalogue.SCENARIOS`)."""
+    """Names accepted by :func:`make_scenario` (the catalogue's and registered ones)."""
     return sorted(_table())
 
 
@@ -571,7 +558,7 @@ def make_scenario(scenario: str | Scenario, /, **overrides: Any) -> Scenario:
                  | set(inspect.signature(SCENARIOS[scenario]).parameters)) - {"fields"}
         _check_keys(overrides, valid, f"make_scenario({scenario!r})")
         if "num_followers" in plain:
-            plain["num_followers"] = _check_int(plain["num_followers"], "num_followers", 1,
+            plain["num_followers"] = check_int(plain["num_followers"], "num_followers", 1,
                                                 MAX_FOLLOWERS)
         try:
             scen = SCENARIOS[scenario](**plain)

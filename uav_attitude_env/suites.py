@@ -26,7 +26,7 @@ import contextlib
 import hashlib
 import json
 import os
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -45,6 +45,8 @@ __all__ = [
     "in_training_context",
     "check_split_allowed",
     "check_graph_allowed",
+    "suite_test_seeds",
+    "check_training_seeds",
     "TestSeedAccessError",
     "TRAINING_ENV_VAR",
 ]
@@ -108,6 +110,25 @@ def check_graph_allowed(family: str, what: str = "scenario") -> None:
             f"{what}: graph family {family!r} is held out for testing and was requested from "
             f"training code (inside training_context(), {TRAINING_ENV_VAR}=1); train on "
             "the families of uav_attitude_env.graph.TRAIN_GRAPH_FAMILIES")
+
+
+def suite_test_seeds(seeds: Iterable[int]) -> list[int]:
+    """The seeds among ``seeds`` (in order) that are test seeds of a registered suite."""
+    return [s for s in seeds if any(su.is_test_seed(s) for su in SUITES.values())]
+
+
+def check_training_seeds(seeds: Iterable[int], what: str = "seeds",
+                         hint: str = "training uses train seeds (e.g. 0-99)") -> None:
+    """The one guard of training data: ``ValueError`` if a seed is a suite test seed.
+
+    Used by training (env copies and model selection, :mod:`uav_attitude_env.agents`) and
+    by dataset generation (:func:`uav_attitude_env.data.generate.generate_native`);
+    ``what`` names the argument, ``hint`` says what to do instead.
+    """
+    bad = suite_test_seeds(seeds)
+    if bad:
+        more = "…" if len(bad) > 3 else ""
+        raise ValueError(f"{what} {bad[:3]}{more} are suite test seeds; {hint}")
 
 
 def _canonical(obj: Any) -> str:

@@ -28,7 +28,7 @@ from uav_attitude_env.io import to_jsonable
 from uav_attitude_env.parallel import run_tasks
 from uav_attitude_env.registry import PolicySpec, resolve_policy
 from uav_attitude_env.scenario import make_scenario
-from uav_attitude_env.suites import SUITES
+from uav_attitude_env.suites import SUITES, check_training_seeds
 
 __all__ = ["GenerationReport", "generate_native", "generate_tier"]
 
@@ -128,12 +128,9 @@ def generate_native(
     overrides = dict(overrides or {})
     seeds = list(range(int(seed_start), int(seed_start) + int(episodes)))
     if not allow_test_seeds:
-        bad = [s for s in seeds if any(su.is_test_seed(s) for su in SUITES.values())]
-        if bad:
-            raise ValueError(
-                f"seeds {bad[:3]}{'…' if len(bad) > 3 else ''} are suite test seeds; "
-                "datasets are training data (choose another --seed-start, or pass "
-                "allow_test_seeds=True / --allow-test-seeds deliberately)")
+        check_training_seeds(seeds, "seeds", "datasets are training data (choose another "
+                             "--seed-start, or pass allow_test_seeds=True / "
+                             "--allow-test-seeds deliberately)")
     factory = resolve_policy(policy)
     desc = factory.describe()
     family = make_scenario(scenario, **overrides)

@@ -154,9 +154,9 @@ def check_meta(meta: Any, where: str | Path) -> dict[str, Any]:
     if len(set(seeds)) < len(seeds):
         raise ValueError(f"{where}: field 'seeds' repeats a seed")
     if not meta["allow_test_seeds"]:
-        from uav_attitude_env.suites import SUITES
+        from uav_attitude_env.suites import suite_test_seeds
 
-        test = [s for s in seeds if any(su.is_test_seed(s) for su in SUITES.values())]
+        test = suite_test_seeds(seeds)
         if test:
             raise ValueError(f"{where}: field 'seeds' holds suite test seeds {test[:3]} "
                              "(and 'allow_test_seeds' is false)")

@@ -1,11 +1,11 @@
-"""Parameter-sharing residual RL: a ``VecEnvWrapper`` over :class:`agents.vec_env.SharedPolicyVecEnv`.
+"""Parameter-sharing residual RL: a ``VecEnvWrapper`` over :class:`agents.sb3.shared_vec_env.SharedPolicyVecEnv`.
 
 Slot ``b·N + i`` is follower ``i`` of batched env ``b`` (as in the wrapped VecEnv). The
 expert runs batch-first (``act_batch`` on ``(B, N, 21)``); each slot observes its 21 env
 entries plus ``clip(u_expert,ᵢ / u_max, −1, 1)`` (24 float32) and acts with a residual
 ``aᵢ ∈ [−1, 1]³``; the executed torque is ``u_expert + scale·a⊙u_max`` (see
-:mod:`agents.residual`, whose observer sync and feature layout this reuses). Env ``b``
-with a zero residual reproduces :class:`agents.residual.ResidualParallelEnv` (and so the
+:mod:`agents.methods.residual`, whose observer sync and feature layout this reuses). Env ``b``
+with a zero residual reproduces :class:`agents.methods.residual.ResidualParallelEnv` (and so the
 expert) bit for bit.
 
 Episode ends: the wrapped VecEnv resets finished envs in the same step; their
@@ -23,15 +23,14 @@ import gymnasium
 import numpy as np
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvWrapper
-from uav_attitude_env.agents.residual import (
+from uav_attitude_env.agents.methods.residual import (
     EXPERT_FEATURES,
+    apply_residual,
     check_residual_args,
-    error_gate,
     make_expert,
     residual_features,
-    sync_applied_torque,
 )
-from uav_attitude_env.agents.vec_env import SharedPolicyVecEnv
+from uav_attitude_env.agents.sb3.shared_vec_env import SharedPolicyVecEnv
 
 from uav_attitude_env.scenario import Scenario
 
@@ -46,8 +45,8 @@ class ResidualVecEnv(VecEnvWrapper):
         num_envs: B, batched env copies (SB3 sees B·N slots).
         scale: residual authority (fraction of the torque limit), > 0.
         expert: baseline name; ``expert_kwargs`` its options.
-        penalty: residual-magnitude cost weight (see :class:`agents.residual.ResidualParallelEnv`).
-        gate: residual gate ε (see :func:`agents.residual.error_gate`), or None.
+        penalty: residual-magnitude cost weight (see :class:`agents.methods.residual.ResidualParallelEnv`).
+        gate: residual gate ε (see :func:`agents.methods.residual.error_gate`), or None.
         **overrides: scenario overrides.
     """
 
@@ -97,13 +96,9 @@ class ResidualVecEnv(VecEnvWrapper):
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != (self.B * self.N, 3):
             raise ValueError(f"actions: expected shape {(self.B * self.N, 3)}, got {a.shape}")
-        res = np.clip(a.reshape(self.B, self.N, 3), -1.0, 1.0)
-        if self.gate is not None:
-            res = res * error_gate(self._obs_raw, self.gate)
         lim = self._lim
-        u = self._u + self.scale * res * lim
-        sync_applied_torque(self.expert, np.clip(u, -lim, lim), np.clip(self._u, -lim, lim))
-        self._res = res
+        u, self._res = apply_residual(self.expert, self._u, a.reshape(self.B, self.N, 3),
+                                      self._obs_raw, lim, self.scale, self.gate)
         self.venv.step_async((u / lim).astype(np.float32).reshape(self.B * self.N, 3))
 
     def step_wait(self):

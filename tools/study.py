@@ -3,10 +3,10 @@ results → learning curves, tables and pretrained agents.
 
 ::
 
-    python -m uav_attitude_env.agents.study train    --recipes ppo-shared-paper2022 --seeds 0 1000 2000
-    python -m uav_attitude_env.agents.study evaluate
-    python -m uav_attitude_env.agents.study report
-    python -m uav_attitude_env.agents.study pretrained
+    python tools/study.py train    --recipes ppo-shared-paper2022 --seeds 0 1000 2000
+    python tools/study.py evaluate
+    python tools/study.py report
+    python tools/study.py pretrained
 
 * ``train`` runs each (recipe, seed) into ``RUNS/<recipe>/seed<S>`` (skipping finished
   runs, so an interrupted study continues where it stopped).
@@ -181,7 +181,7 @@ def export_pretrained(runs: Path, results: Path, pretrained: Path) -> dict[str, 
         "```",
         "",
         "which reproduces its committed row `results/v1/agents/<recipe>.json`. Made by",
-        "`python -m uav_attitude_env.agents.study pretrained` (docs/agents.md).",
+        "`python tools/study.py pretrained` (docs/agents.md).",
         "",
         "| agent | algo/mode | seed | size | paper2022 success | paper2022 ss error [deg] |",
         "|---|---|---|---|---|---|",
@@ -199,7 +199,7 @@ def write_report(runs: Path, results: Path, curves_png: Path) -> Path:
     lines = ["# Learning study (suite v1, test seeds)", "",
              "Per recipe: the model-selected agent of each training seed, scored on the 20 test",
              "seeds of each entry; mean ± std (min–max) across training seeds. Written by",
-             "`python -m uav_attitude_env.agents.study report`. SB3 steps are slot steps: in",
+             "`python tools/study.py report`. SB3 steps are slot steps: in",
              "the shared layouts one control step of N followers counts N times. Wall-clock",
              "includes the model-selection rounds.", ""]
     head = "| recipe | seeds | wall-clock [min] | SB3 steps | SB3 steps/s |"
@@ -283,7 +283,7 @@ def write_report(runs: Path, results: Path, curves_png: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m uav_attitude_env.agents.study",
+    p = argparse.ArgumentParser(prog="python tools/study.py",
                                 description=__doc__.split("\n\n")[0])
     p.add_argument("step", choices=["train", "evaluate", "report", "pretrained",
                                     "rescore-pretrained"])

@@ -14,7 +14,7 @@ No code from the file runs on loading: the network is rebuilt from ``agent.json`
 :class:`MLPActor` and only tensors are read into it. Every field is checked (type, shape,
 range) and a malformed file is refused with an error naming the field. This is the
 format ``uav-attitude evaluate`` reads; SB3's own ``model.zip`` (a zip holding pickles)
-is loaded only with ``--trust-pickle`` (:mod:`uav_attitude_env.agents.policies`).
+is loaded only with ``--trust-pickle`` (:mod:`uav_attitude_env.agents.saved.loading`).
 
 Only torch is imported here (lazily), never stable-baselines3.
 """
@@ -27,27 +27,24 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from uav_attitude_env.agents.constants import ACTIVATIONS, LAYOUTS, MODES, OUTPUTS
 
 from uav_attitude_env.io import read_json, write_json
 
-__all__ = ["AGENT_FORMAT", "AGENT_FILE", "WEIGHTS_FILE", "make_mlp_actor", "actor_from_sb3",
-           "save_agent", "read_agent", "AgentFileError", "MAX_AGENT_PARAMS", "expected_tensors",
-           "Predictor", "ActorPredictor", "as_predictor"]
+__all__ = ["AGENT_FORMAT", "AGENT_FILE", "WEIGHTS_FILE", "make_mlp_actor", "torch_module",
+           "save_agent", "read_agent", "AgentFileError", "MAX_AGENT_PARAMS", "expected_tensors"]
 
 AGENT_FORMAT = "uav-attitude-agent/1"
 AGENT_FILE = "agent.json"
 WEIGHTS_FILE = "policy.pt"
-_ACTIVATIONS = ("tanh", "relu")
-_OUTPUTS = ("clip", "tanh")
-MODES = ("centralized", "shared", "residual", "gains", "bc")
-LAYOUTS = ("centralized", "shared")
 
 
 class AgentFileError(ValueError):
     """A saved agent is malformed or unsafe; the message names the file and the field."""
 
 
-def _torch():
+def torch_module():
+    """torch, imported on first use (this package never imports it at module level)."""
     import torch
 
     return torch
@@ -56,7 +53,7 @@ def _torch():
 def make_mlp_actor(sizes: list[int], activation: str, output: str):
     """The actor network: Linear layers with ``activation`` between them, then ``output``
     (``clip`` to [−1, 1], PPO's deterministic action; ``tanh``, SAC/TD3's squashing)."""
-    torch = _torch()
+    torch = torch_module()
 
     class MLPActor(torch.nn.Module):
         def __init__(self) -> None:
@@ -77,39 +74,6 @@ def make_mlp_actor(sizes: list[int], activation: str, output: str):
     return MLPActor()
 
 
-def actor_from_sb3(model: Any) -> tuple[dict[str, Any], dict[str, Any]]:
-    """``(actor spec, {name: tensor})`` of a stable-baselines3 PPO, SAC or TD3 model's
-    deterministic actor, in :func:`make_mlp_actor`'s layout."""
-    torch = _torch()
-    pol = model.policy
-    name = type(model).__name__
-    if name == "PPO":
-        hidden = [m for m in pol.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
-        acts = {type(m).__name__ for m in pol.mlp_extractor.policy_net
-                if not isinstance(m, torch.nn.Linear)}
-        linears, output = hidden + [pol.action_net], "clip"
-    elif name == "SAC":
-        hidden = [m for m in pol.actor.latent_pi if isinstance(m, torch.nn.Linear)]
-        acts = {type(m).__name__ for m in pol.actor.latent_pi if not isinstance(m, torch.nn.Linear)}
-        linears, output = hidden + [pol.actor.mu], "tanh"
-    elif name == "TD3":
-        mods = list(pol.actor.mu)
-        linears = [m for m in mods if isinstance(m, torch.nn.Linear)]
-        acts = {type(m).__name__ for m in mods[:-1] if not isinstance(m, torch.nn.Linear)}
-        output = "tanh"
-    else:
-        raise ValueError(f"cannot export a {name} model (PPO, SAC and TD3 are supported)")
-    if acts - {"Tanh", "ReLU"} or len(acts) > 1:
-        raise ValueError(f"cannot export activations {sorted(acts)}")
-    activation = "relu" if acts == {"ReLU"} else "tanh"
-    sizes = [linears[0].in_features] + [m.out_features for m in linears]
-    tensors = {}
-    for k, lin in enumerate(linears):
-        tensors[f"net.{2 * k}.weight"] = lin.weight.detach().cpu().clone()
-        tensors[f"net.{2 * k}.bias"] = lin.bias.detach().cpu().clone()
-    return {"sizes": sizes, "activation": activation, "output": output}, tensors
-
-
 def save_agent(out: str | Path, description: dict[str, Any], actor: dict[str, Any],
                tensors: dict[str, Any], obs_norm: dict[str, Any] | None = None) -> Path:
     """Write ``agent.json`` and ``policy.pt`` into ``out`` (atomically each).
@@ -123,7 +87,7 @@ def save_agent(out: str | Path, description: dict[str, Any], actor: dict[str, An
     """
     from uav_attitude_env.io import atomic_path
 
-    torch = _torch()
+    torch = torch_module()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     for name in (AGENT_FILE, WEIGHTS_FILE):  # temporaries of a writer killed mid-way
@@ -167,7 +131,7 @@ def expected_tensors(sizes: list[int], norm_width: int | None = None
     """``{name: (shape, allowed dtypes)}`` of the tensors an actor with layer ``sizes``
     (and, with ``norm_width``, an observation normaliser of that width) must store —
     computed from the declared sizes alone, without building the network."""
-    torch = _torch()
+    torch = torch_module()
     out: dict[str, tuple[tuple[int, ...], tuple[Any, ...]]] = {}
     for k in range(len(sizes) - 1):
         out[f"net.{2 * k}.weight"] = ((sizes[k + 1], sizes[k]), (torch.float32,))
@@ -263,7 +227,7 @@ def read_agent(path: str | Path) -> tuple[dict[str, Any], Any, dict[str, Any] | 
         AgentFileError: a malformed, oversized or unsafe file or field, naming the file
             and the field.
     """
-    torch = _torch()
+    torch = torch_module()
     d = Path(path)
     jf = _agent_file(d, AGENT_FILE, MAX_AGENT_JSON_BYTES)
     if not (d / WEIGHTS_FILE).exists() and not (d / WEIGHTS_FILE).is_symlink():
@@ -296,9 +260,9 @@ def read_agent(path: str | Path) -> tuple[dict[str, Any], Any, dict[str, Any] | 
         raise AgentFileError(f"{where}: field 'actor.sizes' must be 2-16 integers in [1, 65536]")
     act = _need(actor, "activation", str, f"{where} actor")
     outp = _need(actor, "output", str, f"{where} actor")
-    if act not in _ACTIVATIONS or outp not in _OUTPUTS:
+    if act not in ACTIVATIONS or outp not in OUTPUTS:
         raise AgentFileError(f"{where}: field 'actor.activation'/'actor.output' must be in "
-                             f"{list(_ACTIVATIONS)} / {list(_OUTPUTS)}")
+                             f"{list(ACTIVATIONS)} / {list(OUTPUTS)}")
     if sizes[0] % fs:
         raise AgentFileError(f"{where}: actor input {sizes[0]} is not a multiple of "
                              f"frame_stack {fs}")
@@ -354,99 +318,3 @@ def read_agent(path: str | Path) -> tuple[dict[str, Any], Any, dict[str, Any] | 
     module.load_state_dict({k: tensors[k] for k in expect if k.startswith("net.")})
     module.eval()
     return meta, module, obs_norm
-
-
-# ======================================================================================
-# Predictors: model inputs -> actions in [-1, 1], with per-row memory for frame stacking
-# ======================================================================================
-
-
-class Predictor:
-    """``x (rows, width) -> actions (rows, k)`` in [−1, 1]; stateless by default.
-
-    ``reset(rows)`` starts new episodes for ``rows`` input rows (one per follower in the
-    shared layout, one per env in the centralised one); ``reset_rows(idx)`` restarts
-    some. Stateful predictors (frame stacking) override them.
-    """
-
-    def reset(self, rows: int) -> None:
-        """Start new episodes for ``rows`` rows."""
-
-    def reset_rows(self, idx: Any) -> None:
-        """Restart the episodes of rows ``idx``."""
-
-    def __call__(self, x: Any) -> Any:
-        raise NotImplementedError
-
-
-class _Callable(Predictor):
-    def __init__(self, fn: Any) -> None:
-        self.fn = fn
-
-    def __call__(self, x: Any) -> Any:
-        return self.fn(x)
-
-
-def as_predictor(fn: Any) -> Predictor:
-    """A :class:`Predictor` from a predictor or a plain (stateless) callable."""
-    return fn if isinstance(fn, Predictor) else _Callable(fn)
-
-
-class ActorPredictor(Predictor):
-    """Deterministic actions of an exported actor: normalise each observation frame with
-    the saved VecNormalize statistics, stack the last ``frame_stack`` frames (zeros before
-    the first, as SB3's ``VecFrameStack``), run the network.
-
-    Args:
-        actor: the network (:func:`make_mlp_actor`).
-        obs_norm: ``{"mean", "var", "clip", "epsilon"}`` or None.
-        frame_stack: frames per input.
-    """
-
-    def __init__(self, actor: Any, obs_norm: dict[str, Any] | None, frame_stack: int = 1) -> None:
-        self.actor = actor
-        self.obs_norm = obs_norm
-        self.k = int(frame_stack)
-        self.width = actor.net[0].in_features // self.k
-        self._hist: np.ndarray | None = None
-
-    def reset(self, rows: int) -> None:
-        self._hist = np.zeros((rows, self.k * self.width), dtype=np.float32)
-
-    def reset_rows(self, idx: Any) -> None:
-        if self._hist is not None:
-            self._hist[idx] = 0.0
-
-    def normalize(self, x: np.ndarray) -> np.ndarray:
-        """VecNormalize's ``clip((x − mean) / sqrt(var + eps), ±clip)``, float32."""
-        n = self.obs_norm
-        if n is None:
-            return x.astype(np.float32)
-        y = (x - n["mean"]) / np.sqrt(n["var"] + n["epsilon"])
-        return np.clip(y, -n["clip"], n["clip"]).astype(np.float32)
-
-    def __call__(self, x: Any) -> np.ndarray:
-        torch = _torch()
-        x = np.asarray(x, dtype=np.float64)
-        if x.ndim != 2 or x.shape[1] != self.width:
-            raise ValueError(f"model inputs: expected (rows, {self.width}), got {x.shape} "
-                             "(trained for another number of followers or layout?)")
-        f = self.normalize(x)
-        if self.k > 1:
-            if self._hist is None or self._hist.shape[0] != f.shape[0]:
-                self.reset(f.shape[0])
-            self._hist = np.concatenate([self._hist[:, self.width:], f], axis=1)
-            f = self._hist
-        # One intra-op thread for these small networks: with torch's default (all cores),
-        # a busy machine made evaluation ~60x slower (measured: 20 s against 0.3 s for 20
-        # episodes of 500 steps while a training run used the other core). The caller's
-        # setting is restored afterwards.
-        threads = torch.get_num_threads()
-        if threads != 1:
-            torch.set_num_threads(1)
-        try:
-            with torch.no_grad():
-                return self.actor(torch.as_tensor(f)).numpy().astype(np.float64)
-        finally:
-            if threads != 1:
-                torch.set_num_threads(threads)

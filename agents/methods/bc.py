@@ -19,7 +19,7 @@ continues the count (the Adam state restarts on resume).
 phases; after each phase the current policy is rolled out on ``bc_episodes`` fresh
 training seeds (``seed + 1000·round + k``) while the expert runs alongside as a labeller,
 its observer kept in sync with the torque the learner applied
-(:func:`agents.residual.sync_applied_torque`); the labelled states are added to the data.
+(:func:`agents.methods.residual.sync_applied_torque`); the labelled states are added to the data.
 
 A memoryless network cannot reproduce the expert's disturbance observer (the
 disturbance depends on time, which is not observed), so expect a steady-state error;
@@ -34,12 +34,17 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from uav_attitude_env.agents.config import write_config
-from uav_attitude_env.agents.envs import make_vec_env_for, scenario_of
-from uav_attitude_env.agents.policies import ActorPolicy, check_model_spaces, load_sb3_model
-from uav_attitude_env.agents.residual import make_expert, sync_applied_torque
-from uav_attitude_env.agents.runfiles import save_model
-from uav_attitude_env.agents.sb3 import export_model, new_model
+from uav_attitude_env.agents.config import scenario_of, write_config
+from uav_attitude_env.agents.methods.residual import make_expert, sync_applied_torque
+from uav_attitude_env.agents.runs import save_model
+from uav_attitude_env.agents.saved.loading import ActorPolicy
+from uav_attitude_env.agents.sb3.envs import make_vec_env_for
+from uav_attitude_env.agents.sb3.model import (
+    check_model_spaces,
+    export_model,
+    load_sb3_model,
+    new_model,
+)
 
 from uav_attitude_env.io import write_json
 from uav_attitude_env.policy import Policy
@@ -184,7 +189,7 @@ def _dagger_round(model: Any, cfg: Any, rnd: int) -> tuple[NDArray, NDArray]:
 def train_bc(cfg: Any, ckpt: Path | None = None, progress: bool = True) -> Any:
     """Behaviour cloning run for ``cfg`` (``mode="bc"``); returns the SB3 model."""
     from stable_baselines3.common.logger import configure
-    from uav_attitude_env.agents.envs import check_train_seeds
+    from uav_attitude_env.agents.runs import check_train_seeds
 
     cfg_n = scenario_of(cfg).num_followers
     venv, odim, adim = make_vec_env_for(cfg)

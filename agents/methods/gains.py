@@ -29,7 +29,8 @@ from typing import Any
 import gymnasium
 import numpy as np
 from numpy.typing import NDArray
-from uav_attitude_env.agents.residual import make_expert
+from uav_attitude_env.agents.methods.residual import make_expert
+from uav_attitude_env.agents.saved.predictor import as_predictor
 
 from uav_attitude_env.env import CoopAttitudeParallelEnv
 from uav_attitude_env.gym_env import CentralizedEnv
@@ -154,15 +155,18 @@ class GainPolicy(Policy):
         super().__init__(expert.nominal)
         self.expert = expert
         self.schedule = GainSchedule(expert, bounds)
-        self.predictor = predictor
+        self.predictor = as_predictor(predictor)
         self.policy_id = policy_id
         self._config = dict(config or {})
 
     def reset_batch(self, nominals, seeds=None) -> None:
+        nominals = list(nominals)
         self.expert.reset_batch(nominals, seeds)
+        self.predictor.reset(len(nominals))  # one row per env; no frame history carried over
 
     def reset_envs(self, mask, nominals=None, seeds=None) -> None:
         self.expert.reset_envs(mask, nominals, seeds)
+        self.predictor.reset_rows(np.flatnonzero(np.asarray(mask, dtype=bool)))
 
     def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
         obs = np.asarray(obs, dtype=np.float32)

@@ -1,7 +1,7 @@
 """Saved agents as :class:`~uav_attitude_env.policy.Policy` objects.
 
 :func:`load_policy` turns an exported agent directory (``agent.json`` + ``policy.pt``, the
-format of :mod:`uav_attitude_env.agents.actor`, read without unpickling anything) into a
+format of :mod:`uav_attitude_env.agents.saved.format`, read without unpickling anything) into a
 Policy that outputs torques in N·m, so the evaluation suite scores a learned agent exactly
 like a baseline. It is this package's ``uav_attitude_env.agent_loaders`` entry point.
 
@@ -21,8 +21,8 @@ Layouts:
 
 Actions are normalised (``[−1, 1]`` per axis) and become torques with the nominal torque
 limit, ``u = a ⊙ u_max``. Residual and gain-tuning agents wrap the expert
-(:class:`~uav_attitude_env.agents.residual.ResidualPolicy`,
-:class:`~uav_attitude_env.agents.gains.GainPolicy`).
+(:class:`~uav_attitude_env.agents.methods.residual.ResidualPolicy`,
+:class:`~uav_attitude_env.agents.methods.gains.GainPolicy`).
 """
 
 from __future__ import annotations
@@ -32,15 +32,13 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from uav_attitude_env.agents.actor import (
-    AGENT_FILE,
+from uav_attitude_env.agents.constants import ACTOR_MODES, LAYOUTS
+from uav_attitude_env.agents.saved.format import AGENT_FILE, AgentFileError, read_agent
+from uav_attitude_env.agents.saved.predictor import (
     ActorPredictor,
-    AgentFileError,
     Predictor,
-    actor_from_sb3,
     as_predictor,
-    make_mlp_actor,
-    read_agent,
+    predictor_rows,
 )
 
 from uav_attitude_env.policy import Policy
@@ -48,30 +46,7 @@ from uav_attitude_env.registry import UnrecognizedAgent
 from uav_attitude_env.scenario import NominalModel
 from uav_attitude_env.task import OBS_DIM
 
-__all__ = ["ActorPolicy", "load_policy", "policy_from_description", "ALGO_NAMES",
-           "algo_class", "check_model_spaces", "load_sb3_model"]
-
-#: algorithm names accepted by training and loading
-ALGO_NAMES = ("ppo", "sac", "td3")
-
-
-def algo_class(name: str):
-    """The SB3 class of an algorithm name (``ValueError`` naming the valid ones)."""
-    if name not in ALGO_NAMES:
-        raise ValueError(f"unknown algo {name!r}; valid algos are {list(ALGO_NAMES)}")
-    import stable_baselines3 as sb3
-
-    return {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[name]
-
-
-def check_model_spaces(model: Any, obs_dim: int, act_dim: int, what: str) -> None:
-    """Raise ``ValueError`` if the model's spaces are not ``(obs_dim,)`` → ``(act_dim,)``."""
-    osh = tuple(model.observation_space.shape)
-    ash = tuple(model.action_space.shape)
-    if osh != (obs_dim,) or ash != (act_dim,):
-        raise ValueError(
-            f"model spaces do not match {what}: model has observation {osh} and action {ash}, "
-            f"expected observation ({obs_dim},) and action ({act_dim},)")
+__all__ = ["ActorPolicy", "load_policy", "policy_from_description"]
 
 
 class ActorPolicy(Policy):
@@ -88,15 +63,12 @@ class ActorPolicy(Policy):
                  policy_id: str = "agent", config: dict[str, Any] | None = None,
                  nominal: NominalModel | None = None) -> None:
         super().__init__(nominal)
-        if layout not in ("centralized", "shared"):
-            raise ValueError(f"layout: {layout!r} not in ['centralized', 'shared']")
+        if layout not in LAYOUTS:
+            raise ValueError(f"layout: {layout!r} not in {list(LAYOUTS)}")
         self.predictor = as_predictor(predictor)
         self.layout = layout
         self.policy_id = policy_id
         self._config = dict(config or {})
-
-    def _rows(self, B: int, N: int) -> int:
-        return B * N if self.layout == "shared" else B
 
     def reset_batch(self, nominals, seeds=None) -> None:
         nominals = list(nominals)
@@ -108,16 +80,15 @@ class ActorPolicy(Policy):
                              f"inputs per frame, the scenario gives {want}")
         self._lim = np.stack([np.asarray(m.torque_limit, dtype=np.float64)
                               for m in nominals])[:, None, :]
-        self.predictor.reset(self._rows(len(nominals), self._N))
+        self.predictor.reset(len(predictor_rows(np.arange(len(nominals)), self._N,
+                                                self.layout)))
 
     def reset_envs(self, mask, nominals=None, seeds=None) -> None:
         idx = np.flatnonzero(np.asarray(mask, dtype=bool))
         if nominals is not None:
             for k, b in enumerate(idx):
                 self._lim[b, 0] = np.asarray(list(nominals)[k].torque_limit, dtype=np.float64)
-        rows = (idx[:, None] * self._N + np.arange(self._N)).ravel() if self.layout == "shared" \
-            else idx
-        self.predictor.reset_rows(rows)
+        self.predictor.reset_rows(predictor_rows(idx, self._N, self.layout))
 
     def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
         obs = np.asarray(obs, dtype=np.float32)
@@ -148,38 +119,32 @@ def policy_from_description(meta: dict[str, Any], predictor: Predictor) -> Polic
         from uav_attitude_env.agents.fast_policy import fast_policy
 
         return fast_policy(meta, predictor)
-    if mode in ("centralized", "shared", "bc"):
+    if mode in ACTOR_MODES:
         if layout == "shared" and width not in (None, OBS_DIM):
             raise AgentFileError(f"agent {pid!r}: a shared policy needs {OBS_DIM} inputs per "
                                  f"frame, the actor has {width}")
         return ActorPolicy(predictor, layout, pid, meta)
-    from uav_attitude_env.agents.residual import make_expert
+    from uav_attitude_env.agents.methods.residual import make_expert
 
     expert = make_expert(str(meta.get("expert", "fntsmc")), None, **dict(meta.get("expert_kwargs") or {}))
     if mode == "residual":
-        from uav_attitude_env.agents.residual import EXPERT_FEATURES, ResidualPolicy
+        from uav_attitude_env.agents.methods.residual import EXPERT_FEATURES, ResidualPolicy
 
         if layout == "shared" and width not in (None, OBS_DIM + EXPERT_FEATURES):
             raise AgentFileError(f"agent {pid!r}: a shared residual policy needs "
                                  f"{OBS_DIM + EXPERT_FEATURES} inputs, the actor has {width}")
         return ResidualPolicy(expert, predictor, float(meta["residual_scale"]), layout, pid, meta,
                               gate=meta.get("residual_gate"))
-    from uav_attitude_env.agents.gains import GainPolicy
+    from uav_attitude_env.agents.methods.gains import GainPolicy
 
     return GainPolicy(expert, predictor, meta.get("gain_bounds"), pid, meta)
-
-
-def load_sb3_model(model_path: str | Path, algo: str, env: Any = None) -> Any:
-    """Load an SB3 model on the CPU (unpickles: trusted files only)."""
-    import torch
-
-    torch.set_num_threads(1)
-    return algo_class(algo).load(str(model_path), env=env, device="cpu")
 
 
 def _trusted_sb3(model_path: Path) -> Policy:
     """A trusted SB3 ``model.zip`` with its run's ``config.json`` as a Policy."""
     from uav_attitude_env.agents.config import TrainConfig, description_of
+    from uav_attitude_env.agents.saved.format import make_mlp_actor
+    from uav_attitude_env.agents.sb3.model import actor_from_sb3, load_sb3_model
 
     from uav_attitude_env.io import read_json
 

@@ -23,7 +23,7 @@ Two forms share this logic:
   ``clip(u_expert,ᵢ / u_max, −1, 1)`` (24 float32) and whose action is the residual
   ``aᵢ``. It is trained centralised through
   :class:`~uav_attitude_env.gym_env.CentralizedEnv`; parameter sharing uses the batched
-  :class:`~uav_attitude_env.agents.residual_vec.ResidualVecEnv`.
+  :class:`~uav_attitude_env.agents.methods.residual_vec.ResidualVecEnv`.
 * :class:`ResidualPolicy` – the :class:`~uav_attitude_env.policy.Policy` used for
   evaluation: it runs the expert, asks the learned model for the residual and keeps the
   observer in sync the same way.
@@ -40,6 +40,8 @@ import gymnasium
 import numpy as np
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
+from uav_attitude_env.agents.constants import LAYOUTS
+from uav_attitude_env.agents.saved.predictor import as_predictor, predictor_rows
 
 from uav_attitude_env.env import CoopAttitudeParallelEnv
 from uav_attitude_env.policy import Policy, torques_to_actions
@@ -53,6 +55,7 @@ __all__ = [
     "residual_features",
     "error_gate",
     "check_residual_args",
+    "apply_residual",
     "ResidualParallelEnv",
     "ResidualPolicy",
 ]
@@ -111,6 +114,33 @@ def check_residual_args(scale: float, penalty: float = 0.0, gate: float | None =
         raise ValueError(f"residual penalty: must be a finite number >= 0, got {penalty!r}")
     if gate is not None and not (np.isfinite(gate) and gate > 0):
         raise ValueError(f"residual gate: must be None or a finite number > 0, got {gate!r}")
+
+
+def apply_residual(expert: Policy, u_expert: NDArray, action: NDArray, obs: NDArray,
+                   torque_limit: NDArray, scale: float, gate: float | None
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The residual mapping (module docstring), written once for every form.
+
+    Args:
+        expert: the expert after its ``act``/``act_batch`` of this step (its observer is
+            told of the applied torque, :func:`sync_applied_torque`).
+        u_expert: ``(..., N, 3)`` the expert's torque, N·m.
+        action: ``(..., N, 3)`` the learned residual, clipped here to [−1, 1].
+        obs: ``(..., N, D)`` the observations the expert acted on (for the gate).
+        torque_limit: ``u_max`` broadcastable to ``u_expert``, N·m.
+        scale: residual authority (fraction of ``u_max``); gate: ε or None.
+
+    Returns:
+        ``(u, a)``: the torque ``u_expert + scale · a ⊙ u_max`` (N·m, before the env's
+        clipping) and the gated residual ``a`` in [−1, 1].
+    """
+    res = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+    if gate is not None:
+        res = res * error_gate(obs, gate)
+    u = u_expert + scale * res * torque_limit
+    sync_applied_torque(expert, np.clip(u, -torque_limit, torque_limit),
+                        np.clip(u_expert, -torque_limit, torque_limit))
+    return u, res
 
 
 class ResidualParallelEnv(ParallelEnv):
@@ -212,13 +242,11 @@ class ResidualParallelEnv(ParallelEnv):
             v = np.asarray(actions[a], dtype=np.float64)
             if v.shape != (3,) or not np.all(np.isfinite(v)):
                 raise ValueError(f"actions[{a!r}]: expected 3 finite numbers, got {v!r}")
-            res[k] = np.clip(v, -1.0, 1.0)
+            res[k] = v
         u_exp = self._u_exp
-        if self.gate is not None:
-            res = res * error_gate(self._obs_raw, self.gate)
+        u, res = apply_residual(self.expert, u_exp, res, self._obs_raw, lim, self.scale,
+                                self.gate)
         r_torque = self.scale * res * lim
-        u = u_exp + r_torque
-        sync_applied_torque(self.expert, np.clip(u, -lim, lim), np.clip(u_exp, -lim, lim))
         env_act = torques_to_actions(u, lim, self.base.action_mode)
         obs, rew, term, trunc, infos = self.base.step(
             {a: env_act[k] for k, a in enumerate(self.agents)})
@@ -263,10 +291,10 @@ class ResidualPolicy(Policy):
         super().__init__(expert.nominal)
         check_residual_args(scale, 0.0, gate)
         self.gate = None if gate is None else float(gate)
-        if layout not in ("shared", "centralized"):
-            raise ValueError(f"layout: {layout!r} not in ['centralized', 'shared']")
+        if layout not in LAYOUTS:
+            raise ValueError(f"layout: {layout!r} not in {list(LAYOUTS)}")
         self.expert = expert
-        self.predictor = predictor
+        self.predictor = as_predictor(predictor)
         self.scale = float(scale)
         self.layout = layout
         self.policy_id = policy_id
@@ -277,13 +305,18 @@ class ResidualPolicy(Policy):
         self.expert.reset_batch(nominals, seeds)
         self._lim = np.stack([np.asarray(n.torque_limit, dtype=np.float64)
                               for n in nominals])[:, None, :]
+        self._N = nominals[0].num_followers
+        # new episodes start with no frame history, as ActorPolicy's
+        self.predictor.reset(len(predictor_rows(np.arange(len(nominals)), self._N,
+                                                self.layout)))
 
     def reset_envs(self, mask, nominals=None, seeds=None) -> None:
         self.expert.reset_envs(mask, nominals, seeds)
+        idx = np.flatnonzero(np.asarray(mask, dtype=bool))
         if nominals is not None:
-            idx = np.flatnonzero(np.asarray(mask, dtype=bool))
             for k, b in enumerate(idx):
                 self._lim[b, 0] = np.asarray(list(nominals)[k].torque_limit, dtype=np.float64)
+        self.predictor.reset_rows(predictor_rows(idx, self._N, self.layout))
 
     def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
         obs = np.asarray(obs)
@@ -295,11 +328,8 @@ class ResidualPolicy(Policy):
             res = self.predictor(feats.reshape(B * N, -1))
         else:
             res = self.predictor(feats.reshape(B, -1))
-        res = np.clip(np.asarray(res, dtype=np.float64).reshape(B, N, 3), -1.0, 1.0)
-        if self.gate is not None:
-            res = res * error_gate(obs, self.gate)
-        out = u_exp + self.scale * res * lim
-        sync_applied_torque(self.expert, np.clip(out, -lim, lim), np.clip(u_exp, -lim, lim))
+        out, _ = apply_residual(self.expert, u_exp, np.asarray(res).reshape(B, N, 3), obs, lim,
+                                self.scale, self.gate)
         return out
 
     def internals_batch(self) -> dict[str, NDArray]:

@@ -23,7 +23,7 @@ Example::
 
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor
-    from uav_attitude_env.agents.vec_env import SharedPolicyVecEnv
+    from uav_attitude_env.agents.sb3.shared_vec_env import SharedPolicyVecEnv
 
     venv = VecMonitor(SharedPolicyVecEnv("randomized", num_envs=64))
     PPO("MlpPolicy", venv, n_steps=64, seed=0).learn(100_000)

@@ -6,7 +6,7 @@ environment needs a ``TaskClass`` that builds the TorchRL env. This is it::
     from benchmarl.algorithms import MappoConfig
     from benchmarl.experiment import Experiment, ExperimentConfig
     from benchmarl.models.mlp import MlpConfig
-    from uav_attitude_env.agents.benchmarl_task import CoopAttitudeTask
+    from uav_attitude_env.agents.benchmarl import CoopAttitudeTask
 
     task = CoopAttitudeTask.PAPER2022.get_task(config={"max_cycles": 1000})
     Experiment(task=task, algorithm_config=MappoConfig.get_from_yaml(),
@@ -22,6 +22,7 @@ The TorchRL env is ``torchrl.envs.PettingZooWrapper`` around
 from __future__ import annotations
 
 import copy
+import types
 from collections.abc import Callable
 from typing import Any
 
@@ -29,7 +30,7 @@ from benchmarl.environments.common import Task, TaskClass
 from torchrl.data import Composite
 from torchrl.envs import EnvBase, PettingZooWrapper
 
-__all__ = ["CoopAttitudeTask", "CoopAttitudeTaskClass"]
+__all__ = ["CoopAttitudeTask", "CoopAttitudeTaskClass", "member_name"]
 
 #: the task config when none is given: the scenario's own horizon
 DEFAULT_CONFIG: dict[str, Any] = {}
@@ -39,7 +40,9 @@ class CoopAttitudeTaskClass(TaskClass):
     """Builds the TorchRL env of a :class:`CoopAttitudeTask` member."""
 
     def _scenario(self) -> str:
-        return self.name.lower().replace("_", "-")
+        from uav_attitude_env.catalogue import SCENARIOS
+
+        return next(s for s in SCENARIOS if member_name(s) == self.name)
 
     def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: int | None,
                     device: Any) -> Callable[[], EnvBase]:
@@ -109,20 +112,30 @@ class CoopAttitudeTaskClass(TaskClass):
         return "uav_attitude_env"
 
 
-class CoopAttitudeTask(Task):
-    """The benchmark's scenarios as BenchMARL tasks (``get_task(config=...)``)."""
+def _task_body(ns: Any) -> None:
+    """The enum's body: a member per catalogue scenario (``paper2022-tv`` → ``PAPER2022_TV``),
+    then BenchMARL's two hooks."""
+    from uav_attitude_env.catalogue import SCENARIOS
 
-    PAPER2022 = None
-    PAPER2022_TV = None
-    RANDOMIZED = None
-    LADDER_1 = None
-    LADDER_2 = None
-    LADDER_3 = None
-
-    @staticmethod
-    def associated_class():
-        return CoopAttitudeTaskClass
+    for scen in SCENARIOS:
+        ns[member_name(scen)] = None  # BenchMARL's tasks are members valued None
+    ns["__doc__"] = ("The benchmark's scenarios as BenchMARL tasks (``get_task(config=...)``), "
+                     "one member per scenario of uav_attitude_env.catalogue.SCENARIOS.")
+    ns["associated_class"] = staticmethod(lambda: CoopAttitudeTaskClass)
 
     def get_task(self, config: dict[str, Any] | None = None) -> TaskClass:
         # no packaged YAML: an absent config means the scenario's defaults
         return self.associated_class()(name=self.name, config=dict(config or {}))
+
+    ns["get_task"] = get_task
+
+
+def member_name(scenario: str) -> str:
+    """The enum member of a scenario name (``paper2022-tv`` → ``PAPER2022_TV``)."""
+    return scenario.upper().replace("-", "_")
+
+
+#: the catalogue's scenarios as a BenchMARL ``Task`` enum (built from the catalogue, so a
+#: scenario added there is a task here)
+CoopAttitudeTask = types.new_class("CoopAttitudeTask", (Task,), {}, _task_body)
+CoopAttitudeTask.__module__ = __name__

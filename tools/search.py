@@ -2,11 +2,11 @@
 
 ::
 
-    python -m uav_attitude_env.agents.search --recipe ppo-centralized-paper2022 \\
+    python tools/search.py --recipe ppo-centralized-paper2022 \\
         --trials 6 --timesteps 1000000 --out results/search/ppo-centralized-paper2022
 
 Each trial trains the recipe with one sampled setting for ``--timesteps`` steps (seed
-``--seed``) and is scored by :func:`~uav_attitude_env.agents.train.score_agent` on the
+``--seed``) and is scored by :func:`~uav_attitude_env.agents.runs.score_agent` on the
 model-selection **training** seeds (50000…; test seeds are never touched). The objective,
 maximised, is ``success − log10(steady-state error in deg) / 10``: success first, then
 precision (one decade of error is worth 0.1 success). The sampler is Optuna's TPE with a
@@ -85,7 +85,8 @@ def search(recipe_name: str, trials: int, timesteps: int, out: Path, runs: Path,
     """Run the search (module docstring); returns ``best.json``'s content."""
     import optuna
     from uav_attitude_env.agents.config import recipe
-    from uav_attitude_env.agents.train import score_agent, train
+    from uav_attitude_env.agents.runs import score_agent
+    from uav_attitude_env.agents.train import train
 
     from uav_attitude_env.io import write_json
 
@@ -131,7 +132,7 @@ def search(recipe_name: str, trials: int, timesteps: int, out: Path, runs: Path,
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m uav_attitude_env.agents.search",
+    p = argparse.ArgumentParser(prog="python tools/search.py",
                                 description=__doc__.split("\n\n")[0])
     p.add_argument("--recipe", required=True)
     p.add_argument("--trials", type=int, default=6)

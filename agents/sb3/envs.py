@@ -5,11 +5,11 @@ mode             what SB3 sees
 ===============  ==================================================================
 ``centralized``  ``DummyVecEnv`` of :class:`~uav_attitude_env.gym_env.CoopAttitudeEnv`:
                  obs ``D·N``, action ``3·N`` (normalised torques), team reward
-``shared``       :class:`~uav_attitude_env.agents.vec_env.SharedPolicyVecEnv`: one slot
+``shared``       :class:`~uav_attitude_env.agents.sb3.shared_vec_env.SharedPolicyVecEnv`: one slot
                  per (env copy, follower), obs D, action 3, the follower's own reward
-``residual``     :class:`~uav_attitude_env.agents.residual_vec.ResidualVecEnv` (shared)
+``residual``     :class:`~uav_attitude_env.agents.methods.residual_vec.ResidualVecEnv` (shared)
                  or the centralised residual env
-``gains``        ``DummyVecEnv`` of :class:`~uav_attitude_env.agents.gains.GainEnv`
+``gains``        ``DummyVecEnv`` of :class:`~uav_attitude_env.agents.methods.gains.GainEnv`
 ``bc``           the centralised env (supplies spaces; training is supervised)
 ===============  ==================================================================
 
@@ -22,30 +22,12 @@ from __future__ import annotations
 
 from typing import Any
 
-from uav_attitude_env.agents.config import TrainConfig
+from uav_attitude_env.agents.config import TrainConfig, scenario_of
 
-from uav_attitude_env.scenario import Scenario, make_scenario
 from uav_attitude_env.task import OBS_DIM
 
-__all__ = ["scenario_of", "make_vec_env_for", "check_train_seeds", "vecnormalize_of",
+__all__ = ["make_vec_env_for", "vecnormalize_of",
            "vecnormalize_stats", "set_vecnormalize_stats"]
-
-
-def scenario_of(cfg: TrainConfig) -> Scenario:
-    """The training scenario (JSON overrides as in suites: nested dicts replace fields of
-    a dataclass field, e.g. ``{"reward_weights": {"attitude_abs": 5.0}}``)."""
-    return make_scenario(cfg.scenario, **cfg.scenario_overrides)
-
-
-def check_train_seeds(seeds: list[int]) -> None:
-    """Refuse seeds that are test seeds of a registered suite (training uses train seeds)."""
-    from uav_attitude_env.suites import SUITES
-
-    for suite in SUITES.values():
-        bad = [s for s in seeds if suite.is_test_seed(s)]
-        if bad:
-            raise ValueError(f"seed: env seeds {bad[:3]}... are test seeds of suite "
-                             f"{suite.name!r}; choose a training seed (e.g. 0-99)")
 
 
 def make_vec_env_for(cfg: TrainConfig) -> tuple[Any, int, int]:
@@ -70,18 +52,18 @@ def make_vec_env_for(cfg: TrainConfig) -> tuple[Any, int, int]:
         venv = DummyVecEnv([lambda: CoopAttitudeEnv(scen)] * cfg.n_envs)
         dims = (OBS_DIM * n, 3 * n)
     elif cfg.mode == "shared":
-        from uav_attitude_env.agents.vec_env import SharedPolicyVecEnv
+        from uav_attitude_env.agents.sb3.shared_vec_env import SharedPolicyVecEnv
 
         venv = SharedPolicyVecEnv(scen, cfg.n_envs)
         dims = (OBS_DIM, 3)
     elif cfg.mode == "residual":
-        from uav_attitude_env.agents.residual import EXPERT_FEATURES, ResidualParallelEnv
+        from uav_attitude_env.agents.methods.residual import EXPERT_FEATURES, ResidualParallelEnv
 
         from uav_attitude_env.gym_env import CentralizedEnv
 
         d = OBS_DIM + EXPERT_FEATURES
         if cfg.layout == "shared":
-            from uav_attitude_env.agents.residual_vec import ResidualVecEnv
+            from uav_attitude_env.agents.methods.residual_vec import ResidualVecEnv
 
             venv = ResidualVecEnv(scen, cfg.n_envs, cfg.residual_scale, cfg.expert,
                                   cfg.expert_kwargs, penalty=cfg.residual_penalty,
@@ -96,7 +78,7 @@ def make_vec_env_for(cfg: TrainConfig) -> tuple[Any, int, int]:
             venv = DummyVecEnv([make_res] * cfg.n_envs)
             dims = (d * n, 3 * n)
     else:  # gains (modes are validated by TrainConfig)
-        from uav_attitude_env.agents.gains import GainEnv
+        from uav_attitude_env.agents.methods.gains import GainEnv
 
         venv = DummyVecEnv([lambda: GainEnv(scen, cfg.gain_bounds, cfg.expert,
                                             cfg.expert_kwargs)] * cfg.n_envs)
