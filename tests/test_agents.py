@@ -444,3 +444,45 @@ def test_load_policy_errors(tmp_path):
     (d / "policy.pt").write_bytes(b"")
     with pytest.raises(ValueError, match="not valid JSON"):
         load_policy(d)
+
+
+@pytest.mark.parametrize("method", ["residual", "gains", "actor"])
+def test_frame_stacked_agents_start_each_episode_with_no_history(method):
+    """A reused frame-stacked agent acts in its second episode exactly as a fresh copy
+    does: the frame history of the first episode is not carried over (ActorPolicy always
+    did this; ResidualPolicy and GainPolicy did not)."""
+    import torch
+
+    from uav_attitude_env.agents.methods.residual import EXPERT_FEATURES, make_expert
+    from uav_attitude_env.agents.saved.format import make_mlp_actor
+    from uav_attitude_env.agents.saved.loading import ActorPolicy
+    from uav_attitude_env.agents.saved.predictor import ActorPredictor
+    from uav_attitude_env.task import OBS_DIM
+
+    scen = "ladder-2"
+    n = 4
+
+    def build():
+        torch.manual_seed(0)
+        if method == "residual":
+            width, out = OBS_DIM + EXPERT_FEATURES, 3
+        elif method == "gains":
+            width, out = OBS_DIM * n, GainSchedule(make_expert("fntsmc"), None).dim
+        else:
+            width, out = OBS_DIM, 3
+        pred = ActorPredictor(make_mlp_actor([2 * width, 16, out], "tanh", "clip"), None, 2)
+        if method == "residual":
+            return ResidualPolicy(make_expert("fntsmc"), pred, 0.5, "shared")
+        if method == "gains":
+            return GainPolicy(make_expert("fntsmc"), pred)
+        return ActorPolicy(pred, "shared")
+
+    def torques(pol, seed):
+        return run_episode(scen, pol, seed=seed, max_steps=40, record=("torque",)).torque
+
+    reused = build()
+    first = torques(reused, 1)
+    again = torques(reused, 2)
+    fresh = torques(build(), 2)
+    assert not np.array_equal(first[:5], again[:5])  # the episodes differ
+    np.testing.assert_array_equal(again, fresh)

@@ -57,6 +57,19 @@ def test_torchrl_pettingzoo_wrapper_specs_and_rollout():
     assert set(info.keys()) >= {"attitude", "reward/attitude", "reward/divergence", "t"}
 
 
+def test_benchmarl_tasks_are_the_catalogue():
+    pytest.importorskip("benchmarl", reason="install the [marl] extra")
+    from uav_attitude_env.agents.benchmarl import CoopAttitudeTask, member_name
+    from uav_attitude_env.catalogue import SCENARIOS
+
+    assert [m.name for m in CoopAttitudeTask] == [member_name(s) for s in SCENARIOS]
+    for scen in ("quadrotor", "paper2022-tv", "realistic-quadrotor"):
+        task = CoopAttitudeTask[member_name(scen)].get_task(config={"max_cycles": 7})
+        assert task.max_steps(None) == 7
+    assert CoopAttitudeTask.QUADROTOR.get_task().max_steps(None) == \
+        U.make_scenario("quadrotor").num_steps
+
+
 def test_benchmarl_task_runs_an_iteration():
     pytest.importorskip("benchmarl", reason="install the [marl] extra")
     from benchmarl.algorithms import MappoConfig
