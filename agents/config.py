@@ -33,9 +33,10 @@ from uav_attitude_env.agents.constants import (
 
 if TYPE_CHECKING:
     from uav_attitude_env.scenario import Scenario
+    from uav_attitude_env.task import Task
 
 __all__ = ["TrainConfig", "FRAMEWORKS", "RLLIB_PPO_KWARGS", "MODES", "LAYOUTS", "ALGO_NAMES", "ALGO_DEFAULTS", "RECIPES_FILE",
-           "load_recipes", "recipe", "list_recipes", "description_of", "write_config", "scenario_of",
+           "load_recipes", "recipe", "list_recipes", "description_of", "write_config", "scenario_of", "task_of",
            "load_config"]
 
 #: the PPO settings (SB3 names) that RLlib training maps onto its own
@@ -190,6 +191,13 @@ class TrainConfig:
             PPO with a shared policy, :mod:`~uav_attitude_env.agents.rllib`).
         num_env_runners: RLlib's sampling processes (0: sample in the driver); each runs
             ``n_envs`` env copies. ``rllib`` only.
+        task: the observation/reward specification as an import path
+            ``"package.module:attribute"`` to a :class:`~uav_attitude_env.task.Task` (or a
+            zero-argument function returning one), e.g. ``DEFAULT_TASK.extend(...)`` with a
+            reward term of your own (None: the default task). ``sb3`` only.
+        reward_weights: ``{term: weight}``: the weights of the compiled terms go to the
+            scenario's ``reward_weights``, those of the task's extension terms to the task
+            (:meth:`~uav_attitude_env.task.Task.with_weights`).
         fast: options of the fast trainer (``framework="fast"``,
             :mod:`~uav_attitude_env.agents.fast_ppo`): action history, action-rate
             penalty, CAPS regularisers, threads, snapshots.
@@ -232,6 +240,8 @@ class TrainConfig:
     framework: str = "sb3"
     num_env_runners: int = 0
     fast: dict[str, Any] = field(default_factory=dict)
+    task: str | None = None
+    reward_weights: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.algo not in ALGO_NAMES:
@@ -247,7 +257,7 @@ class TrainConfig:
             raise ValueError(f"mode {self.mode!r} needs layout {fixed!r}, got {self.layout!r}")
         if not isinstance(self.scenario, str) or not self.scenario:
             raise ValueError(f"scenario: must be a scenario name, got {self.scenario!r}")
-        for name in ("scenario_overrides", "expert_kwargs", "algo_kwargs"):
+        for name in ("scenario_overrides", "expert_kwargs", "algo_kwargs", "reward_weights"):
             if not isinstance(getattr(self, name), dict):
                 raise ValueError(f"{name}: must be a JSON object, got {getattr(self, name)!r}")
         _int(self.timesteps, "timesteps", 1, 10**10)
@@ -289,6 +299,7 @@ class TrainConfig:
         if self.framework not in FRAMEWORKS:
             raise ValueError(f"framework: {self.framework!r} not in {list(FRAMEWORKS)}")
         _int(self.num_env_runners, "num_env_runners", 0, 4096)
+        self._check_task()
         checks = {self.framework} | ({"fast"} if self.fast else set())
         for fw in sorted(checks & set(FRAMEWORK_CHECKS)):  # e.g. agents/fast_ppo.py
             from uav_attitude_env.registry import import_attr
@@ -300,6 +311,20 @@ class TrainConfig:
             raise ValueError("num_env_runners: only used with framework 'rllib'")
         if self.log_std_init is None and self.mode == "residual" and self.algo == "ppo":
             self.log_std_init = -1.5  # small exploration around the expert
+
+    def _check_task(self) -> None:
+        """``task`` resolves to a runnable Task; ``reward_weights`` name its terms."""
+        if self.task is not None:
+            if not isinstance(self.task, str):
+                raise ValueError(f"task: must be an import path 'package.module:attribute', "
+                                 f"got {self.task!r}")
+            if self.framework != "sb3":
+                raise ValueError(f"task: only supported with framework 'sb3', got "
+                                 f"{self.framework!r}")
+        task = task_of(self)  # ValueError naming the task or the weights
+        extension = set(task.term_names) - set(_compiled_terms())
+        if extension & set(self.reward_weights) and self.framework != "sb3":
+            raise ValueError("reward_weights: extension terms need framework 'sb3'")
 
     def _check_rllib(self) -> None:
         """What RLlib training supports: shared-policy PPO, no SB3 wrappers."""
@@ -409,7 +434,39 @@ def scenario_of(cfg: TrainConfig) -> Scenario:
     a dataclass field, e.g. ``{"reward_weights": {"attitude_abs": 5.0}}``)."""
     from uav_attitude_env.scenario import make_scenario
 
-    return make_scenario(cfg.scenario, **cfg.scenario_overrides)
+    ov = dict(cfg.scenario_overrides)
+    compiled = {k: v for k, v in cfg.reward_weights.items() if k in _compiled_terms()}
+    if compiled:
+        ov["reward_weights"] = {**dict(ov.get("reward_weights") or {}), **compiled}
+    return make_scenario(cfg.scenario, **ov)
+
+
+def _compiled_terms() -> tuple[str, ...]:
+    """The compiled reward terms (their weights are the scenario's ``reward_weights``)."""
+    from uav_attitude_env.task import DEFAULT_TASK
+
+    return DEFAULT_TASK.term_names
+
+
+def task_of(cfg: TrainConfig) -> Task:
+    """The config's task: :data:`~uav_attitude_env.task.DEFAULT_TASK` or the one ``task``
+    names, with ``reward_weights`` of its extension terms applied (``ValueError`` naming
+    the field)."""
+    from uav_attitude_env.registry import import_attr
+    from uav_attitude_env.task import DEFAULT_TASK, Task
+
+    task = DEFAULT_TASK
+    if cfg.task is not None:
+        try:
+            obj = import_attr(cfg.task)
+            task = obj if isinstance(obj, Task) else obj()
+        except (ValueError, TypeError) as e:
+            raise ValueError(f"task: {e}") from None
+        if not isinstance(task, Task):
+            raise ValueError(f"task: {cfg.task!r} is not a uav_attitude_env.task.Task")
+        task.check_runnable()
+    ext = {k: v for k, v in cfg.reward_weights.items() if k not in _compiled_terms()}
+    return task.with_weights(ext) if ext else task
 
 
 def description_of(cfg: TrainConfig) -> dict[str, Any]:

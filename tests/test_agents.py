@@ -452,11 +452,11 @@ def test_frame_stacked_agents_start_each_episode_with_no_history(method):
     does: the frame history of the first episode is not carried over (ActorPolicy always
     did this; ResidualPolicy and GainPolicy did not)."""
     import torch
-
     from uav_attitude_env.agents.methods.residual import EXPERT_FEATURES, make_expert
     from uav_attitude_env.agents.saved.format import make_mlp_actor
     from uav_attitude_env.agents.saved.loading import ActorPolicy
     from uav_attitude_env.agents.saved.predictor import ActorPredictor
+
     from uav_attitude_env.task import OBS_DIM
 
     scen = "ladder-2"

@@ -60,6 +60,7 @@ def test_torchrl_pettingzoo_wrapper_specs_and_rollout():
 def test_benchmarl_tasks_are_the_catalogue():
     pytest.importorskip("benchmarl", reason="install the [marl] extra")
     from uav_attitude_env.agents.benchmarl import CoopAttitudeTask, member_name
+
     from uav_attitude_env.catalogue import SCENARIOS
 
     assert [m.name for m in CoopAttitudeTask] == [member_name(s) for s in SCENARIOS]

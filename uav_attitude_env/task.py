@@ -27,7 +27,7 @@ the reward is finite whatever the state.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -263,6 +263,26 @@ class Task:
                                  "without one are written by the compiled kernel)")
         return Task(self.observation + tuple(observation),
                     self.reward_terms + tuple(t for t in reward_terms))
+
+    def with_weights(self, weights: Mapping[str, float]) -> Task:
+        """This task with the default weights of the named terms replaced (the weights of
+        the compiled terms are the scenario's :class:`RewardWeights`; this is how an
+        extension term's weight is set).
+
+        Raises:
+            ValueError: an unknown term name or a weight that is not finite and >= 0.
+        """
+        unknown = sorted(set(weights) - set(self.term_names))
+        if unknown:
+            raise ValueError(f"reward_weights: unknown term(s) {unknown}; the task's terms "
+                             f"are {list(self.term_names)}")
+        for k, v in weights.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
+                    np.isfinite(v) and 0 <= v <= 1e6):
+                raise ValueError(f"reward_weights.{k}: must be a number in [0, 1e6], got {v!r}")
+        terms = tuple(dataclasses.replace(t, weight=float(weights[t.name]))
+                      if t.name in weights else t for t in self.reward_terms)
+        return Task(self.observation, terms)
 
     def with_communication(self, entries: tuple[ObsEntry, ...]) -> Task:
         """This task with the communication block ``entries`` placed right after the

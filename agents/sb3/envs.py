@@ -22,9 +22,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from uav_attitude_env.agents.config import TrainConfig, scenario_of
+from uav_attitude_env.agents.config import TrainConfig, scenario_of, task_of
 
-from uav_attitude_env.task import OBS_DIM
+from uav_attitude_env.task import DEFAULT_TASK
 
 __all__ = ["make_vec_env_for", "vecnormalize_of",
            "vecnormalize_stats", "set_vecnormalize_stats"]
@@ -46,34 +46,37 @@ def make_vec_env_for(cfg: TrainConfig) -> tuple[Any, int, int]:
 
     scen = scenario_of(cfg)
     n = scen.num_followers
+    task = task_of(cfg)
+    D = task.obs_dim
+    tk: dict[str, Any] = {} if task is DEFAULT_TASK else {"task": task}  # cfg.task
     if cfg.mode in ("centralized", "bc"):
         from uav_attitude_env.gym_env import CoopAttitudeEnv
 
-        venv = DummyVecEnv([lambda: CoopAttitudeEnv(scen)] * cfg.n_envs)
-        dims = (OBS_DIM * n, 3 * n)
+        venv = DummyVecEnv([lambda: CoopAttitudeEnv(scen, **tk)] * cfg.n_envs)
+        dims = (D * n, 3 * n)
     elif cfg.mode == "shared":
         from uav_attitude_env.agents.sb3.shared_vec_env import SharedPolicyVecEnv
 
-        venv = SharedPolicyVecEnv(scen, cfg.n_envs)
-        dims = (OBS_DIM, 3)
+        venv = SharedPolicyVecEnv(scen, cfg.n_envs, **tk)
+        dims = (D, 3)
     elif cfg.mode == "residual":
         from uav_attitude_env.agents.methods.residual import EXPERT_FEATURES, ResidualParallelEnv
 
         from uav_attitude_env.gym_env import CentralizedEnv
 
-        d = OBS_DIM + EXPERT_FEATURES
+        d = D + EXPERT_FEATURES
         if cfg.layout == "shared":
             from uav_attitude_env.agents.methods.residual_vec import ResidualVecEnv
 
             venv = ResidualVecEnv(scen, cfg.n_envs, cfg.residual_scale, cfg.expert,
                                   cfg.expert_kwargs, penalty=cfg.residual_penalty,
-                                  gate=cfg.residual_gate)
+                                  gate=cfg.residual_gate, **tk)
             dims = (d, 3)
         else:
             def make_res():
                 return CentralizedEnv(ResidualParallelEnv(
                     scen, cfg.residual_scale, cfg.expert, cfg.expert_kwargs,
-                    penalty=cfg.residual_penalty, gate=cfg.residual_gate))
+                    penalty=cfg.residual_penalty, gate=cfg.residual_gate, **tk))
 
             venv = DummyVecEnv([make_res] * cfg.n_envs)
             dims = (d * n, 3 * n)
@@ -81,8 +84,8 @@ def make_vec_env_for(cfg: TrainConfig) -> tuple[Any, int, int]:
         from uav_attitude_env.agents.methods.gains import GainEnv
 
         venv = DummyVecEnv([lambda: GainEnv(scen, cfg.gain_bounds, cfg.expert,
-                                            cfg.expert_kwargs)] * cfg.n_envs)
-        dims = (OBS_DIM * n, venv.action_space.shape[0])
+                                            cfg.expert_kwargs, **tk)] * cfg.n_envs)
+        dims = (D * n, venv.action_space.shape[0])
     venv = VecMonitor(venv)
     if cfg.normalize_obs or cfg.normalize_reward:
         gamma = float(cfg.algo_kwargs.get("gamma", 0.99))
