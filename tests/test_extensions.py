@@ -21,6 +21,7 @@ pytestmark = pytest.mark.integration  # four tiny training runs and their evalua
 from uav_attitude_env.agents import load_policy  # noqa: E402
 from uav_attitude_env.agents.config import TrainConfig, recipe  # noqa: E402
 from uav_attitude_env.agents.train import train  # noqa: E402
+
 from uav_attitude_env.evaluation import evaluate  # noqa: E402
 from uav_attitude_env.evaluation.scoring import cost  # noqa: E402
 from uav_attitude_env.suites import Suite, SuiteEntry  # noqa: E402
