@@ -36,6 +36,18 @@ __all__ = ["CoopAttitudeTask", "CoopAttitudeTaskClass", "member_name"]
 DEFAULT_CONFIG: dict[str, Any] = {}
 
 
+def _only(spec: Composite, groups: Any, key: str) -> Composite:
+    """A copy of ``spec`` keeping only ``key`` in each agent group (and no ``state``)."""
+    spec = spec.clone()
+    for group in groups:
+        for k in list(spec[group].keys()):
+            if k != key:
+                del spec[group][k]
+    if "state" in spec.keys():
+        del spec["state"]
+    return spec
+
+
 class CoopAttitudeTaskClass(TaskClass):
     """Builds the TorchRL env of a :class:`CoopAttitudeTask` member."""
 
@@ -85,24 +97,10 @@ class CoopAttitudeTaskClass(TaskClass):
         return None
 
     def observation_spec(self, env: EnvBase) -> Composite:
-        spec = env.observation_spec.clone()
-        for group in self.group_map(env):
-            for key in list(spec[group].keys()):
-                if key != "observation":
-                    del spec[group][key]
-        if "state" in spec.keys():
-            del spec["state"]
-        return spec
+        return _only(env.observation_spec, self.group_map(env), "observation")
 
     def info_spec(self, env: EnvBase) -> Composite | None:
-        spec = env.observation_spec.clone()
-        for group in self.group_map(env):
-            for key in list(spec[group].keys()):
-                if key != "info":
-                    del spec[group][key]
-        if "state" in spec.keys():
-            del spec["state"]
-        return spec
+        return _only(env.observation_spec, self.group_map(env), "info")
 
     def action_spec(self, env: EnvBase) -> Composite:
         return env.full_action_spec

@@ -35,7 +35,7 @@ if TYPE_CHECKING:
     from uav_attitude_env.scenario import Scenario
     from uav_attitude_env.task import Task
 
-__all__ = ["TrainConfig", "FRAMEWORKS", "RLLIB_PPO_KWARGS", "MODES", "LAYOUTS", "ALGO_NAMES", "ALGO_DEFAULTS", "RECIPES_FILE",
+__all__ = ["TrainConfig", "FRAMEWORKS", "RLLIB_PPO_KWARGS", "MODES", "LAYOUTS", "ALGO_NAMES", "ALGO_DEFAULTS", "RECIPES_FILE", "ALGO_CLASSES", "register_algorithm",
            "load_recipes", "recipe", "list_recipes", "description_of", "write_config", "scenario_of", "task_of",
            "load_config"]
 
@@ -87,6 +87,39 @@ _ALGO_KWARG_RULES: dict[str, tuple[str, float, float]] = {
     "target_policy_noise": ("real", 0.0, 1e3), "target_noise_clip": ("real", 0.0, 1e3),
     "action_noise_std": ("real", 0.0, 1e3),
 }
+
+
+#: ``algo -> "module:Class"`` of its stable-baselines3 algorithm (:func:`register_algorithm`)
+ALGO_CLASSES: dict[str, str] = {"ppo": "stable_baselines3:PPO", "sac": "stable_baselines3:SAC",
+                                "td3": "stable_baselines3:TD3"}
+
+
+def register_algorithm(name: str, sb3_class: str, defaults: dict[str, Any],
+                       kwargs: set[str], rules: dict[str, tuple[str, float, float]] | None = None,
+                       *, replace: bool = False) -> None:
+    """Add a stable-baselines3 algorithm (a class with SB3's constructor, ``learn``,
+    ``save``/``load`` and an actor-critic, SAC- or TD3-style policy) under ``name``.
+
+    Args:
+        sb3_class: its import path ``"package.module:Class"``.
+        defaults: constructor defaults (``n_steps`` marks an on-policy algorithm, whose
+            rollout the budget counts; else ``buffer_size`` is its replay buffer).
+        kwargs: the constructor arguments a config may set (``algo_kwargs``).
+        rules: ``{kwarg: (kind, lo, hi)}`` for arguments the shared rules lack.
+
+    Raises:
+        ValueError: a taken name (unless ``replace``), or an argument without a rule.
+    """
+    if name in ALGO_CLASSES and not replace:
+        raise ValueError(f"algo {name!r} is already registered (pass replace=True)")
+    rules = dict(rules or {})
+    missing = sorted(set(kwargs) - set(_ALGO_KWARG_RULES) - set(rules))
+    if missing:
+        raise ValueError(f"register_algorithm({name!r}): no rule for {missing}")
+    _ALGO_KWARG_RULES.update(rules)
+    ALGO_CLASSES[name] = sb3_class
+    ALGO_DEFAULTS[name] = dict(defaults)
+    ALGO_KWARGS[name] = set(kwargs)
 
 
 def check_algo_kwargs(kw: dict[str, Any], algo: str) -> None:
@@ -244,8 +277,8 @@ class TrainConfig:
     reward_weights: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.algo not in ALGO_NAMES:
-            raise ValueError(f"unknown algo {self.algo!r}; valid algos are {list(ALGO_NAMES)}")
+        if self.algo not in ALGO_CLASSES:
+            raise ValueError(f"unknown algo {self.algo!r}; valid algos are {list(ALGO_CLASSES)}")
         if self.mode not in MODES:
             raise ValueError(f"unknown mode {self.mode!r}; valid modes are {list(MODES)}")
         if self.layout is None:

@@ -44,7 +44,7 @@ def check_train_budget(cfg: TrainConfig) -> None:
     from uav_attitude_env.budget import check_training
 
     kw = {**ALGO_DEFAULTS[cfg.algo], **cfg.algo_kwargs}
-    buf = int(kw["n_steps"]) if cfg.algo == "ppo" else -(-int(kw["buffer_size"]) // cfg.n_envs)
+    buf = int(kw["n_steps"]) if "n_steps" in kw else -(-int(kw["buffer_size"]) // cfg.n_envs)
     check_training(cfg.n_envs, scenario_of(cfg).num_followers, cfg.timesteps, buf)
 
 

@@ -150,7 +150,7 @@ def test_reset_envs_restarts_only_masked_episodes():
 
 
 def test_benchmark_runs():
-    from uav_attitude_env.baselines.benchmark import time_act
+    from uav_attitude_env.baselines.expert_speed import time_act
 
     assert time_act(4, reps=200) < 5000.0  # µs; the target (≤100 µs) is reported, not asserted
 

@@ -1,11 +1,12 @@
-"""The extension points, end to end: a reward term, a scenario, a baseline and a recipe,
-each written as one file of its own plus one registration (no file of the package is
-edited), then trained with (a tiny budget), evaluated on a suite and scored.
+"""The extension points, end to end: a reward term, a scenario, a baseline, a recipe and
+an algorithm, each written as one file of its own plus one registration (no file of the
+package is edited), then trained with (a tiny budget), evaluated on a suite and scored.
 
 Files touched per extension (the new file; the registration is a line in it or in the
 caller): reward term 1 (a module holding a ``Task``, named by ``TrainConfig.task``),
 scenario 1 (a builder and ``register_scenario``), baseline 1 (a Policy and
-``register_policy``), recipe 1 (a TOML table, read with ``recipe(name, path=...)``).
+``register_policy``), recipe 1 (a TOML table, read with ``recipe(name, path=...)``),
+algorithm 1 (``register_algorithm`` of a stable-baselines3 class).
 """
 
 from __future__ import annotations
@@ -81,6 +82,15 @@ class DampPolicy(Policy):
 
 
 register_policy("test-damp", lambda nominal=None, **kw: DampPolicy(nominal), replace=True)
+'''
+
+ALGORITHM_FILE = '''
+from uav_attitude_env.agents.config import register_algorithm
+
+# stable-baselines3's A2C: an actor-critic policy like PPO's, so its actor exports as is
+register_algorithm("test-a2c", "stable_baselines3:A2C",
+                   defaults={"n_steps": 8, "gamma": 0.99, "learning_rate": 7e-4},
+                   kwargs={"n_steps", "gamma", "learning_rate", "ent_coef"}, replace=True)
 '''
 
 RECIPE_FILE = '''
@@ -179,3 +189,20 @@ def test_a_recipe_of_ones_own(tmp_path):
     train(cfg, progress=False)
     r, _ = _score(load_policy(out), "ladder-1")
     assert r["policy"]["policy_id"] == "test-shared-short"
+
+
+def test_an_algorithm_of_ones_own(tmp_path, monkeypatch):
+    _module(tmp_path, monkeypatch, "ext_algorithm", ALGORITHM_FILE)
+    from uav_attitude_env.agents.sb3.model import algo_class
+
+    assert algo_class("test-a2c").__name__ == "A2C"
+    with pytest.raises(ValueError, match="algo_kwargs: unknown key"):
+        TrainConfig(algo="test-a2c", algo_kwargs={"n_epochs": 3})
+    out = tmp_path / "run"
+    train(TrainConfig(algo="test-a2c", scenario="ladder-1",
+                      scenario_overrides={"horizon": 1.0}, timesteps=64, n_envs=1,
+                      net_arch=[8], out=str(out)), progress=False)
+    pol = load_policy(out)
+    assert pol.policy_id == "test-a2c-centralized"
+    _score(pol, "ladder-1")
+

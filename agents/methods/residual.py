@@ -41,7 +41,11 @@ import numpy as np
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 from uav_attitude_env.agents.constants import LAYOUTS
-from uav_attitude_env.agents.saved.predictor import as_predictor, predictor_rows
+from uav_attitude_env.agents.saved.predictor import (
+    as_predictor,
+    restart_episodes,
+    start_episodes,
+)
 
 from uav_attitude_env.env import CoopAttitudeParallelEnv
 from uav_attitude_env.policy import Policy, torques_to_actions
@@ -303,20 +307,13 @@ class ResidualPolicy(Policy):
     def reset_batch(self, nominals, seeds=None) -> None:
         nominals = list(nominals)
         self.expert.reset_batch(nominals, seeds)
-        self._lim = np.stack([np.asarray(n.torque_limit, dtype=np.float64)
-                              for n in nominals])[:, None, :]
         self._N = nominals[0].num_followers
         # new episodes start with no frame history, as ActorPolicy's
-        self.predictor.reset(len(predictor_rows(np.arange(len(nominals)), self._N,
-                                                self.layout)))
+        self._lim = start_episodes(self.predictor, nominals, self.layout)
 
     def reset_envs(self, mask, nominals=None, seeds=None) -> None:
         self.expert.reset_envs(mask, nominals, seeds)
-        idx = np.flatnonzero(np.asarray(mask, dtype=bool))
-        if nominals is not None:
-            for k, b in enumerate(idx):
-                self._lim[b, 0] = np.asarray(list(nominals)[k].torque_limit, dtype=np.float64)
-        self.predictor.reset_rows(predictor_rows(idx, self._N, self.layout))
+        restart_episodes(self.predictor, self._lim, mask, nominals, self._N, self.layout)
 
     def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
         obs = np.asarray(obs)

@@ -38,7 +38,8 @@ from uav_attitude_env.agents.saved.predictor import (
     ActorPredictor,
     Predictor,
     as_predictor,
-    predictor_rows,
+    restart_episodes,
+    start_episodes,
 )
 
 from uav_attitude_env.policy import Policy
@@ -78,17 +79,10 @@ class ActorPolicy(Policy):
             raise ValueError(f"model spaces do not match a scenario with {self._N} followers "
                              f"({self.layout} layout): the actor takes {self.predictor.width} "
                              f"inputs per frame, the scenario gives {want}")
-        self._lim = np.stack([np.asarray(m.torque_limit, dtype=np.float64)
-                              for m in nominals])[:, None, :]
-        self.predictor.reset(len(predictor_rows(np.arange(len(nominals)), self._N,
-                                                self.layout)))
+        self._lim = start_episodes(self.predictor, nominals, self.layout)
 
     def reset_envs(self, mask, nominals=None, seeds=None) -> None:
-        idx = np.flatnonzero(np.asarray(mask, dtype=bool))
-        if nominals is not None:
-            for k, b in enumerate(idx):
-                self._lim[b, 0] = np.asarray(list(nominals)[k].torque_limit, dtype=np.float64)
-        self.predictor.reset_rows(predictor_rows(idx, self._N, self.layout))
+        restart_episodes(self.predictor, self._lim, mask, nominals, self._N, self.layout)
 
     def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
         obs = np.asarray(obs, dtype=np.float32)

@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 from uav_attitude_env.agents.saved.format import torch_module
 
-__all__ = ["Predictor", "ActorPredictor", "as_predictor", "predictor_rows"]
+__all__ = ["Predictor", "ActorPredictor", "as_predictor", "predictor_rows", "start_episodes",
+           "restart_episodes"]
 
 
 def predictor_rows(envs: Any, n_followers: int, layout: str) -> np.ndarray:
@@ -21,6 +22,28 @@ def predictor_rows(envs: Any, n_followers: int, layout: str) -> np.ndarray:
     if layout == "shared":
         return (idx[:, None] * n_followers + np.arange(n_followers)).ravel()
     return idx
+
+
+def start_episodes(predictor: Predictor, nominals: list, layout: str) -> np.ndarray:
+    """New episodes for every env of a batch: the predictor's frame history is cleared.
+
+    Returns:
+        the torque limits ``(B, 1, 3)`` of ``nominals``, N·m.
+    """
+    n = nominals[0].num_followers
+    predictor.reset(len(predictor_rows(np.arange(len(nominals)), n, layout)))
+    return np.stack([np.asarray(m.torque_limit, dtype=np.float64) for m in nominals])[:, None, :]
+
+
+def restart_episodes(predictor: Predictor, limits: np.ndarray, mask: Any, nominals: Any,
+                     n_followers: int, layout: str) -> None:
+    """New episodes for the envs in ``mask``: their rows' history is cleared and, given
+    their new ``nominals``, their rows of ``limits`` (B, 1, 3) are updated in place."""
+    idx = np.flatnonzero(np.asarray(mask, dtype=bool))
+    if nominals is not None:
+        for k, b in enumerate(idx):
+            limits[b, 0] = np.asarray(list(nominals)[k].torque_limit, dtype=np.float64)
+    predictor.reset_rows(predictor_rows(idx, n_followers, layout))
 
 
 class Predictor:

@@ -11,8 +11,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from uav_attitude_env.agents.config import ALGO_DEFAULTS, TrainConfig, description_of
-from uav_attitude_env.agents.constants import ALGO_NAMES
+from uav_attitude_env.agents.config import (
+    ALGO_CLASSES,
+    ALGO_DEFAULTS,
+    ALGO_KWARGS,
+    TrainConfig,
+    description_of,
+)
 from uav_attitude_env.agents.saved.format import save_agent
 from uav_attitude_env.agents.sb3.envs import vecnormalize_of, vecnormalize_stats
 
@@ -22,11 +27,11 @@ __all__ = ["algo_class", "check_model_spaces", "load_sb3_model", "actor_from_sb3
 
 def algo_class(name: str):
     """The SB3 class of an algorithm name (``ValueError`` naming the valid ones)."""
-    if name not in ALGO_NAMES:
-        raise ValueError(f"unknown algo {name!r}; valid algos are {list(ALGO_NAMES)}")
-    import stable_baselines3 as sb3
+    if name not in ALGO_CLASSES:
+        raise ValueError(f"unknown algo {name!r}; valid algos are {list(ALGO_CLASSES)}")
+    from uav_attitude_env.registry import import_attr
 
-    return {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[name]
+    return import_attr(ALGO_CLASSES[name])
 
 
 def check_model_spaces(model: Any, obs_dim: int, act_dim: int, what: str) -> None:
@@ -54,16 +59,17 @@ def actor_from_sb3(model: Any) -> tuple[dict[str, Any], dict[str, Any]]:
 
     pol = model.policy
     name = type(model).__name__
-    if name == "PPO":
+    # by the policy's structure, so registered algorithms with these policies export too
+    if hasattr(pol, "mlp_extractor") and hasattr(pol, "action_net"):  # PPO, A2C
         hidden = [m for m in pol.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
         acts = {type(m).__name__ for m in pol.mlp_extractor.policy_net
                 if not isinstance(m, torch.nn.Linear)}
         linears, output = hidden + [pol.action_net], "clip"
-    elif name == "SAC":
+    elif hasattr(getattr(pol, "actor", None), "latent_pi"):  # SAC
         hidden = [m for m in pol.actor.latent_pi if isinstance(m, torch.nn.Linear)]
         acts = {type(m).__name__ for m in pol.actor.latent_pi if not isinstance(m, torch.nn.Linear)}
         linears, output = hidden + [pol.actor.mu], "tanh"
-    elif name == "TD3":
+    elif hasattr(getattr(pol, "actor", None), "mu"):  # TD3
         mods = list(pol.actor.mu)
         linears = [m for m in mods if isinstance(m, torch.nn.Linear)]
         acts = {type(m).__name__ for m in mods[:-1] if not isinstance(m, torch.nn.Linear)}
@@ -89,15 +95,16 @@ def algo_kwargs_of(cfg: TrainConfig, venv: Any) -> tuple[dict[str, Any], dict[st
     pk: dict[str, Any] = {"net_arch": list(cfg.net_arch)}
     if cfg.activation is not None:
         pk["activation_fn"] = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[cfg.activation]
-    if cfg.algo == "ppo" and cfg.log_std_init is not None:
+    on_policy = "n_steps" in kw
+    if on_policy and cfg.log_std_init is not None:
         pk["log_std_init"] = float(cfg.log_std_init)
-    if cfg.algo == "td3":
+    if "action_noise_std" in ALGO_KWARGS[cfg.algo]:
         from stable_baselines3.common.noise import NormalActionNoise
 
         std = float(kw.pop("action_noise_std", 0.1))
         d = venv.action_space.shape[0]
         kw["action_noise"] = NormalActionNoise(np.zeros(d), std * np.ones(d))
-    if cfg.algo == "ppo":
+    if on_policy and "batch_size" in kw:
         total = kw["n_steps"] * venv.num_envs
         kw["batch_size"] = min(kw["batch_size"], total)
     if cfg.lr_schedule == "linear":

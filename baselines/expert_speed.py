@@ -1,4 +1,4 @@
-"""Speed of the FNTSMC expert: ``python -m baselines.benchmark``.
+"""Speed of the FNTSMC expert: ``python -m uav_attitude_env.baselines.expert_speed``.
 
 Prints the wall time of one control step of :meth:`FNTSMC.act` (the PettingZoo dict API,
 B = 1) for several N, and of :meth:`FNTSMC.act_batch` per environment for a batch.
