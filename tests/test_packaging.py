@@ -33,7 +33,10 @@ def test_wheel_contents(wheel):
     names = set(zipfile.ZipFile(wheel).namelist())
     need = ["uav_attitude_env/py.typed", "uav_attitude_env/agents/recipes.toml",
             "uav_attitude_env/baselines/fntsmc.py", "uav_attitude_env/agents/rllib.py",
-            "uav_attitude_env/ray_backend.py"]
+            "uav_attitude_env/ray_backend.py", "uav_attitude_env/agents/saved/format.py",
+            "uav_attitude_env/agents/sb3/training.py",
+            "uav_attitude_env/agents/methods/residual.py",
+            "uav_attitude_env/evaluation/page.py"]
     need += [f"uav_attitude_env/evaluation/references/v1/{d}{p}.json"
              for p in ("zero", "fntsmc", "fntsmc-quadrotor") for d in ("", "rescored/")]
     missing = [n for n in need if n not in names]
@@ -44,7 +47,10 @@ def test_wheel_contents(wheel):
     assert "License-Expression: MIT" in meta
     for label in ("Homepage", "Repository", "Changelog"):
         assert re.search(rf"Project-URL: {label}, https://", meta), label
-    assert not any(n.startswith(("tests/", "results/", "agents/", "baselines/")) for n in names)
+    assert not any(n.startswith(("tests/", "results/", "agents/", "baselines/", "tools/"))
+                   for n in names)
+    # the repository scripts stay out of the wheel
+    assert not {"uav_attitude_env/agents/study.py", "uav_attitude_env/agents/search.py"} & names
 
 
 def test_leaderboard_from_the_wheel_with_only_the_users_result(wheel, tmp_path):
