@@ -16,22 +16,33 @@ import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-__all__ = ["TrainConfig", "FRAMEWORKS", "RLLIB_PPO_KWARGS", "MODES", "LAYOUTS", "ALGO_NAMES", "ALGO_DEFAULTS", "RECIPES_FILE",
-           "load_recipes", "recipe", "list_recipes", "description_of", "write_config",
+from uav_attitude_env.agents.constants import (
+    ACTIVATIONS,
+    ALGO_NAMES,
+    DEFAULT_LAYOUT,
+    EXPERT_MODES,
+    FIXED_LAYOUT,
+    FRAMEWORK_CHECKS,
+    FRAMEWORKS,
+    LAYOUTS,
+    LR_SCHEDULES,
+    MODES,
+)
+
+if TYPE_CHECKING:
+    from uav_attitude_env.scenario import Scenario
+    from uav_attitude_env.task import Task
+
+__all__ = ["TrainConfig", "FRAMEWORKS", "RLLIB_PPO_KWARGS", "MODES", "LAYOUTS", "ALGO_NAMES", "ALGO_DEFAULTS", "RECIPES_FILE", "ALGO_CLASSES", "register_algorithm",
+           "load_recipes", "recipe", "list_recipes", "description_of", "write_config", "scenario_of", "task_of",
            "load_config"]
 
-MODES = ("centralized", "shared", "residual", "gains", "bc")
-LAYOUTS = ("centralized", "shared")
-ALGO_NAMES = ("ppo", "sac", "td3")
-LR_SCHEDULES = ("constant", "linear")
-FRAMEWORKS = ("sb3", "rllib", "fast")
 #: the PPO settings (SB3 names) that RLlib training maps onto its own
 #: (:mod:`uav_attitude_env.agents.rllib`); others are refused with ``framework="rllib"``
 RLLIB_PPO_KWARGS = {"n_steps", "batch_size", "n_epochs", "gamma", "learning_rate",
                     "gae_lambda", "clip_range", "ent_coef", "vf_coef", "max_grad_norm"}
-ACTIVATIONS = ("tanh", "relu")
 
 #: algorithm defaults (overridden by ``TrainConfig.algo_kwargs``)
 ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
@@ -76,6 +87,39 @@ _ALGO_KWARG_RULES: dict[str, tuple[str, float, float]] = {
     "target_policy_noise": ("real", 0.0, 1e3), "target_noise_clip": ("real", 0.0, 1e3),
     "action_noise_std": ("real", 0.0, 1e3),
 }
+
+
+#: ``algo -> "module:Class"`` of its stable-baselines3 algorithm (:func:`register_algorithm`)
+ALGO_CLASSES: dict[str, str] = {"ppo": "stable_baselines3:PPO", "sac": "stable_baselines3:SAC",
+                                "td3": "stable_baselines3:TD3"}
+
+
+def register_algorithm(name: str, sb3_class: str, defaults: dict[str, Any],
+                       kwargs: set[str], rules: dict[str, tuple[str, float, float]] | None = None,
+                       *, replace: bool = False) -> None:
+    """Add a stable-baselines3 algorithm (a class with SB3's constructor, ``learn``,
+    ``save``/``load`` and an actor-critic, SAC- or TD3-style policy) under ``name``.
+
+    Args:
+        sb3_class: its import path ``"package.module:Class"``.
+        defaults: constructor defaults (``n_steps`` marks an on-policy algorithm, whose
+            rollout the budget counts; else ``buffer_size`` is its replay buffer).
+        kwargs: the constructor arguments a config may set (``algo_kwargs``).
+        rules: ``{kwarg: (kind, lo, hi)}`` for arguments the shared rules lack.
+
+    Raises:
+        ValueError: a taken name (unless ``replace``), or an argument without a rule.
+    """
+    if name in ALGO_CLASSES and not replace:
+        raise ValueError(f"algo {name!r} is already registered (pass replace=True)")
+    rules = dict(rules or {})
+    missing = sorted(set(kwargs) - set(_ALGO_KWARG_RULES) - set(rules))
+    if missing:
+        raise ValueError(f"register_algorithm({name!r}): no rule for {missing}")
+    _ALGO_KWARG_RULES.update(rules)
+    ALGO_CLASSES[name] = sb3_class
+    ALGO_DEFAULTS[name] = dict(defaults)
+    ALGO_KWARGS[name] = set(kwargs)
 
 
 def check_algo_kwargs(kw: dict[str, Any], algo: str) -> None:
@@ -155,7 +199,7 @@ class TrainConfig:
         n_envs: env copies.
         layout: ``centralized``/``shared``; for ``residual`` only (others are fixed).
         residual_scale, residual_penalty, residual_gate: residual RL
-            (:mod:`~uav_attitude_env.agents.residual`).
+            (:mod:`~uav_attitude_env.agents.methods.residual`).
         gain_bounds: ``{gain: ratio}`` for gain tuning (None: the defaults).
         expert, expert_kwargs: the classical expert (residual, gains, bc).
         net_arch: hidden layer sizes of actor and critic.
@@ -180,6 +224,13 @@ class TrainConfig:
             PPO with a shared policy, :mod:`~uav_attitude_env.agents.rllib`).
         num_env_runners: RLlib's sampling processes (0: sample in the driver); each runs
             ``n_envs`` env copies. ``rllib`` only.
+        task: the observation/reward specification as an import path
+            ``"package.module:attribute"`` to a :class:`~uav_attitude_env.task.Task` (or a
+            zero-argument function returning one), e.g. ``DEFAULT_TASK.extend(...)`` with a
+            reward term of your own (None: the default task). ``sb3`` only.
+        reward_weights: ``{term: weight}``: the weights of the compiled terms go to the
+            scenario's ``reward_weights``, those of the task's extension terms to the task
+            (:meth:`~uav_attitude_env.task.Task.with_weights`).
         fast: options of the fast trainer (``framework="fast"``,
             :mod:`~uav_attitude_env.agents.fast_ppo`): action history, action-rate
             penalty, CAPS regularisers, threads, snapshots.
@@ -222,23 +273,24 @@ class TrainConfig:
     framework: str = "sb3"
     num_env_runners: int = 0
     fast: dict[str, Any] = field(default_factory=dict)
+    task: str | None = None
+    reward_weights: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.algo not in ALGO_NAMES:
-            raise ValueError(f"unknown algo {self.algo!r}; valid algos are {list(ALGO_NAMES)}")
+        if self.algo not in ALGO_CLASSES:
+            raise ValueError(f"unknown algo {self.algo!r}; valid algos are {list(ALGO_CLASSES)}")
         if self.mode not in MODES:
             raise ValueError(f"unknown mode {self.mode!r}; valid modes are {list(MODES)}")
         if self.layout is None:
-            self.layout = {"shared": "shared", "residual": "shared"}.get(self.mode, "centralized")
+            self.layout = DEFAULT_LAYOUT[self.mode]
         if self.layout not in LAYOUTS:
             raise ValueError(f"unknown layout {self.layout!r}; valid layouts are {list(LAYOUTS)}")
-        fixed = {"centralized": "centralized", "shared": "shared", "gains": "centralized",
-                 "bc": "centralized"}
-        if self.mode in fixed and self.layout != fixed[self.mode]:
-            raise ValueError(f"mode {self.mode!r} needs layout {fixed[self.mode]!r}, got {self.layout!r}")
+        fixed = FIXED_LAYOUT.get(self.mode)
+        if fixed is not None and self.layout != fixed:
+            raise ValueError(f"mode {self.mode!r} needs layout {fixed!r}, got {self.layout!r}")
         if not isinstance(self.scenario, str) or not self.scenario:
             raise ValueError(f"scenario: must be a scenario name, got {self.scenario!r}")
-        for name in ("scenario_overrides", "expert_kwargs", "algo_kwargs"):
+        for name in ("scenario_overrides", "expert_kwargs", "algo_kwargs", "reward_weights"):
             if not isinstance(getattr(self, name), dict):
                 raise ValueError(f"{name}: must be a JSON object, got {getattr(self, name)!r}")
         _int(self.timesteps, "timesteps", 1, 10**10)
@@ -280,16 +332,32 @@ class TrainConfig:
         if self.framework not in FRAMEWORKS:
             raise ValueError(f"framework: {self.framework!r} not in {list(FRAMEWORKS)}")
         _int(self.num_env_runners, "num_env_runners", 0, 4096)
-        if self.framework == "fast" or self.fast:
-            from uav_attitude_env.agents.fast_ppo import check_fast_config
+        self._check_task()
+        checks = {self.framework} | ({"fast"} if self.fast else set())
+        for fw in sorted(checks & set(FRAMEWORK_CHECKS)):  # e.g. agents/fast_ppo.py
+            from uav_attitude_env.registry import import_attr
 
-            check_fast_config(self)
+            import_attr(FRAMEWORK_CHECKS[fw])(self)
         if self.framework == "rllib":
             self._check_rllib()
         elif self.num_env_runners:
             raise ValueError("num_env_runners: only used with framework 'rllib'")
         if self.log_std_init is None and self.mode == "residual" and self.algo == "ppo":
             self.log_std_init = -1.5  # small exploration around the expert
+
+    def _check_task(self) -> None:
+        """``task`` resolves to a runnable Task; ``reward_weights`` name its terms."""
+        if self.task is not None:
+            if not isinstance(self.task, str):
+                raise ValueError(f"task: must be an import path 'package.module:attribute', "
+                                 f"got {self.task!r}")
+            if self.framework != "sb3":
+                raise ValueError(f"task: only supported with framework 'sb3', got "
+                                 f"{self.framework!r}")
+        task = task_of(self)  # ValueError naming the task or the weights
+        extension = set(task.term_names) - set(_compiled_terms())
+        if extension & set(self.reward_weights) and self.framework != "sb3":
+            raise ValueError("reward_weights: extension terms need framework 'sb3'")
 
     def _check_rllib(self) -> None:
         """What RLlib training supports: shared-policy PPO, no SB3 wrappers."""
@@ -394,17 +462,57 @@ def recipe(name: str, path: str | Path = RECIPES_FILE, **overrides: Any) -> Trai
     return TrainConfig.from_dict({**base, **overrides, "recipe": name}, f"recipe {name!r}")
 
 
+def scenario_of(cfg: TrainConfig) -> Scenario:
+    """The training scenario (JSON overrides as in suites: nested dicts replace fields of
+    a dataclass field, e.g. ``{"reward_weights": {"attitude_abs": 5.0}}``)."""
+    from uav_attitude_env.scenario import make_scenario
+
+    ov = dict(cfg.scenario_overrides)
+    compiled = {k: v for k, v in cfg.reward_weights.items() if k in _compiled_terms()}
+    if compiled:
+        ov["reward_weights"] = {**dict(ov.get("reward_weights") or {}), **compiled}
+    return make_scenario(cfg.scenario, **ov)
+
+
+def _compiled_terms() -> tuple[str, ...]:
+    """The compiled reward terms (their weights are the scenario's ``reward_weights``)."""
+    from uav_attitude_env.task import DEFAULT_TASK
+
+    return DEFAULT_TASK.term_names
+
+
+def task_of(cfg: TrainConfig) -> Task:
+    """The config's task: :data:`~uav_attitude_env.task.DEFAULT_TASK` or the one ``task``
+    names, with ``reward_weights`` of its extension terms applied (``ValueError`` naming
+    the field)."""
+    from uav_attitude_env.registry import import_attr
+    from uav_attitude_env.task import DEFAULT_TASK, Task
+
+    task = DEFAULT_TASK
+    if cfg.task is not None:
+        try:
+            obj = import_attr(cfg.task)
+            task = obj if isinstance(obj, Task) else obj()
+        except (ValueError, TypeError) as e:
+            raise ValueError(f"task: {e}") from None
+        if not isinstance(task, Task):
+            raise ValueError(f"task: {cfg.task!r} is not a uav_attitude_env.task.Task")
+        task.check_runnable()
+    ext = {k: v for k, v in cfg.reward_weights.items() if k not in _compiled_terms()}
+    return task.with_weights(ext) if ext else task
+
+
 def description_of(cfg: TrainConfig) -> dict[str, Any]:
     """The behaviour-defining part of an exported agent's ``agent.json`` for ``cfg``."""
     d: dict[str, Any] = {"policy_id": cfg.policy_id, "mode": cfg.mode, "layout": cfg.layout,
                          "algo": cfg.algo, "frame_stack": cfg.frame_stack,
                          "train_config": cfg.to_dict()}
-    if cfg.mode in ("residual", "gains"):
+    if cfg.mode in EXPERT_MODES:
         d["expert"], d["expert_kwargs"] = cfg.expert, dict(cfg.expert_kwargs)
     if cfg.mode == "residual":
         d["residual_scale"], d["residual_gate"] = cfg.residual_scale, cfg.residual_gate
     if cfg.mode == "gains":
-        from uav_attitude_env.agents.gains import DEFAULT_GAIN_BOUNDS
+        from uav_attitude_env.agents.methods.gains import DEFAULT_GAIN_BOUNDS
 
         d["gain_bounds"] = dict(cfg.gain_bounds or DEFAULT_GAIN_BOUNDS)
     return d

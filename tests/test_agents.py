@@ -16,14 +16,15 @@ pytest.importorskip("stable_baselines3")
 
 from uav_attitude_env.agents import load_policy  # noqa: E402
 from uav_attitude_env.agents.config import TrainConfig  # noqa: E402
-from uav_attitude_env.agents.gains import GainEnv, GainPolicy, GainSchedule  # noqa: E402
-from uav_attitude_env.agents.residual import (  # noqa: E402
+from uav_attitude_env.agents.methods.gains import GainEnv, GainPolicy, GainSchedule  # noqa: E402
+from uav_attitude_env.agents.methods.residual import (  # noqa: E402
     ResidualParallelEnv,
     ResidualPolicy,
     make_expert,
     sync_applied_torque,
 )
-from uav_attitude_env.agents.train import latest_checkpoint, train  # noqa: E402
+from uav_attitude_env.agents.runs import latest_checkpoint  # noqa: E402
+from uav_attitude_env.agents.train import train  # noqa: E402
 
 from uav_attitude_env.registry import make_policy  # noqa: E402
 from uav_attitude_env.rollout import run_episode  # noqa: E402
@@ -211,7 +212,7 @@ def test_zero_residual_policy_reproduces_expert_exactly():
 
 
 def test_zero_residual_vec_env_reproduces_expert_exactly():
-    from uav_attitude_env.agents.residual_vec import ResidualVecEnv
+    from uav_attitude_env.agents.methods.residual_vec import ResidualVecEnv
 
     v = ResidualVecEnv("paper2022", 2, scale=0.1, **SHORT)
     v.seed(11)
@@ -288,7 +289,7 @@ def test_residual_torque_is_expert_plus_scaled_residual():
 
 
 def test_residual_gate_scales_residual_and_removes_steady_state_bias():
-    from uav_attitude_env.agents.residual import error_gate
+    from uav_attitude_env.agents.methods.residual import error_gate
 
     env = ResidualParallelEnv("paper2022", scale=0.1, gate=0.1)
     obs, _ = env.reset(seed=0)
@@ -320,7 +321,7 @@ def test_residual_penalty_is_subtracted_from_reward():
         _, r, *_ = env.step({ag: a for ag in env.agents})
         rewards.append(r["follower_0"])
     assert rewards[0] - rewards[1] == pytest.approx(2.0 * 0.01 * float(a @ a), rel=1e-9)
-    from uav_attitude_env.agents.residual_vec import ResidualVecEnv
+    from uav_attitude_env.agents.methods.residual_vec import ResidualVecEnv
 
     v = ResidualVecEnv("paper2022", 1, scale=0.1, penalty=2.0)
     v.seed(0)
@@ -374,13 +375,16 @@ def test_unknown_algo_mode_layout():
 
 
 def test_cli_rejects_unknown_algo_and_mode(tmp_path):
-    from uav_attitude_env.agents import cli as acli
     from uav_attitude_env.agents import config as acfg
+    from uav_attitude_env.agents import constants, saved
+    from uav_attitude_env.agents.saved import format as fmt
 
     from uav_attitude_env.cli import main
 
-    assert acli._MODES == acfg.MODES  # the light CLI copy stays in sync
-    assert acli._ALGOS == acfg.ALGO_NAMES
+    # one list of modes and algorithms: the config, the saved-agent format and the CLI
+    # (which reads agents.constants) all use the same objects
+    assert acfg.MODES is constants.MODES and fmt.MODES is constants.MODES
+    assert acfg.ALGO_NAMES is constants.ALGO_NAMES and saved.format.LAYOUTS is constants.LAYOUTS
 
     for args in (["--algo", "a2c"], ["--mode", "imitation"]):
         with pytest.raises(SystemExit):
@@ -440,3 +444,45 @@ def test_load_policy_errors(tmp_path):
     (d / "policy.pt").write_bytes(b"")
     with pytest.raises(ValueError, match="not valid JSON"):
         load_policy(d)
+
+
+@pytest.mark.parametrize("method", ["residual", "gains", "actor"])
+def test_frame_stacked_agents_start_each_episode_with_no_history(method):
+    """A reused frame-stacked agent acts in its second episode exactly as a fresh copy
+    does: the frame history of the first episode is not carried over (ActorPolicy always
+    did this; ResidualPolicy and GainPolicy did not)."""
+    import torch
+    from uav_attitude_env.agents.methods.residual import EXPERT_FEATURES, make_expert
+    from uav_attitude_env.agents.saved.format import make_mlp_actor
+    from uav_attitude_env.agents.saved.loading import ActorPolicy
+    from uav_attitude_env.agents.saved.predictor import ActorPredictor
+
+    from uav_attitude_env.task import OBS_DIM
+
+    scen = "ladder-2"
+    n = 4
+
+    def build():
+        torch.manual_seed(0)
+        if method == "residual":
+            width, out = OBS_DIM + EXPERT_FEATURES, 3
+        elif method == "gains":
+            width, out = OBS_DIM * n, GainSchedule(make_expert("fntsmc"), None).dim
+        else:
+            width, out = OBS_DIM, 3
+        pred = ActorPredictor(make_mlp_actor([2 * width, 16, out], "tanh", "clip"), None, 2)
+        if method == "residual":
+            return ResidualPolicy(make_expert("fntsmc"), pred, 0.5, "shared")
+        if method == "gains":
+            return GainPolicy(make_expert("fntsmc"), pred)
+        return ActorPolicy(pred, "shared")
+
+    def torques(pol, seed):
+        return run_episode(scen, pol, seed=seed, max_steps=40, record=("torque",)).torque
+
+    reused = build()
+    first = torques(reused, 1)
+    again = torques(reused, 2)
+    fresh = torques(build(), 2)
+    assert not np.array_equal(first[:5], again[:5])  # the episodes differ
+    np.testing.assert_array_equal(again, fresh)

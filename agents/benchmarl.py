@@ -6,7 +6,7 @@ environment needs a ``TaskClass`` that builds the TorchRL env. This is it::
     from benchmarl.algorithms import MappoConfig
     from benchmarl.experiment import Experiment, ExperimentConfig
     from benchmarl.models.mlp import MlpConfig
-    from uav_attitude_env.agents.benchmarl_task import CoopAttitudeTask
+    from uav_attitude_env.agents.benchmarl import CoopAttitudeTask
 
     task = CoopAttitudeTask.PAPER2022.get_task(config={"max_cycles": 1000})
     Experiment(task=task, algorithm_config=MappoConfig.get_from_yaml(),
@@ -22,6 +22,7 @@ The TorchRL env is ``torchrl.envs.PettingZooWrapper`` around
 from __future__ import annotations
 
 import copy
+import types
 from collections.abc import Callable
 from typing import Any
 
@@ -29,17 +30,31 @@ from benchmarl.environments.common import Task, TaskClass
 from torchrl.data import Composite
 from torchrl.envs import EnvBase, PettingZooWrapper
 
-__all__ = ["CoopAttitudeTask", "CoopAttitudeTaskClass"]
+__all__ = ["CoopAttitudeTask", "CoopAttitudeTaskClass", "member_name"]
 
 #: the task config when none is given: the scenario's own horizon
 DEFAULT_CONFIG: dict[str, Any] = {}
+
+
+def _only(spec: Composite, groups: Any, key: str) -> Composite:
+    """A copy of ``spec`` keeping only ``key`` in each agent group (and no ``state``)."""
+    spec = spec.clone()
+    for group in groups:
+        for k in list(spec[group].keys()):
+            if k != key:
+                del spec[group][k]
+    if "state" in spec.keys():
+        del spec["state"]
+    return spec
 
 
 class CoopAttitudeTaskClass(TaskClass):
     """Builds the TorchRL env of a :class:`CoopAttitudeTask` member."""
 
     def _scenario(self) -> str:
-        return self.name.lower().replace("_", "-")
+        from uav_attitude_env.catalogue import SCENARIOS
+
+        return next(s for s in SCENARIOS if member_name(s) == self.name)
 
     def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: int | None,
                     device: Any) -> Callable[[], EnvBase]:
@@ -82,24 +97,10 @@ class CoopAttitudeTaskClass(TaskClass):
         return None
 
     def observation_spec(self, env: EnvBase) -> Composite:
-        spec = env.observation_spec.clone()
-        for group in self.group_map(env):
-            for key in list(spec[group].keys()):
-                if key != "observation":
-                    del spec[group][key]
-        if "state" in spec.keys():
-            del spec["state"]
-        return spec
+        return _only(env.observation_spec, self.group_map(env), "observation")
 
     def info_spec(self, env: EnvBase) -> Composite | None:
-        spec = env.observation_spec.clone()
-        for group in self.group_map(env):
-            for key in list(spec[group].keys()):
-                if key != "info":
-                    del spec[group][key]
-        if "state" in spec.keys():
-            del spec["state"]
-        return spec
+        return _only(env.observation_spec, self.group_map(env), "info")
 
     def action_spec(self, env: EnvBase) -> Composite:
         return env.full_action_spec
@@ -109,20 +110,30 @@ class CoopAttitudeTaskClass(TaskClass):
         return "uav_attitude_env"
 
 
-class CoopAttitudeTask(Task):
-    """The benchmark's scenarios as BenchMARL tasks (``get_task(config=...)``)."""
+def _task_body(ns: Any) -> None:
+    """The enum's body: a member per catalogue scenario (``paper2022-tv`` → ``PAPER2022_TV``),
+    then BenchMARL's two hooks."""
+    from uav_attitude_env.catalogue import SCENARIOS
 
-    PAPER2022 = None
-    PAPER2022_TV = None
-    RANDOMIZED = None
-    LADDER_1 = None
-    LADDER_2 = None
-    LADDER_3 = None
-
-    @staticmethod
-    def associated_class():
-        return CoopAttitudeTaskClass
+    for scen in SCENARIOS:
+        ns[member_name(scen)] = None  # BenchMARL's tasks are members valued None
+    ns["__doc__"] = ("The benchmark's scenarios as BenchMARL tasks (``get_task(config=...)``), "
+                     "one member per scenario of uav_attitude_env.catalogue.SCENARIOS.")
+    ns["associated_class"] = staticmethod(lambda: CoopAttitudeTaskClass)
 
     def get_task(self, config: dict[str, Any] | None = None) -> TaskClass:
         # no packaged YAML: an absent config means the scenario's defaults
         return self.associated_class()(name=self.name, config=dict(config or {}))
+
+    ns["get_task"] = get_task
+
+
+def member_name(scenario: str) -> str:
+    """The enum member of a scenario name (``paper2022-tv`` → ``PAPER2022_TV``)."""
+    return scenario.upper().replace("-", "_")
+
+
+#: the catalogue's scenarios as a BenchMARL ``Task`` enum (built from the catalogue, so a
+#: scenario added there is a task here)
+CoopAttitudeTask = types.new_class("CoopAttitudeTask", (Task,), {}, _task_body)
+CoopAttitudeTask.__module__ = __name__
