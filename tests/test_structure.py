@@ -14,8 +14,7 @@
   ``self``/``cls`` is allowed only when ``_x`` is defined in the same module (an attribute
   set on ``self``, a class attribute, method or module-level name), so one class does not
   reach into another module's internals.
-* **No file over 600 lines** in the package, the tools and the tests (``batched.py`` is
-  being split separately and is listed as the one exception).
+* **No file over 600 lines** in the package, the tools and the tests.
 """
 
 from __future__ import annotations
@@ -35,8 +34,8 @@ FOREIGN_PRIVATE = {
                        "returns numpy)",
 }
 MAX_LINES = 600
-#: files allowed over MAX_LINES for now, each with the reason
-LONG_FILE_EXCEPTIONS = {"uav_attitude_env/batched.py": "the shell; split by its own change"}
+#: files allowed over MAX_LINES, each with the reason (none)
+LONG_FILE_EXCEPTIONS: dict[str, str] = {}
 
 
 def _modules() -> dict[str, Path]:
