@@ -263,7 +263,6 @@ def read_agent(path: str | Path) -> tuple[dict[str, Any], Any, dict[str, Any] | 
         AgentFileError: a malformed, oversized or unsafe file or field, naming the file
             and the field.
     """
-    torch = _torch()
     d = Path(path)
     jf = _agent_file(d, AGENT_FILE, MAX_AGENT_JSON_BYTES)
     if not (d / WEIGHTS_FILE).exists() and not (d / WEIGHTS_FILE).is_symlink():
@@ -289,6 +288,8 @@ def read_agent(path: str | Path) -> tuple[dict[str, Any], Any, dict[str, Any] | 
     if not 1 <= fs <= 64:
         raise AgentFileError(f"{where}: field 'frame_stack' must lie in [1, 64], got {fs}")
     actor = _need(meta, "actor", dict, where)
+    if actor.get("kind") is not None:
+        return _read_graph_agent(d, meta, actor, where)
     sizes = _need(actor, "sizes", list, f"{where} actor")
     if (len(sizes) < 2 or len(sizes) > 16 or
             not all(isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 65536
@@ -317,6 +318,63 @@ def read_agent(path: str | Path) -> tuple[dict[str, Any], Any, dict[str, Any] | 
     if params > MAX_AGENT_PARAMS:
         raise AgentFileError(f"{where}: field 'actor.sizes' {sizes} declares {params:,} "
                              f"parameters, more than the {MAX_AGENT_PARAMS:,} allowed")
+    tensors = _load_tensors(d, expect)
+    wf = d / WEIGHTS_FILE
+    obs_norm = None
+    if norm is not None:
+        mean = tensors["obs_norm.mean"].double().numpy().copy()
+        var = tensors["obs_norm.var"].double().numpy().copy()
+        if not np.all(var >= 0):
+            raise AgentFileError(f"{wf}: tensor 'obs_norm.var' must be >= 0")
+        obs_norm = {"mean": mean, "var": var, "clip": float(norm["clip"]),
+                    "epsilon": float(norm["epsilon"])}
+    module = make_mlp_actor(sizes, act, outp)
+    module.load_state_dict({k: tensors[k] for k in expect if k.startswith("net.")})
+    module.eval()
+    return meta, module, obs_norm
+
+
+def _read_graph_agent(d: Path, meta: dict, actor: dict, where: str
+                      ) -> tuple[dict[str, Any], Any, None]:
+    """The graph actor of ``agent.json`` (``actor.kind == "graph"``,
+    :mod:`~uav_attitude_env.agents.graph_policy`), checked as :func:`read_agent` checks an
+    MLP: description, declared size, then the tensors."""
+    from uav_attitude_env.agents.graph_policy import (
+        GRAPH_KIND,
+        check_graph_spec,
+        expected_graph_tensors,
+        make_graph_net,
+    )
+
+    if actor["kind"] != GRAPH_KIND:
+        raise AgentFileError(f"{where}: field 'actor.kind': {actor['kind']!r} is not "
+                             f"{GRAPH_KIND!r}")
+    if meta["frame_stack"] != 1 or meta.get("obs_norm") is not None:
+        raise AgentFileError(f"{where}: a graph actor has frame_stack 1 and obs_norm null "
+                             "(it normalises its own features)")
+    check_graph_spec(actor, where)
+    _check_description(meta, where)
+    expect = expected_graph_tensors(actor)
+    tensors = _load_tensors(d, expect, where, field="actor.link/actor.head")
+    for k in expect:
+        if k.endswith(".var") and not bool((tensors[k] >= 0).all()):
+            raise AgentFileError(f"{d / WEIGHTS_FILE}: tensor {k!r} must be >= 0")
+    net = make_graph_net(actor)
+    net.load_tensors(tensors)
+    net.eval()
+    return meta, net, None
+
+
+def _load_tensors(d: Path, expect: dict[str, tuple[tuple[int, ...], tuple[Any, ...]]],
+                  where: str | None = None, field: str = "actor.sizes") -> dict[str, Any]:
+    """``policy.pt`` of agent directory ``d``, refused unless it holds exactly the
+    ``expect``-ed dense, finite tensors; the declared parameter count is capped at
+    :data:`MAX_AGENT_PARAMS` before the file is opened."""
+    torch = _torch()
+    params = sum(math.prod(shape) for shape, _ in expect.values())
+    if where is not None and params > MAX_AGENT_PARAMS:
+        raise AgentFileError(f"{where}: field {field!r} declares {params:,} parameters, more "
+                             f"than the {MAX_AGENT_PARAMS:,} allowed")
     data_bytes = sum(math.prod(s) * 8 for s, _ in expect.values())  # float64 at most
     wf = _agent_file(d, WEIGHTS_FILE, data_bytes + _WEIGHTS_SLACK)
     _check_weights_archive(wf, data_bytes)
@@ -342,18 +400,7 @@ def read_agent(path: str | Path) -> tuple[dict[str, Any], Any, dict[str, Any] | 
                                  f"expected {shape}")
         if not torch.isfinite(t).all():
             raise AgentFileError(f"{wf}: tensor {k!r} contains NaN or inf")
-    obs_norm = None
-    if norm is not None:
-        mean = tensors["obs_norm.mean"].double().numpy().copy()
-        var = tensors["obs_norm.var"].double().numpy().copy()
-        if not np.all(var >= 0):
-            raise AgentFileError(f"{wf}: tensor 'obs_norm.var' must be >= 0")
-        obs_norm = {"mean": mean, "var": var, "clip": float(norm["clip"]),
-                    "epsilon": float(norm["epsilon"])}
-    module = make_mlp_actor(sizes, act, outp)
-    module.load_state_dict({k: tensors[k] for k in expect if k.startswith("net.")})
-    module.eval()
-    return meta, module, obs_norm
+    return tensors
 
 
 # ======================================================================================

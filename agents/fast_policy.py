@@ -112,6 +112,12 @@ def fast_policy(meta: dict[str, Any], predictor: Any) -> FastActorPolicy:
     checked (:class:`~uav_attitude_env.agents.actor.AgentFileError` naming the field)."""
     pid = meta["policy_id"]
     where = f"agent {pid!r}"
+    if meta["actor"].get("kind") is not None:  # a graph actor: agents/graph_policy.py
+        from uav_attitude_env.agents.graph_policy import GraphPredictor, graph_actor_policy
+
+        if not isinstance(predictor, GraphPredictor):
+            raise AgentFileError(f"{where}: expected a graph actor")
+        return graph_actor_policy(meta, predictor)
     k, A = meta.get("action_history", 0), meta.get("action_dim", 3)
     for name, v, lo, hi in (("action_history", k, 0, MAX_ACTION_HISTORY),
                             ("action_dim", A, 3, 4096)):

@@ -29,6 +29,15 @@ Options beyond SB3's PPO (``TrainConfig.fast``, :data:`FAST_OPTIONS`):
 * ``snapshot_every``: export the agent to ``OUT/snapshots/<steps>/`` every so many steps
   with its wall time in ``OUT/snapshots.csv``, for time-to-success curves scored after
   training (``tools/fast_curves.py``).
+* ``policy = "graph"``: the graph-aware actor and critic of
+  :mod:`~uav_attitude_env.agents.graph_policy` (per-link encoder of width ``link_width``,
+  weighted mean pooling, the head ``net_arch``) instead of MLPs; it normalises its own
+  feature groups (``normalize_obs`` selects that), and takes no action history or CAPS.
+* ``mix = [{overrides}, ...]``: train on several scenarios at once, one batched env of
+  ``n_envs`` environments per entry, each entry's overrides applied over
+  ``scenario_overrides`` (e.g. graph families and sizes, ``{"family": "star",
+  "num_followers": 6}``); their rows are stacked into one batch. The entries must share
+  the observation width, the action size and the control step.
 
 Observation normalisation (``normalize_obs``) keeps running mean and variance over every
 row seen (VecNormalize's update and formula), frozen during each update and saved with the
@@ -77,7 +86,12 @@ FAST_OPTIONS: dict[str, tuple[str, float, float, Any]] = {
     "stagger": ("bool", 0, 1, True),
     "torch_threads": ("int", 1, 64, 1),
     "snapshot_every": ("int", 0, 10**10, 0),
+    "policy": ("choice", 0, 0, "mlp"),
+    "link_width": ("int", 1, 4096, 32),
+    "mix": ("list", 0, 64, ()),
 }
+#: the actors of ``fast.policy``
+FAST_POLICIES = ("mlp", "graph")
 
 
 @dataclass(frozen=True)
@@ -93,6 +107,9 @@ class FastOptions:
     stagger: bool = True
     torch_threads: int = 1
     snapshot_every: int = 0
+    policy: str = "mlp"
+    link_width: int = 32
+    mix: tuple = ()
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> FastOptions:
@@ -110,13 +127,29 @@ class FastOptions:
                     raise ValueError(f"fast.{key}: must be true or false, got {v!r}")
                 out[key] = v
                 continue
+            if kind == "choice":
+                if v not in FAST_POLICIES:
+                    raise ValueError(f"fast.{key}: must be one of {list(FAST_POLICIES)}, got {v!r}")
+                out[key] = v
+                continue
+            if kind == "list":
+                if (not isinstance(v, (list, tuple)) or len(v) > hi
+                        or not all(isinstance(e, dict) for e in v)):
+                    raise ValueError(f"fast.{key}: must be a list of at most {hi:g} objects "
+                                     f"(scenario overrides), got {v!r}")
+                out[key] = tuple(dict(e) for e in v)
+                continue
             ok = not isinstance(v, bool) and (isinstance(v, int) if kind == "int" else
                                               isinstance(v, (int, float)) and math.isfinite(v))
             if not ok or not lo <= v <= hi:
                 raise ValueError(f"fast.{key}: must be {'an integer' if kind == 'int' else 'a number'}"
                                  f" in [{lo:g}, {hi:g}], got {v!r}")
             out[key] = v
-        return cls(**out)
+        opts = cls(**out)
+        if opts.policy == "graph" and (opts.action_history or opts.caps_temporal
+                                       or opts.caps_spatial):
+            raise ValueError("fast.policy: 'graph' takes no action_history or CAPS terms")
+        return opts
 
 
 def check_fast_config(cfg: TrainConfig) -> None:
@@ -175,29 +208,58 @@ class FastRun:
 
 
 class _Nets:
-    """Actor (:func:`make_mlp_actor`, raw mean from ``.net``), log-std, critic MLP."""
+    """Actor and critic (MLPs of :func:`make_mlp_actor`, or graph networks of
+    :func:`~uav_attitude_env.agents.graph_policy.make_graph_net`), and the log-std;
+    ``mean(x)`` is the actor's raw mean, ``value(x)`` the critic's ``(R,)``."""
 
-    def __init__(self, torch, width: int, adim: int, cfg: TrainConfig) -> None:
+    def __init__(self, torch, width: int, adim: int, cfg: TrainConfig,
+                 opts: FastOptions | None = None) -> None:
         act = cfg.activation or "tanh"
-        self.sizes = [width, *cfg.net_arch, adim]
         self.activation = act
-        self.actor = make_mlp_actor(self.sizes, act, "clip")
-        self.critic = make_mlp_actor([width, *cfg.net_arch, 1], act, "clip").net
+        self.graph = opts is not None and opts.policy == "graph"
+        if self.graph:
+            from uav_attitude_env.agents.graph_policy import (
+                graph_spec,
+                head_input_dim,
+                link_features_dim,
+                make_graph_net,
+            )
+
+            M, H = adim - 3, opts.link_width
+            link, hin = [link_features_dim(M), H, H], head_input_dim(H)
+            self.spec = graph_spec(M, link, [hin, *cfg.net_arch, adim], act, "clip")
+            self.actor = make_graph_net(self.spec)
+            self.critic = make_graph_net(graph_spec(M, link, [hin, *cfg.net_arch, 1], act, "none"))
+            heads = ((self.actor.head, 0.01), (self.critic.head, 1.0),
+                     (self.actor.link, math.sqrt(2)), (self.critic.link, math.sqrt(2)))
+        else:
+            self.sizes = [width, *cfg.net_arch, adim]
+            self.actor = make_mlp_actor(self.sizes, act, "clip")
+            self.critic = make_mlp_actor([width, *cfg.net_arch, 1], act, "clip").net
+            heads = ((self.actor.net, 0.01), (self.critic, 1.0))
         ls = -0.5 if cfg.log_std_init is None else float(cfg.log_std_init)
         self.log_std = torch.nn.Parameter(torch.full((adim,), ls))
         # SB3's initialisation: orthogonal, gains √2 (hidden), 0.01 (action), 1 (value)
-        for net, last in ((self.actor.net, 0.01), (self.critic, 1.0)):
+        for net, last in heads:
             lins = [m for m in net if isinstance(m, torch.nn.Linear)]
             for k, lin in enumerate(lins):
                 torch.nn.init.orthogonal_(lin.weight, last if k == len(lins) - 1 else math.sqrt(2))
                 torch.nn.init.zeros_(lin.bias)
         self.params = [*self.actor.parameters(), *self.critic.parameters(), self.log_std]
 
+    def mean(self, x):
+        return self.actor.raw(x) if self.graph else self.actor.net(x)
+
+    def value(self, x):
+        return (self.critic.raw(x) if self.graph else self.critic(x))[:, 0]
+
 
 def _export(nets: _Nets, norm: RunningNorm | None, cfg: TrainConfig, opts: FastOptions,
             adim: int, out: Path, extra: dict[str, Any] | None = None) -> Path:
     desc = {**description_of(cfg), "trainer": FAST_TRAINER,
             "action_history": opts.action_history, "action_dim": adim, **(extra or {})}
+    if nets.graph:  # normalises its own features (the statistics are tensors of the net)
+        return save_agent(out, desc, nets.spec, nets.actor.export_tensors(), None)
     tensors = {k: v for k, v in nets.actor.state_dict().items()}
     spec = {"sizes": nets.sizes, "activation": nets.activation, "output": "clip"}
     return save_agent(out, desc, spec, tensors, norm.stats() if norm is not None else None)
@@ -220,6 +282,7 @@ def train_fast(cfg: TrainConfig, progress: bool = True, overwrite: bool = False)
     from uav_attitude_env.agents.train import SELECTION_SEED0, prepare_out, selection_round
 
     from uav_attitude_env.batched import BatchedCoopAttitude
+    from uav_attitude_env.scenario import make_scenario
     from uav_attitude_env.suites import training_context
 
     opts = FastOptions.from_dict(cfg.fast)
@@ -231,10 +294,15 @@ def train_fast(cfg: TrainConfig, progress: bool = True, overwrite: bool = False)
     torch.set_num_threads(opts.torch_threads)
     try:
         with training_context():
-            check_train_seeds(list(range(cfg.seed, cfg.seed + cfg.n_envs)))
+            n_sub = max(1, len(opts.mix))
+            check_train_seeds(list(range(cfg.seed, cfg.seed + n_sub * cfg.n_envs)))
             if cfg.select_every:
                 check_train_seeds(list(range(SELECTION_SEED0, SELECTION_SEED0 + cfg.select_seeds)))
-            env = BatchedCoopAttitude(scenario_of(cfg), cfg.n_envs)
+            if opts.mix:
+                env = _Rows([BatchedCoopAttitude(make_scenario(cfg.scenario, **{
+                    **cfg.scenario_overrides, **m}), cfg.n_envs) for m in opts.mix])
+            else:
+                env = _Rows([BatchedCoopAttitude(scenario_of(cfg), cfg.n_envs)])
             write_config(cfg, status="training", start_timesteps=0)
             run = _train(cfg, opts, hp, env, out, progress, torch, selection_round)
     finally:
@@ -247,29 +315,83 @@ def train_fast(cfg: TrainConfig, progress: bool = True, overwrite: bool = False)
     return run
 
 
+class _Rows:
+    """The follower rows of one or more batched envs (``fast.mix``) as one batch:
+    ``(R, D)`` observations and ``(R,)`` rewards and episode ends, ``R = Σ B_e·N_e``
+    (env ``e`` first, in its ``(B, N)`` order)."""
+
+    def __init__(self, envs: list[Any]) -> None:
+        self.envs = envs
+        for what, vals in (("observation width", {e.single_observation_space.shape[0] for e in envs}),
+                           ("action size", {e.single_action_space.shape[0] for e in envs}),
+                           ("control step", {e.family.control_dt for e in envs})):
+            if len(vals) > 1:
+                raise ValueError(f"fast.mix: the scenarios differ in their {what} "
+                                 f"({sorted(vals)}); they must share it")
+        self.D = envs[0].single_observation_space.shape[0]
+        self.A = envs[0].single_action_space.shape[0]
+        self.dt = envs[0].family.control_dt
+        self.Bs = [e.num_envs for e in envs]
+        self.Ns = [e.num_followers for e in envs]
+        self.cuts = np.cumsum([0] + [b * n for b, n in zip(self.Bs, self.Ns)])
+        self.R = int(self.cuts[-1])
+        self.num_envs = sum(self.Bs)
+
+    def reset(self, seed: int) -> np.ndarray:
+        """Env ``j`` of the stack gets seed ``seed + j``."""
+        off = np.cumsum([0] + self.Bs)
+        return np.concatenate([e.reset(seed=seed + int(o))[0].reshape(-1, self.D)
+                               for e, o in zip(self.envs, off)])
+
+    def stagger(self, obs: np.ndarray) -> np.ndarray:
+        parts = [_stagger(e, obs[a:b].reshape(e.num_envs, e.num_followers, self.D))
+                 for e, a, b in zip(self.envs, self.cuts[:-1], self.cuts[1:])]
+        return np.concatenate([p.reshape(-1, self.D) for p in parts])
+
+    def step(self, a: np.ndarray):
+        """``(obs, reward, done, time-limit end, final obs, env return, env done)``; the
+        last two per env: the followers' mean reward and whether its episode ended."""
+        rs = [e.step(a[lo:hi].reshape(e.num_envs, e.num_followers, self.A))
+              for e, lo, hi in zip(self.envs, self.cuts[:-1], self.cuts[1:])]
+        cat = np.concatenate
+        obs = cat([r.obs.reshape(-1, self.D) for r in rs])
+        rew = cat([r.reward.reshape(-1) for r in rs])
+        done = cat([np.repeat(r.done, n) for r, n in zip(rs, self.Ns)])
+        tl = cat([np.repeat(r.truncated & ~r.terminated, n) for r, n in zip(rs, self.Ns)])
+        final = cat([r.final_obs.reshape(-1, self.D) for r in rs]) if tl.any() else None
+        env_ret = cat([r.reward.sum(axis=1) / n for r, n in zip(rs, self.Ns)])
+        env_done = cat([r.done for r in rs])
+        return obs, rew, done, tl, final, env_ret, env_done
+
+
 def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun:
-    B, N = env.num_envs, env.num_followers
-    R = B * N
-    D = env.single_observation_space.shape[0]
-    A = env.single_action_space.shape[0]
+    B, R, D, A = env.num_envs, env.R, env.D, env.A
     k = opts.action_history
     W = D + k * A
     T = int(hp["n_steps"])
     gamma, lam = float(hp["gamma"]), float(hp["gae_lambda"])
-    dt = env.family.control_dt
+    dt = env.dt
     torch.manual_seed(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
-    nets = _Nets(torch, W, A, cfg)
+    nets = _Nets(torch, W, A, cfg, opts)
     lr0 = float(hp["learning_rate"])
     optim = torch.optim.Adam(nets.params, lr=lr0, eps=1e-5)
-    norm = RunningNorm(W, cfg.norm_clip) if cfg.normalize_obs else None
+    norm = RunningNorm(W, cfg.norm_clip) if cfg.normalize_obs and not nets.graph else None
+    gnorm = None
+    if nets.graph and cfg.normalize_obs:
+        from uav_attitude_env.agents.graph_policy import GraphNorm
+
+        gnorm = GraphNorm(A - 3)
 
     def prep(x64: np.ndarray) -> np.ndarray:
         return norm(x64) if norm is not None else x64.astype(np.float32)
 
-    obs, _ = env.reset(seed=cfg.seed)
+    obs = env.reset(cfg.seed)
     if opts.stagger:
-        obs = _stagger(env, obs)
+        obs = env.stagger(obs)
+    if gnorm is not None:  # the first rollout sees the statistics of the first states
+        gnorm.update(obs)
+        gnorm.load_into(nets.actor, nets.critic)
     hist = np.zeros((R, k * A))
     prev_a = np.zeros((R, A))
     x_buf = np.empty((T, R, W), np.float32)
@@ -299,51 +421,50 @@ def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun
                     g["lr"] = lr0 * (1.0 - it / iters)
             # ---------------------------------------------------------- rollout
             for t in range(T):
-                raw = history_input(obs.reshape(R, D), hist) if k else \
-                    obs.reshape(R, D).astype(np.float64)
+                raw = history_input(obs, hist) if k else obs.astype(np.float64)
                 if norm is not None:
                     norm.update(raw)
+                if gnorm is not None:
+                    gnorm.update(raw)
                 x = prep(raw)
                 xt = torch.from_numpy(x)
                 with torch.no_grad():
-                    mu = nets.actor.net(xt)
-                    v = nets.critic(xt)[:, 0]
+                    mu = nets.mean(xt)
+                    v = nets.value(xt)
                     std = nets.log_std.exp()
                     a = mu + std * torch.randn(mu.shape, generator=gen)
                     logp = (-((a - mu) ** 2) / (2 * std**2) - nets.log_std
                             - 0.5 * math.log(2 * math.pi)).sum(-1)
                 a_np = a.numpy()
                 a_exec = np.clip(a_np.astype(np.float64), -1.0, 1.0)
-                r = env.step(a_exec.reshape(B, N, A))
-                rew = r.reward.reshape(R) * opts.reward_scale
+                nobs, env_rew, done, tl, final, env_ret, env_done = env.step(a_exec)
+                rew = env_rew * opts.reward_scale
                 if opts.action_rate_penalty:
                     rate = ((a_exec - prev_a) ** 2).sum(-1)
                     rew -= opts.reward_scale * opts.action_rate_penalty * dt * rate
-                done = np.repeat(r.done, N)
                 x_buf[t], a_buf[t], logp_buf[t], v_buf[t] = x, a_np, logp.numpy(), v.numpy()
                 if k:
                     hist = np.concatenate([hist[:, A:], a_exec], axis=1)
                 prev_a = a_exec
-                ep_ret += r.reward.sum(axis=1) / N
-                if r.done.any():
-                    tl = np.repeat(r.truncated & ~r.terminated, N)
+                ep_ret += env_ret
+                if env_done.any():
                     if tl.any():  # bootstrap time-limit ends with V(final observation)
-                        fin = r.final_obs.reshape(R, D)[tl].astype(np.float64)
+                        fin = final[tl].astype(np.float64)
                         if k:
                             fin = history_input(fin, hist[tl])
                         with torch.no_grad():
-                            vf = nets.critic(torch.from_numpy(prep(fin)))[:, 0].numpy()
+                            vf = nets.value(torch.from_numpy(prep(fin))).numpy()
                         rew[tl] += gamma * vf
-                    for b in np.flatnonzero(r.done):
+                    for b in np.flatnonzero(env_done):
                         ep_returns.append(float(ep_ret[b]))
-                    ep_ret[r.done] = 0.0
+                    ep_ret[env_done] = 0.0
                     hist[done] = 0.0
                     prev_a[done] = 0.0
                 r_buf[t], d_buf[t] = rew, done
-                obs = r.obs
-            raw = history_input(obs.reshape(R, D), hist) if k else obs.reshape(R, D).astype(np.float64)
+                obs = nobs
+            raw = history_input(obs, hist) if k else obs.astype(np.float64)
             with torch.no_grad():
-                v_buf[T] = nets.critic(torch.from_numpy(prep(raw)))[:, 0].numpy()
+                v_buf[T] = nets.value(torch.from_numpy(prep(raw))).numpy()
             # ---------------------------------------------------------- GAE
             adv = np.empty((T, R), np.float32)
             last = np.zeros(R, np.float32)
@@ -355,6 +476,8 @@ def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun
             ret = adv + v_buf[:T]
             stats = _update(torch, nets, optim, hp, opts, x_buf, a_buf, logp_buf, adv, ret,
                             d_buf, gen)
+            if gnorm is not None:  # the next rollout and its update see the new statistics
+                gnorm.load_into(nets.actor, nets.critic)
             steps += per_iter
             wall = time.time() - t0
             recent = ep_returns[-B:]
@@ -430,7 +553,7 @@ def _update(torch, nets, optim, hp, opts, x_buf, a_buf, logp_buf, adv, ret, d_bu
         for s in range(0, n - mb + 1, mb):
             idx = perm[s:s + mb]
             x = X[idx]
-            mu = nets.actor.net(x)
+            mu = nets.mean(x)
             std = nets.log_std.exp()
             logp = (-((Acts[idx] - mu) ** 2) / (2 * std**2) - nets.log_std
                     - 0.5 * math.log(2 * math.pi)).sum(-1)
@@ -440,7 +563,7 @@ def _update(torch, nets, optim, hp, opts, x_buf, a_buf, logp_buf, adv, ret, d_bu
             log_ratio = logp - LP[idx]
             ratio = log_ratio.exp()
             pg = -torch.min(adv_b * ratio, adv_b * ratio.clamp(1 - clip, 1 + clip)).mean()
-            v = nets.critic(x)[:, 0]
+            v = nets.value(x)
             vl = ((RET[idx] - v) ** 2).mean()
             entropy = (nets.log_std + 0.5 * math.log(2 * math.pi * math.e)).sum()
             loss = pg + float(hp["vf_coef"]) * vl - float(hp["ent_coef"]) * entropy
@@ -449,11 +572,11 @@ def _update(torch, nets, optim, hp, opts, x_buf, a_buf, logp_buf, adv, ret, d_bu
                 if opts.caps_temporal > 0:
                     sel = idx[has_next[idx]]
                     if len(sel):
-                        lt = (nets.actor.net(X[sel + R]) - nets.actor.net(X[sel])).norm(dim=-1).mean()
+                        lt = (nets.mean(X[sel + R]) - nets.mean(X[sel])).norm(dim=-1).mean()
                         loss = loss + opts.caps_temporal * lt
                 if opts.caps_spatial > 0:
                     xs = x + opts.caps_sigma * torch.randn(x.shape, generator=gen)
-                    ls = (nets.actor.net(xs) - mu).norm(dim=-1).mean()
+                    ls = (nets.mean(xs) - mu).norm(dim=-1).mean()
                     loss = loss + opts.caps_spatial * ls
             optim.zero_grad(set_to_none=True)
             loss.backward()

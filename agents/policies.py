@@ -231,6 +231,10 @@ def load_policy(path: str | Path, trust_pickle: bool = False) -> Policy:
     if p.is_dir() and (p / AGENT_FILE).exists():
         meta, actor, norm = read_agent(p)
         try:
+            if meta["actor"].get("kind") is not None:  # agents/graph_policy.py
+                from uav_attitude_env.agents.graph_policy import GraphPredictor
+
+                return policy_from_description(meta, GraphPredictor(actor))
             return policy_from_description(meta, ActorPredictor(actor, norm, meta["frame_stack"]))
         except AgentFileError:
             raise

@@ -196,16 +196,18 @@ def test_fast_recipe_beats_zero_and_random_on_ladder1_within_a_minute(tmp_path):
     assert r_agent > max(r_zero, r_rand), (r_agent, r_zero, r_rand)
 
 
-def test_a_message_emitting_agent_runs_in_every_env_form(tmp_path):
-    """A fast agent trained on 'pinned' (message_dim 10: actions of 3 + 10) acts through
-    the batched rollout, the ParallelEnv, the AEC env, the centralised Gymnasium env and
-    the Gymnasium VectorEnv."""
+@pytest.mark.parametrize("policy", ["mlp", "graph"])
+def test_a_message_emitting_agent_runs_in_every_env_form(tmp_path, policy):
+    """A fast agent trained on 'pinned' (message_dim 10: actions of 3 + 10), with the MLP
+    or the graph actor (agents/graph_policy.py), acts through the batched rollout, the
+    ParallelEnv, the AEC env, the centralised Gymnasium env and the Gymnasium VectorEnv."""
     import uav_attitude_env as u
     from uav_attitude_env.gym_env import CoopAttitudeEnv
     from uav_attitude_env.rollout import rollout_batched
     from uav_attitude_env.vector_env import CoopAttitudeVectorEnv
 
-    train_fast(_cfg(tmp_path, scenario="pinned", timesteps=800), progress=False)
+    train_fast(_cfg(tmp_path, scenario="pinned", timesteps=800, fast={"policy": policy}),
+               progress=False)
     pol = load_policy(tmp_path / "run")
     assert pol.A == 13
     tr = rollout_batched("pinned", pol, [0, 1], max_steps=15)
