@@ -32,7 +32,7 @@ from uav_attitude_env.io import read_json, write_json
 
 __all__ = ["AGENT_FORMAT", "AGENT_FILE", "WEIGHTS_FILE", "make_mlp_actor", "actor_from_sb3",
            "save_agent", "read_agent", "AgentFileError", "MAX_AGENT_PARAMS", "expected_tensors",
-           "Predictor", "ActorPredictor", "as_predictor"]
+           "Predictor", "ActorPredictor", "as_predictor", "run_one_thread"]
 
 AGENT_FORMAT = "uav-attitude-agent/1"
 AGENT_FILE = "agent.json"
@@ -484,16 +484,21 @@ class ActorPredictor(Predictor):
                 self.reset(f.shape[0])
             self._hist = np.concatenate([self._hist[:, self.width:], f], axis=1)
             f = self._hist
-        # One intra-op thread for these small networks: with torch's default (all cores),
-        # a busy machine made evaluation ~60x slower (measured: 20 s against 0.3 s for 20
-        # episodes of 500 steps while a training run used the other core). The caller's
-        # setting is restored afterwards.
-        threads = torch.get_num_threads()
+        return run_one_thread(self.actor, torch.as_tensor(f))
+
+
+def run_one_thread(net: Any, x: Any) -> np.ndarray:
+    """``net(x)`` without gradients on one intra-op thread, as float64 numpy. With torch's
+    default (all cores) a busy machine made evaluation of these small networks ~60x slower
+    (measured: 20 s against 0.3 s for 20 episodes of 500 steps while a training run used
+    the other core). The caller's setting is restored afterwards."""
+    torch = _torch()
+    threads = torch.get_num_threads()
+    if threads != 1:
+        torch.set_num_threads(1)
+    try:
+        with torch.no_grad():
+            return net(x).numpy().astype(np.float64)
+    finally:
         if threads != 1:
-            torch.set_num_threads(1)
-        try:
-            with torch.no_grad():
-                return self.actor(torch.as_tensor(f)).numpy().astype(np.float64)
-        finally:
-            if threads != 1:
-                torch.set_num_threads(threads)
+            torch.set_num_threads(threads)

@@ -269,18 +269,11 @@ class GraphPredictor:
 
     def __call__(self, x: Any) -> NDArray[np.float64]:
         import torch
+        from uav_attitude_env.agents.actor import run_one_thread
 
         x = np.asarray(x, dtype=np.float32)
         slots_of(x.shape[1], self.message_dim)  # a clear error for a foreign layout
-        threads = torch.get_num_threads()
-        if threads != 1:
-            torch.set_num_threads(1)
-        try:
-            with torch.no_grad():
-                return self.net(torch.from_numpy(x)).numpy().astype(np.float64)
-        finally:
-            if threads != 1:
-                torch.set_num_threads(threads)
+        return run_one_thread(self.net, torch.from_numpy(x))
 
 
 def graph_actor_policy(meta: dict[str, Any], predictor: GraphPredictor):
