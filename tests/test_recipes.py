@@ -43,6 +43,21 @@ def test_shipped_recipes_cover_the_required_kinds():
 def test_every_recipe_loads_validates_and_builds_its_model(name, tmp_path):
     cfg = recipe(name, out=str(tmp_path / name), n_envs=1)
     assert cfg.recipe == name and cfg.policy_id == name
+    if cfg.framework == "fast":  # no SB3 model: the fast trainer's envs and networks
+        from uav_attitude_env.agents.envs import scenario_of
+        from uav_attitude_env.agents.fast_ppo import FastOptions, _Nets, _Rows
+
+        from uav_attitude_env.batched import BatchedCoopAttitude
+        from uav_attitude_env.scenario import make_scenario
+
+        opts = FastOptions.from_dict(cfg.fast)
+        scens = [make_scenario(cfg.scenario, **{**cfg.scenario_overrides, **m})
+                 for m in opts.mix] or [scenario_of(cfg)]
+        rows = _Rows([BatchedCoopAttitude(s, 1) for s in scens])
+        nets = _Nets(torch, rows.D, rows.A, cfg, opts)
+        x = torch.zeros((rows.R, rows.D))
+        assert nets.mean(x).shape == (rows.R, rows.A) and nets.value(x).shape == (rows.R,)
+        return
     venv, odim, adim = make_vec_env_for(cfg)
     model = new_model(cfg, venv)
     assert model.observation_space.shape == (odim,) and model.action_space.shape == (adim,)
