@@ -26,7 +26,8 @@ from uav_attitude_env.agents.saved import ActorPredictor, AgentFileError
 
 from uav_attitude_env.policy import Policy
 
-__all__ = ["FAST_TRAINER", "FastActorPolicy", "fast_policy", "history_input"]
+__all__ = ["FAST_TRAINER", "FastActorPolicy", "fast_policy", "graph_actor_policy",
+           "history_input"]
 
 #: the ``trainer`` field of a fast agent's ``agent.json``
 FAST_TRAINER = "fast"
@@ -112,6 +113,12 @@ def fast_policy(meta: dict[str, Any], predictor: Any) -> FastActorPolicy:
     checked (:class:`~uav_attitude_env.agents.saved.format.AgentFileError` naming the field)."""
     pid = meta["policy_id"]
     where = f"agent {pid!r}"
+    if meta["actor"].get("kind") is not None:  # a graph actor: agents/graph_policy.py
+        from uav_attitude_env.agents.graph_policy import GraphPredictor
+
+        if not isinstance(predictor, GraphPredictor):
+            raise AgentFileError(f"{where}: expected a graph actor")
+        return graph_actor_policy(meta, predictor)
     k, A = meta.get("action_history", 0), meta.get("action_dim", 3)
     for name, v, lo, hi in (("action_history", k, 0, MAX_ACTION_HISTORY),
                             ("action_dim", A, 3, 4096)):
@@ -129,3 +136,59 @@ def fast_policy(meta: dict[str, Any], predictor: Any) -> FastActorPolicy:
         raise AgentFileError(f"{where}: actor input {predictor.width} is too small for "
                              f"{k} past actions of {A}")
     return FastActorPolicy(predictor, k, A, pid, meta)
+
+
+def graph_actor_policy(meta: dict[str, Any], predictor: Any) -> FastActorPolicy:
+    """The Policy of a fast agent with a graph actor (fields checked as
+    :func:`fast_policy` checks them); ``predictor`` is a
+    :class:`~uav_attitude_env.agents.graph_policy.GraphPredictor`."""
+    from uav_attitude_env.agents.graph_policy import CORE_DIM, OWN_LEADER_DIM, SLOT_BASE, slots_of
+
+    pid = meta["policy_id"]
+    A = meta.get("action_dim", 3)
+    if meta.get("action_history", 0) != 0 or meta["layout"] != "shared":
+        raise AgentFileError(f"agent {pid!r}: a graph actor has layout 'shared' and "
+                             "action_history 0")
+    if A != predictor.action_dim or A != 3 + predictor.message_dim:
+        raise AgentFileError(f"agent {pid!r}: field 'action_dim' is {A!r}, the graph actor "
+                             f"outputs {predictor.action_dim} (3 + message_dim "
+                             f"{predictor.message_dim})")
+
+    class GraphActorPolicy(FastActorPolicy):
+        """A graph actor for every follower: any N, any in-degree, with or without the
+        communication block; sends its message where the scenario takes one. An actor
+        trained without messages (message_dim 0) on a scenario with messages reads its
+        slots without their message part and sends zeros (the no-message baseline)."""
+
+        def reset_batch(self, nominals, seeds=None) -> None:
+            nominals = list(nominals)
+            M = nominals[0].communication.message_dim
+            if M not in (0, self.A - 3) and self.A != 3:
+                raise ValueError(f"{self.policy_id}: the actor sends messages of "
+                                 f"{self.A - 3} floats, the scenario takes {M}")
+            self._send = M > 0
+            self._M = M
+            self._N = nominals[0].num_followers
+            self._lim = np.stack([np.asarray(m.torque_limit, dtype=np.float64)
+                                  for m in nominals])[:, None, :]
+            self._hist = np.zeros((len(nominals) * self._N, 0))
+
+        def act_batch(self, obs: NDArray) -> NDArray[np.float64]:
+            if self._hist is None:
+                raise RuntimeError(f"{self.policy_id}: act_batch() before reset_batch()")
+            obs = np.asarray(obs, dtype=np.float32)
+            B, N, D = obs.shape
+            x = obs.reshape(B * N, D)
+            if self.A == 3 and self._M and D > CORE_DIM:  # drop the received messages
+                K = slots_of(D, self._M)
+                head = CORE_DIM + OWN_LEADER_DIM
+                slots = x[:, head:].reshape(B * N, K, SLOT_BASE + self._M)[..., :SLOT_BASE]
+                x = np.concatenate([x[:, :head], slots.reshape(B * N, -1)], axis=1)
+            a = np.clip(self.predictor(x), -1.0, 1.0).reshape(B, N, self.A)
+            u = a[..., :3] * self._lim
+            if not self._send:
+                return u
+            msg = a[..., 3:] if self.A > 3 else np.zeros((B, N, self._M))
+            return np.concatenate([u, msg], axis=-1)
+
+    return GraphActorPolicy(predictor, 0, A, pid, meta)

@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from uav_attitude_env.agents.saved.format import torch_module
+from uav_attitude_env.agents.saved.common import normalize, run_one_thread, torch_module
 
 __all__ = ["Predictor", "ActorPredictor", "as_predictor", "predictor_rows", "start_episodes",
            "restart_episodes"]
@@ -107,8 +107,7 @@ class ActorPredictor(Predictor):
         n = self.obs_norm
         if n is None:
             return x.astype(np.float32)
-        y = (x - n["mean"]) / np.sqrt(n["var"] + n["epsilon"])
-        return np.clip(y, -n["clip"], n["clip"]).astype(np.float32)
+        return normalize(x, n["mean"], n["var"], n["clip"], n["epsilon"])
 
     def __call__(self, x: Any) -> np.ndarray:
         torch = torch_module()
@@ -122,16 +121,4 @@ class ActorPredictor(Predictor):
                 self.reset(f.shape[0])
             self._hist = np.concatenate([self._hist[:, self.width:], f], axis=1)
             f = self._hist
-        # One intra-op thread for these small networks: with torch's default (all cores),
-        # a busy machine made evaluation ~60x slower (measured: 20 s against 0.3 s for 20
-        # episodes of 500 steps while a training run used the other core). The caller's
-        # setting is restored afterwards.
-        threads = torch.get_num_threads()
-        if threads != 1:
-            torch.set_num_threads(1)
-        try:
-            with torch.no_grad():
-                return self.actor(torch.as_tensor(f)).numpy().astype(np.float64)
-        finally:
-            if threads != 1:
-                torch.set_num_threads(threads)
+        return run_one_thread(self.actor, torch.as_tensor(f))
