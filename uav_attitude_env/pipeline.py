@@ -44,18 +44,19 @@ CHUNK = 64
 
 @njit(inline="always", cache=True, error_model="numpy")
 def _link_rows(s1, lr, stage, msg, age):
-    """Measurement and transmission of the step that ended in state ``s1``, link ages."""
+    """Measurement and transmission of the step that ended in state ``s1``, link ages;
+    returns the measured attitudes and rates (the true ones without sensor delay)."""
     hist, ds, rings, held, buf, lk, key, graph, pinned, slot_src, active, first, Qm, Wm = \
         stage
     Q, W, Qd, k, t1 = s1
+    Qs, Ws = Q, W
     if ds > 0:
         measure_rows(hist, Q, W, k, ds, active, Qm, Wm)
-        transmit_rows(k, active, first, Qm, Wm, msg, Qd, lr, rings, held, buf, lk, key,
-                      graph, pinned, slot_src)
-    else:
-        transmit_rows(k, active, first, Q, W, msg, Qd, lr, rings, held, buf, lk, key,
-                      graph, pinned, slot_src)
+        Qs, Ws = Qm, Wm
+    transmit_rows(k, active, first, Qs, Ws, msg, Qd, lr, rings, held, buf, lk, key, graph,
+                  pinned, slot_src)
     link_age_rows(k, buf[0], age)
+    return Qs, Ws
 
 
 @njit(cache=True, error_model="numpy")
@@ -139,14 +140,10 @@ def _link_block(lo, hi, s0, U, bias, P, s1, out, lag, lr, stage, msg, age, O):
     st = _cut_stage(lo, hi, stage)
     o = _cut_out(lo, hi, O)
     sim.step_rows(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7])
-    _link_rows(a[4], a[7], st, msg[lo:hi], age[lo:hi])
-    hist, ds, rings, held, buf, lk, key, graph, pinned, slot_src, active, first, Qm, Wm = st
-    Q, W, Qd, k, t1 = a[4]
+    Qs, Ws = _link_rows(a[4], a[7], st, msg[lo:hi], age[lo:hi])
+    k, active, held, buf, graph, slot_src = a[4][3], st[10], st[3], st[4], st[7], st[9]
     # the observations go straight to float32 (outputs_rows then skips them)
-    if ds > 0:
-        observe32_rows(k, active, Qm, Wm, held, buf[0], graph, slot_src, o[6], o[7])
-    else:
-        observe32_rows(k, active, Q, W, held, buf[0], graph, slot_src, o[6], o[7])
+    observe32_rows(k, active, Qs, Ws, held, buf[0], graph, slot_src, o[6], o[7])
     return _outputs(a[5], a[4], a[3], o, True)
 
 
