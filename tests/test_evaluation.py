@@ -56,12 +56,13 @@ def test_suite_v1_covers_the_required_conditions():
 
 def test_suite_hash_is_stable_and_sensitive():
     h = SUITE_V1.hash
-    assert len(h) == 64 and h == Suite("v1", SUITE_V1.entries, description=SUITE_V1.description).hash
+    assert len(h) == 64 and h == Suite("v1", SUITE_V1.entries, description=SUITE_V1.description,
+                                       hash_scheme=1).hash
     e0 = SUITE_V1.entries[0]
     changed = SuiteEntry(e0.name, e0.scenario, {**e0.overrides, "horizon": 21.0},
                          e0.train_seeds, e0.test_seeds, e0.core, e0.sweep, e0.description)
     assert Suite("v1", (changed,) + SUITE_V1.entries[1:],
-                 description=SUITE_V1.description).hash != h
+                 description=SUITE_V1.description, hash_scheme=1).hash != h
 
 
 def test_make_scenario_nested_overrides_and_errors():

@@ -2,10 +2,19 @@
 
 A :class:`Suite` is data. Each :class:`SuiteEntry` names a scenario of the table in
 :mod:`uav_attitude_env.scenario`, JSON overrides, and disjoint **train** and **test**
-seeds. Results carry :attr:`Suite.hash`, the SHA-256 of the canonical JSON of the suite
-definition *and* of every entry's fully resolved scenario (``Scenario.to_dict``), so a
-change to the suite or to a scenario's defaults changes the hash and results computed
-against different definitions cannot be mixed silently.
+seeds. Results carry :attr:`Suite.hash`, so results computed against different
+definitions cannot be mixed silently. What the hash digests is its **hash scheme**
+(:attr:`Suite.hash_scheme`, docs/evaluation.md "What the suite hash covers"):
+
+* **scheme 2** (suite v2 and later): exactly what changes a result or a score, and no
+  prose: the suite name, the metric parameters, per entry its name, seeds, ``core``,
+  ``sweep``, ``expert`` and every field of its resolved scenario (without the scenario's
+  name), the default task's observation layout and reward terms, and
+  :data:`RESULTS_VERSION` for what is code (simulator, task kernels, metrics);
+* **scheme 1** (frozen, suite v1 only): the SHA-256 of the suite definition including its
+  descriptions and of every entry's ``Scenario.to_dict()``; it over-covers (prose changes
+  it) and under-covers (code and the task layout are not in it), and is kept so that v1's
+  hash and results never change.
 
 **Overrides** are JSON: plain keys replace scenario fields (``horizon``,
 ``torque_limit``, ``num_followers`` …); a dict value for a dataclass field is applied with
@@ -19,10 +28,10 @@ variable ``UAV_ATTITUDE_TRAINING``) asking for ``split="test"`` raises
 :class:`TestSeedAccessError`, and so does :func:`~uav_attitude_env.evaluation.runner.evaluate`.
 Training code should wrap itself in ``with training_context(): ...``.
 """
-
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import json
 import os
@@ -49,6 +58,9 @@ __all__ = [
     "check_training_seeds",
     "TestSeedAccessError",
     "TRAINING_ENV_VAR",
+    "RESULTS_VERSION",
+    "HASH_SCHEMES",
+    "task_layout",
 ]
 
 Split = Literal["train", "test"]
@@ -56,6 +68,20 @@ _SPLITS = ("train", "test")
 
 #: Environment variable set by :func:`training_context` (inherited by worker processes).
 TRAINING_ENV_VAR = "UAV_ATTITUDE_TRAINING"
+
+#: Version of the code that turns a suite's data into numbers, digested by hash scheme 2.
+#: **Bump it in the commit that changes any number a fixed policy gets on a suite**: the
+#: dynamics or integrator, the task kernels (observations, reward terms, clipping), the
+#: communication stage, actuators and sensors, disturbance and leader models, the
+#: initial-state and randomization draws, the metric definitions (metrics.py), the
+#: runner's seeding or the zero/expert reference policies' laws. Then regenerate the
+#: results of every scheme-2 suite (results/v2/regenerate.sh). A change that alters no
+#: number (speed, refactoring, docs) keeps it. tests/test_suites.py re-runs a committed v2
+#: episode, so a change of numbers without a bump fails there.
+RESULTS_VERSION = 1
+
+#: Hash schemes (:attr:`Suite.hash_scheme`): 1 is frozen for suite v1; 2 is the default.
+HASH_SCHEMES = (1, 2)
 
 
 class TestSeedAccessError(RuntimeError):
@@ -136,6 +162,43 @@ def _canonical(obj: Any) -> str:
                       allow_nan=False)
 
 
+def task_layout() -> dict[str, Any]:
+    """What hash scheme 2 digests of the task every suite entry runs: the default task's
+    observation entries in vector order (name, width, Box bound key, who writes it), the
+    communication block's entries (names and widths, for one link slot and no message:
+    the block of a scenario follows from its ``communication`` field) and the reward
+    terms (name, kind). The terms' default weights are not in it: the compiled terms'
+    weights are the scenario's ``reward_weights``, which are. Meanings, frames and units
+    are prose."""
+    from uav_attitude_env.task import DEFAULT_TASK
+    from uav_attitude_env.transmission import comm_entries
+
+    def bound(b: Any) -> Any:
+        return b if isinstance(b, (str, int, float)) else "function"
+
+    return {
+        "observation": [[e.name, int(e.size), bound(e.bound), e.written_by]
+                        for e in DEFAULT_TASK.observation],
+        "communication": [[e.name, int(e.size)] for e in comm_entries(1, 0, 1.0)],
+        "reward_terms": [[t.name, t.kind] for t in DEFAULT_TASK.reward_terms],
+    }
+
+
+def _scenario_content(scn: Scenario) -> dict[str, Any]:
+    """Hash scheme 2's view of a resolved scenario: every field, without the name (a
+    label, no number depends on it). ``Scenario.to_dict`` leaves the fields added after
+    suite v1 out at their defaults (so v1's scheme-1 hash stays), which would hide a
+    change of those defaults; here they are always in."""
+    d = scn.to_dict()
+    for f in dataclasses.fields(scn):
+        if f.name not in d:
+            v = getattr(scn, f.name)
+            d[f.name] = (v.to_dict() if hasattr(v, "to_dict") else dataclasses.asdict(v)
+                         if dataclasses.is_dataclass(v) else v)
+    d.pop("name")
+    return d
+
+
 @dataclass(frozen=True)
 class SuiteEntry:
     """One evaluation condition.
@@ -193,17 +256,39 @@ class SuiteEntry:
             "expert": self.expert,
         }
 
+    def content(self) -> dict[str, Any]:
+        """What hash scheme 2 digests of the entry: name (the results' key), seeds,
+        ``core``, ``sweep``, ``expert`` and the resolved scenario. The recipe
+        (``scenario``, ``overrides``) is not in it, its resolution is; nor is the
+        description."""
+        return {
+            "name": self.name,
+            "train_seeds": list(self.train_seeds),
+            "test_seeds": list(self.test_seeds),
+            "core": self.core,
+            "sweep": list(self.sweep) if self.sweep else None,
+            "expert": self.expert,
+            "scenario": _scenario_content(self.build()),
+        }
+
 
 @dataclass(frozen=True)
 class Suite:
-    """A named, versioned list of :class:`SuiteEntry` plus the metric parameters."""
+    """A named, versioned list of :class:`SuiteEntry` plus the metric parameters.
+
+    ``hash_scheme`` says what :attr:`hash` digests (module docstring): 2 unless the suite
+    is frozen on scheme 1 (v1)."""
 
     name: str
     entries: tuple[SuiteEntry, ...]
     metric_params: Mapping[str, float] = field(default_factory=lambda: dict(DEFAULT_PARAMS))
     description: str = ""
+    hash_scheme: int = 2
 
     def __post_init__(self) -> None:
+        if isinstance(self.hash_scheme, bool) or self.hash_scheme not in HASH_SCHEMES:
+            raise ValueError(f"suite {self.name!r}: hash_scheme must be one of {HASH_SCHEMES}, "
+                             f"got {self.hash_scheme!r}")
         object.__setattr__(self, "entries", tuple(self.entries))
         names = [e.name for e in self.entries]
         dup = sorted({n for n in names if names.count(n) > 1})
@@ -257,19 +342,40 @@ class Suite:
             "entries": [e.definition() for e in self.entries],
         }
 
-    def hash_payload(self) -> dict[str, Any]:
-        """What :attr:`hash` digests: the definition and each entry's resolved scenario."""
-        return {
-            "definition": self.definition(),
-            "scenarios": {e.name: e.build().to_dict() for e in self.entries},
-        }
+    def hash_payload(self, scheme: int | None = None) -> dict[str, Any]:
+        """What :attr:`hash` digests under ``scheme`` (default: :attr:`hash_scheme`).
+
+        Scheme 1: the definition (descriptions included) and each entry's
+        ``Scenario.to_dict()``. Scheme 2: :data:`RESULTS_VERSION`, the name, the metric
+        parameters, :func:`task_layout` and each entry's :meth:`SuiteEntry.content`.
+        """
+        scheme = self.hash_scheme if scheme is None else scheme
+        if scheme == 1:
+            return {
+                "definition": self.definition(),
+                "scenarios": {e.name: e.build().to_dict() for e in self.entries},
+            }
+        if scheme == 2:
+            return {
+                "hash_scheme": 2,
+                "results_version": RESULTS_VERSION,
+                "name": self.name,
+                "metric_params": dict(sorted(self.metric_params.items())),
+                "task": task_layout(),
+                "entries": [e.content() for e in self.entries],
+            }
+        raise ValueError(f"hash scheme: must be one of {HASH_SCHEMES}, got {scheme!r}")
+
+    def digest(self, scheme: int) -> str:
+        """``sha256(canonical JSON of hash_payload(scheme))`` as hex."""
+        return hashlib.sha256(_canonical(self.hash_payload(scheme)).encode()).hexdigest()
 
     @property
     def hash(self) -> str:
-        """``sha256(canonical JSON of hash_payload())`` as hex."""
+        """The suite's hash: :meth:`digest` under its own :attr:`hash_scheme`."""
         cached = self.__dict__.get("_hash")
         if cached is None:
-            cached = hashlib.sha256(_canonical(self.hash_payload()).encode()).hexdigest()
+            cached = self.digest(self.hash_scheme)
             object.__setattr__(self, "_hash", cached)
         return cached
 
@@ -337,6 +443,7 @@ SUITE_V1 = Suite(
     tuple(_v1_entries()),
     description="uav-attitude-env evaluation suite v1: 8 core conditions, 3 ladder rungs, 7 "
                 "robustness-sweep points",
+    hash_scheme=1,  # frozen: results/v1 carry this scheme's hash (docs/evaluation.md)
 )
 
 # ======================================================================================
@@ -407,6 +514,7 @@ SUITE_V2 = Suite(
     description="uav-attitude-env evaluation suite v2: limited information (pinned leader, "
                 "link delay and loss, switching, motor lag, sensor delay, realistic at two "
                 "scales) and held-out graph families, plus delay/loss/motor/N sweeps",
+    hash_scheme=1,  # until its committed results are restamped (tools/restamp_v2.py)
 )
 
 #: Registered suites by name.
