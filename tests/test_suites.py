@@ -7,13 +7,16 @@ episode; tools/restamp_v2.py only moves a stamp made under the current definitio
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import uav_attitude_env.suites as S
 import uav_attitude_env.task as T
+from uav_attitude_env.evaluation import scoring as sc
 from uav_attitude_env.scenario import Scenario
 from uav_attitude_env.suites import SUITE_V1, SUITE_V2, Suite
 
@@ -42,9 +45,10 @@ def with_entry(suite: Suite, **changes) -> Suite:
 # ---------------------------------------------------------------------- the two schemes
 
 
-def test_v1_is_frozen_on_scheme_1():
+def test_v1_is_frozen_on_scheme_1_and_v2_is_on_scheme_2():
     assert SUITE_V1.hash_scheme == 1 and SUITE_V1.hash == V1_HASH == SUITE_V1.digest(1)
-    assert SUITE_V2.hash != SUITE_V2.digest(2)
+    assert SUITE_V2.hash_scheme == 2 and SUITE_V2.hash == SUITE_V2.digest(2)
+    assert SUITE_V2.hash != SUITE_V2.digest(1)
     # scheme 1 over-covers: v1's description is in its hash
     assert dataclasses.replace(SUITE_V1, description="other words").hash != V1_HASH
 
@@ -172,3 +176,94 @@ def test_the_task_layout_and_results_version_change_it(monkeypatch):
                      for e in T.DEFAULT_TASK.observation)
     monkeypatch.setattr(T, "DEFAULT_TASK", T.Task(reworded, T.DEFAULT_TASK.reward_terms))
     assert s.digest(2) == h
+
+
+# ---------------------------------------------------------------------- committed artefacts
+
+
+def _load_tool(name: str):
+    """A repository script of tools/ (not installed with the package) as a module."""
+    spec = importlib.util.spec_from_file_location(f"tools_{name}", ROOT / "tools" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+restamp = _load_tool("restamp_v2")
+
+
+def test_every_committed_v2_artefact_carries_the_scheme_2_hash():
+    files = restamp.default_files()
+    assert len(files) >= 40
+    for p in files:
+        assert restamp.stamps(json.loads(p.read_text())) and all(
+            h == SUITE_V2.hash for h in restamp.stamps(json.loads(p.read_text()))), p
+    for page in ("results/v2/index.html", "results/v2/leaderboard.md"):
+        text = (ROOT / page).read_text()
+        assert SUITE_V2.hash[:16] in text and SUITE_V2.digest(1)[:16] not in text, page
+    assert restamp.restamp(files, write=False) == []
+
+
+def test_results_with_the_old_v2_hash_are_refused(tmp_path):
+    src = ROOT / "results" / "v2" / "pd-ndo.json"
+    old = src.read_text().replace(SUITE_V2.hash, SUITE_V2.digest(1))
+    p = tmp_path / "pd-ndo.json"
+    p.write_text(old)
+    with pytest.raises(sc.ResultFileError, match="suite hash mismatch") as e:
+        sc.load_result(p)
+    assert SUITE_V2.digest(1)[:12] in str(e.value) and SUITE_V2.hash[:12] in str(e.value)
+    from uav_attitude_env.data.tiers import StaleReferenceError, write_random_reference
+
+    r = tmp_path / "random.json"
+    r.write_text((ROOT / "results" / "v2" / "random.json").read_text().replace(
+        SUITE_V2.hash, SUITE_V2.digest(1)))
+    with pytest.raises(StaleReferenceError, match=SUITE_V2.digest(1)[:12]):
+        write_random_reference(r, tmp_path / "out.json")
+
+
+def test_restamp_moves_only_a_stamp_made_under_the_current_definition(tmp_path):
+    old, new = restamp.hashes()
+    assert (old, new) == (SUITE_V2.digest(1), SUITE_V2.hash)
+    text = (ROOT / "results" / "v2" / "pd-ndo.json").read_text().replace(new, old)
+    out = restamp.restamp_text(text, "f", old, new)
+    assert out == text.replace(old, new) and json.loads(out)["suite"]["hash"] == new
+    assert restamp.restamp_text(out, "f", old, new) is None  # already moved
+    # a stamp of another definition (an older v2, v1) is refused, naming the mismatch
+    for other in ("0" * 64, V1_HASH):
+        with pytest.raises(restamp.RestampError, match="suite hash mismatch"):
+            restamp.restamp_text(text.replace(old, other), "f", old, new)
+    with pytest.raises(restamp.RestampError, match="no suite hash"):
+        restamp.restamp_text("{}", "f", old, new)
+    # the tool on a file: --check reports, a run writes, a second run changes nothing
+    f = tmp_path / "x.json"
+    f.write_text(text)
+    assert restamp.main(["--check", str(f)]) == 1 and f.read_text() == text
+    assert restamp.main([str(f)]) == 0 and f.read_text() == out
+    assert restamp.main(["--check", str(f)]) == 0
+    f.write_text(text.replace(old, "0" * 64))
+    assert restamp.main([str(f)]) == 2
+
+
+# ---------------------------------------------------------------------- RESULTS_VERSION guard
+
+
+def test_a_committed_v2_episode_reproduces_at_this_results_version():
+    """If this fails, the code now gives other numbers than the committed v2 results: bump
+    ``suites.RESULTS_VERSION`` and regenerate results/v2 (results/v2/regenerate.sh), or
+    undo the change. One episode of the entry that runs every stage (links with delay and
+    bursty loss, pinned leader, motor lag, sensor delay and noise) under the expert."""
+    from uav_attitude_env.evaluation.runner import METRIC_RECORD
+    from uav_attitude_env.metrics import episode_metrics
+    from uav_attitude_env.registry import make_policy
+    from uav_attitude_env.rollout import rollout_batched
+
+    committed = json.loads((ROOT / "results" / "v2" / "fntsmc-do.json").read_text())
+    assert committed["suite"]["hash"] == SUITE_V2.hash
+    e = committed["entries"]["realistic"]
+    seed = e["seeds"][0]
+    tr = rollout_batched(SUITE_V2.entry("realistic").build(), make_policy("fntsmc-do"),
+                         [seed], record=METRIC_RECORD)[0]
+    got = episode_metrics(tr, dict(SUITE_V2.metric_params))
+    for m, vals in e["per_seed"].items():
+        assert got[m] == vals[0] or (np.isnan(got[m]) and vals[0] is None), (
+            f"{m}: {got[m]!r} != committed {vals[0]!r}; bump RESULTS_VERSION")

@@ -514,7 +514,6 @@ SUITE_V2 = Suite(
     description="uav-attitude-env evaluation suite v2: limited information (pinned leader, "
                 "link delay and loss, switching, motor lag, sensor delay, realistic at two "
                 "scales) and held-out graph families, plus delay/loss/motor/N sweeps",
-    hash_scheme=1,  # until its committed results are restamped (tools/restamp_v2.py)
 )
 
 #: Registered suites by name.
