@@ -28,6 +28,7 @@ variable ``UAV_ATTITUDE_TRAINING``) asking for ``split="test"`` raises
 :class:`TestSeedAccessError`, and so does :func:`~uav_attitude_env.evaluation.runner.evaluate`.
 Training code should wrap itself in ``with training_context(): ...``.
 """
+
 from __future__ import annotations
 
 import contextlib
