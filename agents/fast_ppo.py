@@ -49,6 +49,7 @@ slot steps as SB3 does (one control step of N followers counts N times).
 
 from __future__ import annotations
 
+import copy
 import csv
 import math
 import shutil
@@ -93,6 +94,8 @@ FAST_OPTIONS: dict[str, tuple[str, float, float, Any]] = {
 }
 #: the actors of ``fast.policy``
 FAST_POLICIES = ("mlp", "graph")
+#: ``TrainConfig.mode`` values the fast trainer takes (residual: :class:`_ResidualRows`)
+FAST_MODES = ("shared", "residual")
 
 
 @dataclass(frozen=True)
@@ -158,9 +161,9 @@ def check_fast_config(cfg: TrainConfig) -> None:
     policy, its own options, SB3's PPO names in ``algo_kwargs``; no SB3 wrappers."""
     if cfg.framework != "fast":
         raise ValueError("fast: options only used with framework 'fast'")
-    if cfg.algo != "ppo" or cfg.mode != "shared":
-        raise ValueError(f"framework 'fast': supports algo 'ppo' with mode 'shared', got "
-                         f"{cfg.algo!r}/{cfg.mode!r}")
+    if cfg.algo != "ppo" or cfg.mode not in FAST_MODES:
+        raise ValueError(f"framework 'fast': supports algo 'ppo' with mode "
+                         f"{' or '.join(map(repr, FAST_MODES))}, got {cfg.algo!r}/{cfg.mode!r}")
     for name, default in (("frame_stack", 1), ("normalize_reward", False)):
         if getattr(cfg, name) != default:
             raise ValueError(f"{name}: not supported with framework 'fast' (got "
@@ -169,7 +172,10 @@ def check_fast_config(cfg: TrainConfig) -> None:
     if bad:
         raise ValueError(f"algo_kwargs: {bad} not supported with framework 'fast'; "
                          f"supported are {sorted(FAST_ALGO_KWARGS)}")
-    FastOptions.from_dict(cfg.fast)
+    opts = FastOptions.from_dict(cfg.fast)
+    if cfg.mode == "residual" and (opts.policy != "mlp" or opts.mix or opts.action_history):
+        raise ValueError("fast: mode 'residual' takes the MLP policy on one scenario, without "
+                         "mix or action_history (the saved agent is a ResidualPolicy)")
 
 
 @dataclass
@@ -231,8 +237,11 @@ class _Nets:
 
 def _export(nets: _Nets, norm: RunningNorm | None, cfg: TrainConfig, opts: FastOptions,
             adim: int, out: Path, extra: dict[str, Any] | None = None) -> Path:
-    desc = {**description_of(cfg), "trainer": FAST_TRAINER,
-            "action_history": opts.action_history, "action_dim": adim, **(extra or {})}
+    if cfg.mode == "residual":  # an ordinary residual agent: ResidualPolicy loads it
+        desc = {**description_of(cfg), **(extra or {})}
+    else:
+        desc = {**description_of(cfg), "trainer": FAST_TRAINER,
+                "action_history": opts.action_history, "action_dim": adim, **(extra or {})}
     if nets.graph:  # normalises its own features (the statistics are tensors of the net)
         return save_agent(out, desc, nets.spec, nets.actor.export_tensors(), None)
     tensors = {k: v for k, v in nets.actor.state_dict().items()}
@@ -278,7 +287,9 @@ def train_fast(cfg: TrainConfig, progress: bool = True, overwrite: bool = False)
             check_train_seeds(list(range(cfg.seed, cfg.seed + n_sub * cfg.n_envs)))
             if cfg.select_every:
                 check_train_seeds(list(range(SELECTION_SEED0, SELECTION_SEED0 + cfg.select_seeds)))
-            if opts.mix:
+            if cfg.mode == "residual":
+                env = _ResidualRows(BatchedCoopAttitude(scenario_of(cfg), cfg.n_envs), cfg)
+            elif opts.mix:
                 env = _Rows([BatchedCoopAttitude(make_scenario(cfg.scenario, **{
                     **cfg.scenario_overrides, **m}), cfg.n_envs) for m in opts.mix])
             else:
@@ -342,6 +353,88 @@ class _Rows:
         env_ret = cat([r.reward.sum(axis=1) / n for r, n in zip(rs, self.Ns)])
         env_done = cat([r.done for r in rs])
         return obs, rew, done, tl, final, env_ret, env_done
+
+
+class _ResidualRows:
+    """Residual rows (``mode = "residual"``) on one batched env, the interface of
+    :class:`_Rows`: each follower row observes its 21 entries and ``clip(u_e/u_max)`` of
+    the expert (24 floats, :func:`~uav_attitude_env.agents.methods.residual.residual_features`)
+    and acts with a residual in [−1, 1]³; the torque is ``u_e + scale·gate·a⊙u_max``
+    (:func:`~uav_attitude_env.agents.methods.residual.apply_residual`, the mapping of
+    :class:`~uav_attitude_env.agents.methods.residual_vec.ResidualVecEnv` and of the
+    saved :class:`~uav_attitude_env.agents.methods.residual.ResidualPolicy`), and the
+    learner's reward is charged ``penalty·dt·‖a‖²``. Finished envs: the final
+    observation's features use a copy of the expert (the live observer is not disturbed),
+    then the expert restarts those envs with their new nominal model."""
+
+    def __init__(self, env: Any, cfg: TrainConfig) -> None:
+        from uav_attitude_env.agents.methods.residual import (
+            EXPERT_FEATURES,
+            check_residual_args,
+            make_expert,
+        )
+
+        check_residual_args(cfg.residual_scale, cfg.residual_penalty, cfg.residual_gate)
+        if env.single_action_space.shape[0] != 3:
+            raise ValueError("mode 'residual': the scenario must take 3 torques per follower "
+                             "(no communication.message_dim)")
+        self.env = env
+        self.expert = make_expert(cfg.expert, None, **dict(cfg.expert_kwargs))
+        self.scale, self.penalty, self.gate = (float(cfg.residual_scale),
+                                               float(cfg.residual_penalty), cfg.residual_gate)
+        self.B, self.N = env.num_envs, env.num_followers
+        self.num_envs, self.R, self.A = self.B, self.B * self.N, 3
+        self.D = env.single_observation_space.shape[0] + EXPERT_FEATURES
+        self.dt = env.family.control_dt
+        self._obs = self._u = None
+
+    def _restart(self, mask: np.ndarray | None = None) -> None:
+        noms = self.env.nominal_models()
+        if mask is None:
+            self.expert.reset_batch(noms)
+        else:
+            self.expert.reset_envs(mask, [noms[b] for b in np.flatnonzero(mask)])
+        self._lim = self.env.torque_limits[:, None, :]
+
+    def _features(self, obs: np.ndarray) -> np.ndarray:
+        from uav_attitude_env.agents.methods.residual import residual_features
+
+        self._obs = obs
+        self._u = self.expert.act_batch(obs)
+        return residual_features(obs, self._u, self._lim).reshape(self.R, self.D)
+
+    def reset(self, seed: int) -> np.ndarray:
+        obs = self.env.reset(seed=seed)[0]
+        self._restart()
+        return self._features(obs)
+
+    def stagger(self, obs: np.ndarray) -> np.ndarray:
+        """:func:`_stagger` with zero torque, then the expert restarts on every env (its
+        observer starts at the staggered state)."""
+        raw = _stagger(self.env, self._obs)
+        self._restart()
+        return self._features(raw)
+
+    def step(self, a: np.ndarray):
+        from uav_attitude_env.agents.methods.residual import apply_residual, residual_features
+
+        B, N, lim = self.B, self.N, self._lim
+        u, res = apply_residual(self.expert, self._u, a.reshape(B, N, 3), self._obs, lim,
+                                self.scale, self.gate)
+        r = self.env.step(u / lim)
+        env_rew = r.reward.reshape(-1)
+        rew = env_rew - self.penalty * self.dt * np.sum(res * res, axis=2).reshape(-1)
+        done = np.repeat(r.done, N)
+        tl = np.repeat(r.truncated & ~r.terminated, N)
+        final = None
+        if r.done.any():
+            if tl.any():
+                shadow = copy.deepcopy(self.expert)
+                final = residual_features(r.final_obs, shadow.act_batch(r.final_obs),
+                                          lim).reshape(self.R, self.D)
+            self._restart(r.done)
+        env_ret = r.reward.sum(axis=1) / N
+        return self._features(r.obs), rew, done, tl, final, env_ret, r.done
 
 
 def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun:

@@ -278,3 +278,87 @@ def test_fast_and_sb3_on_ladder1_with_the_same_step_budget(tmp_path):
           f"sb3: success {s_sb3:.2f} return {r_sb3:.1f} in {walls['sb3']:.0f} s")
     assert walls["fast"] < walls["sb3"]
     assert s_fast >= s_sb3 and r_fast >= r_sb3 - 0.1 * abs(r_sb3), (s_fast, r_fast, s_sb3, r_sb3)
+
+
+def _residual_cfg(tmp_path, **kw):
+    return _cfg(tmp_path, mode="residual", residual_scale=0.2, residual_penalty=0.3,
+                residual_gate=0.1, log_std_init=-1.0, **kw)
+
+
+def test_fast_residual_rows_equal_the_sb3_residual_wrapper():
+    """The fast trainer's residual rows against ResidualVecEnv (agents/methods/residual_vec.py)
+    on the same seeds and residuals: features, penalised rewards, episode ends and the
+    final observation's features (horizon 0.1 s: several episode ends)."""
+    pytest.importorskip("stable_baselines3")
+    from uav_attitude_env.agents.fast_ppo import _ResidualRows
+    from uav_attitude_env.agents.methods.residual_vec import ResidualVecEnv
+
+    cfg = TrainConfig(algo="ppo", mode="residual", framework="fast", scenario="ladder-2",
+                      scenario_overrides={"horizon": 0.1}, n_envs=3, residual_scale=0.2,
+                      residual_penalty=0.3, residual_gate=0.1, out="unused")
+    rows = _ResidualRows(BatchedCoopAttitude("ladder-2", 3, horizon=0.1), cfg)
+    ref = ResidualVecEnv("ladder-2", 3, scale=0.2, penalty=0.3, gate=0.1, horizon=0.1)
+    ref.seed(7)
+    np.testing.assert_allclose(rows.reset(7), ref.reset(), atol=1e-6)
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(25):
+        a = rng.uniform(-1.5, 1.5, (rows.R, 3))
+        obs, rew, done, tl, final, _, _ = rows.step(a)
+        ref.step_async(a)
+        r_obs, r_rew, r_done, infos = ref.step_wait()
+        np.testing.assert_allclose(obs, r_obs, atol=1e-5)
+        np.testing.assert_allclose(rew, r_rew, rtol=1e-5, atol=1e-6)
+        np.testing.assert_array_equal(done, r_done)
+        for s in np.flatnonzero(tl):
+            np.testing.assert_allclose(final[s], infos[s]["terminal_observation"], atol=1e-5)
+        ends += int(done.sum())
+    assert ends > 0
+
+
+def test_fast_residual_agent_round_trips_to_the_same_actions(tmp_path):
+    """A residual agent of the fast trainer is an ordinary residual agent: load_policy gives
+    a ResidualPolicy whose torque is the expert's plus scale·gate·MLP(features)·u_max,
+    rebuilt here by hand from policy.pt and a fresh expert."""
+    from uav_attitude_env.agents.methods.residual import ResidualPolicy, error_gate
+
+    from uav_attitude_env.registry import make_policy
+
+    run = train_fast(_residual_cfg(tmp_path), progress=False)
+    assert run.num_timesteps >= 4000
+    out = tmp_path / "run"
+    meta = json.loads((out / "agent.json").read_text())
+    assert meta["mode"] == "residual" and "trainer" not in meta
+    assert meta["train_config"]["framework"] == "fast"
+    pol = load_policy(out)
+    assert isinstance(pol, ResidualPolicy)
+    env = BatchedCoopAttitude("ladder-2", 2, horizon=0.5)
+    obs, _ = env.reset(seed=3)
+    noms = env.nominal_models()
+    lim = env.torque_limits[:, None, :]
+    expert = make_policy("fntsmc", None)
+    pol.reset_batch(noms, [3, 4])
+    expert.reset_batch(noms, [3, 4])
+    got = pol.act_batch(obs)
+    u_e = expert.act_batch(obs)
+    B, N = obs.shape[:2]
+    feats = np.concatenate([obs, np.clip(u_e / lim, -1, 1)], axis=-1).reshape(B * N, -1)
+    t = torch.load(out / "policy.pt", weights_only=True)
+    m, v = t["obs_norm.mean"].numpy(), t["obs_norm.var"].numpy()
+    h = torch.as_tensor(np.clip((feats - m) / np.sqrt(v + meta["obs_norm"]["epsilon"]), -10, 10),
+                        dtype=torch.float32)
+    n = len(meta["actor"]["sizes"]) - 1
+    for j in range(n):
+        h = h @ t[f"net.{2 * j}.weight"].T + t[f"net.{2 * j}.bias"]
+        if j < n - 1:
+            h = torch.tanh(h)
+    res = np.clip(h.numpy().astype(np.float64), -1, 1).reshape(B, N, 3) * error_gate(obs, 0.1)
+    np.testing.assert_allclose(got, u_e + 0.2 * res * lim, rtol=1e-5, atol=1e-6)
+    assert np.abs(res).max() > 0  # the residual is not trivially zero
+
+
+def test_fast_residual_settings_are_refused_naming_them(tmp_path):
+    with pytest.raises(ValueError, match="mode 'residual'"):
+        _residual_cfg(tmp_path, fast={"action_history": 1})
+    with pytest.raises(ValueError, match="mode 'residual'"):
+        _residual_cfg(tmp_path, fast={"policy": "graph"})
