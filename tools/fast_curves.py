@@ -4,9 +4,10 @@
 time; the agent is exported to ``RUN/snapshots/<steps>/`` with its wall time). ``score``
 then evaluates every snapshot on the **test** seeds of a suite entry with the evaluation
 runner (outside training, as the leaderboard does), writes ``OUT/fast_curves.csv`` (recipe,
-seed, steps, wall-clock, success, ITAE, energy) and ``OUT/fast_curves.png`` (success against
-wall-clock and steps), and prints the time to the first snapshot with success ≥ 0.9 per
-seed. The expert's energy on the same entry is printed for the energy ratio.
+seed, steps, wall-clock, success, ITAE, energy, steady-state error) and
+``OUT/fast_curves.png`` (success against wall-clock and steps), and prints the time to the
+first snapshot with success ≥ 0.9 per seed. The expert's energy on the same entry is
+printed for the energy ratio.
 
 Run (a few minutes per seed on 2 cores)::
 
@@ -46,7 +47,8 @@ def _score(agent: str, entry: str, suite: str) -> dict[str, float]:
 
     res = evaluate(agent, suite, split="test", entries=[entry], progress=False, batch=20)
     m = res["entries"][entry]["metrics"]
-    return {k: m[k]["mean"] for k in ("success", "itae", "control_energy")}
+    return {k: m[k]["mean"] for k in ("success", "itae", "control_energy",
+                                      "steady_state_error_deg")}
 
 
 def score(args: argparse.Namespace) -> None:
@@ -82,7 +84,8 @@ def score(args: argparse.Namespace) -> None:
         hits.append(first["wall_s"])
         print(f"{rec} seed {seed}: {TARGET:.0%} success after {first['wall_s']:.1f} s, "
               f"{first['timesteps']:,} steps; energy {first['control_energy']:.0f} = "
-              f"{first['control_energy'] / expert['control_energy']:.1f}x the expert's")
+              f"{first['control_energy'] / expert['control_energy']:.2f}x the expert's; "
+              f"steady-state error {first['steady_state_error_deg']:.2g} deg")
     if hits:
         print(f"time to {TARGET:.0%}: mean {np.mean(hits):.1f} s over {len(hits)} seed(s)")
     _plot(rows, out / "fast_curves.png", args.entry)
