@@ -32,9 +32,11 @@ def train(args: argparse.Namespace) -> None:
     from uav_attitude_env.agents.fast_ppo import train_fast
 
     for seed in args.seeds:
-        kw = {"fast": {"snapshot_every": args.snapshot_every}}
+        kw = {"fast": {**json.loads(args.fast), "snapshot_every": args.snapshot_every}}
         if args.timesteps:
             kw["timesteps"] = args.timesteps
+        if json.loads(args.overrides):
+            kw["scenario_overrides"] = json.loads(args.overrides)
         cfg = recipe(args.recipe, seed=seed, out=str(Path(args.runs) / f"{args.recipe}-s{seed}"),
                      **kw)
         run = train_fast(cfg, progress=True, overwrite=True)
@@ -123,6 +125,9 @@ def main() -> None:
     t.add_argument("--runs", default="runs/fast")
     t.add_argument("--timesteps", type=int, default=None)
     t.add_argument("--snapshot-every", type=int, default=250_000)
+    t.add_argument("--fast", default="{}", help="JSON: more fast.* options over the recipe's")
+    t.add_argument("--overrides", default="{}",
+                   help="JSON: scenario overrides merged over the recipe's (e.g. reward weights)")
     s = sub.add_parser("score")
     s.add_argument("--runs", default="runs/fast")
     s.add_argument("--entry", default="paper2022")
