@@ -10,6 +10,13 @@ of clipped-surrogate minibatch updates (Schulman et al. 2017; the loss as in SB3
 separate actor and critic MLPs, state-independent log-std, per-minibatch advantage
 normalisation, unclipped value loss, gradient-norm clipping, Adam with ε = 1e-5).
 
+``mode="residual"`` (recipe ``ppo-fast-residual-paper2022``): the rows are
+:class:`_ResidualRows`, the expert plus a learned residual as in
+:mod:`~uav_attitude_env.agents.methods.residual_vec` (``residual_scale``,
+``residual_gate``, ``residual_penalty``); the agent is saved as an ordinary residual agent
+(no ``trainer`` field), which ``load_policy`` turns into a
+:class:`~uav_attitude_env.agents.methods.residual.ResidualPolicy`.
+
 Options beyond SB3's PPO (``TrainConfig.fast``, :data:`FAST_OPTIONS`):
 
 * ``action_history = k``: the input is the observation followed by the follower's own last
