@@ -10,6 +10,13 @@ of clipped-surrogate minibatch updates (Schulman et al. 2017; the loss as in SB3
 separate actor and critic MLPs, state-independent log-std, per-minibatch advantage
 normalisation, unclipped value loss, gradient-norm clipping, Adam with ε = 1e-5).
 
+``mode="residual"`` (recipe ``ppo-fast-residual-paper2022``): the rows are
+:class:`_ResidualRows`, the expert plus a learned residual as in
+:mod:`~uav_attitude_env.agents.methods.residual_vec` (``residual_scale``,
+``residual_gate``, ``residual_penalty``); the agent is saved as an ordinary residual agent
+(no ``trainer`` field), which ``load_policy`` turns into a
+:class:`~uav_attitude_env.agents.methods.residual.ResidualPolicy`.
+
 Options beyond SB3's PPO (``TrainConfig.fast``, :data:`FAST_OPTIONS`):
 
 * ``action_history = k``: the input is the observation followed by the follower's own last
@@ -60,6 +67,7 @@ from typing import Any
 import numpy as np
 from uav_attitude_env.agents.config import TrainConfig, description_of, write_config
 from uav_attitude_env.agents.fast_policy import FAST_TRAINER, MAX_ACTION_HISTORY, history_input
+from uav_attitude_env.agents.fast_rows import _ResidualRows, _Rows, _stagger  # noqa: F401
 from uav_attitude_env.agents.saved import make_mlp_actor, save_agent
 from uav_attitude_env.agents.saved.common import RunningNorm
 
@@ -93,6 +101,8 @@ FAST_OPTIONS: dict[str, tuple[str, float, float, Any]] = {
 }
 #: the actors of ``fast.policy``
 FAST_POLICIES = ("mlp", "graph")
+#: ``TrainConfig.mode`` values the fast trainer takes (residual: :class:`_ResidualRows`)
+FAST_MODES = ("shared", "residual")
 
 
 @dataclass(frozen=True)
@@ -158,9 +168,9 @@ def check_fast_config(cfg: TrainConfig) -> None:
     policy, its own options, SB3's PPO names in ``algo_kwargs``; no SB3 wrappers."""
     if cfg.framework != "fast":
         raise ValueError("fast: options only used with framework 'fast'")
-    if cfg.algo != "ppo" or cfg.mode != "shared":
-        raise ValueError(f"framework 'fast': supports algo 'ppo' with mode 'shared', got "
-                         f"{cfg.algo!r}/{cfg.mode!r}")
+    if cfg.algo != "ppo" or cfg.mode not in FAST_MODES:
+        raise ValueError(f"framework 'fast': supports algo 'ppo' with mode "
+                         f"{' or '.join(map(repr, FAST_MODES))}, got {cfg.algo!r}/{cfg.mode!r}")
     for name, default in (("frame_stack", 1), ("normalize_reward", False)):
         if getattr(cfg, name) != default:
             raise ValueError(f"{name}: not supported with framework 'fast' (got "
@@ -169,7 +179,10 @@ def check_fast_config(cfg: TrainConfig) -> None:
     if bad:
         raise ValueError(f"algo_kwargs: {bad} not supported with framework 'fast'; "
                          f"supported are {sorted(FAST_ALGO_KWARGS)}")
-    FastOptions.from_dict(cfg.fast)
+    opts = FastOptions.from_dict(cfg.fast)
+    if cfg.mode == "residual" and (opts.policy != "mlp" or opts.mix or opts.action_history):
+        raise ValueError("fast: mode 'residual' takes the MLP policy on one scenario, without "
+                         "mix or action_history (the saved agent is a ResidualPolicy)")
 
 
 @dataclass
@@ -231,8 +244,11 @@ class _Nets:
 
 def _export(nets: _Nets, norm: RunningNorm | None, cfg: TrainConfig, opts: FastOptions,
             adim: int, out: Path, extra: dict[str, Any] | None = None) -> Path:
-    desc = {**description_of(cfg), "trainer": FAST_TRAINER,
-            "action_history": opts.action_history, "action_dim": adim, **(extra or {})}
+    if cfg.mode == "residual":  # an ordinary residual agent: ResidualPolicy loads it
+        desc = {**description_of(cfg), **(extra or {})}
+    else:
+        desc = {**description_of(cfg), "trainer": FAST_TRAINER,
+                "action_history": opts.action_history, "action_dim": adim, **(extra or {})}
     if nets.graph:  # normalises its own features (the statistics are tensors of the net)
         return save_agent(out, desc, nets.spec, nets.actor.export_tensors(), None)
     tensors = {k: v for k, v in nets.actor.state_dict().items()}
@@ -278,7 +294,9 @@ def train_fast(cfg: TrainConfig, progress: bool = True, overwrite: bool = False)
             check_train_seeds(list(range(cfg.seed, cfg.seed + n_sub * cfg.n_envs)))
             if cfg.select_every:
                 check_train_seeds(list(range(SELECTION_SEED0, SELECTION_SEED0 + cfg.select_seeds)))
-            if opts.mix:
+            if cfg.mode == "residual":
+                env = _ResidualRows(BatchedCoopAttitude(scenario_of(cfg), cfg.n_envs), cfg)
+            elif opts.mix:
                 env = _Rows([BatchedCoopAttitude(make_scenario(cfg.scenario, **{
                     **cfg.scenario_overrides, **m}), cfg.n_envs) for m in opts.mix])
             else:
@@ -293,55 +311,6 @@ def train_fast(cfg: TrainConfig, progress: bool = True, overwrite: bool = False)
                  best=str(out / "best") if (out / "best").exists() else None,
                  torch_threads=opts.torch_threads)
     return run
-
-
-class _Rows:
-    """The follower rows of one or more batched envs (``fast.mix``) as one batch:
-    ``(R, D)`` observations and ``(R,)`` rewards and episode ends, ``R = Σ B_e·N_e``
-    (env ``e`` first, in its ``(B, N)`` order)."""
-
-    def __init__(self, envs: list[Any]) -> None:
-        self.envs = envs
-        for what, vals in (("observation width", {e.single_observation_space.shape[0] for e in envs}),
-                           ("action size", {e.single_action_space.shape[0] for e in envs}),
-                           ("control step", {e.family.control_dt for e in envs})):
-            if len(vals) > 1:
-                raise ValueError(f"fast.mix: the scenarios differ in their {what} "
-                                 f"({sorted(vals)}); they must share it")
-        self.D = envs[0].single_observation_space.shape[0]
-        self.A = envs[0].single_action_space.shape[0]
-        self.dt = envs[0].family.control_dt
-        self.Bs = [e.num_envs for e in envs]
-        self.Ns = [e.num_followers for e in envs]
-        self.cuts = np.cumsum([0] + [b * n for b, n in zip(self.Bs, self.Ns)])
-        self.R = int(self.cuts[-1])
-        self.num_envs = sum(self.Bs)
-
-    def reset(self, seed: int) -> np.ndarray:
-        """Env ``j`` of the stack gets seed ``seed + j``."""
-        off = np.cumsum([0] + self.Bs)
-        return np.concatenate([e.reset(seed=seed + int(o))[0].reshape(-1, self.D)
-                               for e, o in zip(self.envs, off)])
-
-    def stagger(self, obs: np.ndarray) -> np.ndarray:
-        parts = [_stagger(e, obs[a:b].reshape(e.num_envs, e.num_followers, self.D))
-                 for e, a, b in zip(self.envs, self.cuts[:-1], self.cuts[1:])]
-        return np.concatenate([p.reshape(-1, self.D) for p in parts])
-
-    def step(self, a: np.ndarray):
-        """``(obs, reward, done, time-limit end, final obs, env return, env done)``; the
-        last two per env: the followers' mean reward and whether its episode ended."""
-        rs = [e.step(a[lo:hi].reshape(e.num_envs, e.num_followers, self.A))
-              for e, lo, hi in zip(self.envs, self.cuts[:-1], self.cuts[1:])]
-        cat = np.concatenate
-        obs = cat([r.obs.reshape(-1, self.D) for r in rs])
-        rew = cat([r.reward.reshape(-1) for r in rs])
-        done = cat([np.repeat(r.done, n) for r, n in zip(rs, self.Ns)])
-        tl = cat([np.repeat(r.truncated & ~r.terminated, n) for r, n in zip(rs, self.Ns)])
-        final = cat([r.final_obs.reshape(-1, self.D) for r in rs]) if tl.any() else None
-        env_ret = cat([r.reward.sum(axis=1) / n for r, n in zip(rs, self.Ns)])
-        env_done = cat([r.done for r in rs])
-        return obs, rew, done, tl, final, env_ret, env_done
 
 
 def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun:
@@ -483,22 +452,6 @@ def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun
     wall = time.time() - t0
     _export(nets, norm, cfg, opts, A, out, {"num_timesteps": steps})
     return FastRun(steps, wall, out, steps / wall if wall > 0 else float("nan"))
-
-
-def _stagger(env, obs: np.ndarray) -> np.ndarray:
-    """Spread the environments over the episode: env ``b`` first runs ``⌊b·H/B⌋`` steps
-    with zero torque (``H`` the episode length; not counted as training steps). Without
-    it all B episodes start and end together and every rollout of ``n_steps ≪ H`` holds
-    states of one phase only (the transient, or the steady state), so consecutive updates
-    fit different data."""
-    B, H = env.num_envs, env.family.num_steps
-    offsets = (np.arange(B) * H) // B
-    zero = np.zeros((B, env.num_followers, env.single_action_space.shape[0]))
-    for j in range(int(offsets.max())):
-        r = env.step(zero, mask=offsets > j)
-        live = offsets > j
-        obs = np.where(live[:, None, None], r.obs, obs)
-    return obs
 
 
 def _append_csv(path: Path, header: list[str], row: list[Any]) -> None:
