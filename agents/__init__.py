@@ -8,7 +8,7 @@ importing it (as the CLI does to register ``train``) loads neither.
   :class:`~uav_attitude_env.policy.Policy` outputting torques in N·m (no unpickling;
   ``trust_pickle=True`` for SB3 ``model.zip`` files you made yourself).
 * :mod:`~uav_attitude_env.agents.config` – :class:`TrainConfig` and the recipes;
-  :mod:`~uav_attitude_env.agents.constants` – the modes, layouts, algorithms and trainers.
+  :mod:`~uav_attitude_env.agents.constants` – the methods, layouts (and their allowed pairs), algorithms and trainers.
 * :mod:`~uav_attitude_env.agents.train` – :func:`train`, which hands a config to its
   framework's trainer: :mod:`~uav_attitude_env.agents.sb3` (stable-baselines3),
   :mod:`~uav_attitude_env.agents.rllib`, :mod:`~uav_attitude_env.agents.fast_ppo`.

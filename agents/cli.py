@@ -7,9 +7,10 @@ argument is validated before training starts; user errors are one-line messages 
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
-from uav_attitude_env.agents.constants import ALGO_NAMES, FRAMEWORKS, LAYOUTS, MODES
+from uav_attitude_env.agents.constants import ALGO_NAMES, FRAMEWORKS, LAYOUTS, LEGACY_MODES, METHODS
 
 from uav_attitude_env.cli.args import (
     existing_path,
@@ -28,7 +29,7 @@ __all__ = ["register"]
 PROG = "uav-attitude train"
 
 #: flag → TrainConfig field, for the flags that map one to one (None = not given)
-_FIELDS = ("algo", "mode", "scenario", "timesteps", "seed", "n_envs", "layout",
+_FIELDS = ("algo", "method", "mode", "scenario", "timesteps", "seed", "n_envs", "layout",
            "residual_scale", "residual_penalty", "residual_gate", "gain_bounds", "expert",
            "checkpoint_freq", "bc_episodes", "dataset", "dagger_rounds", "policy_id",
            "frame_stack", "select_every", "log_std_init", "framework", "num_env_runners")
@@ -54,18 +55,19 @@ def _config(args: argparse.Namespace):
     if args.normalize:
         kw["normalize_obs"] = True
     kw["out"] = str(args.out)
-    if args.recipe:
+    if args.recipe:  # a deprecated --mode is mapped by upgrade_settings (agents/constants.py)
         return recipe(args.recipe, **kw)
-    return TrainConfig(**kw)
+    return TrainConfig.from_dict(kw)
 
 
 def _cli(args: argparse.Namespace) -> int:
     if args.list_recipes:
-        from uav_attitude_env.agents.config import load_recipes
+        from uav_attitude_env.agents.config import TrainConfig, load_recipes
 
         for name, r in load_recipes().items():
-            print(f"{name:32s} {r['algo']}/{r['mode']} on {r['scenario']}, "
-                  f"{r['timesteps']:,} steps")
+            cfg = TrainConfig.from_dict(r)
+            print(f"{name:32s} {cfg.algo}/{cfg.method}/{cfg.layout} on {cfg.scenario}, "
+                  f"{cfg.timesteps:,} steps")
         return 0
     if args.out is None:
         fail(PROG, "the following arguments are required: --out")
@@ -74,6 +76,9 @@ def _cli(args: argparse.Namespace) -> int:
     if args.resume not in (None, "latest"):
         existing_path(PROG, args.resume, "--resume", "file")
     cfg = _config(args)  # validated (ValueError → one line via guard)
+    if args.mode is not None:  # DeprecationWarnings are hidden outside __main__: say it
+        print(f"{PROG}: --mode is deprecated; use --method {cfg.method} --layout "
+              f"{cfg.layout}", file=sys.stderr)
     if args.address is not None:
         if cfg.framework != "rllib":
             fail(PROG, "--address needs --framework rllib")
@@ -89,7 +94,7 @@ def _cli(args: argparse.Namespace) -> int:
     model = train(cfg, resume=args.resume, progress=not args.no_progress,
                   overwrite=args.overwrite, address=args.address,
                   trust_pickle=args.trust_pickle)
-    print(f"trained {cfg.algo}/{cfg.mode} ({cfg.framework}) for {int(model.num_timesteps)} steps -> {cfg.out} "
+    print(f"trained {cfg.algo}/{cfg.method}/{cfg.layout} ({cfg.framework}) for {int(model.num_timesteps)} steps -> {cfg.out} "
           f"(agent.json + policy.pt; evaluate with 'uav-attitude evaluate {cfg.out}')")
     return 0
 
@@ -106,7 +111,7 @@ def register(sub: Any) -> None:
     p.add_argument("--recipe", default=None, help="start from this recipe (agents/recipes.toml)")
     p.add_argument("--list-recipes", action="store_true", help="list the recipes and exit")
     p.add_argument("--framework", choices=FRAMEWORKS, default=None,
-                   help="sb3 (default, every mode), rllib (shared-policy PPO on Ray) or fast "
+                   help="sb3 (default, every method), rllib (shared-policy PPO on Ray) or fast "
                         "(shared-policy PPO on the batched env, agents/fast_ppo.py)")
     p.add_argument("--fast", type=json_object, default=None,
                    help='fast trainer options, JSON, e.g. \'{"caps_temporal": 0.1}\'')
@@ -115,7 +120,13 @@ def register(sub: Any) -> None:
     p.add_argument("--address", default=None,
                    help="rllib: Ray cluster HOST:PORT (default: a private local instance)")
     p.add_argument("--algo", choices=ALGO_NAMES, default=None)
-    p.add_argument("--mode", choices=MODES, default=None)
+    p.add_argument("--method", choices=METHODS, default=None,
+                   help="what is learned: actor (a network acting directly, RL), residual "
+                        "(a residual on the expert), gains (the expert's gains) or bc "
+                        "(behaviour cloning of the expert)")
+    p.add_argument("--mode", choices=tuple(LEGACY_MODES), default=None,
+                   help="deprecated: the old single word, mapped to --method/--layout "
+                        "(centralized/shared: actor with that layout)")
     p.add_argument("--scenario", default=None)
     p.add_argument("--timesteps", type=int_range(1, 10**10), default=None,
                    help="total training steps (slot steps; gradient steps for bc)")
@@ -123,7 +134,9 @@ def register(sub: Any) -> None:
     p.add_argument("--seed", type=int_range(0, 2**31 - 1), default=None)
     p.add_argument("--n-envs", type=int_range(1, 4096), default=None, help="env copies")
     p.add_argument("--layout", choices=LAYOUTS, default=None,
-                   help="residual mode only (default shared)")
+                   help="centralized (one network for the team) or shared (one per "
+                        "follower); actor: either (default centralized), residual: either "
+                        "(default shared), gains and bc: centralized")
     p.add_argument("--residual-scale", type=positive_float, default=None,
                    help="residual authority, fraction of the torque limit")
     p.add_argument("--residual-penalty", type=finite_float, default=None,
@@ -131,7 +144,7 @@ def register(sub: Any) -> None:
     p.add_argument("--residual-gate", type=positive_float, default=None,
                    help="fade the residual out near the target: tanh((|q~|+|w~|)/EPS)")
     p.add_argument("--gain-bounds", type=json_object, default=None,
-                   help='gain mode: JSON {gain: ratio}, e.g. \'{"k1": 3, "beta": 2}\'')
+                   help='gains: JSON {gain: ratio}, e.g. \'{"k1": 3, "beta": 2}\'')
     p.add_argument("--expert", default=None, help="expert policy (residual, gains, bc)")
     p.add_argument("--horizon", type=positive_float, default=None,
                    help="training episode horizon override, s")

@@ -3,10 +3,12 @@
 :class:`TrainConfig` is everything that defines a training run; it is saved as the run's
 ``config.json`` and recorded in the exported agent. A **recipe** is a named, tuned
 ``TrainConfig`` (in the style of rl-baselines3-zoo's hyperparameter files), kept in
-``recipes.toml`` beside this module: one table per (algo, mode, scenario) with the
+``recipes.toml`` beside this module: one table per (algo, method, scenario) with the
 hyperparameters that made it learn, and a ``notes`` line saying where they come from.
 ``uav-attitude train --recipe NAME`` starts from it; explicit flags override it.
-Unknown keys, algorithms and modes are refused with an error that names them.
+Unknown keys, algorithms, methods and layouts are refused with an error that names them.
+The single word ``mode`` of earlier versions is read, deprecated, through
+:func:`~uav_attitude_env.agents.constants.upgrade_settings`.
 """
 
 from __future__ import annotations
@@ -21,23 +23,23 @@ from typing import TYPE_CHECKING, Any
 from uav_attitude_env.agents.constants import (
     ACTIVATIONS,
     ALGO_NAMES,
-    DEFAULT_LAYOUT,
-    EXPERT_MODES,
-    FIXED_LAYOUT,
+    EXPERT_METHODS,
     FRAMEWORK_CHECKS,
     FRAMEWORKS,
     LAYOUTS,
     LR_SCHEDULES,
-    MODES,
+    METHOD_LAYOUTS,
+    METHODS,
+    upgrade_settings,
 )
 
 if TYPE_CHECKING:
     from uav_attitude_env.scenario import Scenario
     from uav_attitude_env.task import Task
 
-__all__ = ["TrainConfig", "FRAMEWORKS", "RLLIB_PPO_KWARGS", "MODES", "LAYOUTS", "ALGO_NAMES", "ALGO_DEFAULTS", "RECIPES_FILE", "ALGO_CLASSES", "register_algorithm",
+__all__ = ["TrainConfig", "FRAMEWORKS", "RLLIB_PPO_KWARGS", "METHODS", "LAYOUTS", "ALGO_NAMES", "ALGO_DEFAULTS", "RECIPES_FILE", "ALGO_CLASSES", "register_algorithm",
            "load_recipes", "recipe", "list_recipes", "description_of", "write_config", "scenario_of", "task_of",
-           "load_config"]
+           "load_config", "config_from_record"]
 
 #: the PPO settings (SB3 names) that RLlib training maps onto its own
 #: (:mod:`uav_attitude_env.agents.rllib`); others are refused with ``framework="rllib"``
@@ -187,7 +189,9 @@ class TrainConfig:
 
     Attributes:
         algo: ``"ppo"``, ``"sac"`` or ``"td3"``.
-        mode: one of :data:`MODES` (see :mod:`uav_attitude_env.agents.train`).
+        method: what is learned, one of :data:`METHODS` (``actor``, ``residual``,
+            ``gains``, ``bc``; :mod:`uav_attitude_env.agents.constants`,
+            :mod:`uav_attitude_env.agents.train`).
         scenario: scenario-table name.
         scenario_overrides: ``make_scenario`` overrides, JSON (e.g. ``{"horizon": 10.0,
             "reward_weights": {"attitude_abs": 5.0}}``).
@@ -197,7 +201,10 @@ class TrainConfig:
         out: output directory.
         seed: SB3 and env seed (env copy c gets seed + c).
         n_envs: env copies.
-        layout: ``centralized``/``shared``; for ``residual`` only (others are fixed).
+        layout: ``centralized``/``shared`` (:data:`LAYOUTS`), within the method's
+            :data:`METHOD_LAYOUTS` (``actor`` and ``residual`` take either; ``gains`` and
+            ``bc`` are centralised); None: the method's default (``centralized``, but
+            ``shared`` for ``residual``).
         residual_scale, residual_penalty, residual_gate: residual RL
             (:mod:`~uav_attitude_env.agents.methods.residual`).
         gain_bounds: ``{gain: ratio}`` for gain tuning (None: the defaults).
@@ -218,9 +225,10 @@ class TrainConfig:
         algo_kwargs: SB3 constructor arguments (names in :data:`ALGO_KWARGS`).
         checkpoint_freq: steps between checkpoints.
         bc_episodes, bc_batch_size, bc_lr, dataset, dagger_rounds: behaviour cloning.
-        policy_id: leaderboard name (default ``"<algo>-<mode>"``).
+        policy_id: leaderboard name (default ``"<algo>-<layout>"`` for ``actor``,
+            ``"<algo>-<method>"`` for ``residual``/``gains``, ``"bc"``).
         recipe: the recipe this config came from (recorded, not used).
-        framework: ``"sb3"`` (stable-baselines3, every mode) or ``"rllib"`` (Ray RLlib:
+        framework: ``"sb3"`` (stable-baselines3, every method) or ``"rllib"`` (Ray RLlib:
             PPO with a shared policy, :mod:`~uav_attitude_env.agents.rllib`).
         num_env_runners: RLlib's sampling processes (0: sample in the driver); each runs
             ``n_envs`` env copies. ``rllib`` only.
@@ -237,7 +245,7 @@ class TrainConfig:
     """
 
     algo: str = "ppo"
-    mode: str = "centralized"
+    method: str = "actor"
     scenario: str = "paper2022"
     scenario_overrides: dict[str, Any] = field(default_factory=dict)
     timesteps: int = 100_000
@@ -279,15 +287,18 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.algo not in ALGO_CLASSES:
             raise ValueError(f"unknown algo {self.algo!r}; valid algos are {list(ALGO_CLASSES)}")
-        if self.mode not in MODES:
-            raise ValueError(f"unknown mode {self.mode!r}; valid modes are {list(MODES)}")
+        if not isinstance(self.method, str) or self.method not in METHODS:
+            raise ValueError(f"method: unknown method {self.method!r}; valid methods are "
+                             f"{list(METHODS)}")
+        allowed = METHOD_LAYOUTS[self.method]
         if self.layout is None:
-            self.layout = DEFAULT_LAYOUT[self.mode]
-        if self.layout not in LAYOUTS:
-            raise ValueError(f"unknown layout {self.layout!r}; valid layouts are {list(LAYOUTS)}")
-        fixed = FIXED_LAYOUT.get(self.mode)
-        if fixed is not None and self.layout != fixed:
-            raise ValueError(f"mode {self.mode!r} needs layout {fixed!r}, got {self.layout!r}")
+            self.layout = allowed[0]
+        if not isinstance(self.layout, str) or self.layout not in LAYOUTS:
+            raise ValueError(f"layout: unknown layout {self.layout!r}; valid layouts are "
+                             f"{list(LAYOUTS)}")
+        if self.layout not in allowed:
+            raise ValueError(f"layout: method {self.method!r} allows layout(s) {list(allowed)}, "
+                             f"got {self.layout!r}")
         if not isinstance(self.scenario, str) or not self.scenario:
             raise ValueError(f"scenario: must be a scenario name, got {self.scenario!r}")
         for name in ("scenario_overrides", "expert_kwargs", "algo_kwargs", "reward_weights"):
@@ -326,7 +337,8 @@ class TrainConfig:
         if self.gain_bounds is not None and not isinstance(self.gain_bounds, dict):
             raise ValueError(f"gain_bounds: must be a JSON object, got {self.gain_bounds!r}")
         if self.policy_id is None:
-            self.policy_id = f"{self.algo}-{self.mode}" if self.mode != "bc" else "bc"
+            self.policy_id = ("bc" if self.method == "bc" else f"{self.algo}-{self.layout}"
+                              if self.method == "actor" else f"{self.algo}-{self.method}")
         if not isinstance(self.policy_id, str) or not self.policy_id:
             raise ValueError(f"policy_id: must be a non-empty string, got {self.policy_id!r}")
         if self.framework not in FRAMEWORKS:
@@ -342,7 +354,7 @@ class TrainConfig:
             self._check_rllib()
         elif self.num_env_runners:
             raise ValueError("num_env_runners: only used with framework 'rllib'")
-        if self.log_std_init is None and self.mode == "residual" and self.algo == "ppo":
+        if self.log_std_init is None and self.method == "residual" and self.algo == "ppo":
             self.log_std_init = -1.5  # small exploration around the expert
 
     def _check_task(self) -> None:
@@ -361,9 +373,10 @@ class TrainConfig:
 
     def _check_rllib(self) -> None:
         """What RLlib training supports: shared-policy PPO, no SB3 wrappers."""
-        if self.algo != "ppo" or self.mode != "shared":
-            raise ValueError(f"framework 'rllib': supports algo 'ppo' with mode 'shared', got "
-                             f"{self.algo!r}/{self.mode!r}")
+        if self.algo != "ppo" or (self.method, self.layout) != ("actor", "shared"):
+            raise ValueError(f"framework 'rllib': supports algo 'ppo' with method 'actor' and "
+                             f"layout 'shared', got {self.algo!r}/{self.method!r}/"
+                             f"{self.layout!r}")
         for name, default in (("frame_stack", 1), ("normalize_obs", False),
                               ("normalize_reward", False), ("log_std_init", None)):
             if getattr(self, name) != default:
@@ -389,9 +402,15 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], what: str = "TrainConfig") -> TrainConfig:
-        """Build from a dict; unknown keys raise ``ValueError`` naming them."""
+        """Build from a dict; unknown keys raise ``ValueError`` naming them. A legacy
+        ``mode`` key is mapped to ``method``/``layout`` with a ``DeprecationWarning``
+        (:func:`~uav_attitude_env.agents.constants.upgrade_settings`)."""
         if not isinstance(d, dict):
             raise ValueError(f"{what}: expected a table of settings, got {type(d).__name__}")
+        try:
+            d = upgrade_settings(d)
+        except ValueError as e:
+            raise ValueError(f"{what}: {e}") from None
         unknown = sorted(set(d) - cls.field_names())
         if unknown:
             raise ValueError(f"{what}: unknown key(s) {unknown}; valid keys are "
@@ -423,7 +442,8 @@ def load_recipes(path: str | Path = RECIPES_FILE) -> dict[str, dict[str, Any]]:
     allowed besides the :class:`TrainConfig` fields).
 
     Raises:
-        ValueError: a recipe with an unknown key, algorithm or mode (naming the recipe).
+        ValueError: a recipe with an unknown key, algorithm, method or layout (naming the
+            recipe).
     """
     path = Path(path)
     data = _toml(path)
@@ -456,6 +476,10 @@ def recipe(name: str, path: str | Path = RECIPES_FILE, **overrides: Any) -> Trai
         raise ValueError(f"unknown recipe {name!r}; recipes are {sorted(table)}")
     base = dict(table[name])
     base.setdefault("policy_id", name)
+    try:  # a deprecated ``mode`` override replaces the recipe's method and layout
+        overrides = upgrade_settings(overrides)
+    except ValueError as e:
+        raise ValueError(f"recipe {name!r}: {e}") from None
     for k in ("algo_kwargs", "scenario_overrides", "expert_kwargs", "fast"):
         if k in overrides and k in base:
             overrides[k] = {**base[k], **overrides[k]}
@@ -504,14 +528,14 @@ def task_of(cfg: TrainConfig) -> Task:
 
 def description_of(cfg: TrainConfig) -> dict[str, Any]:
     """The behaviour-defining part of an exported agent's ``agent.json`` for ``cfg``."""
-    d: dict[str, Any] = {"policy_id": cfg.policy_id, "mode": cfg.mode, "layout": cfg.layout,
+    d: dict[str, Any] = {"policy_id": cfg.policy_id, "method": cfg.method, "layout": cfg.layout,
                          "algo": cfg.algo, "frame_stack": cfg.frame_stack,
                          "train_config": cfg.to_dict()}
-    if cfg.mode in EXPERT_MODES:
+    if cfg.method in EXPERT_METHODS:
         d["expert"], d["expert_kwargs"] = cfg.expert, dict(cfg.expert_kwargs)
-    if cfg.mode == "residual":
+    if cfg.method == "residual":
         d["residual_scale"], d["residual_gate"] = cfg.residual_scale, cfg.residual_gate
-    if cfg.mode == "gains":
+    if cfg.method == "gains":
         from uav_attitude_env.agents.methods.gains import DEFAULT_GAIN_BOUNDS
 
         d["gain_bounds"] = dict(cfg.gain_bounds or DEFAULT_GAIN_BOUNDS)
@@ -535,3 +559,12 @@ def load_config(out: str | Path) -> dict[str, Any]:
     if not p.exists():
         raise FileNotFoundError(f"no config.json in {out}")
     return read_json(p)
+
+
+def config_from_record(record: dict[str, Any]) -> TrainConfig:
+    """The :class:`TrainConfig` of a saved ``config.json`` (or an agent's
+    ``train_config``): run metadata (status, step counts, versions) is dropped, and a file
+    written before ``method``/``layout`` (a ``mode`` key) is read without a warning."""
+    keys = TrainConfig.field_names() | {"mode"}
+    settings = upgrade_settings({k: v for k, v in record.items() if k in keys}, warn=False)
+    return TrainConfig.from_dict(settings)

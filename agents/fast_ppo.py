@@ -1,6 +1,6 @@
 """The fast trainer: a compact PPO in torch that steps the batched env directly.
 
-``TrainConfig(framework="fast", algo="ppo", mode="shared")`` (recipe
+``TrainConfig(framework="fast", algo="ppo", method="actor", layout="shared")`` (recipe
 ``ppo-fast-paper2022``). One :class:`~uav_attitude_env.batched.BatchedCoopAttitude` of
 ``n_envs`` environments is stepped with ``(B, N, A)`` arrays; its ``B·N`` follower rows
 are the rows of one shared-parameter network (no ``VecEnv``, no Python loop over envs or
@@ -158,9 +158,9 @@ def check_fast_config(cfg: TrainConfig) -> None:
     policy, its own options, SB3's PPO names in ``algo_kwargs``; no SB3 wrappers."""
     if cfg.framework != "fast":
         raise ValueError("fast: options only used with framework 'fast'")
-    if cfg.algo != "ppo" or cfg.mode != "shared":
-        raise ValueError(f"framework 'fast': supports algo 'ppo' with mode 'shared', got "
-                         f"{cfg.algo!r}/{cfg.mode!r}")
+    if cfg.algo != "ppo" or (cfg.method, cfg.layout) != ("actor", "shared"):
+        raise ValueError(f"framework 'fast': supports algo 'ppo' with method 'actor' and "
+                         f"layout 'shared', got {cfg.algo!r}/{cfg.method!r}/{cfg.layout!r}")
     for name, default in (("frame_stack", 1), ("normalize_reward", False)):
         if getattr(cfg, name) != default:
             raise ValueError(f"{name}: not supported with framework 'fast' (got "

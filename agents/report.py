@@ -68,10 +68,14 @@ def read_selection(run_dir: str | Path) -> dict[str, np.ndarray]:
 
 
 def run_info(run_dir: str | Path) -> dict[str, Any]:
-    """Recipe, seed, steps, wall-clock (s), throughput (env steps/s) of a finished run."""
-    cfg = json.loads((Path(run_dir) / "config.json").read_text())
+    """Recipe, seed, method, layout, algorithm, steps, wall-clock (s), throughput (env
+    steps/s) of a finished run (a run from before method/layout is read in today's names)."""
+    from uav_attitude_env.agents.constants import upgrade_settings
+
+    cfg = upgrade_settings(json.loads((Path(run_dir) / "config.json").read_text()), warn=False)
     return {"recipe": cfg.get("recipe") or cfg.get("policy_id"), "seed": cfg["seed"],
-            "mode": cfg["mode"], "algo": cfg["algo"], "steps": cfg.get("num_timesteps"),
+            "method": cfg["method"], "layout": cfg.get("layout"), "algo": cfg["algo"],
+            "steps": cfg.get("num_timesteps"),
             "wall_s": cfg.get("wall_time_s"), "steps_per_s": cfg.get("steps_per_s"),
             "status": cfg.get("status")}
 
@@ -157,11 +161,9 @@ def plot_training_returns(runs: dict[str, list[str | Path]], out_png: str | Path
             m = np.isfinite(prog["rollout/ep_rew_mean"])
             y = prog["rollout/ep_rew_mean"][m]
             if per is None:  # centralised: the team's summed return -> per follower
-                from uav_attitude_env.agents.config import TrainConfig, scenario_of
+                from uav_attitude_env.agents.config import config_from_record, scenario_of
 
-                keys = TrainConfig.field_names()
-                y = y / scenario_of(TrainConfig(**{k2: v for k2, v in cfg.items()
-                                                   if k2 in keys})).num_followers
+                y = y / scenario_of(config_from_record(cfg)).num_followers
             label = f"seed {cfg['seed']}"
             a_steps.plot(prog["time/total_timesteps"][m] / 1e6, y, lw=1, label=label)
             a_wall.plot(prog["time/time_elapsed"][m] / 60.0, y, lw=1, label=label)

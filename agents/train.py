@@ -1,11 +1,13 @@
-"""Training: one :func:`train` entry point for every mode (SB3 PPO/SAC/TD3, or BC), and
+"""Training: one :func:`train` entry point for every method (SB3 PPO/SAC/TD3, or BC), and
 for RLlib (``framework="rllib"``, :mod:`~uav_attitude_env.agents.rllib`).
 
-Modes (``TrainConfig.mode``, environments in :mod:`~uav_attitude_env.agents.sb3.envs`):
-``centralized`` (one network for the team), ``shared`` (parameter sharing: one network
-applied to every follower), ``residual`` (expert + learned residual), ``gains`` (the
-action schedules the expert's gains) and ``bc`` (behaviour cloning + DAgger,
-:mod:`~uav_attitude_env.agents.methods.bc`).
+Methods (``TrainConfig.method``, what is learned; environments in
+:mod:`~uav_attitude_env.agents.sb3.envs`): ``actor`` (a network acting directly),
+``residual`` (expert + learned residual), ``gains`` (the action schedules the expert's
+gains) and ``bc`` (behaviour cloning + DAgger, :mod:`~uav_attitude_env.agents.methods.bc`).
+Layouts (``TrainConfig.layout``): ``centralized`` (one network for the team, inputs
+``D·N``) or ``shared`` (parameter sharing: one network applied to every follower); the
+allowed pairs are :data:`~uav_attitude_env.agents.constants.METHOD_LAYOUTS`.
 
 Outputs in ``cfg.out``:
 
@@ -68,7 +70,7 @@ def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: b
     Raises:
         FileExistsError: a new run into a directory that holds one, without ``overwrite``.
         FileNotFoundError: resume from a missing checkpoint.
-        ValueError: a checkpoint whose spaces do not match the scenario/mode, a seed that
+        ValueError: a checkpoint whose spaces do not match the scenario/method, a seed that
             is a suite test seed, or a bad config.
     """
     from uav_attitude_env.registry import import_attr

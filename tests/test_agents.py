@@ -1,4 +1,4 @@
-"""Tests of agents/: training in every mode, save/load/evaluate, resume, residual exactness,
+"""Tests of agents/: training with every method and layout, save/load/evaluate, resume, residual exactness,
 observer sync, bad input. The default run is fast (tiny budgets); the learning test is
 marked slow."""
 
@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -37,8 +38,9 @@ OFF_TINY = {"learning_starts": 50, "buffer_size": 2000, "batch_size": 32}
 SHORT = {"horizon": 0.5}  # 50-step episodes
 
 
-def _cfg(tmp_path, mode, algo="ppo", **kw):
-    base = dict(algo=algo, mode=mode, timesteps=256, out=str(tmp_path / f"{algo}-{mode}"),
+def _cfg(tmp_path, method, layout=None, algo="ppo", **kw):
+    name = f"{algo}-{layout if method == 'actor' else method}"
+    base = dict(algo=algo, method=method, layout=layout, timesteps=256, out=str(tmp_path / name),
                 n_envs=2, scenario_overrides=dict(SHORT), checkpoint_freq=128,
                 algo_kwargs=dict(PPO_TINY if algo == "ppo" else OFF_TINY), net_arch=[16, 16],
                 bc_episodes=1)
@@ -54,20 +56,25 @@ def test_import_is_light():
     assert out.stdout.split() == ["False", "False"]
 
 
-# ----------------------------------------------------------------------------- modes
-@pytest.mark.parametrize("mode,algo", [
-    ("centralized", "ppo"), ("shared", "ppo"), ("residual", "ppo"), ("gains", "ppo"),
-    ("bc", "ppo"), ("centralized", "sac"), ("residual", "td3"),
+# ----------------------------------------------------------------------------- methods
+@pytest.mark.parametrize("method,layout,algo", [
+    ("actor", "centralized", "ppo"), ("actor", "shared", "ppo"), ("residual", "shared", "ppo"),
+    ("gains", "centralized", "ppo"), ("bc", "centralized", "ppo"),
+    ("actor", "centralized", "sac"), ("residual", "shared", "td3"),
 ])
-def test_train_save_load_evaluate(tmp_path, mode, algo):
-    cfg = _cfg(tmp_path, mode, algo)
+def test_train_save_load_evaluate(tmp_path, method, layout, algo):
+    cfg = _cfg(tmp_path, method, layout, algo)
     model = train(cfg, progress=False)
     assert model.num_timesteps >= cfg.timesteps
-    out = tmp_path / f"{algo}-{mode}"
+    out = Path(cfg.out)
     assert (out / "model.zip").exists()
     assert (out / "agent.json").exists() and (out / "policy.pt").exists()
     saved = json.loads((out / "config.json").read_text())
-    assert saved["mode"] == mode and saved["algo"] == algo and saved["status"] == "done"
+    assert (saved["method"], saved["layout"]) == (method, layout) and "mode" not in saved
+    assert saved["algo"] == algo and saved["status"] == "done"
+    meta = json.loads((out / "agent.json").read_text())
+    assert meta["format"] == "uav-attitude-agent/2" and "mode" not in meta
+    assert (meta["method"], meta["layout"]) == (method, layout)
     assert saved["num_timesteps"] == model.num_timesteps
     assert saved["scenario_overrides"] == SHORT
     assert list((out / "checkpoints").glob("model_*_steps.zip"))
@@ -82,7 +89,7 @@ def test_train_save_load_evaluate(tmp_path, mode, algo):
     # the policy outputs torques in N·m: direct policies stay within the torque limit
     u = pol.act({f"follower_{i}": tr.observations[0, i] for i in range(4)})
     assert set(u) == {f"follower_{i}" for i in range(4)} and u["follower_0"].shape == (3,)
-    if mode in ("centralized", "shared", "bc"):
+    if method in ("actor", "bc"):
         assert np.all(np.abs(tr.actions) <= 1.0 + 1e-6)
 
 
@@ -99,14 +106,14 @@ def test_evaluation_suite_scores_a_saved_agent(tmp_path):
 
 
 def test_shared_policy_runs_for_other_n(tmp_path):
-    train(_cfg(tmp_path, "shared"), progress=False)
+    train(_cfg(tmp_path, "actor", "shared"), progress=False)
     pol = load_policy(tmp_path / "ppo-shared")
     tr = run_episode("paper2022", pol, seed=1, max_steps=5, num_followers=6)
     assert tr.torque.shape == (5, 6, 3)
 
 
 def test_env_copies_get_distinct_seeds(tmp_path):
-    cfg = _cfg(tmp_path, "centralized", n_envs=3, algo_kwargs={**PPO_TINY, "batch_size": 32})
+    cfg = _cfg(tmp_path, "actor", "centralized", n_envs=3, algo_kwargs={**PPO_TINY, "batch_size": 32})
     model = train(cfg, progress=False)
     model.env.seed(5)
     obs = model.env.reset()
@@ -120,12 +127,12 @@ def test_env_copies_get_distinct_seeds(tmp_path):
 
 # ----------------------------------------------------------------------------- resume
 def test_resume_continues_step_count(tmp_path):
-    cfg = _cfg(tmp_path, "centralized")
+    cfg = _cfg(tmp_path, "actor", "centralized")
     m1 = train(cfg, progress=False)
     first = m1.num_timesteps
     ck = latest_checkpoint(cfg.out)
     assert ck.name == f"model_{first}_steps.zip"
-    cfg2 = _cfg(tmp_path, "centralized", timesteps=first + 256)
+    cfg2 = _cfg(tmp_path, "actor", "centralized", timesteps=first + 256)
     m2 = train(cfg2, resume=True, progress=False)
     assert m2.num_timesteps >= first + 256
     saved = json.loads((tmp_path / "ppo-centralized" / "config.json").read_text())
@@ -145,9 +152,9 @@ def test_resume_continues_step_count(tmp_path):
 def test_learning_curve_report_reads_all_segments(tmp_path):
     from uav_attitude_env.agents.report import plot_learning_curves, read_progress
 
-    cfg = _cfg(tmp_path, "shared")
+    cfg = _cfg(tmp_path, "actor", "shared")
     train(cfg, progress=False)
-    train(_cfg(tmp_path, "shared", timesteps=1024), resume=True, progress=False)
+    train(_cfg(tmp_path, "actor", "shared", timesteps=1024), resume=True, progress=False)
     prog = read_progress(cfg.out)
     steps = prog["time/total_timesteps"]
     assert steps.max() >= 1024 and np.all(np.diff(steps) >= 0)
@@ -361,49 +368,56 @@ def test_observer_tracks_lumped_disturbance_with_residual():
 
 
 # ----------------------------------------------------------------------------- bad input
-def test_unknown_algo_mode_layout():
+def test_unknown_algo_method_layout():
     with pytest.raises(ValueError, match="unknown algo 'a2c'"):
         TrainConfig(algo="a2c")
-    with pytest.raises(ValueError, match="unknown mode 'imitation'"):
-        TrainConfig(mode="imitation")
-    with pytest.raises(ValueError, match="mode 'gains' needs layout 'centralized'"):
-        TrainConfig(mode="gains", layout="shared")
+    with pytest.raises(ValueError, match=r"method: unknown method 'imitation'; valid methods "
+                                         r"are \['actor', 'residual', 'gains', 'bc'\]"):
+        TrainConfig(method="imitation")
+    with pytest.raises(ValueError, match=r"layout: unknown layout 'ring'; valid layouts are "
+                                         r"\['centralized', 'shared'\]"):
+        TrainConfig(layout="ring")
+    with pytest.raises(ValueError, match=r"layout: method 'gains' allows layout\(s\) "
+                                         r"\['centralized'\], got 'shared'"):
+        TrainConfig(method="gains", layout="shared")
     with pytest.raises(ValueError, match="residual_scale"):
-        TrainConfig(mode="residual", residual_scale=0.0)
+        TrainConfig(method="residual", residual_scale=0.0)
     with pytest.raises(ValueError, match="timesteps"):
         TrainConfig(timesteps=0)
 
 
-def test_cli_rejects_unknown_algo_and_mode(tmp_path):
+def test_cli_rejects_unknown_algo_and_method(tmp_path):
     from uav_attitude_env.agents import config as acfg
     from uav_attitude_env.agents import constants, saved
     from uav_attitude_env.agents.saved import format as fmt
 
     from uav_attitude_env.cli import main
 
-    # one list of modes and algorithms: the config, the saved-agent format and the CLI
-    # (which reads agents.constants) all use the same objects
-    assert acfg.MODES is constants.MODES and fmt.MODES is constants.MODES
+    # one list of methods, layouts and algorithms: the config, the saved-agent format and
+    # the CLI (which reads agents.constants) all use the same objects
+    assert acfg.METHODS is constants.METHODS and fmt.METHODS is constants.METHODS
+    assert fmt.METHOD_LAYOUTS is constants.METHOD_LAYOUTS
     assert acfg.ALGO_NAMES is constants.ALGO_NAMES and saved.format.LAYOUTS is constants.LAYOUTS
 
-    for args in (["--algo", "a2c"], ["--mode", "imitation"]):
+    for args in (["--algo", "a2c"], ["--method", "imitation"], ["--mode", "imitation"],
+                 ["--method", "gains", "--layout", "shared"]):
         with pytest.raises(SystemExit):
             main(["train", *args, "--out", str(tmp_path / "x")])
 
 
 def test_new_run_refuses_to_mix_with_an_old_one(tmp_path):
-    cfg = _cfg(tmp_path, "centralized")
+    cfg = _cfg(tmp_path, "actor", "centralized")
     train(cfg, progress=False)
     with pytest.raises(FileExistsError, match="already holds a training run"):
         train(cfg, progress=False)
-    train(_cfg(tmp_path, "centralized", timesteps=128, checkpoint_freq=64), progress=False,
+    train(_cfg(tmp_path, "actor", "centralized", timesteps=128, checkpoint_freq=64), progress=False,
           overwrite=True)
     names = sorted(p.name for p in (tmp_path / "ppo-centralized" / "checkpoints").iterdir())
     assert names == ["model_128_steps.zip", "model_64_steps.zip"]  # old checkpoints removed
 
 
 def test_resume_from_missing_checkpoint(tmp_path):
-    cfg = _cfg(tmp_path, "centralized")
+    cfg = _cfg(tmp_path, "actor", "centralized")
     with pytest.raises(FileNotFoundError, match="no checkpoint found"):
         train(cfg, resume=True, progress=False)
     with pytest.raises(FileNotFoundError, match="nope.zip"):
@@ -411,13 +425,13 @@ def test_resume_from_missing_checkpoint(tmp_path):
 
 
 def test_model_spaces_must_match_scenario(tmp_path):
-    cfg = _cfg(tmp_path, "centralized")
+    cfg = _cfg(tmp_path, "actor", "centralized")
     train(cfg, progress=False)
     pol = load_policy(cfg.out)
     with pytest.raises(ValueError, match="model spaces do not match .*3 followers"):
         run_episode("paper2022", pol, seed=0, max_steps=2, num_followers=3)
     ck = latest_checkpoint(cfg.out)
-    other = _cfg(tmp_path, "centralized", out=str(tmp_path / "n3"),
+    other = _cfg(tmp_path, "actor", "centralized", out=str(tmp_path / "n3"),
                  scenario_overrides={**SHORT, "num_followers": 3})
     with pytest.raises(ValueError, match="outside the run directory"):
         train(other, resume=ck, progress=False)  # another run's pickle: refused unread
@@ -427,7 +441,7 @@ def test_model_spaces_must_match_scenario(tmp_path):
 
 def test_training_refuses_test_seeds(tmp_path):
     with pytest.raises(ValueError, match="test seeds"):
-        train(_cfg(tmp_path, "centralized", seed=100_000), progress=False)
+        train(_cfg(tmp_path, "actor", "centralized", seed=100_000), progress=False)
 
 
 def test_load_policy_errors(tmp_path):

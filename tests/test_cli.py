@@ -98,16 +98,16 @@ def _cases(p):
         (["train", "--out", bad_dir], "--out"),
         (["train", "--timesteps", "10"], "--out"),
         (["train", "--out", str(t / "tr"), "--framework", "rllib", "--algo", "sac"],
-         "supports algo 'ppo' with mode 'shared'"),
-        (["train", "--out", str(t / "tr"), "--framework", "rllib", "--mode", "shared",
+         "supports algo 'ppo' with method 'actor' and layout 'shared'"),
+        (["train", "--out", str(t / "tr"), "--framework", "rllib", "--layout", "shared",
           "--frame-stack", "2"], "frame_stack: not supported with framework 'rllib'"),
-        (["train", "--out", str(t / "tr"), "--framework", "rllib", "--mode", "shared",
+        (["train", "--out", str(t / "tr"), "--framework", "rllib", "--layout", "shared",
           "--algo-kwargs", '{"target_kl": 0.1}'], "not supported with framework 'rllib'"),
         (["train", "--out", str(t / "tr"), "--num-env-runners", "2"],
          "num_env_runners: only used with framework 'rllib'"),
         (["train", "--out", str(t / "tr"), "--address", "127.0.0.1:1"],
          "--address needs --framework rllib"),
-        (["train", "--out", str(t / "tr"), "--framework", "rllib", "--mode", "shared",
+        (["train", "--out", str(t / "tr"), "--framework", "rllib", "--layout", "shared",
           "--address", "nonsense"], "expected HOST:PORT"),
     ]
 
@@ -137,7 +137,7 @@ def test_train_rllib_without_the_extra_names_the_pip_command(tmp_path, capsys):
     except ImportError:
         pass
     with pytest.raises(SystemExit) as e:
-        main(["train", "--framework", "rllib", "--mode", "shared", "--scenario", "ladder-1",
+        main(["train", "--framework", "rllib", "--layout", "shared", "--scenario", "ladder-1",
               "--timesteps", "10", "--out", str(tmp_path / "r")])
     assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()

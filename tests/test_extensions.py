@@ -96,7 +96,8 @@ register_algorithm("test-a2c", "stable_baselines3:A2C",
 RECIPE_FILE = '''
 [test-shared-short]
 algo = "ppo"
-mode = "shared"
+method = "actor"
+layout = "shared"
 scenario = "ladder-1"
 scenario_overrides = {horizon = 1.0}
 notes = "a recipe of one's own, kept outside the package"
@@ -161,7 +162,7 @@ def test_a_scenario_of_ones_own(tmp_path, monkeypatch):
     s = make_scenario("test-short-pair", num_followers=3)
     assert s.num_followers == 3 and s.horizon == 1.0
     out = tmp_path / "run"
-    train(TrainConfig(mode="shared", scenario="test-short-pair", out=str(out), **TINY),
+    train(TrainConfig(layout="shared", scenario="test-short-pair", out=str(out), **TINY),
           progress=False)
     _score(load_policy(out), "test-short-pair", {})
     _score("fntsmc", "test-short-pair", {})
@@ -174,7 +175,7 @@ def test_a_baseline_of_ones_own(tmp_path, monkeypatch):
     assert j_pd < j_zero  # the PD law beats doing nothing
     # it is also an expert to train a residual on
     out = tmp_path / "run"
-    train(TrainConfig(mode="residual", expert="test-damp", scenario="ladder-1",
+    train(TrainConfig(method="residual", expert="test-damp", scenario="ladder-1",
                       scenario_overrides={"horizon": 1.0}, out=str(out), **TINY),
           progress=False)
     _score(load_policy(out), "ladder-1")

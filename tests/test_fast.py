@@ -21,7 +21,7 @@ from uav_attitude_env.batched import BatchedCoopAttitude  # noqa: E402
 
 
 def _cfg(tmp_path, name="run", **kw):
-    base = dict(algo="ppo", mode="shared", framework="fast", scenario="ladder-2",
+    base = dict(algo="ppo", layout="shared", framework="fast", scenario="ladder-2",
                 scenario_overrides={"horizon": 0.5}, timesteps=4000, n_envs=4,
                 net_arch=[16, 16], normalize_obs=True, out=str(tmp_path / name),
                 algo_kwargs={"n_steps": 25, "batch_size": 100, "n_epochs": 2})
@@ -114,8 +114,10 @@ def test_bad_fast_settings_are_refused_naming_them(tmp_path):
         _cfg(tmp_path, frame_stack=2)
     with pytest.raises(ValueError, match="use_sde"):
         _cfg(tmp_path, algo_kwargs={"use_sde": True})
-    with pytest.raises(ValueError, match="mode 'shared'"):
-        _cfg(tmp_path, mode="centralized")
+    with pytest.raises(ValueError, match="method 'actor' and layout 'shared'"):
+        _cfg(tmp_path, layout="centralized")
+    with pytest.raises(ValueError, match="method 'actor' and layout 'shared'"):
+        _cfg(tmp_path, method="residual")
     with pytest.raises(ValueError, match="only used with framework 'fast'"):
         _cfg(tmp_path, framework="sb3", fast={"action_history": 1})
     with pytest.raises(ValueError, match="test seeds"):

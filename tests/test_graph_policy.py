@@ -20,7 +20,7 @@ from uav_attitude_env.scenario import make_scenario  # noqa: E402
 
 
 def _cfg(tmp_path, name="g", scenario="pinned", mix=(), **kw):
-    base = dict(algo="ppo", mode="shared", framework="fast", scenario=scenario,
+    base = dict(algo="ppo", layout="shared", framework="fast", scenario=scenario,
                 scenario_overrides={"horizon": 0.5}, timesteps=3000, n_envs=4,
                 net_arch=[16, 16], normalize_obs=True, out=str(tmp_path / name),
                 algo_kwargs={"n_steps": 25, "batch_size": 100, "n_epochs": 2},

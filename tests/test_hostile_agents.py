@@ -36,7 +36,7 @@ SIZES = [OBS_DIM, 8, 3]
 
 
 def good_meta(sizes=SIZES, **kw):
-    return {"format": AGENT_FORMAT, "mode": "shared", "layout": "shared", "policy_id": "x",
+    return {"format": AGENT_FORMAT, "method": "actor", "layout": "shared", "policy_id": "x",
             "frame_stack": 1, "actor": {"sizes": list(sizes), "activation": "tanh",
                                         "output": "clip"}, "obs_norm": None, **kw}
 
@@ -97,19 +97,20 @@ def crafted_cases(tmp: Path) -> dict[str, Path]:
         "json-bad-utf8": (b"\xff\xfe{".decode("latin-1"), good_tensors()),
         "json-deep": ("[" * 100_000 + "]" * 100_000, good_tensors()),
         # fields (tracebacks before)
-        "residual-no-scale": (good_meta(mode="residual", layout="shared",
+        "residual-no-scale": (good_meta(method="residual", layout="shared",
                                         actor={"sizes": [OBS_DIM + 3, 8, 3],
                                                "activation": "tanh", "output": "clip"}),
                               good_tensors([OBS_DIM + 3, 8, 3])),
-        "residual-nan-scale": (good_meta(mode="residual", residual_scale=float("inf"),
+        "residual-nan-scale": (good_meta(method="residual", residual_scale=float("inf"),
                                          actor={"sizes": [OBS_DIM + 3, 8, 3],
                                                 "activation": "tanh", "output": "clip"}),
                                good_tensors([OBS_DIM + 3, 8, 3])),
-        "expert-kwargs-unknown": (good_meta(mode="gains", layout="shared",
+        "expert-kwargs-unknown": (good_meta(method="gains", layout="centralized",
                                             expert_kwargs={"no_such_gain": 1}),
                                   good_tensors()),
-        "expert-kwargs-list": (good_meta(mode="gains", expert_kwargs=[1, 2]), good_tensors()),
-        "gain-bounds-string": (good_meta(mode="gains", gain_bounds={"k1": "big"}),
+        "expert-kwargs-list": (good_meta(method="gains", layout="centralized", expert_kwargs=[1, 2]), good_tensors()),
+        "gain-bounds-string": (good_meta(method="gains", layout="centralized",
+                                         gain_bounds={"k1": "big"}),
                                good_tensors()),
         "actor-missing": ({k: v for k, v in good_meta().items() if k != "actor"},
                           good_tensors()),
@@ -209,7 +210,7 @@ _junk = st.one_of(st.none(), st.booleans(), st.integers(-10**12, 10**12),
                   st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8),
                   st.lists(st.integers(-5, 70000), max_size=20),
                   st.dictionaries(st.text(max_size=6), st.integers(), max_size=3))
-_FIELDS = ("format", "mode", "layout", "policy_id", "frame_stack", "actor", "obs_norm",
+_FIELDS = ("format", "method", "mode", "layout", "policy_id", "frame_stack", "actor", "obs_norm",
            "residual_scale", "residual_gate", "expert", "expert_kwargs", "gain_bounds",
            "actor.sizes", "actor.activation", "actor.output")
 
@@ -227,11 +228,12 @@ def _set(meta, path, value):
 @_FUZZ
 @given(st.lists(st.tuples(st.sampled_from(_FIELDS), _junk), max_size=4),
        st.lists(st.sampled_from(_FIELDS), max_size=2),
-       st.sampled_from(["shared", "residual", "gains"]))
-def test_fuzz_agent_json(tmp_path_factory, edits, drops, mode):
-    meta = good_meta(mode=mode)
-    if mode == "residual":
-        meta = good_meta(mode=mode, residual_scale=0.3,
+       st.sampled_from([("actor", "shared"), ("residual", "shared"), ("gains", "centralized")]))
+def test_fuzz_agent_json(tmp_path_factory, edits, drops, method_layout):
+    method, layout = method_layout
+    meta = good_meta(method=method, layout=layout)
+    if method == "residual":
+        meta = good_meta(method=method, residual_scale=0.3,
                          actor={"sizes": [OBS_DIM + 3, 8, 3], "activation": "tanh",
                                 "output": "clip"})
     tensors = good_tensors(meta["actor"]["sizes"])
@@ -279,7 +281,7 @@ def test_export_removes_temporaries_a_killed_writer_left(tmp_path):
         p.write_bytes(b"half a file")
     (tmp_path / "notes.tmp").write_text("keep")
     meta = good_meta()
-    save_agent(tmp_path, {k: meta[k] for k in ("mode", "layout", "policy_id", "frame_stack")},
+    save_agent(tmp_path, {k: meta[k] for k in ("method", "layout", "policy_id", "frame_stack")},
                meta["actor"], good_tensors())
     assert not any(p.exists() for p in stale) and (tmp_path / "notes.tmp").exists()
     read_agent(tmp_path)

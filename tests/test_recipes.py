@@ -74,10 +74,10 @@ def test_flags_override_the_recipe_and_merge_nested_settings():
 
 def test_bad_recipes_name_the_key_and_the_algorithm(tmp_path):
     f = tmp_path / "r.toml"
-    f.write_text('[mine]\nalgo = "ppo"\nmode = "shared"\nlearning_rat = 0.1\n')
+    f.write_text('[mine]\nalgo = "ppo"\nlayout = "shared"\nlearning_rat = 0.1\n')
     with pytest.raises(ValueError, match=r"recipe 'mine': unknown key\(s\) \['learning_rat'\]"):
         load_recipes(f)
-    f.write_text('[mine]\nalgo = "a2c"\nmode = "shared"\n')
+    f.write_text('[mine]\nalgo = "a2c"\nlayout = "shared"\n')
     with pytest.raises(ValueError, match="recipe 'mine': unknown algo 'a2c'"):
         load_recipes(f)
     f.write_text('[mine]\nalgo = "ppo"\nalgo_kwargs = { n_stepz = 3 }\n')
@@ -93,12 +93,13 @@ def _obs_batch(n=7, seed=0, dim=21):
     return np.random.default_rng(seed).normal(0, 0.5, (n, dim)).astype(np.float32)
 
 
-@pytest.mark.parametrize("algo,mode,stack", [("ppo", "shared", 1), ("ppo", "shared", 3),
-                                              ("sac", "centralized", 1), ("td3", "centralized", 2)])
-def test_saved_agent_acts_like_the_sb3_model(tmp_path, algo, mode, stack):
+@pytest.mark.parametrize("algo,layout,stack", [("ppo", "shared", 1), ("ppo", "shared", 3),
+                                                ("sac", "centralized", 1),
+                                                ("td3", "centralized", 2)])
+def test_saved_agent_acts_like_the_sb3_model(tmp_path, algo, layout, stack):
     """Round trip: export (weights + VecNormalize statistics), load with load_policy, same
     actions as the SB3 model's deterministic predict on the normalised, stacked input."""
-    cfg = TrainConfig(algo=algo, mode=mode, timesteps=64, n_envs=1, net_arch=[16, 16],
+    cfg = TrainConfig(algo=algo, layout=layout, timesteps=64, n_envs=1, net_arch=[16, 16],
                       normalize_obs=True, frame_stack=stack, out=str(tmp_path / "a"),
                       scenario_overrides={"horizon": 0.5},
                       algo_kwargs={"n_steps": 32, "batch_size": 32} if algo == "ppo" else
@@ -119,17 +120,17 @@ def test_saved_agent_acts_like_the_sb3_model(tmp_path, algo, mode, stack):
 
     nom = make_scenario("paper2022").nominal()
     pol.reset_batch([nom])
-    hist = np.zeros((4 if mode == "shared" else 1, odim), np.float32)
+    hist = np.zeros((4 if layout == "shared" else 1, odim), np.float32)
     for k in range(3):
         raw = _obs_batch(4, seed=k).reshape(1, 4, 21)
         u = pol.act_batch(raw)
-        x = raw.reshape(4, 21) if mode == "shared" else raw.reshape(1, 84)
+        x = raw.reshape(4, 21) if layout == "shared" else raw.reshape(1, 84)
         f = vn.normalize_obs(x)
         w = f.shape[1]
         hist = np.concatenate([hist[:, w:], f], axis=1)
         a, _ = model.predict(hist, deterministic=True)
-        np.testing.assert_allclose(u.reshape(-1, 3) if mode == "shared" else u.reshape(1, -1),
-                                   np.clip(a, -1, 1).reshape(u.reshape(-1, 3).shape if mode ==
+        np.testing.assert_allclose(u.reshape(-1, 3) if layout == "shared" else u.reshape(1, -1),
+                                   np.clip(a, -1, 1).reshape(u.reshape(-1, 3).shape if layout ==
                                                              "shared" else (1, -1)) * 100.0,
                                    rtol=1e-5, atol=1e-5)
     venv.close()
@@ -166,7 +167,7 @@ def test_crafted_sb3_zip_runs_nothing_and_is_refused(tmp_path):
 def test_crafted_weights_file_runs_nothing_and_is_refused(tmp_path):
     from uav_attitude_env.agents.saved import AgentFileError
 
-    cfg = TrainConfig(algo="ppo", mode="shared", timesteps=64, n_envs=1, net_arch=[8],
+    cfg = TrainConfig(algo="ppo", layout="shared", timesteps=64, n_envs=1, net_arch=[8],
                       out=str(tmp_path / "a"), algo_kwargs={"n_steps": 32, "batch_size": 32})
     venv, _, _ = make_vec_env_for(cfg)
     export_model(new_model(cfg, venv), venv, cfg, cfg.out)

@@ -24,7 +24,7 @@ from uav_attitude_env.evaluation import evaluate  # noqa: E402
 
 
 def _cfg(out, **kw):
-    base = dict(framework="rllib", algo="ppo", mode="shared", scenario="ladder-1",
+    base = dict(framework="rllib", algo="ppo", layout="shared", scenario="ladder-1",
                 scenario_overrides={"horizon": 1.0}, timesteps=200, n_envs=2, seed=3,
                 algo_kwargs={"n_steps": 100, "batch_size": 100, "n_epochs": 1},
                 select_every=200, select_seeds=2, checkpoint_freq=200, out=str(out))

@@ -285,7 +285,7 @@ def test_bc_on_the_expert_tier_beats_zero_and_medium(tmp_path):
     from uav_attitude_env.rollout import rollout_batched
 
     generate_tier("expert", "paper2022", 20, tmp_path / "expert", batch=20, progress=False)
-    assert main(["train", "--mode", "bc", "--algo", "ppo", "--scenario", "paper2022",
+    assert main(["train", "--method", "bc", "--algo", "ppo", "--scenario", "paper2022",
                  "--horizon", "20", "--timesteps", "6000", "--net-arch", "256,256",
                  "--bc-episodes", "20", "--checkpoint-freq", "6000", "--dataset",
                  str(tmp_path / "expert"), "--out", str(tmp_path / "bc"),

@@ -137,7 +137,7 @@ def test_linear_lr_never_goes_negative_on_a_tiny_budget(tmp_path):
     from uav_attitude_env.agents.train import train
 
     # one rollout of 2 x 64 steps overshoots a budget of 16: progress_remaining < 0
-    cfg = TrainConfig(algo="ppo", mode="centralized", timesteps=16, n_envs=2, seed=3,
+    cfg = TrainConfig(algo="ppo", layout="centralized", timesteps=16, n_envs=2, seed=3,
                       lr_schedule="linear", out=str(tmp_path / "run"), checkpoint_freq=10**6,
                       scenario_overrides={"horizon": 0.3}, net_arch=[8],
                       algo_kwargs={"n_steps": 64, "batch_size": 64, "n_epochs": 2})
@@ -161,16 +161,16 @@ def test_linear_lr_never_goes_negative_on_a_tiny_budget(tmp_path):
 ])
 def test_algo_kwargs_are_checked_before_work(algo, kw, word):
     with pytest.raises(ValueError, match=word.replace(".", r"\.")):
-        TrainConfig(algo=algo, mode="centralized", algo_kwargs=kw)
+        TrainConfig(algo=algo, layout="centralized", algo_kwargs=kw)
 
 
 def test_every_algo_kwarg_has_a_rule_and_sb3_accepts_the_defaults():
     assert set().union(*ALGO_KWARGS.values()) <= set(_ALGO_KWARG_RULES)
-    TrainConfig(algo="sac", mode="centralized", algo_kwargs={"ent_coef": "auto_0.1"})
+    TrainConfig(algo="sac", layout="centralized", algo_kwargs={"ent_coef": "auto_0.1"})
 
 
 def test_train_cli_reports_a_bad_algo_kwarg_in_one_line(tmp_path, capsys):
-    r = _cli("train", "--algo", "ppo", "--mode", "centralized", "--out", str(tmp_path / "o"),
+    r = _cli("train", "--algo", "ppo", "--layout", "centralized", "--out", str(tmp_path / "o"),
              "--algo-kwargs", '{"n_epochs": [1]}', capsys=capsys)
     _one_line_error(r, "algo_kwargs.n_epochs")
     assert not (tmp_path / "o").exists()
@@ -196,7 +196,7 @@ def test_resume_refuses_a_checkpoint_the_run_did_not_write(tmp_path):
 
     out = tmp_path / "run"
     marker = tmp_path / "pwned"
-    cfg = TrainConfig(algo="ppo", mode="centralized", out=str(out))
+    cfg = TrainConfig(algo="ppo", layout="centralized", out=str(out))
     outside = _evil_checkpoint(tmp_path / "downloaded" / "model_5_steps.zip", marker)
     inside = _evil_checkpoint(out / "checkpoints" / "model_7_steps.zip", marker)
     for ck, why in ((outside, "outside the run directory"), (inside, "no record")):
@@ -265,7 +265,7 @@ def test_train_and_benchmark_budgets(tmp_path, capsys, monkeypatch):
     from uav_attitude_env.agents.train import train
 
     monkeypatch.setenv("UAV_ATTITUDE_MAX_MEMORY_GB", "0.01")  # ~70 MB asked for
-    cfg = TrainConfig(algo="ppo", mode="shared", n_envs=8, timesteps=16,
+    cfg = TrainConfig(algo="ppo", layout="shared", n_envs=8, timesteps=16,
                       out=str(tmp_path / "t"), scenario_overrides={"num_followers": 8})
     with pytest.raises(ValueError, match="n_envs × followers"):
         train(cfg, progress=False)
@@ -342,8 +342,8 @@ def test_a_saved_agent_with_a_missing_field_is_one_line_in_evaluate(tmp_path, ca
 
     from uav_attitude_env.task import OBS_DIM
 
-    meta = good_meta(mode="residual", actor={"sizes": [OBS_DIM + 3, 8, 3],
-                                             "activation": "tanh", "output": "clip"})
+    meta = good_meta(method="residual", actor={"sizes": [OBS_DIM + 3, 8, 3],
+                                               "activation": "tanh", "output": "clip"})
     d = write_agent(tmp_path / "agent", meta, good_tensors([OBS_DIM + 3, 8, 3]))
     r = _cli("evaluate", str(d), "--out", str(tmp_path / "r.json"), "--no-progress",
              capsys=capsys)

@@ -164,7 +164,7 @@ def export_pretrained(runs: Path, results: Path, pretrained: Path) -> dict[str, 
         write_json(results / f"{name}.json", res)
         info = report.run_info(run)
         m = res["entries"]["paper2022"]["metrics"]
-        rows.append(f"| [`{name}`]({name}/) | {info['algo']}/{info['mode']} | "
+        rows.append(f"| [`{name}`]({name}/) | {info['algo']}/{info['method']}/{info['layout']} | "
                     f"{_seed_of(run)} | {(src / 'policy.pt').stat().st_size // 1024} kB | "
                     f"{m['success']['mean']:.2f} | {report.fmt(m['steady_state_error_deg']['mean'])} |")
         chosen[name] = dst
@@ -183,7 +183,7 @@ def export_pretrained(runs: Path, results: Path, pretrained: Path) -> dict[str, 
         "which reproduces its committed row `results/v1/agents/<recipe>.json`. Made by",
         "`python tools/study.py pretrained` (docs/agents.md).",
         "",
-        "| agent | algo/mode | seed | size | paper2022 success | paper2022 ss error [deg] |",
+        "| agent | algo/method/layout | seed | size | paper2022 success | paper2022 ss error [deg] |",
         "|---|---|---|---|---|---|",
         *rows, ""])
     pretrained.mkdir(parents=True, exist_ok=True)

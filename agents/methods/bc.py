@@ -187,14 +187,14 @@ def _dagger_round(model: Any, cfg: Any, rnd: int) -> tuple[NDArray, NDArray]:
 
 
 def train_bc(cfg: Any, ckpt: Path | None = None, progress: bool = True) -> Any:
-    """Behaviour cloning run for ``cfg`` (``mode="bc"``); returns the SB3 model."""
+    """Behaviour cloning run for ``cfg`` (``method="bc"``); returns the SB3 model."""
     from stable_baselines3.common.logger import configure
     from uav_attitude_env.agents.runs import check_train_seeds
 
     cfg_n = scenario_of(cfg).num_followers
     venv, odim, adim = make_vec_env_for(cfg)
     check_train_seeds(list(range(cfg.seed, cfg.seed + cfg.bc_episodes)))
-    what = f"scenario {cfg.scenario!r} in mode 'bc' ({cfg_n} followers)"
+    what = f"scenario {cfg.scenario!r} with method 'bc' ({cfg_n} followers)"
     if ckpt is not None:
         check_model_spaces(load_sb3_model(ckpt, cfg.algo), odim, adim, what)
         model = load_sb3_model(ckpt, cfg.algo, env=venv)

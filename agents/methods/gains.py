@@ -1,4 +1,4 @@
-"""Gain-tuning mode: the learned action picks the FNTSMC expert's gains, every control step.
+"""Gain tuning (method ``gains``): the learned action picks the FNTSMC expert's gains, every control step.
 
 The action ``a ∈ [−1, 1]^K`` (one entry per tuned gain, shared by the whole team) maps
 log-uniformly onto bounds around the expert's base gains::

@@ -2,8 +2,8 @@
 
 An exported agent is a directory holding
 
-* ``agent.json`` — format ``uav-attitude-agent/1``: how observations become actions and
-  actions become torques (mode, layout, the actor's layer sizes and activations, frame
+* ``agent.json`` — format ``uav-attitude-agent/2``: how observations become actions and
+  actions become torques (method, layout, the actor's layer sizes and activations, frame
   stacking, observation normalisation, residual/gain settings, the expert), plus the
   training config for the record;
 * ``policy.pt`` — a flat ``{name: tensor}`` dict written with ``torch.save`` (the actor's
@@ -16,6 +16,15 @@ range) and a malformed file is refused with an error naming the field. This is t
 format ``uav-attitude evaluate`` reads; SB3's own ``model.zip`` (a zip holding pickles)
 is loaded only with ``--trust-pickle`` (:mod:`uav_attitude_env.agents.saved.loading`).
 
+Versions: ``uav-attitude-agent/2`` records ``method`` and ``layout``
+(:data:`~uav_attitude_env.agents.constants.METHODS`, ``LAYOUTS``, ``METHOD_LAYOUTS``).
+Files of format ``uav-attitude-agent/1`` (one word ``mode`` beside ``layout``, e.g. the
+committed ``results/pretrained/`` agents) are read as they are: :func:`upgrade_agent_v1`
+turns their description into version 2 (``mode`` → ``(method, layout)`` by
+:func:`~uav_attitude_env.agents.constants.split_mode`) before any other check, and the
+agent acts exactly as before. Any other version, or fields that contradict each other,
+are refused.
+
 Only torch is imported here (lazily), never stable-baselines3.
 """
 
@@ -27,15 +36,26 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from uav_attitude_env.agents.constants import ACTIVATIONS, LAYOUTS, MODES, OUTPUTS
+from uav_attitude_env.agents.constants import (
+    ACTIVATIONS,
+    EXPERT_METHODS,
+    LAYOUTS,
+    METHOD_LAYOUTS,
+    METHODS,
+    OUTPUTS,
+    split_mode,
+)
 from uav_attitude_env.agents.saved.common import AgentFileError, torch_module
 
 from uav_attitude_env.io import read_json, write_json
 
-__all__ = ["AGENT_FORMAT", "AGENT_FILE", "WEIGHTS_FILE", "make_mlp_actor", "torch_module",
+__all__ = ["AGENT_FORMAT", "AGENT_FORMAT_V1", "upgrade_agent_v1", "AGENT_FILE", "WEIGHTS_FILE", "make_mlp_actor", "torch_module",
            "save_agent", "read_agent", "AgentFileError", "MAX_AGENT_PARAMS", "expected_tensors"]
 
-AGENT_FORMAT = "uav-attitude-agent/1"
+#: the format this version writes
+AGENT_FORMAT = "uav-attitude-agent/2"
+#: the earlier format, still read (:func:`upgrade_agent_v1`)
+AGENT_FORMAT_V1 = "uav-attitude-agent/1"
 AGENT_FILE = "agent.json"
 WEIGHTS_FILE = "policy.pt"
 
@@ -69,7 +89,7 @@ def save_agent(out: str | Path, description: dict[str, Any], actor: dict[str, An
     """Write ``agent.json`` and ``policy.pt`` into ``out`` (atomically each).
 
     Args:
-        description: mode, layout, policy_id, frame_stack, residual/gain settings, the
+        description: method, layout, policy_id, frame_stack, residual/gain settings, the
             expert, the training config … (see :func:`read_agent` for the schema).
         actor: ``{"sizes", "activation", "output"}``.
         tensors: the actor's weights (``net.<k>.weight``/``bias``).
@@ -175,14 +195,14 @@ def _check_weights_archive(wf: Path, data_bytes: int) -> None:
 
 
 def _check_description(meta: dict, where: str) -> None:
-    """The mode-specific fields of ``agent.json`` (residual, gains, expert)."""
-    mode = meta["mode"]
-    if mode in ("residual", "gains"):
+    """The method-specific fields of ``agent.json`` (residual, gains, expert)."""
+    method = meta["method"]
+    if method in EXPERT_METHODS:
         if not isinstance(meta.get("expert", "fntsmc"), str):
             raise AgentFileError(f"{where}: field 'expert' must be a policy name")
         if not isinstance(meta.get("expert_kwargs") or {}, dict):
             raise AgentFileError(f"{where}: field 'expert_kwargs' must be an object")
-    if mode == "residual":
+    if method == "residual":
         s = _need(meta, "residual_scale", (int, float), where)
         if not (math.isfinite(s) and s > 0):
             raise AgentFileError(f"{where}: field 'residual_scale' must be finite and > 0")
@@ -190,13 +210,81 @@ def _check_description(meta: dict, where: str) -> None:
         if g is not None and (isinstance(g, bool) or not isinstance(g, (int, float))
                               or not (math.isfinite(g) and g > 0)):
             raise AgentFileError(f"{where}: field 'residual_gate' must be null or finite > 0")
-    if mode == "gains":
+    if method == "gains":
         b = meta.get("gain_bounds")
         if b is not None and not (isinstance(b, dict) and all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                 for v in b.values())):
             raise AgentFileError(f"{where}: field 'gain_bounds' must be an object of finite "
                                  "numbers")
+
+
+def upgrade_agent_v1(meta: dict[str, Any], where: str = AGENT_FILE) -> dict[str, Any]:
+    """The description of a format-1 ``agent.json`` in format 2: ``mode`` becomes
+    ``method`` and ``layout`` (:func:`~uav_attitude_env.agents.constants.split_mode`), the
+    recorded ``train_config`` likewise, ``format`` is the current one and
+    ``upgraded_from`` names the file's own. Every other field is kept as it is, so the
+    agent acts exactly as before. ``meta`` is not modified.
+
+    Raises:
+        AgentFileError: ``mode`` missing or unknown, a ``layout`` the mode does not allow,
+            a ``method`` field (format 2's) in a format-1 file, or a ``train_config``
+            whose mode/layout disagree with the description's.
+    """
+    if meta.get("format") != AGENT_FORMAT_V1:
+        raise AgentFileError(f"{where}: format {meta.get('format')!r} is not "
+                             f"{AGENT_FORMAT_V1!r}")
+    if "method" in meta:
+        raise AgentFileError(f"{where}: field 'method' belongs to format {AGENT_FORMAT!r}, "
+                             f"not {AGENT_FORMAT_V1!r} (which records 'mode')")
+    mode = _need(meta, "mode", str, where)
+    layout = _need(meta, "layout", str, where)
+    try:
+        method, layout = split_mode(mode, layout)
+    except ValueError as e:
+        raise AgentFileError(f"{where}: field 'mode'/'layout': {e}") from None
+    out = {k: v for k, v in meta.items() if k != "mode"}
+    out.update(format=AGENT_FORMAT, upgraded_from=AGENT_FORMAT_V1, method=method,
+               layout=layout)
+    tc = meta.get("train_config")
+    if isinstance(tc, dict) and "mode" in tc:
+        if (tc["mode"], tc.get("layout", layout)) != (mode, layout):
+            raise AgentFileError(f"{where}: field 'train_config': mode/layout "
+                                 f"{tc['mode']!r}/{tc.get('layout')!r} disagree with the "
+                                 f"description's {mode!r}/{layout!r}")
+        out["train_config"] = {**{k: v for k, v in tc.items() if k != "mode"},
+                               "method": method, "layout": layout}
+    return out
+
+
+def check_method_layout(meta: Any, where: str) -> dict[str, Any]:
+    """``meta``'s format, method and layout checked, a format-1 description upgraded
+    (:func:`upgrade_agent_v1`); returns the format-2 description."""
+    if not isinstance(meta, dict) or meta.get("format") not in (AGENT_FORMAT, AGENT_FORMAT_V1):
+        got = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
+        raise AgentFileError(f"{where}: format {got!r}, expected {AGENT_FORMAT!r} (or the "
+                             f"earlier {AGENT_FORMAT_V1!r})")
+    if meta["format"] == AGENT_FORMAT_V1:
+        meta = upgrade_agent_v1(meta, where)
+    elif "mode" in meta:
+        raise AgentFileError(f"{where}: field 'mode' belongs to format {AGENT_FORMAT_V1!r}; "
+                             f"format {AGENT_FORMAT!r} records 'method' and 'layout'")
+    method = _need(meta, "method", str, where)
+    if method not in METHODS:
+        raise AgentFileError(f"{where}: field 'method': {method!r} not in {list(METHODS)}")
+    layout = _need(meta, "layout", str, where)
+    if layout not in LAYOUTS:
+        raise AgentFileError(f"{where}: field 'layout': {layout!r} not in {list(LAYOUTS)}")
+    if layout not in METHOD_LAYOUTS[method]:
+        raise AgentFileError(f"{where}: field 'layout': method {method!r} allows "
+                             f"{list(METHOD_LAYOUTS[method])}, got {layout!r}")
+    tc = meta.get("train_config")
+    if isinstance(tc, dict) and ("mode" in tc or any(k in tc and tc[k] != v for k, v in
+                                                     (("method", method), ("layout", layout)))):
+        raise AgentFileError(f"{where}: field 'train_config': method/layout "
+                             f"{tc.get('method')!r}/{tc.get('layout')!r} disagree with the "
+                             f"description's {method!r}/{layout!r}")
+    return meta
 
 
 def read_agent(path: str | Path) -> tuple[dict[str, Any], Any, dict[str, Any] | None]:
@@ -228,15 +316,7 @@ def read_agent(path: str | Path) -> tuple[dict[str, Any], Any, dict[str, Any] | 
         raise AgentFileError(msg if msg.startswith(str(jf)) else
                              f"{jf}: not valid JSON ({type(e).__name__})") from None
     where = str(d / AGENT_FILE)
-    if not isinstance(meta, dict) or meta.get("format") != AGENT_FORMAT:
-        got = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
-        raise AgentFileError(f"{where}: format {got!r}, expected {AGENT_FORMAT!r}")
-    mode = _need(meta, "mode", str, where)
-    if mode not in MODES:
-        raise AgentFileError(f"{where}: field 'mode': {mode!r} not in {list(MODES)}")
-    layout = _need(meta, "layout", str, where)
-    if layout not in LAYOUTS:
-        raise AgentFileError(f"{where}: field 'layout': {layout!r} not in {list(LAYOUTS)}")
+    meta = check_method_layout(meta, where)
     _need(meta, "policy_id", str, where)
     fs = _need(meta, "frame_stack", int, where)
     if not 1 <= fs <= 64:

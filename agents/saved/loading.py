@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from uav_attitude_env.agents.constants import ACTOR_MODES, LAYOUTS
+from uav_attitude_env.agents.constants import ACTOR_METHODS, LAYOUTS
 from uav_attitude_env.agents.saved.format import AGENT_FILE, AgentFileError, read_agent
 from uav_attitude_env.agents.saved.predictor import (
     ActorPredictor,
@@ -51,7 +51,7 @@ __all__ = ["ActorPolicy", "load_policy", "policy_from_description"]
 
 
 class ActorPolicy(Policy):
-    """A learned actor acting directly (modes ``centralized``, ``shared``, ``bc``).
+    """A learned actor acting directly (methods ``actor`` and ``bc``, either layout).
 
     Args:
         predictor: model inputs → normalised actions in [−1, 1].
@@ -107,13 +107,13 @@ class ActorPolicy(Policy):
 
 def policy_from_description(meta: dict[str, Any], predictor: Predictor) -> Policy:
     """The Policy an agent description asks for, around its predictor."""
-    mode, layout, pid = meta["mode"], meta["layout"], meta["policy_id"]
+    method, layout, pid = meta["method"], meta["layout"], meta["policy_id"]
     width = predictor.width if isinstance(predictor, ActorPredictor) else None
     if meta.get("trainer") == "fast":  # action history, messages: agents/fast_policy.py
         from uav_attitude_env.agents.fast_policy import fast_policy
 
         return fast_policy(meta, predictor)
-    if mode in ACTOR_MODES:
+    if method in ACTOR_METHODS:
         if layout == "shared" and width not in (None, OBS_DIM):
             raise AgentFileError(f"agent {pid!r}: a shared policy needs {OBS_DIM} inputs per "
                                  f"frame, the actor has {width}")
@@ -121,7 +121,7 @@ def policy_from_description(meta: dict[str, Any], predictor: Predictor) -> Polic
     from uav_attitude_env.agents.methods.residual import make_expert
 
     expert = make_expert(str(meta.get("expert", "fntsmc")), None, **dict(meta.get("expert_kwargs") or {}))
-    if mode == "residual":
+    if method == "residual":
         from uav_attitude_env.agents.methods.residual import EXPERT_FEATURES, ResidualPolicy
 
         if layout == "shared" and width not in (None, OBS_DIM + EXPERT_FEATURES):
@@ -136,7 +136,7 @@ def policy_from_description(meta: dict[str, Any], predictor: Predictor) -> Polic
 
 def _trusted_sb3(model_path: Path) -> Policy:
     """A trusted SB3 ``model.zip`` with its run's ``config.json`` as a Policy."""
-    from uav_attitude_env.agents.config import TrainConfig, description_of
+    from uav_attitude_env.agents.config import config_from_record, description_of
     from uav_attitude_env.agents.saved.format import make_mlp_actor
     from uav_attitude_env.agents.sb3.model import actor_from_sb3, load_sb3_model
 
@@ -147,9 +147,7 @@ def _trusted_sb3(model_path: Path) -> Policy:
         cfg_path = model_path.parent.parent / "config.json"
     if not cfg_path.exists():
         raise UnrecognizedAgent(f"no config.json beside {model_path}")
-    raw = read_json(cfg_path)
-    cfg = TrainConfig.from_dict({k: v for k, v in raw.items()
-                                 if k in TrainConfig.field_names()})
+    cfg = config_from_record(read_json(cfg_path))
     model = load_sb3_model(model_path, cfg.algo)
     actor_spec, tensors = actor_from_sb3(model)
     actor = make_mlp_actor(actor_spec["sizes"], actor_spec["activation"], actor_spec["output"])

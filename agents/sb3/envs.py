@@ -1,17 +1,18 @@
 """Training environments: the SB3 ``VecEnv`` of a :class:`~uav_attitude_env.agents.config.TrainConfig`.
 
-===============  ==================================================================
-mode             what SB3 sees
-===============  ==================================================================
-``centralized``  ``DummyVecEnv`` of :class:`~uav_attitude_env.gym_env.CoopAttitudeEnv`:
-                 obs ``D·N``, action ``3·N`` (normalised torques), team reward
-``shared``       :class:`~uav_attitude_env.agents.sb3.shared_vec_env.SharedPolicyVecEnv`: one slot
-                 per (env copy, follower), obs D, action 3, the follower's own reward
-``residual``     :class:`~uav_attitude_env.agents.methods.residual_vec.ResidualVecEnv` (shared)
-                 or the centralised residual env
-``gains``        ``DummyVecEnv`` of :class:`~uav_attitude_env.agents.methods.gains.GainEnv`
-``bc``           the centralised env (supplies spaces; training is supervised)
-===============  ==================================================================
+================================  ====================================================
+method / layout                   what SB3 sees
+================================  ====================================================
+``actor`` / ``centralized``       ``DummyVecEnv`` of :class:`~uav_attitude_env.gym_env.CoopAttitudeEnv`:
+                                  obs ``D·N``, action ``3·N`` (normalised torques), team reward
+``actor`` / ``shared``            :class:`~uav_attitude_env.agents.sb3.shared_vec_env.SharedPolicyVecEnv`:
+                                  one slot per (env copy, follower), obs D, action 3, the
+                                  follower's own reward
+``residual`` / ``shared``         :class:`~uav_attitude_env.agents.methods.residual_vec.ResidualVecEnv`
+``residual`` / ``centralized``    the centralised residual env
+``gains`` / ``centralized``       ``DummyVecEnv`` of :class:`~uav_attitude_env.agents.methods.gains.GainEnv`
+``bc`` / ``centralized``          the centralised env (supplies spaces; training is supervised)
+================================  ====================================================
 
 Wrappers, in this order: ``VecMonitor`` (episode returns of the env reward, as logged),
 ``VecNormalize`` (``normalize_obs``/``normalize_reward``), ``VecFrameStack``
@@ -49,17 +50,17 @@ def make_vec_env_for(cfg: TrainConfig) -> tuple[Any, int, int]:
     task = task_of(cfg)
     D = task.obs_dim
     tk: dict[str, Any] = {} if task is DEFAULT_TASK else {"task": task}  # cfg.task
-    if cfg.mode in ("centralized", "bc"):
+    if cfg.method in ("actor", "bc") and cfg.layout == "centralized":
         from uav_attitude_env.gym_env import CoopAttitudeEnv
 
         venv = DummyVecEnv([lambda: CoopAttitudeEnv(scen, **tk)] * cfg.n_envs)
         dims = (D * n, 3 * n)
-    elif cfg.mode == "shared":
+    elif cfg.method == "actor":  # shared
         from uav_attitude_env.agents.sb3.shared_vec_env import SharedPolicyVecEnv
 
         venv = SharedPolicyVecEnv(scen, cfg.n_envs, **tk)
         dims = (D, 3)
-    elif cfg.mode == "residual":
+    elif cfg.method == "residual":
         from uav_attitude_env.agents.methods.residual import EXPERT_FEATURES, ResidualParallelEnv
 
         from uav_attitude_env.gym_env import CentralizedEnv
@@ -80,7 +81,7 @@ def make_vec_env_for(cfg: TrainConfig) -> tuple[Any, int, int]:
 
             venv = DummyVecEnv([make_res] * cfg.n_envs)
             dims = (d * n, 3 * n)
-    else:  # gains (modes are validated by TrainConfig)
+    else:  # gains (methods and layouts are validated by TrainConfig)
         from uav_attitude_env.agents.methods.gains import GainEnv
 
         venv = DummyVecEnv([lambda: GainEnv(scen, cfg.gain_bounds, cfg.expert,

@@ -1,6 +1,6 @@
 """The stable-baselines3 trainer (``framework="sb3"``): PPO, SAC or TD3 on the VecEnv of
 a config (:mod:`~uav_attitude_env.agents.sb3.envs`), with checkpoints, model selection
-and a progress bar as SB3 callbacks; ``mode="bc"`` goes to
+and a progress bar as SB3 callbacks; ``method="bc"`` goes to
 :mod:`~uav_attitude_env.agents.methods.bc`. Called by
 :func:`uav_attitude_env.agents.train.train` (outputs listed there).
 """
@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from uav_attitude_env.agents.config import TrainConfig, scenario_of, write_config
+from uav_attitude_env.agents.constants import upgrade_settings
 from uav_attitude_env.agents.runs import (
     check_resume,
     check_run_seeds,
@@ -55,8 +56,8 @@ def _check_resume_config(cfg: TrainConfig) -> None:
     p = Path(cfg.out) / "config.json"
     if not p.exists():
         return
-    old = read_json(p)
-    for key in ("algo", "mode", "layout", "scenario", "frame_stack", "normalize_obs"):
+    old = upgrade_settings(read_json(p), warn=False)  # a run from before method/layout
+    for key in ("algo", "method", "layout", "scenario", "frame_stack", "normalize_obs"):
         if key in old and old[key] != getattr(cfg, key):
             raise ValueError(f"resume: {cfg.out} was trained with {key}={old[key]!r}, "
                              f"not {getattr(cfg, key)!r}")
@@ -133,7 +134,7 @@ def _callbacks(cfg: TrainConfig, progress: bool, venv: Any):
             from tqdm.auto import tqdm
 
             self.bar = tqdm(total=self.total, initial=self.num_timesteps, unit="step",
-                            desc=f"{cfg.algo}/{cfg.mode}", dynamic_ncols=True)
+                            desc=f"{cfg.algo}/{cfg.method}", dynamic_ncols=True)
 
         def _on_step(self) -> bool:
             self.bar.update(self.num_timesteps - self.bar.n)
@@ -178,14 +179,14 @@ def train_sb3(cfg: TrainConfig, progress: bool = True, overwrite: bool = False,
     Path(cfg.out).mkdir(parents=True, exist_ok=True)
     with training_context():
         check_run_seeds(cfg, range(cfg.seed, cfg.seed + cfg.n_envs))
-        if cfg.mode == "bc":
+        if cfg.method == "bc":
             from uav_attitude_env.agents.methods.bc import train_bc
 
             return train_bc(cfg, ckpt, progress)
         from stable_baselines3.common.logger import configure
 
         venv, odim, adim = make_vec_env_for(cfg)
-        what = (f"scenario {cfg.scenario!r} in mode {cfg.mode!r} "
+        what = (f"scenario {cfg.scenario!r} with method {cfg.method!r} "
                 f"(layout {cfg.layout!r}, {scenario_of(cfg).num_followers} followers)")
         if ckpt is not None:
             probe = load_sb3_model(ckpt, cfg.algo)
