@@ -222,15 +222,44 @@ def test_committed_actor_agents_act_as_their_weights_say(name):
                                   "ppo-residual-paper2022", "ppo-gains-paper2022"])
 def test_committed_agents_score_their_committed_rows(name):
     """One agent of each old mode, read through the migration, scores the per-seed
-    metrics the format-1 loader committed in results/v1 (float tolerance: another machine's
-    BLAS wrote them)."""
+    metrics the format-1 loader committed in results/v1. Float tolerance: another machine's
+    BLAS wrote them (float32 networks; over 2000 steps the gain agent's ITAE drifts by up
+    to 1.5e-5 relative here), while a wrong method or layout changes them by far more."""
     from uav_attitude_env.evaluation import evaluate
 
     ref = json.loads((ROOT / "results/v1/agents" / f"{name}.json").read_text())
     res = evaluate(str(PRETRAINED / name), "v1", split="test", entries=["paper2022"],
                    batch=10, progress=False, bootstrap_resamples=10)
     got, want = res["entries"]["paper2022"]["per_seed"], ref["entries"]["paper2022"]["per_seed"]
-    assert set(got) == set(want)
+    assert set(want) <= set(got)  # metrics added since are not in the committed rows
     for k in want:
         np.testing.assert_allclose(np.asarray(got[k], float), np.asarray(want[k], float),
-                                   rtol=1e-5, atol=1e-6, err_msg=k)
+                                   rtol=1e-4, atol=1e-6, err_msg=k)
+
+
+def test_a_run_from_before_the_split_resumes_and_loads(tmp_path):
+    """A run whose config.json says ``mode`` (written before the split) resumes under the
+    new names, refuses another layout, and its SB3 model loads (trusted) as before."""
+    pytest.importorskip("stable_baselines3")
+    from uav_attitude_env.agents.train import train
+
+    def cfg(**kw):
+        base = dict(algo="ppo", method="residual", timesteps=64, n_envs=1, net_arch=[8],
+                    out=str(tmp_path / "run"), checkpoint_freq=64,
+                    scenario_overrides={"horizon": 0.5},
+                    algo_kwargs={"n_steps": 32, "batch_size": 32, "n_epochs": 1})
+        return TrainConfig(**{**base, **kw})
+
+    train(cfg(), progress=False)
+    f = tmp_path / "run" / "config.json"
+    old = json.loads(f.read_text())
+    old["mode"] = old.pop("method")  # residual, with its layout beside it, as format 1 had
+    f.write_text(json.dumps(old))
+    with pytest.raises(ValueError, match="trained with layout='shared', not 'centralized'"):
+        train(cfg(timesteps=128, layout="centralized"), resume=True, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        pol = load_policy(tmp_path / "run" / "model.zip", trust_pickle=True)
+        model = train(cfg(timesteps=128), resume=True, progress=False)
+    assert pol.config()["method"] == "residual" and pol.layout == "shared"
+    assert model.num_timesteps >= 128
