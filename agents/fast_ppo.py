@@ -1,6 +1,6 @@
 """The fast trainer: a compact PPO in torch that steps the batched env directly.
 
-``TrainConfig(framework="fast", algo="ppo", mode="shared")`` (recipe
+``TrainConfig(framework="fast", algo="ppo", method="actor", layout="shared")`` (recipe
 ``ppo-fast-paper2022``). One :class:`~uav_attitude_env.batched.BatchedCoopAttitude` of
 ``n_envs`` environments is stepped with ``(B, N, A)`` arrays; its ``B·N`` follower rows
 are the rows of one shared-parameter network (no ``VecEnv``, no Python loop over envs or
@@ -10,7 +10,7 @@ of clipped-surrogate minibatch updates (Schulman et al. 2017; the loss as in SB3
 separate actor and critic MLPs, state-independent log-std, per-minibatch advantage
 normalisation, unclipped value loss, gradient-norm clipping, Adam with ε = 1e-5).
 
-``mode="residual"`` (recipe ``ppo-fast-residual-paper2022``): the rows are
+``method="residual"`` (recipe ``ppo-fast-residual-paper2022``): the rows are
 :class:`_ResidualRows`, the expert plus a learned residual as in
 :mod:`~uav_attitude_env.agents.methods.residual_vec` (``residual_scale``,
 ``residual_gate``, ``residual_penalty``); the agent is saved as an ordinary residual agent
@@ -101,8 +101,9 @@ FAST_OPTIONS: dict[str, tuple[str, float, float, Any]] = {
 }
 #: the actors of ``fast.policy``
 FAST_POLICIES = ("mlp", "graph")
-#: ``TrainConfig.mode`` values the fast trainer takes (residual: :class:`_ResidualRows`)
-FAST_MODES = ("shared", "residual")
+#: ``TrainConfig.method`` values the fast trainer takes, with layout ``shared``
+#: (residual: :class:`_ResidualRows`)
+FAST_METHODS = ("actor", "residual")
 
 
 @dataclass(frozen=True)
@@ -168,9 +169,10 @@ def check_fast_config(cfg: TrainConfig) -> None:
     policy, its own options, SB3's PPO names in ``algo_kwargs``; no SB3 wrappers."""
     if cfg.framework != "fast":
         raise ValueError("fast: options only used with framework 'fast'")
-    if cfg.algo != "ppo" or cfg.mode not in FAST_MODES:
-        raise ValueError(f"framework 'fast': supports algo 'ppo' with mode "
-                         f"{' or '.join(map(repr, FAST_MODES))}, got {cfg.algo!r}/{cfg.mode!r}")
+    if cfg.algo != "ppo" or cfg.method not in FAST_METHODS or cfg.layout != "shared":
+        raise ValueError(f"framework 'fast': supports algo 'ppo' with method "
+                         f"{' or '.join(map(repr, FAST_METHODS))} and layout 'shared', got "
+                         f"{cfg.algo!r}/{cfg.method!r}/{cfg.layout!r}")
     for name, default in (("frame_stack", 1), ("normalize_reward", False)):
         if getattr(cfg, name) != default:
             raise ValueError(f"{name}: not supported with framework 'fast' (got "
@@ -180,8 +182,8 @@ def check_fast_config(cfg: TrainConfig) -> None:
         raise ValueError(f"algo_kwargs: {bad} not supported with framework 'fast'; "
                          f"supported are {sorted(FAST_ALGO_KWARGS)}")
     opts = FastOptions.from_dict(cfg.fast)
-    if cfg.mode == "residual" and (opts.policy != "mlp" or opts.mix or opts.action_history):
-        raise ValueError("fast: mode 'residual' takes the MLP policy on one scenario, without "
+    if cfg.method == "residual" and (opts.policy != "mlp" or opts.mix or opts.action_history):
+        raise ValueError("fast: method 'residual' takes the MLP policy on one scenario, without "
                          "mix or action_history (the saved agent is a ResidualPolicy)")
 
 
@@ -244,7 +246,7 @@ class _Nets:
 
 def _export(nets: _Nets, norm: RunningNorm | None, cfg: TrainConfig, opts: FastOptions,
             adim: int, out: Path, extra: dict[str, Any] | None = None) -> Path:
-    if cfg.mode == "residual":  # an ordinary residual agent: ResidualPolicy loads it
+    if cfg.method == "residual":  # an ordinary residual agent: ResidualPolicy loads it
         desc = {**description_of(cfg), **(extra or {})}
     else:
         desc = {**description_of(cfg), "trainer": FAST_TRAINER,
@@ -294,7 +296,7 @@ def train_fast(cfg: TrainConfig, progress: bool = True, overwrite: bool = False)
             check_train_seeds(list(range(cfg.seed, cfg.seed + n_sub * cfg.n_envs)))
             if cfg.select_every:
                 check_train_seeds(list(range(SELECTION_SEED0, SELECTION_SEED0 + cfg.select_seeds)))
-            if cfg.mode == "residual":
+            if cfg.method == "residual":
                 env = _ResidualRows(BatchedCoopAttitude(scenario_of(cfg), cfg.n_envs), cfg)
             elif opts.mix:
                 env = _Rows([BatchedCoopAttitude(make_scenario(cfg.scenario, **{

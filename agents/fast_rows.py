@@ -2,7 +2,7 @@
 
 :class:`_Rows` stacks the follower rows of one or more batched envs (``fast.mix``);
 :class:`_ResidualRows` is the expert plus a learned residual on one batched env
-(``mode = "residual"``); :func:`_stagger` spreads the episodes over the horizon before the
+(``method = "residual"``); :func:`_stagger` spreads the episodes over the horizon before the
 first rollout (``fast.stagger``). Each gives ``(R, D)`` observation rows and takes
 ``(R, A)`` actions in [−1, 1].
 """
@@ -68,7 +68,7 @@ class _Rows:
 
 
 class _ResidualRows:
-    """Residual rows (``mode = "residual"``) on one batched env, the interface of
+    """Residual rows (``method = "residual"``) on one batched env, the interface of
     :class:`_Rows`: each follower row observes its 21 entries and ``clip(u_e/u_max)`` of
     the expert (24 floats, :func:`~uav_attitude_env.agents.methods.residual.residual_features`)
     and acts with a residual in [−1, 1]³; the torque is ``u_e + scale·gate·a⊙u_max``

@@ -21,7 +21,7 @@ from uav_attitude_env.batched import BatchedCoopAttitude  # noqa: E402
 
 
 def _cfg(tmp_path, name="run", **kw):
-    base = dict(algo="ppo", mode="shared", framework="fast", scenario="ladder-2",
+    base = dict(algo="ppo", layout="shared", framework="fast", scenario="ladder-2",
                 scenario_overrides={"horizon": 0.5}, timesteps=4000, n_envs=4,
                 net_arch=[16, 16], normalize_obs=True, out=str(tmp_path / name),
                 algo_kwargs={"n_steps": 25, "batch_size": 100, "n_epochs": 2})
@@ -114,8 +114,10 @@ def test_bad_fast_settings_are_refused_naming_them(tmp_path):
         _cfg(tmp_path, frame_stack=2)
     with pytest.raises(ValueError, match="use_sde"):
         _cfg(tmp_path, algo_kwargs={"use_sde": True})
-    with pytest.raises(ValueError, match="mode 'shared'"):
-        _cfg(tmp_path, mode="centralized")
+    with pytest.raises(ValueError, match="method 'actor' or 'residual' and layout 'shared'"):
+        _cfg(tmp_path, layout="centralized")
+    with pytest.raises(ValueError, match="method 'actor' or 'residual' and layout 'shared'"):
+        _cfg(tmp_path, method="residual", layout="centralized")
     with pytest.raises(ValueError, match="only used with framework 'fast'"):
         _cfg(tmp_path, framework="sb3", fast={"action_history": 1})
     with pytest.raises(ValueError, match="test seeds"):
@@ -281,7 +283,7 @@ def test_fast_and_sb3_on_ladder1_with_the_same_step_budget(tmp_path):
 
 
 def _residual_cfg(tmp_path, **kw):
-    return _cfg(tmp_path, mode="residual", residual_scale=0.2, residual_penalty=0.3,
+    return _cfg(tmp_path, method="residual", residual_scale=0.2, residual_penalty=0.3,
                 residual_gate=0.1, log_std_init=-1.0, **kw)
 
 
@@ -293,7 +295,7 @@ def test_fast_residual_rows_equal_the_sb3_residual_wrapper():
     from uav_attitude_env.agents.fast_ppo import _ResidualRows
     from uav_attitude_env.agents.methods.residual_vec import ResidualVecEnv
 
-    cfg = TrainConfig(algo="ppo", mode="residual", framework="fast", scenario="ladder-2",
+    cfg = TrainConfig(algo="ppo", method="residual", layout="shared", framework="fast", scenario="ladder-2",
                       scenario_overrides={"horizon": 0.1}, n_envs=3, residual_scale=0.2,
                       residual_penalty=0.3, residual_gate=0.1, out="unused")
     rows = _ResidualRows(BatchedCoopAttitude("ladder-2", 3, horizon=0.1), cfg)
@@ -328,7 +330,7 @@ def test_fast_residual_agent_round_trips_to_the_same_actions(tmp_path):
     assert run.num_timesteps >= 4000
     out = tmp_path / "run"
     meta = json.loads((out / "agent.json").read_text())
-    assert meta["mode"] == "residual" and "trainer" not in meta
+    assert (meta["method"], meta["layout"]) == ("residual", "shared") and "trainer" not in meta
     assert meta["train_config"]["framework"] == "fast"
     pol = load_policy(out)
     assert isinstance(pol, ResidualPolicy)
@@ -358,7 +360,7 @@ def test_fast_residual_agent_round_trips_to_the_same_actions(tmp_path):
 
 
 def test_fast_residual_settings_are_refused_naming_them(tmp_path):
-    with pytest.raises(ValueError, match="mode 'residual'"):
+    with pytest.raises(ValueError, match="method 'residual'"):
         _residual_cfg(tmp_path, fast={"action_history": 1})
-    with pytest.raises(ValueError, match="mode 'residual'"):
+    with pytest.raises(ValueError, match="method 'residual'"):
         _residual_cfg(tmp_path, fast={"policy": "graph"})
