@@ -495,7 +495,8 @@ class BatchedCoopAttitude:
                 (old.Q, old.W, old.Qd, old.t, old.k), torque.reshape(B * N, 3),
                 sim.bias_rows(p, noise), p.kernel_args,
                 (state.Q, state.W, state.Qd, state.k, state.t),
-                (res.disturbance, res.lumped, res.obs, res.cost), lag, self._lr, link.stage,
+                (res.disturbance, res.lumped, res.obs, res.cost), lag, self._lr, link.fbuf,
+                link.ibuf,
                 np.zeros((B, N, 0)) if msg is None else msg, link_age,
                 (self._w, applied, self._lim, self._wdiv, self._max_rate, self._num_steps,
                  self.obs_high, obs32, reward, err, team, term, trunc, div))

@@ -33,6 +33,7 @@ from uav_attitude_env.transmission import (
     link_age_rows,
     measure_rows,
     observe32_rows,
+    stage_rows,
     transmit_rows,
 )
 
@@ -104,16 +105,6 @@ def _cut_out(lo, hi, O):
             reward[lo:hi], err[lo:hi], team[lo:hi], term[lo:hi], trunc[lo:hi], div[lo:hi])
 
 
-@njit(inline="always", cache=True)
-def _cut_stage(lo, hi, stage):
-    hist, ds, rings, held, buf, lk, key, graph, pinned, slot_src, active, first, Qm, Wm = \
-        stage
-    return ((hist[0][lo:hi], hist[1][lo:hi]), ds, (rings[0][lo:hi], rings[1][lo:hi]),
-            (held[0][lo:hi], held[1][lo:hi]), (buf[0][lo:hi], buf[1][lo:hi]), lk,
-            key[lo:hi], (graph[0][lo:hi], graph[1][lo:hi]), pinned, slot_src[lo:hi],
-            active[lo:hi], first[lo:hi], Qm[lo:hi], Wm[lo:hi])
-
-
 @njit(inline="always", cache=True, error_model="numpy")
 def _outputs(out, s1, P, O, obs_done):
     """``task.outputs_rows`` of one block (``obs_done``: the float32 observations are
@@ -134,10 +125,10 @@ def _step_block(lo, hi, s0, U, bias, P, s1, out, lag, lr, O):
 
 
 @njit(cache=True, error_model="numpy")
-def _link_block(lo, hi, s0, U, bias, P, s1, out, lag, lr, stage, msg, age, O):
+def _link_block(lo, hi, s0, U, bias, P, s1, out, lag, lr, fbuf, ibuf, msg, age, O):
     N = s0[0].shape[1]
     a = _cut_phys(lo, hi, N, s0, U, bias, P, s1, out, lag, lr)
-    st = _cut_stage(lo, hi, stage)
+    st = stage_rows(fbuf, ibuf, lo, hi)
     o = _cut_out(lo, hi, O)
     sim.step_rows(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7])
     Qs, Ws = _link_rows(a[4], a[7], st, msg[lo:hi], age[lo:hi])
@@ -173,16 +164,18 @@ def step_blocks(c0, c1, s0, U, bias, P, s1, out, lag, lr, O):
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def link_blocks(c0, c1, s0, U, bias, P, s1, out, lag, lr, stage, msg, age, O):
+def link_blocks(c0, c1, s0, U, bias, P, s1, out, lag, lr, fbuf, ibuf, msg, age, O):
     """The step with a communication stage for the blocks ``c0 … c1 − 1``: physics,
     measurement, transmission, observation (the observations written as float32
-    directly) then ``task.outputs_rows``; one compiled
-    call, no new math, the GIL released. Returns the number of envs that ended."""
+    directly) then ``task.outputs_rows``; one compiled call, no new math, the GIL
+    released. ``fbuf, ibuf``: the stage's packed buffers (``LinkStage.fbuf, .ibuf``,
+    cut into blocks by ``transmission.stage_rows``); ``msg (B, N, M)`` the messages
+    sent, ``age (B, N, N+1)`` written. Returns the number of envs that ended."""
     B = s0[0].shape[0]
     ndone = 0
     for c in range(c0, c1):
         ndone += _link_block(c * CHUNK, min(B, (c + 1) * CHUNK), s0, U, bias, P, s1, out,
-                             lag, lr, stage, msg, age, O)
+                             lag, lr, fbuf, ibuf, msg, age, O)
     return ndone
 
 

@@ -357,6 +357,97 @@ def link_age_rows(k, S, age):
 
 
 # --------------------------------------------------------------------------------------
+# Packed stage buffers
+# --------------------------------------------------------------------------------------
+
+#: the stage's float64 fields, in the order they lie in its float64 buffer: sensor ring
+#: (HQ, HW), packet rings (RF, RL), held packets (HF, HL), links in force (AF, BF),
+#: measured state (Qm, Wm), per-link loss, G→B and B→G probabilities (P, PGB, PBG)
+F_FIELDS = ("HQ", "HW", "RF", "RL", "HF", "HL", "AF", "BF", "Qm", "Wm", "P", "PGB", "PBG")
+#: the int64 fields, after the header of the int64 buffer: sent step held (S), the
+#: Gilbert–Elliott states (GB), the loss keys (key, read as uint64), the in-neighbour
+#: slots (slot_src), per-link delays in steps (D)
+I_FIELDS = ("S", "GB", "key", "slot_src", "D")
+#: the header of the int64 buffer: sizes and flags, then one offset per field
+HEADER = ("B", "N", "H", "PK", "K", "ds", "ge", "pinned")
+_NH = len(HEADER)
+(_HQ, _HW, _RF, _RL, _HF, _HL, _AF, _BF, _QM, _WM, _P, _PGB, _PBG, _S, _GB, _KEY, _SLOT,
+ _D) = range(_NH, _NH + len(F_FIELDS) + len(I_FIELDS))
+
+
+def stage_shapes(B: int, N: int, H: int, M: int, K: int, ds: int) -> dict[str, tuple]:
+    """Shape of every field of the stage (:data:`F_FIELDS`, :data:`I_FIELDS`): ``H``
+    packets per ring, ``M`` message floats, ``K`` in-link slots, ``ds`` steps of sensor
+    delay. Fields with a leading ``B`` are per env (cut into blocks of rows)."""
+    PK = STATE_PACKET + M
+    L = (N, N + 1)
+    return {"HQ": (B, ds + 1, N, 4), "HW": (B, ds + 1, N, 3), "RF": (B, H, N, PK),
+            "RL": (B, H, LEADER_PACKET), "HF": (B, N, N, PK), "HL": (B, N, LEADER_PACKET),
+            "AF": (B, N, N), "BF": (B, N), "Qm": (B, N, 4), "Wm": (B, N, 3), "P": L,
+            "PGB": L, "PBG": L, "S": (B, N, N + 1), "GB": (B, N, N + 1), "key": (B,),
+            "slot_src": (B, N, K), "D": L}
+
+
+def _alloc_stage(B: int, N: int, H: int, M: int, K: int, ds: int, ge: bool, pinned: bool
+                 ) -> tuple[NDArray[np.float64], NDArray[np.int64], dict[str, NDArray]]:
+    """Zeroed ``fbuf`` (float64), ``ibuf`` (int64, header first) and the named views."""
+    shapes = stage_shapes(B, N, H, M, K, ds)
+    off, nf, ni = {}, 0, _NH + len(F_FIELDS) + len(I_FIELDS)
+    for f in F_FIELDS:
+        off[f], nf = nf, nf + int(np.prod(shapes[f]))
+    for f in I_FIELDS:
+        off[f], ni = ni, ni + int(np.prod(shapes[f]))
+    fbuf, ibuf = np.zeros(nf), np.zeros(ni, dtype=np.int64)
+    ibuf[:_NH] = (B, N, H, STATE_PACKET + M, K, ds, int(ge), int(pinned))
+    ibuf[_NH:_NH + len(F_FIELDS) + len(I_FIELDS)] = [off[f] for f in F_FIELDS + I_FIELDS]
+    views = {}
+    for f in F_FIELDS + I_FIELDS:
+        buf = fbuf if f in F_FIELDS else ibuf
+        n = int(np.prod(shapes[f]))
+        views[f] = buf[off[f]:off[f] + n].reshape(shapes[f])
+    views["key"] = views["key"].view(np.uint64)
+    return fbuf, ibuf, views
+
+
+@njit(inline="always", cache=True)
+def _rows(buf, ib, f, lo, hi, size):
+    """Rows ``lo:hi`` of field ``f`` (``size`` elements per row), flat."""
+    o = ib[f]
+    return buf[o + lo * size:o + hi * size]
+
+
+@njit(inline="always", cache=True)
+def stage_rows(fb, ib, lo, hi):
+    """The stage buffers of envs ``lo:hi`` out of the packed ``fb``, ``ib``
+    (:func:`_alloc_stage`, the same views as :class:`LinkStage` holds), grouped as
+    :func:`transmit_rows` and :func:`observe32_rows` take them: ``(hist, ds, rings,
+    held, buf, lk, key, graph, pinned, slot_src, active, first, Qm, Wm)``, every env
+    active and none at a reset (the fused step's)."""
+    N, H, PK, K, ds = ib[1], ib[2], ib[3], ib[4], ib[5]
+    n = hi - lo
+    L = N * (N + 1)
+    hist = (_rows(fb, ib, _HQ, lo, hi, (ds + 1) * N * 4).reshape((n, ds + 1, N, 4)),
+            _rows(fb, ib, _HW, lo, hi, (ds + 1) * N * 3).reshape((n, ds + 1, N, 3)))
+    rings = (_rows(fb, ib, _RF, lo, hi, H * N * PK).reshape((n, H, N, PK)),
+             _rows(fb, ib, _RL, lo, hi, H * LEADER_PACKET).reshape((n, H, LEADER_PACKET)))
+    held = (_rows(fb, ib, _HF, lo, hi, N * N * PK).reshape((n, N, N, PK)),
+            _rows(fb, ib, _HL, lo, hi, N * LEADER_PACKET).reshape((n, N, LEADER_PACKET)))
+    buf = (_rows(ib, ib, _S, lo, hi, L).reshape((n, N, N + 1)),
+           _rows(ib, ib, _GB, lo, hi, L).reshape((n, N, N + 1)))
+    lk = (ib[ib[_D]:ib[_D] + L].reshape((N, N + 1)),
+          fb[ib[_P]:ib[_P] + L].reshape((N, N + 1)),
+          fb[ib[_PGB]:ib[_PGB] + L].reshape((N, N + 1)),
+          fb[ib[_PBG]:ib[_PBG] + L].reshape((N, N + 1)), ib[6] != 0)
+    graph = (_rows(fb, ib, _AF, lo, hi, N * N).reshape((n, N, N)),
+             _rows(fb, ib, _BF, lo, hi, N).reshape((n, N)))
+    return (hist, ds, rings, held, buf, lk, _rows(ib, ib, _KEY, lo, hi, 1).view(np.uint64),
+            graph, ib[7] != 0, _rows(ib, ib, _SLOT, lo, hi, N * K).reshape((n, N, K)),
+            np.ones(n, np.bool_), np.zeros(n, np.bool_),
+            _rows(fb, ib, _QM, lo, hi, N * 4).reshape((n, N, 4)),
+            _rows(fb, ib, _WM, lo, hi, N * 3).reshape((n, N, 3)))
+
+
+# --------------------------------------------------------------------------------------
 # The stage
 # --------------------------------------------------------------------------------------
 
@@ -398,26 +489,29 @@ class LinkStage:
             union = family.adjacency + self.seg_A.sum(axis=0)
             self.K = int((union > 0).sum(axis=1).max()) if N else 0
         self.max_age = float(family.num_steps)
-        P = STATE_PACKET + self.M
-        self.rings = (np.zeros((B, self.H, N, P)), np.zeros((B, self.H, LEADER_PACKET)))
-        self.held = (np.zeros((B, N, N, P)), np.zeros((B, N, LEADER_PACKET)))
-        self.S = np.full((B, N, N + 1), -1, dtype=np.int64)
-        self.GB = np.zeros((B, N, N + 1), dtype=np.uint8)
-        self.key = np.zeros(B, dtype=np.uint64)
-        self.hist = (np.zeros((B, self.ds + 1, N, 4)), np.zeros((B, self.ds + 1, N, 3)))
+        # every buffer of the stage is a view into one float64 and one int64 array
+        # (:func:`stage_layout`), so the fused step takes two arrays, not ~20
+        self.fbuf, self.ibuf, v = _alloc_stage(B, N, self.H, self.M, self.K, self.ds,
+                                               self.ge, self.pinned)
+        self.rings = (v["RF"], v["RL"])
+        self.held = (v["HF"], v["HL"])
+        self.S = v["S"]
+        self.S[:] = -1
+        #: Gilbert–Elliott state of each link (0 good, 1 bad)
+        self.GB = v["GB"]
+        self.key = v["key"]
+        self.hist = (v["HQ"], v["HW"])
+        self.graph = (v["AF"], v["BF"])
+        self.slot_src = v["slot_src"]
+        self.slot_src[:] = -1
+        v["D"][:] = self.D
+        v["P"][:], v["PGB"][:], v["PBG"][:] = self.P, self.PGB, self.PBG
+        self.D, self.P, self.PGB, self.PBG = v["D"], v["P"], v["PGB"], v["PBG"]
         self.base_A = np.zeros((B, N, N))
         self.base_b = np.zeros((B, N))
-        self.graph = (np.zeros((B, N, N)), np.zeros((B, N)))
-        self.slot_src = np.full((B, N, max(self.K, 0)), -1, dtype=np.int64)
         self.msg = np.zeros((B, N, self.M))
         self._lk = (self.D, self.P, self.PGB, self.PBG, self.ge)
-        self._all = np.ones(B, dtype=np.bool_)
-        self._none = np.zeros(B, dtype=np.bool_)
-        self._QW = (np.zeros((B, N, 4)), np.zeros((B, N, 3)))
-        #: the stage buffers of the fused step (``pipeline.link_blocks``)
-        self.stage = (self.hist, self.ds, self.rings, self.held, (self.S, self.GB), self._lk,
-                      self.key, self.graph, self.pinned, self.slot_src, self._all,
-                      self._none, *self._QW)
+        self._QW = (v["Qm"], v["Wm"])
 
     @property
     def entries(self) -> tuple[ObsEntry, ...]:
