@@ -488,7 +488,7 @@ class BatchedCoopAttitude:
             if len(link.seg_steps):  # costs and links use the graph in force
                 link.graph_in_force(old.k + 1)
                 p.A[:], p.b[:] = link.graph
-            state, res = sim.step_buffers(p, self.task)
+            state, res = sim.step_buffers(p, self.task, with_obs=False)
             link_age = np.empty((B, N, N + 1), dtype=np.int64)
             ndone = run_blocks(
                 link_blocks, B, self.threads,

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from uav_attitude_env import dynamics as _dyn
 from uav_attitude_env.quaternion import conjmul_rows
 from uav_attitude_env.scenario import Scenario
-from uav_attitude_env.task import DEFAULT_TASK, Task, features, features_rows
+from uav_attitude_env.task import DEFAULT_TASK, Task, cost_rows, features, features_rows
 
 __all__ = ["EpisodeParams", "SimState", "StepResult", "episode_params", "replace_episodes",
            "initial_state", "step", "step_rows", "step_buffers", "bias_rows", "observe",
@@ -208,7 +208,9 @@ def step_rows(s0, U, bias, P, s1, out, lag, lr):
       written (``t1 = k·dt``, not accumulated, so long episodes do not drift);
     * ``U (B·N, 3)`` the held (saturated) torque command, ``bias (B·N, 3)`` N·m;
     * ``P`` = :attr:`EpisodeParams.kernel_args`;
-    * ``out = (d, lumped, obs, cost)`` written;
+    * ``out = (d, lumped, obs, cost)`` written; an ``obs`` of no columns, ``(B, N, 0)``,
+      writes the costs only (``task.cost_rows``: the communication stage forms the
+      observations);
     * ``lag = (Ua, tau)``: with ``tau > 0`` the applied torque ``Ua (B·N, 3)`` is a state
       that lags the command (docs/communication.md §4), updated in place; ΔM(t_k) then
       uses the applied ``Ua(t_k)``. With ``tau = 0`` ``Ua`` is not touched;
@@ -242,7 +244,10 @@ def step_rows(s0, U, bias, P, s1, out, lag, lr):
                             phase, bias, d.reshape(M, 3), lumped.reshape(M, 3))
     _dyn.leader_rk4_rows(Qd, t, h, nsub, leader_amp, leader_freq, leader_phase, leader_offset)
     _dyn.sinusoid_rows(leader_amp, leader_freq, leader_phase, leader_offset, t1, lr, True)
-    features_rows(Q, W, Qd, lr[:, :3], lr[:, 3:], A, b, obs, cost)
+    if obs.shape[2] == 0:  # a later stage forms the observations (communication)
+        cost_rows(Q, W, Qd, lr[:, :3], A, cost)
+    else:
+        features_rows(Q, W, Qd, lr[:, :3], lr[:, 3:], A, b, obs, cost)
 
 
 #: ``lag`` argument of :func:`step_rows` for actuators without lag
@@ -287,11 +292,14 @@ def bias_rows(p: EpisodeParams, noise: NDArray | None) -> NDArray:
     return p.bias if noise is None else p.bias + noise.reshape(p.B * p.N, 3)
 
 
-def step_buffers(p: EpisodeParams, task: Task = DEFAULT_TASK) -> tuple[SimState, StepResult]:
-    """Fresh (uninitialised) arrays for the state and result of one step of ``p``."""
+def step_buffers(p: EpisodeParams, task: Task = DEFAULT_TASK, with_obs: bool = True
+                 ) -> tuple[SimState, StepResult]:
+    """Fresh (uninitialised) arrays for the state and result of one step of ``p``
+    (``with_obs=False``: ``obs`` of no columns, the costs only, see :func:`step_rows`)."""
     B, N = p.B, p.N
     dl = np.empty((2, B, N, 3))  # d and ΔM
     return (SimState(np.empty(B), np.empty((B, N, 4)), np.empty((B, N, 3)), np.empty((B, 4)),
                      np.empty(B, dtype=np.int64)),
-            StepResult(np.empty((B, N, task.obs_dim)), np.empty((B, N, len(task.step_terms))),
+            StepResult(np.empty((B, N, task.obs_dim if with_obs else 0)),
+                       np.empty((B, N, len(task.step_terms))),
                        dl[0], dl[1]))

@@ -416,31 +416,48 @@ def features_rows(Q, W, Qd, wd, wdd, A, b, obs, cost):
     A ``(B,N,N)``, b ``(B,N)``. Writes the compiled entries and the attitude, rate,
     disagreement and attitude_abs columns; effort is written by :func:`outputs_rows`.
     """
+    _features(Q, W, Qd, wd, wdd, A, b, obs, cost, True)
+
+
+@njit(cache=True, error_model="numpy")
+def cost_rows(Q, W, Qd, wd, A, cost):
+    """The state cost columns of :func:`features_rows` alone (the same numbers), for a
+    step whose observations are formed elsewhere (the communication stage)."""
+    B, N = Q.shape[0], Q.shape[1]
+    _features(Q, W, Qd, wd, wd, A, A[:, 0], np.empty((B, N, 0)), cost, False)
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def _features(Q, W, Qd, wd, wdd, A, b, obs, cost, with_obs):
+    """:func:`features_rows`; ``with_obs=False``: the costs only (``obs (B, N, 0)``)."""
     B, N = Q.shape[0], Q.shape[1]
     qe = np.empty(4)
     qij = np.empty(4)
     v = np.empty(3)
+    r = np.empty(3)
     for e in range(B):
         for i in range(N):
             o = obs[e, i]
             qconjmul(Qd[e], Q[e, i], qe)  # eq. (4) corrected (erratum E9)
-            for k in range(4):
-                o[_O_ATT + k] = qe[k]
             qrot(qe, wd[e], v)
             for k in range(3):
-                o[_O_LRATE + k] = v[k]
-                o[_O_RATE + k] = W[e, i, k] - v[k]
-            qrot(qe, wdd[e], v)
-            for k in range(3):
-                o[_O_LACC + k] = v[k]
+                r[k] = W[e, i, k] - v[k]
+            if with_obs:
+                for k in range(4):
+                    o[_O_ATT + k] = qe[k]
+                for k in range(3):
+                    o[_O_LRATE + k] = v[k]
+                    o[_O_RATE + k] = r[k]
+                qrot(qe, wdd[e], v)
+                for k in range(3):
+                    o[_O_LACC + k] = v[k]
+                for k in range(3):
+                    o[_O_NATT + k] = 0.0
+                    o[_O_NRATE + k] = 0.0
             th = qangle(qe)
             cost[e, i, _C_ATT] = th * th
             cost[e, i, _C_ABS] = th
-            r0, r1, r2 = o[_O_RATE], o[_O_RATE + 1], o[_O_RATE + 2]
-            cost[e, i, _C_RATE] = r0 * r0 + r1 * r1 + r2 * r2
-            for k in range(3):
-                o[_O_NATT + k] = 0.0
-                o[_O_NRATE + k] = 0.0
+            cost[e, i, _C_RATE] = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
             deg = 0.0
             dis = 0.0
             for j in range(N):
@@ -449,15 +466,17 @@ def features_rows(Q, W, Qd, wd, wdd, A, b, obs, cost):
                     continue
                 deg += a
                 qconjmul(Q[e, j], Q[e, i], qij)
-                sgn = 1.0 if qij[3] >= 0.0 else -1.0
-                qrot(qij, W[e, j], v)
-                for k in range(3):
-                    o[_O_NATT + k] += a * sgn * qij[k]
-                    o[_O_NRATE + k] += a * (W[e, i, k] - v[k])
+                if with_obs:
+                    sgn = 1.0 if qij[3] >= 0.0 else -1.0
+                    qrot(qij, W[e, j], v)
+                    for k in range(3):
+                        o[_O_NATT + k] += a * sgn * qij[k]
+                        o[_O_NRATE + k] += a * (W[e, i, k] - v[k])
                 thij = qangle(qij)
                 dis += a * thij * thij
-            o[_O_PIN] = b[e, i]
-            o[_O_DEG] = deg
+            if with_obs:
+                o[_O_PIN] = b[e, i]
+                o[_O_DEG] = deg
             cost[e, i, _C_DIS] = dis
 
 
