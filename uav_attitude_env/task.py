@@ -423,8 +423,7 @@ def features_rows(Q, W, Qd, wd, wdd, A, b, obs, cost):
 def cost_rows(Q, W, Qd, wd, A, cost):
     """The state cost columns of :func:`features_rows` alone (the same numbers), for a
     step whose observations are formed elsewhere (the communication stage)."""
-    B, N = Q.shape[0], Q.shape[1]
-    _features(Q, W, Qd, wd, wd, A, A[:, 0], np.empty((B, N, 0)), cost, False)
+    _features(Q, W, Qd, wd, wd, A, A[:, 0], cost[:, :, :0], cost, False)
 
 
 @njit(inline="always", cache=True, error_model="numpy")

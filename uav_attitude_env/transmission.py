@@ -253,16 +253,10 @@ def _observe(k, active, Qm, Wm, held, S, graph, slot_src, obs, hi, obs32, f32):
     B, N = Qm.shape[0], Qm.shape[1]
     M = HF.shape[3] - 7
     K = slot_src.shape[2]
-    qe = np.empty(4)
-    qij = np.empty(4)
-    v = np.empty(3)
-    qd = np.empty(4)
-    wd = np.empty(3)
-    wdd = np.empty(3)
-    qi = np.empty(4)
-    pj = np.empty(4)
-    wj = np.empty(3)
-    row = np.empty(obs.shape[2])
+    # scratch vectors as views of one allocation (a call per block of envs)
+    w = np.empty(32 + obs.shape[2])
+    qe, qij, v, qd, wd, wdd = w[0:4], w[4:8], w[8:11], w[11:15], w[15:18], w[18:21]
+    qi, pj, wj, row = w[21:25], w[25:29], w[29:32], w[32:]
     for e in range(B):
         if not active[e]:
             continue
