@@ -434,3 +434,59 @@ def test_threads_give_the_same_bits(kw):
 def test_bad_threads_names_the_field(bad):
     with pytest.raises(ValueError, match="threads"):
         BatchedCoopAttitude("paper2022", 2, threads=bad)
+
+
+def test_packed_stage_views_are_the_stage_buffers():
+    """The fused step's views of the packed stage (``transmission.stage_rows`` on
+    ``LinkStage.fbuf, .ibuf``) are the same memory, shapes and constants as the named
+    views the staged path uses, for a block of rows ``lo:hi``."""
+    from uav_attitude_env.transmission import stage_rows
+
+    env = BatchedCoopAttitude("realistic", 70, max_cycles=20,
+                              communication={"delay": 0.03, "loss": 0.1, "message_dim": 2,
+                                             "loss_model": "gilbert-elliott",
+                                             "leader_access": "pinned"})
+    env.reset(seed=1)
+    link = env._link
+    lo, hi = 3, 67
+    (hist, ds, rings, held, buf, lk, key, graph, pinned, slot, active, first, Qm,
+     Wm) = stage_rows(link.fbuf, link.ibuf, lo, hi)
+    pairs = [(hist[0], link.hist[0]), (hist[1], link.hist[1]), (rings[0], link.rings[0]),
+             (rings[1], link.rings[1]), (held[0], link.held[0]), (held[1], link.held[1]),
+             (buf[0], link.S), (buf[1], link.GB), (key, link.key), (graph[0], link.graph[0]),
+             (graph[1], link.graph[1]), (slot, link.slot_src), (Qm, link._QW[0]),
+             (Wm, link._QW[1])]
+    for got, want in pairs:
+        w = want[lo:hi]
+        assert got.shape == w.shape and got.dtype == w.dtype
+        assert got.ctypes.data == w.ctypes.data
+    for got, want in zip(lk[:4], (link.D, link.P, link.PGB, link.PBG)):
+        assert got.shape == want.shape and got.ctypes.data == want.ctypes.data
+    assert (ds, pinned, lk[4]) == (link.ds, True, True) and ds == 1
+    assert active.all() and not first.any() and len(active) == hi - lo
+    assert np.array_equal(link.D, np.full((N, N + 1), 3))  # 30 ms at 10 ms steps
+
+
+def test_cost_rows_are_the_cost_columns_of_features_rows():
+    """``task.cost_rows`` (the fused communication step's costs) gives the cost columns
+    of ``task.features_rows`` bit for bit, on random states and graphs."""
+    from uav_attitude_env.task import DEFAULT_TASK, cost_rows, features_rows
+
+    def normalize(x):
+        return x / np.linalg.norm(x, axis=-1, keepdims=True)
+
+    rng = np.random.default_rng(3)
+    B, K = 9, len(DEFAULT_TASK.step_terms)
+    Q = normalize(rng.normal(size=(B, N, 4)))
+    W, Qd = rng.normal(size=(B, N, 3)), normalize(rng.normal(size=(B, 4)))
+    wd, wdd = rng.normal(size=(B, 3)), rng.normal(size=(B, 3))
+    A = rng.uniform(size=(B, N, N)) * (rng.uniform(size=(B, N, N)) < 0.5)
+    b = rng.uniform(size=(B, N))
+    want = np.full((B, N, K), 7.0)
+    features_rows(Q, W, Qd, wd, wdd, A, b, np.zeros((B, N, DEFAULT_TASK.obs_dim)), want)
+    got = np.full((B, N, K), 7.0)
+    cost_rows(Q, W, Qd, wd, A, got)
+    assert np.array_equal(got, want)
+    eff = [t.name for t in DEFAULT_TASK.step_terms].index("effort")
+    assert np.all(got[..., eff] == 7.0)  # effort is written later, by outputs_rows
+    assert not np.any(np.delete(got, eff, axis=-1) == 7.0)

@@ -430,10 +430,8 @@ def cost_rows(Q, W, Qd, wd, A, cost):
 def _features(Q, W, Qd, wd, wdd, A, b, obs, cost, with_obs):
     """:func:`features_rows`; ``with_obs=False``: the costs only (``obs (B, N, 0)``)."""
     B, N = Q.shape[0], Q.shape[1]
-    qe = np.empty(4)
-    qij = np.empty(4)
-    v = np.empty(3)
-    r = np.empty(3)
+    w = np.empty(14)  # scratch vectors, views of one allocation
+    qe, qij, v, r = w[0:4], w[4:8], w[8:11], w[11:14]
     for e in range(B):
         for i in range(N):
             o = obs[e, i]

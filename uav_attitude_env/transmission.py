@@ -420,6 +420,8 @@ def stage_rows(fb, ib, lo, hi):
     N, H, PK, K, ds = ib[1], ib[2], ib[3], ib[4], ib[5]
     n = hi - lo
     L = N * (N + 1)
+    flags = np.zeros(2 * n, np.bool_)  # every env active, none at a reset
+    flags[:n] = True
     hist = (_rows(fb, ib, _HQ, lo, hi, (ds + 1) * N * 4).reshape((n, ds + 1, N, 4)),
             _rows(fb, ib, _HW, lo, hi, (ds + 1) * N * 3).reshape((n, ds + 1, N, 3)))
     rings = (_rows(fb, ib, _RF, lo, hi, H * N * PK).reshape((n, H, N, PK)),
@@ -436,7 +438,7 @@ def stage_rows(fb, ib, lo, hi):
              _rows(fb, ib, _BF, lo, hi, N).reshape((n, N)))
     return (hist, ds, rings, held, buf, lk, _rows(ib, ib, _KEY, lo, hi, 1).view(np.uint64),
             graph, ib[7] != 0, _rows(ib, ib, _SLOT, lo, hi, N * K).reshape((n, N, K)),
-            np.ones(n, np.bool_), np.zeros(n, np.bool_),
+            flags[:n], flags[n:],
             _rows(fb, ib, _QM, lo, hi, N * 4).reshape((n, N, 4)),
             _rows(fb, ib, _WM, lo, hi, N * 3).reshape((n, N, 3)))
 
