@@ -386,19 +386,14 @@ def _alloc_stage(B: int, N: int, H: int, M: int, K: int, ds: int, ge: bool, pinn
                  ) -> tuple[NDArray[np.float64], NDArray[np.int64], dict[str, NDArray]]:
     """Zeroed ``fbuf`` (float64), ``ibuf`` (int64, header first) and the named views."""
     shapes = stage_shapes(B, N, H, M, K, ds)
-    off, nf, ni = {}, 0, _NH + len(F_FIELDS) + len(I_FIELDS)
-    for f in F_FIELDS:
-        off[f], nf = nf, nf + int(np.prod(shapes[f]))
-    for f in I_FIELDS:
-        off[f], ni = ni, ni + int(np.prod(shapes[f]))
-    fbuf, ibuf = np.zeros(nf), np.zeros(ni, dtype=np.int64)
+    size = {f: int(np.prod(sh)) for f, sh in shapes.items()}
+    foff = np.cumsum([0] + [size[f] for f in F_FIELDS])
+    ioff = _NH + len(F_FIELDS) + len(I_FIELDS) + np.cumsum([0] + [size[f] for f in I_FIELDS])
+    fbuf, ibuf = np.zeros(foff[-1]), np.zeros(ioff[-1], dtype=np.int64)
     ibuf[:_NH] = (B, N, H, STATE_PACKET + M, K, ds, int(ge), int(pinned))
-    ibuf[_NH:_NH + len(F_FIELDS) + len(I_FIELDS)] = [off[f] for f in F_FIELDS + I_FIELDS]
-    views = {}
-    for f in F_FIELDS + I_FIELDS:
-        buf = fbuf if f in F_FIELDS else ibuf
-        n = int(np.prod(shapes[f]))
-        views[f] = buf[off[f]:off[f] + n].reshape(shapes[f])
+    ibuf[_NH:ioff[0]] = offsets = np.concatenate([foff[:-1], ioff[:-1]])
+    views = {f: (fbuf if f in F_FIELDS else ibuf)[o:o + size[f]].reshape(shapes[f])
+             for f, o in zip(F_FIELDS + I_FIELDS, offsets)}
     views["key"] = views["key"].view(np.uint64)
     return fbuf, ibuf, views
 
@@ -486,20 +481,18 @@ class LinkStage:
             self.K = int((union > 0).sum(axis=1).max()) if N else 0
         self.max_age = float(family.num_steps)
         # every buffer of the stage is a view into one float64 and one int64 array
-        # (:func:`stage_layout`), so the fused step takes two arrays, not ~20
+        # (:func:`_alloc_stage`), so the fused step takes two arrays, not ~24
         self.fbuf, self.ibuf, v = _alloc_stage(B, N, self.H, self.M, self.K, self.ds,
                                                self.ge, self.pinned)
-        self.rings = (v["RF"], v["RL"])
-        self.held = (v["HF"], v["HL"])
+        self.rings, self.held = (v["RF"], v["RL"]), (v["HF"], v["HL"])
+        v["S"][:] = v["slot_src"][:] = -1
         self.S = v["S"]
-        self.S[:] = -1
         #: Gilbert–Elliott state of each link (0 good, 1 bad)
         self.GB = v["GB"]
         self.key = v["key"]
         self.hist = (v["HQ"], v["HW"])
         self.graph = (v["AF"], v["BF"])
         self.slot_src = v["slot_src"]
-        self.slot_src[:] = -1
         v["D"][:] = self.D
         v["P"][:], v["PGB"][:], v["PBG"][:] = self.P, self.PGB, self.PBG
         self.D, self.P, self.PGB, self.PBG = v["D"], v["P"], v["PGB"], v["PBG"]
