@@ -488,14 +488,15 @@ class BatchedCoopAttitude:
             if len(link.seg_steps):  # costs and links use the graph in force
                 link.graph_in_force(old.k + 1)
                 p.A[:], p.b[:] = link.graph
-            state, res = sim.step_buffers(p, self.task)
+            state, res = sim.step_buffers(p, self.task, with_obs=False)
             link_age = np.empty((B, N, N + 1), dtype=np.int64)
             ndone = run_blocks(
                 link_blocks, B, self.threads,
                 (old.Q, old.W, old.Qd, old.t, old.k), torque.reshape(B * N, 3),
                 sim.bias_rows(p, noise), p.kernel_args,
                 (state.Q, state.W, state.Qd, state.k, state.t),
-                (res.disturbance, res.lumped, res.obs, res.cost), lag, self._lr, link.stage,
+                (res.disturbance, res.lumped, res.obs, res.cost), lag, self._lr, link.fbuf,
+                link.ibuf,
                 np.zeros((B, N, 0)) if msg is None else msg, link_age,
                 (self._w, applied, self._lim, self._wdiv, self._max_rate, self._num_steps,
                  self.obs_high, obs32, reward, err, team, term, trunc, div))
