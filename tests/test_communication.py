@@ -401,7 +401,7 @@ def test_fused_link_step_matches_the_staged_stages(name, kw):
         a = rng.uniform(-1, 1, (1, N, A))
         r1 = fused.step(a)
         r2 = staged.step(np.concatenate([a, np.zeros_like(a)]), mask=mask)
-        for f in ("obs", "reward", "attitude", "angular_velocity", "torque", "cost",
+        for f in ("obs", "reward", "attitude", "angular_velocity", "torque", "terms",
                   "lumped_disturbance", "link_age", "terminated", "truncated"):
             assert np.array_equal(getattr(r1, f)[0], getattr(r2, f)[0]), (k, f)
 
@@ -422,7 +422,7 @@ def test_threads_give_the_same_bits(kw):
     for _ in range(30):
         a = rng.uniform(-1.5, 1.5, (B, N, A))
         rs = [e.step(a) for e in envs]
-        for f in ("obs", "final_obs", "reward", "team_reward", "attitude", "cost",
+        for f in ("obs", "final_obs", "reward", "team_reward", "attitude", "terms",
                   "disturbance", "lumped_disturbance", "terminated", "truncated"):
             for r in rs[1:]:
                 assert np.array_equal(getattr(rs[0], f), getattr(r, f)), f

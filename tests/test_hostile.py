@@ -86,7 +86,7 @@ def test_batched_gym_and_vector_forms_return_owned_arrays():
         fields = [{f: getattr(x, f) for f in ("obs", "reward", "team_reward", "terminated",
                                               "truncated", "final_obs", "attitude",
                                               "angular_velocity", "torque", "saturated",
-                                              "disturbance", "lumped_disturbance", "cost",
+                                              "disturbance", "lumped_disturbance", "terms",
                                               "attitude_error_deg", "t", "divergence",
                                               "leader_attitude")} for x in r]
         _equal(fields[0], fields[1])

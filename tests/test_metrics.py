@@ -34,7 +34,7 @@ def synthetic_traj(theta, dt, torque=None, saturated=None, dm_true=None, dm_hat=
         torque=z3 if torque is None else torque, rewards=np.zeros((T, n)),
         lumped_disturbance=z3 if dm_true is None else dm_true, disturbance=z3,
         saturated=np.zeros((T, n), bool) if saturated is None else saturated,
-        reward_terms={}, terminated=terminated, truncated=not terminated,
+        terms={}, terminated=terminated, truncated=not terminated,
         leader_attitude=np.tile([0.0, 0, 0, 1], (K, 1)),
         internals={} if dm_hat is None else {"dM_hat": dm_hat},
     )

@@ -27,7 +27,7 @@ ray = pytest.importorskip("ray", reason="the Ray backend needs the [ray] extra")
 from uav_attitude_env.data import generate_native, load_dataset  # noqa: E402
 from uav_attitude_env.data.native import read_episode  # noqa: E402
 from uav_attitude_env.evaluation import evaluate  # noqa: E402
-from uav_attitude_env.parallel import TaskError, run_tasks  # noqa: E402
+from uav_attitude_env.parallel import JobError, run_jobs  # noqa: E402
 from uav_attitude_env.ray_backend import check_address  # noqa: E402
 
 ENTRIES = ["paper2022", "ladder-1"]
@@ -142,11 +142,11 @@ def test_failing_task_is_named_and_nothing_partial_is_returned(head):
     # this test module is not importable on Ray's workers; ship its functions by value
     ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
     got = []
-    with pytest.raises(TaskError, match=r"task item-3 failed: ValueError: ctx cannot do 3"):
-        run_tasks(_maybe_fail, range(6), "ctx", workers=2, progress=False, backend="ray",
+    with pytest.raises(JobError, match=r"job item-3 failed: ValueError: ctx cannot do 3"):
+        run_jobs(_maybe_fail, range(6), "ctx", workers=2, progress=False, backend="ray",
                   address=head, describe=lambda t: f"item-{t}", on_result=lambda i, r: got.append(i))
     assert 3 not in got
-    assert run_tasks(_maybe_fail, [0, 1, 2], "ctx", workers=2, progress=False, backend="ray",
+    assert run_jobs(_maybe_fail, [0, 1, 2], "ctx", workers=2, progress=False, backend="ray",
                      address=head) == [0, 10, 20]
 
 
@@ -176,14 +176,14 @@ def test_unreachable_address_fails_fast_in_the_cli(tmp_path):
 
 _SCRIPT = """
 import os, stat
-from uav_attitude_env.parallel import run_tasks
+from uav_attitude_env.parallel import run_jobs
 from uav_attitude_env.ray_backend import ray_temp_dir, start_ray, stop_ray
 def square(context, t):
     return context + t * t
 assert start_ray(2)
 tok = os.environ["RAY_AUTH_TOKEN_PATH"]
 print("token", tok, oct(os.lstat(tok).st_mode & 0o777), oct(os.lstat(ray_temp_dir()).st_mode & 0o777))
-print(run_tasks(square, [1, 2, 3], 100, workers=2, progress=False, backend="ray"))
+print(run_jobs(square, [1, 2, 3], 100, workers=2, progress=False, backend="ray"))
 stop_ray()
 print("left", os.path.exists(tok), os.environ.get("RAY_AUTH_TOKEN_PATH"))
 """

@@ -22,6 +22,9 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import numpy as np
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 #: source folder → installed package name (pyproject.toml [tool.setuptools.package-dir])
 PACKAGES = {"uav_attitude_env": "uav_attitude_env", "agents": "uav_attitude_env.agents",
@@ -196,3 +199,35 @@ def test_no_file_over_600_lines():
     long = {str(f.relative_to(ROOT)): n for f in files
             if (n := len(f.read_text(encoding="utf-8").splitlines())) > MAX_LINES}
     assert set(long) <= set(LONG_FILE_EXCEPTIONS), f"files over {MAX_LINES} lines: {long}"
+
+
+def test_release_02_parallel_names_still_import_with_a_warning():
+    """``run_tasks``/``TaskError`` were renamed ``run_jobs``/``JobError`` ("task" is the
+    observation/reward spec); the old names are the same objects, with a warning."""
+    import uav_attitude_env.parallel as par
+
+    with pytest.warns(DeprecationWarning, match="run_tasks is renamed run_jobs"):
+        assert par.run_tasks is par.run_jobs
+    with pytest.warns(DeprecationWarning, match="TaskError is renamed JobError"):
+        assert par.TaskError is par.JobError
+    with pytest.raises(AttributeError, match="no attribute 'run_task'"):
+        par.run_task  # noqa: B018
+
+
+def test_release_02_reward_term_names_still_work_with_a_warning():
+    """``BatchStep.cost``/``reward_info()`` were renamed ``terms``/``term_info()`` (one
+    name for the per-step reward-term values; "cost" is the score's J)."""
+    from uav_attitude_env.batched import BatchedCoopAttitude
+
+    env = BatchedCoopAttitude("paper2022", 2, horizon=0.03)
+    env.reset(seed=0)
+    r = env.step(np.zeros((2, 4, 3)))
+    with pytest.warns(DeprecationWarning, match="BatchStep.cost is renamed terms"):
+        assert r.cost is r.terms
+    with pytest.warns(DeprecationWarning, match=r"reward_info\(\) is renamed term_info\(\)"):
+        old = r.reward_info()
+    new = r.term_info()
+    assert old.keys() == new.keys() and all(np.array_equal(old[k], new[k]) for k in new)
+    col = [t.name for t in r.task.step_terms].index("attitude")
+    assert new["reward/attitude"].shape == (2, 4)
+    assert np.array_equal(new["reward/attitude"], r.terms[..., col])

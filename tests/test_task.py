@@ -61,7 +61,7 @@ def test_a_new_reward_term_and_observation_entry_run_everywhere():
     core = BatchedCoopAttitude("paper2022", 2, task=TASK)
     core.reset(seed=3)
     res = core.step(np.full((2, 4, 3), 0.2, np.float32))
-    assert res.obs.shape == (2, 4, 22) and "reward/spin" in res.reward_info()
+    assert res.obs.shape == (2, 4, 22) and "reward/spin" in res.term_info()
     np.testing.assert_allclose(res.reward[0], [r[a] for a in env.possible_agents], rtol=1e-12)
 
 

@@ -125,7 +125,7 @@ def test_each_private_instance_gets_a_fresh_exclusive_token(tmpdir_env):
 def test_ray_backend_does_not_import_parallel():
     code = ("import sys, uav_attitude_env.ray_backend as r, uav_attitude_env.errors as e; "
             "assert 'uav_attitude_env.parallel' not in sys.modules; "
-            "import uav_attitude_env.parallel as p; assert p.TaskError is e.TaskError")
+            "import uav_attitude_env.parallel as p; assert p.JobError is e.JobError")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
 
@@ -293,23 +293,23 @@ def test_ctrl_c_exits_130_with_one_line():
 
 _POOL_SCRIPT = """
 import sys, time
-from uav_attitude_env.parallel import run_tasks
-def slow(context, task):
+from uav_attitude_env.parallel import run_jobs
+def slow(context, job):
     time.sleep(120)
 print("go", flush=True)
 try:
-    run_tasks(slow, range(8), None, workers=2, progress=False, start_method="fork")
+    run_jobs(slow, range(8), None, workers=2, progress=False, start_method="fork")
 except KeyboardInterrupt:
     sys.exit(130)
 """
 
 
 def test_ctrl_c_ends_the_worker_pool_at_once():
-    """The pool's own shutdown waited for every running and queued task (a hang)."""
+    """The pool's own shutdown waited for every running and queued job (a hang)."""
     p = subprocess.Popen([sys.executable, "-c", _POOL_SCRIPT], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     assert p.stdout.readline() == "go\n"
-    time.sleep(1.0)  # the workers are sleeping in their tasks
+    time.sleep(1.0)  # the workers are sleeping in their jobs
     t0 = time.perf_counter()
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)

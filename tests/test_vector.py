@@ -75,7 +75,7 @@ def test_batch_matches_single_envs_bit_for_bit(case):
                              ("saturated", r.saturated),
                              ("attitude_error_deg", r.attitude_error_deg)):
                 np.testing.assert_array_equal(val[b], _stack(inf, ags, key), err_msg=key)
-            for k, v in r.reward_info().items():
+            for k, v in r.term_info().items():
                 assert v[b].tolist() == [inf[a][k] for a in ags], k
             assert r.t[b] == inf[ags[0]]["t"]
             if te[ags[0]] or tr[ags[0]]:

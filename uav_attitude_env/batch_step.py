@@ -3,12 +3,13 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from uav_attitude_env.task import DEFAULT_TASK, Task, reward_info
+from uav_attitude_env.task import DEFAULT_TASK, Task, term_info
 
 __all__ = ["BatchStep"]
 
@@ -32,7 +33,8 @@ class BatchStep:
         saturated: ``(B, N)`` a torque axis was clipped.
         disturbance: ``(B, N, 3)`` true ``d_i(t_k)``, N·m (step start).
         lumped_disturbance: ``(B, N, 3)`` exact ``ΔM_i(t_k)``, N·m (docs/spec.md §B.5).
-        cost: ``(B, N, K)`` unweighted per-step reward terms (the task's step terms).
+        terms: ``(B, N, K)`` the unweighted values of the task's per-step reward terms
+            (columns in ``task.step_terms`` order); ``cost`` in release 0.2.
         attitude_error_deg: ``(B, N)`` error angle to the leader at the step end, deg.
         t: ``(B,)`` time at the step end, s.
         divergence: ``(B,)`` the divergence term ``π²·(horizon − t_k)`` (0 unless diverged).
@@ -55,7 +57,7 @@ class BatchStep:
     saturated: NDArray[np.bool_]
     disturbance: NDArray[np.float64]
     lumped_disturbance: NDArray[np.float64]
-    cost: NDArray[np.float64]
+    terms: NDArray[np.float64]
     attitude_error_deg: NDArray[np.float64]
     t: NDArray[np.float64]
     divergence: NDArray[np.float64]
@@ -69,6 +71,21 @@ class BatchStep:
         """``terminated | truncated``, ``(B,)``."""
         return self.terminated | self.truncated
 
-    def reward_info(self) -> dict[str, NDArray[np.float64]]:
+    def term_info(self) -> dict[str, NDArray[np.float64]]:
         """``{"reward/<term>": (B, N)}``: the unweighted terms (the infos' ``reward/*``)."""
-        return reward_info(self.task, self.cost, self.divergence)
+        return term_info(self.task, self.terms, self.divergence)
+
+    @property
+    def cost(self) -> NDArray[np.float64]:
+        """Release 0.2's name of :attr:`terms` (``DeprecationWarning``)."""
+        _renamed("cost", "terms")
+        return self.terms
+
+    def reward_info(self) -> dict[str, NDArray[np.float64]]:
+        """Release 0.2's name of :meth:`term_info` (``DeprecationWarning``)."""
+        _renamed("reward_info()", "term_info()")
+        return self.term_info()
+
+
+def _renamed(old: str, new: str) -> None:
+    warnings.warn(f"BatchStep.{old} is renamed {new}", DeprecationWarning, stacklevel=3)

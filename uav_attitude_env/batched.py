@@ -495,11 +495,11 @@ class BatchedCoopAttitude:
                 (old.Q, old.W, old.Qd, old.t, old.k), torque.reshape(B * N, 3),
                 sim.bias_rows(p, noise), p.kernel_args,
                 (state.Q, state.W, state.Qd, state.k, state.t),
-                (res.disturbance, res.lumped, res.obs, res.cost), lag, self._lr, link.stage,
+                (res.disturbance, res.lumped, res.obs, res.terms), lag, self._lr, link.stage,
                 np.zeros((B, N, 0)) if msg is None else msg, link_age,
                 (self._w, applied, self._lim, self._wdiv, self._max_rate, self._num_steps,
                  self.obs_high, obs32, reward, err, team, term, trunc, div))
-            cost = res.cost
+            terms = res.terms
         elif fused:
             state, res = sim.step_buffers(p, self.task)
             ndone = run_blocks(
@@ -507,10 +507,10 @@ class BatchedCoopAttitude:
                 (old.Q, old.W, old.Qd, old.t, old.k), torque.reshape(B * N, 3),
                 sim.bias_rows(p, noise), p.kernel_args,
                 (state.Q, state.W, state.Qd, state.k, state.t),
-                (res.disturbance, res.lumped, res.obs, res.cost), sim.NO_LAG, self._lr,
+                (res.disturbance, res.lumped, res.obs, res.terms), sim.NO_LAG, self._lr,
                 (self._w, torque, self._lim, self._wdiv, self._max_rate, self._num_steps,
                  self.obs_high, obs32, reward, err, team, term, trunc, div))
-            cost = res.cost
+            terms = res.terms
         else:
             lag = sim.NO_LAG
             if self._tau > 0:  # the applied torque is a state (docs/communication.md §4)
@@ -545,14 +545,14 @@ class BatchedCoopAttitude:
                 Qm = quat.multiply(state.Q, quat.exp_rotvec(sn[0]))
                 Wm = state.W + sn[1]
                 obs, _ = sim.observe(p, state, Qm, Wm, self.task)
-            cost = res.cost
+            terms = res.terms
             if self._ext:
                 idx = np.arange(B)
                 self.task.fill_extensions(
                     self._context(Qm, Wm, state.Qd, state.t, idx, applied, obs),
                     self._context(state.Q, state.W, state.Qd, state.t, idx, applied, res.obs),
-                    obs, cost)
-            ndone = outputs_rows(obs, cost, self._w, applied, self._lim, state.Q, state.W,
+                    obs, terms)
+            ndone = outputs_rows(obs, terms, self._w, applied, self._lim, state.Q, state.W,
                                  state.k, self._wdiv, self._dt, self._max_rate,
                                  self._num_steps, self.obs_high, obs32, reward, err, team,
                                  term, trunc, div)
@@ -563,10 +563,10 @@ class BatchedCoopAttitude:
             team[off] = 0.0
             term[off] = trunc[off] = False
             div[off] = 0.0
-            cost[off] = 0.0
+            terms[off] = 0.0
             ndone = int(flags.any(axis=0).sum())
         out = BatchStep(obs32, reward, team, term, trunc, obs32, state.Q.copy(),
-                        state.W.copy(), applied, saturated, res.disturbance, res.lumped, cost,
+                        state.W.copy(), applied, saturated, res.disturbance, res.lumped, terms,
                         err, state.t.copy(), div, drawing, state.Qd.copy(), self.task,
                         link_age)
         self._state = state

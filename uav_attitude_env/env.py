@@ -191,13 +191,13 @@ class CoopAttitudeParallelEnv(ParallelEnv):
         obs = r.obs[0]
         Q, W, tq = r.attitude[0], r.angular_velocity[0], r.torque[0]
         dist, lump = r.disturbance[0], r.lumped_disturbance[0]
-        costs = r.cost[0].tolist()
+        terms = r.terms[0].tolist()
         err = r.attitude_error_deg[0].tolist()
         sat = r.saturated[0].tolist()
         t, dv = float(r.t[0]), float(r.divergence[0])
         keys, dkey = self._term_keys, self._div_key
         infos = {}
-        for a, q, w, u, d_, m_, e, s_, c in zip(agents, Q, W, tq, dist, lump, err, sat, costs):
+        for a, q, w, u, d_, m_, e, s_, c in zip(agents, Q, W, tq, dist, lump, err, sat, terms):
             d = {"attitude": q, "angular_velocity": w, "torque": u, "attitude_error_deg": e,
                  "disturbance": d_, "lumped_disturbance": m_, "saturated": s_, "t": t}
             d.update(zip(keys, c))

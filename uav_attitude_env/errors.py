@@ -1,7 +1,7 @@
 """Exceptions and input checks shared by modules that must not import each other.
 
-:class:`TaskError` is raised by both backends of
-:func:`uav_attitude_env.parallel.run_tasks` (the process pool in ``parallel`` and Ray in
+:class:`JobError` is raised by both backends of
+:func:`uav_attitude_env.parallel.run_jobs` (the process pool in ``parallel`` and Ray in
 ``ray_backend``); it lives here so that neither backend imports the other for it.
 :func:`check_real` refuses complex numbers, which numpy would silently truncate to their
 real part when converting to float. :func:`check_int`, :func:`check_number` and
@@ -16,11 +16,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["TaskError", "check_real", "check_int", "check_number", "frozen_array"]
+__all__ = ["JobError", "check_real", "check_int", "check_number", "frozen_array"]
 
 
-class TaskError(RuntimeError):
-    """A task failed; the message names it (entry, seed, …) and the cause."""
+class JobError(RuntimeError):
+    """A job of :func:`~uav_attitude_env.parallel.run_jobs` failed; the message names it (entry, seed, …) and the cause."""
 
 
 def check_real(x: Any, field: str) -> None:

@@ -84,7 +84,7 @@ def _cut_phys(lo, hi, N, s0, U, bias, P, s1, out, lag, lr):
     Q0, W0, Qd0, t, k0 = s0
     Q, W, Qd, k, t1 = s1
     J, Jinv, Js, amp, freq, phase, la, lf, lp, lo_, A, b, dt, nsub = P
-    d, lumped, obs, cost = out
+    d, lumped, obs, terms = out
     Ua, tau = lag
     r0, r1 = lo * N, hi * N
     return ((Q0[lo:hi], W0[lo:hi], Qd0[lo:hi], t[lo:hi], k0[lo:hi]), U[r0:r1],
@@ -92,7 +92,7 @@ def _cut_phys(lo, hi, N, s0, U, bias, P, s1, out, lag, lr):
             (J[r0:r1], Jinv[r0:r1], Js[r0:r1], amp[r0:r1], freq[r0:r1], phase[r0:r1],
              la[lo:hi], lf[lo:hi], lp[lo:hi], lo_[lo:hi], A[lo:hi], b[lo:hi], dt, nsub),
             (Q[lo:hi], W[lo:hi], Qd[lo:hi], k[lo:hi], t1[lo:hi]),
-            (d[lo:hi], lumped[lo:hi], obs[lo:hi], cost[lo:hi]),
+            (d[lo:hi], lumped[lo:hi], obs[lo:hi], terms[lo:hi]),
             (Ua[r0:r1] if tau > 0.0 else Ua, tau), lr[lo:hi])
 
 
@@ -162,7 +162,7 @@ def step_blocks(c0, c1, s0, U, bias, P, s1, out, lag, lr, O):
     """``simulator.step_rows`` then ``task.outputs_rows`` for the blocks ``c0 … c1 − 1``
     (one compiled call, no new math; the GIL is released). ``O = (w, torque, lim, wdiv,
     max_rate, num_steps, hi, obs32, reward, err, team, term, trunc, div)``, the arguments
-    of ``outputs_rows`` after ``obs, cost``; ``lr (B, 6)`` a buffer for the leader rates.
+    of ``outputs_rows`` after ``obs, terms``; ``lr (B, 6)`` a buffer for the leader rates.
     Returns the number of envs that ended."""
     B = s0[0].shape[0]
     ndone = 0

@@ -1,11 +1,11 @@
-"""The Ray backend of :func:`uav_attitude_env.parallel.run_tasks` (``backend="ray"``).
+"""The Ray backend of :func:`uav_attitude_env.parallel.run_jobs` (``backend="ray"``).
 
-Installed with the ``[ray]`` extra (``ray`` core only; it pins no gymnasium). Each task
+Installed with the ``[ray]`` extra (``ray`` core only; it pins no gymnasium). Each job
 runs as one Ray task; the shared ``context`` is put in the object store once and passed by
-reference. At most ``workers`` tasks are in flight, so ``--workers`` sets the parallelism
-on a cluster as it does locally. Results are yielded as they complete, with their task
-index; :func:`~uav_attitude_env.parallel.run_tasks` puts them back in task order, so
-results are identical to the local backend's (every task is a deterministic function of
+reference. At most ``workers`` jobs are in flight, so ``--workers`` sets the parallelism
+on a cluster as it does locally. Results are yielded as they complete, with their job
+index; :func:`~uav_attitude_env.parallel.run_jobs` puts them back in job order, so
+results are identical to the local backend's (every job is a deterministic function of
 its inputs).
 
 * ``address=None`` starts a private local instance with ``num_cpus=workers`` whose files
@@ -22,9 +22,9 @@ its inputs).
 * If this process already called ``ray.init`` and ``address`` is None, that instance is
   used as it is and left running.
 
-A task whose worker dies is retried by Ray (``max_retries``); a task that raises is
-reported as :class:`~uav_attitude_env.parallel.TaskError` naming the task, and the
-remaining tasks are cancelled.
+A job whose worker dies is retried by Ray (``max_retries``); a job that raises is
+reported as :class:`~uav_attitude_env.parallel.JobError` naming the job, and the
+remaining jobs are cancelled.
 """
 
 from __future__ import annotations
@@ -38,12 +38,12 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from uav_attitude_env.errors import TaskError
+from uav_attitude_env.errors import JobError
 
 __all__ = ["run_ray", "start_ray", "stop_ray", "import_ray", "check_address", "ray_temp_dir",
            "MAX_RETRIES"]
 
-#: times Ray re-runs a task whose worker process died (not a task that raised)
+#: times Ray re-runs a job whose worker process died (not a job that raised)
 MAX_RETRIES = 3
 INSTALL_HINT = "the Ray backend needs ray: pip install 'uav-attitude-env[ray]'"
 
@@ -315,18 +315,18 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def _run_one(fn: Callable[[Any, Any], Any], context: Any, task: Any) -> Any:
-    return fn(context, task)
+def _run_one(fn: Callable[[Any, Any], Any], context: Any, job: Any) -> Any:
+    return fn(context, job)
 
 
-def run_ray(fn: Callable[[Any, Any], Any], tasks: Sequence[Any], context: Any, workers: int,
+def run_ray(fn: Callable[[Any, Any], Any], jobs: Sequence[Any], context: Any, workers: int,
             address: str | None, describe: Callable[[Any], str]) -> Iterator[tuple[int, Any]]:
-    """Yield ``(index, fn(context, tasks[index]))`` as Ray tasks complete.
+    """Yield ``(index, fn(context, jobs[index]))`` as their Ray tasks complete.
 
     Raises:
         RuntimeError: ray is not installed (the message gives the pip command).
         ValueError: ``address`` is malformed or unreachable.
-        TaskError: a task raised; the message names it with ``describe``.
+        JobError: a job raised; the message names it with ``describe``.
     """
     ray = import_ray()
     owned = start_ray(workers, address)
@@ -334,7 +334,7 @@ def run_ray(fn: Callable[[Any, Any], Any], tasks: Sequence[Any], context: Any, w
     pending: dict[Any, int] = {}
     try:
         fn_ref, ctx_ref = ray.put(fn), ray.put(context)
-        queue = iter(enumerate(tasks))
+        queue = iter(enumerate(jobs))
 
         def submit() -> None:
             for i, t in queue:
@@ -351,10 +351,10 @@ def run_ray(fn: Callable[[Any, Any], Any], tasks: Sequence[Any], context: Any, w
                 res = ray.get(ref)
             except ray.exceptions.RayTaskError as e:
                 cause = e.cause if getattr(e, "cause", None) is not None else e
-                raise TaskError(f"task {describe(tasks[i])} failed: "
+                raise JobError(f"job {describe(jobs[i])} failed: "
                                 f"{type(cause).__name__}: {cause}") from e
             except ray.exceptions.RayError as e:  # worker died more than MAX_RETRIES times, …
-                raise TaskError(f"task {describe(tasks[i])} failed on Ray after "
+                raise JobError(f"job {describe(jobs[i])} failed on Ray after "
                                 f"{MAX_RETRIES} retries: {type(e).__name__}: {e}") from e
             submit()
             yield i, res

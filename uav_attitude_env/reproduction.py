@@ -9,7 +9,7 @@ with the expert (sat and faithful sgn) and the comparison controllers, then writ
   test the paper's unsupported claims (finite-time NDO; FNTSMC faster than RFC).
 
 Every episode goes through :func:`uav_attitude_env.rollout.run_episode`, in parallel
-through :func:`uav_attitude_env.parallel.run_tasks`.
+through :func:`uav_attitude_env.parallel.run_jobs`.
 
 Metric definitions (the columns of docs/spec.md (c)), all computed with the evaluation's
 functions in :mod:`uav_attitude_env.metrics`; q̃ᵢ is the vector part of Q_d*⊙Qᵢ from the
@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from uav_attitude_env.io import write_json
-from uav_attitude_env.parallel import run_tasks
+from uav_attitude_env.parallel import run_jobs
 
 __all__ = ["metrics", "run_job", "reproduce", "SPEC_REFERENCE", "DEFAULT_CONTROLLERS",
            "EXTENDED_CONTROLLERS"]
@@ -200,11 +200,11 @@ def reproduce(scenarios: list[str], out: Path, seeds: list[int], dts: list[float
               controllers: list[str], jobs: int = 2, horizon: float | None = None,
               figures: bool = True, progress: bool = True, backend: str = "local",
               address: str | None = None) -> dict[str, Any]:
-    """Run all episodes (in ``jobs`` workers of :func:`uav_attitude_env.parallel.run_tasks`),
+    """Run all episodes (in ``jobs`` workers of :func:`uav_attitude_env.parallel.run_jobs`),
     then write the tables and figures to ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     todo = _jobs(scenarios, controllers, seeds, dts, horizon)
-    results = run_tasks(run_job, todo, None, workers=jobs, progress=progress, desc="episodes",
+    results = run_jobs(run_job, todo, None, workers=jobs, progress=progress, desc="episodes",
                         unit="ep", describe=lambda j: f"{j['scenario']}/{j['controller']} seed "
                         f"{j['seed']} dt {j['dt']}", backend=backend, address=address)
     traces = {(r["scenario"], r["controller"]): r.pop("trace") for r in results if "trace" in r}

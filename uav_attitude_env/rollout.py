@@ -28,7 +28,7 @@ __all__ = ["Trajectory", "run_episode", "rollout_batched", "RECORDABLE", "plot_t
 #: per-step quantities a rollout can record (Trajectory field names)
 RECORDABLE = ("attitude", "angular_velocity", "attitude_error_deg", "observations",
               "leader_attitude", "actions", "torque", "rewards", "lumped_disturbance",
-              "disturbance", "saturated", "reward_terms", "internals")
+              "disturbance", "saturated", "terms", "internals")
 #: state-like records have T+1 rows (the first at t = 0)
 _STATE_LIKE = ("attitude", "angular_velocity", "attitude_error_deg", "observations",
                "leader_attitude")
@@ -41,8 +41,8 @@ class Trajectory:
     ``t``, ``attitude``, ``angular_velocity``, ``attitude_error_deg``, ``observations``
     and ``leader_attitude`` have T+1 rows (including the initial state); per-step
     quantities (``actions``, ``torque``, ``rewards``, ``lumped_disturbance``,
-    ``disturbance``, ``saturated``, ``reward_terms``, ``internals``) have T rows. Fields
-    that were not recorded are None (``reward_terms``/``internals``: empty).
+    ``disturbance``, ``saturated``, ``terms``, ``internals``) have T rows. Fields
+    that were not recorded are None (``terms``/``internals``: empty).
     """
 
     seed: int | None
@@ -61,7 +61,7 @@ class Trajectory:
     lumped_disturbance: NDArray | None = None  # (T, N, 3)
     disturbance: NDArray | None = None  # (T, N, 3)
     saturated: NDArray | None = None  # (T, N) bool
-    reward_terms: dict[str, NDArray] = field(default_factory=dict)  # name -> (T, N)
+    terms: dict[str, NDArray] = field(default_factory=dict)  # reward-term name -> (T, N)
     internals: dict[str, NDArray] = field(default_factory=dict)  # name -> (T, N, ...)
 
     @property
@@ -167,7 +167,7 @@ def _loop(env: BatchedCoopAttitude, policy: Policy, seeds: list[int | None], obs
     trunc = np.zeros(B, dtype=bool)
     live = np.ones(B, dtype=bool)
     rec = set(record)
-    series: dict[str, list] = {k: [] for k in rec - {"reward_terms", "internals"}}
+    series: dict[str, list] = {k: [] for k in rec - {"terms", "internals"}}
     first = {"attitude": info["attitude"], "angular_velocity": info["angular_velocity"],
              "attitude_error_deg": info["attitude_error_deg"], "observations": obs,
              "leader_attitude": info["leader_attitude"]}
@@ -195,8 +195,8 @@ def _loop(env: BatchedCoopAttitude, policy: Policy, seeds: list[int | None], obs
                      "leader_attitude": r.leader_attitude}
         for k, lst in series.items():
             lst.append(np.array(step_vals[k], copy=True))
-        if "reward_terms" in rec:
-            for k, v in r.reward_info().items():
+        if "terms" in rec:
+            for k, v in r.term_info().items():
                 terms.setdefault(k.split("/", 1)[1], []).append(np.array(v, copy=True))
         live &= ~r.done
         if not live.any():
@@ -217,7 +217,7 @@ def _loop(env: BatchedCoopAttitude, policy: Policy, seeds: list[int | None], obs
         out.append(Trajectory(
             seed=seed, scenario=sc, t=np.arange(T + 1) * sc.control_dt,
             terminated=bool(term[b]), truncated=bool(trunc[b]),
-            reward_terms={k: v[:T, b] for k, v in terms_s.items()},
+            terms={k: v[:T, b] for k, v in terms_s.items()},
             internals={k: v[:T, b] for k, v in ints_s.items()}, **kw))
     return out
 

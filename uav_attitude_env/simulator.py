@@ -4,7 +4,7 @@
 time step and limits; per-episode inertia, graph, disturbance and leader) into flat
 contiguous arrays once per reset. :class:`SimState` is the state value: time, followers'
 attitudes and rates, and the leader attitude. :func:`step` advances the state by one
-control period and returns what the task needs: observations, cost terms, the true
+control period and returns what the task needs: observations, reward-term values, the true
 disturbance and the exact lumped disturbance ``ΔM`` of docs/spec.md §B.5.
 
 There is no Python loop over environments or agents: every call is a handful of compiled
@@ -86,12 +86,12 @@ class SimState:
 class StepResult:
     """Outputs of one control step (arrays over ``(B, N, ...)``).
 
-    ``obs``/``cost`` are at the *new* time; ``disturbance`` and ``lumped`` are the true
+    ``obs``/``terms`` are at the *new* time; ``disturbance`` and ``lumped`` are the true
     ``d_i(t_k)`` and ``ΔM_i(t_k)`` at the start of the step, with the applied torque.
     """
 
     obs: NDArray
-    cost: NDArray
+    terms: NDArray
     disturbance: NDArray
     lumped: NDArray
 
@@ -191,7 +191,7 @@ def leader_rates(p: EpisodeParams, t: NDArray) -> tuple[NDArray, NDArray]:
 
 def observe(p: EpisodeParams, s: SimState, Q: NDArray | None = None, W: NDArray | None = None,
             task: Task = DEFAULT_TASK):
-    """Observations and costs of the state (optionally of measured ``Q``/``W`` instead)."""
+    """Observations and reward-term values of the state (optionally of measured ``Q``/``W`` instead)."""
     wd, wdd = leader_rates(p, s.t)
     return features(s.Q if Q is None else Q, s.W if W is None else W, s.Qd, wd, wdd, p.A, p.b,
                     task)
@@ -200,7 +200,7 @@ def observe(p: EpisodeParams, s: SimState, Q: NDArray | None = None, W: NDArray 
 @njit(cache=True, error_model="numpy")
 def step_rows(s0, U, bias, P, s1, out, lag, lr):
     """Fused physics step over all rows: d(t_k), ΔM(t_k), RK4 of followers and leader,
-    then observations/costs of the true state at t_k + dt. Composes the module kernels.
+    then observations/reward-term values of the true state at t_k + dt. Composes the module kernels.
 
     Arrays travel grouped (tuples):
 
@@ -208,7 +208,7 @@ def step_rows(s0, U, bias, P, s1, out, lag, lr):
       written (``t1 = k·dt``, not accumulated, so long episodes do not drift);
     * ``U (B·N, 3)`` the held (saturated) torque command, ``bias (B·N, 3)`` N·m;
     * ``P`` = :attr:`EpisodeParams.kernel_args`;
-    * ``out = (d, lumped, obs, cost)`` written;
+    * ``out = (d, lumped, obs, terms)`` written;
     * ``lag = (Ua, tau)``: with ``tau > 0`` the applied torque ``Ua (B·N, 3)`` is a state
       that lags the command (docs/communication.md §4), updated in place; ΔM(t_k) then
       uses the applied ``Ua(t_k)``. With ``tau = 0`` ``Ua`` is not touched;
@@ -216,7 +216,7 @@ def step_rows(s0, U, bias, P, s1, out, lag, lr):
     """
     Q0, W0, Qd0, t, k0 = s0
     Q, W, Qd, k, t1 = s1
-    d, lumped, obs, cost = out
+    d, lumped, obs, terms = out
     J, Jinv, Js, amp, freq, phase, leader_amp, leader_freq, leader_phase, leader_offset, A, b, dt, nsub = P
     Ua, tau = lag
     B, N = Q0.shape[0], Q0.shape[1]
@@ -242,7 +242,7 @@ def step_rows(s0, U, bias, P, s1, out, lag, lr):
                             phase, bias, d.reshape(M, 3), lumped.reshape(M, 3))
     _dyn.leader_rk4_rows(Qd, t, h, nsub, leader_amp, leader_freq, leader_phase, leader_offset)
     _dyn.sinusoid_rows(leader_amp, leader_freq, leader_phase, leader_offset, t1, lr, True)
-    features_rows(Q, W, Qd, lr[:, :3], lr[:, 3:], A, b, obs, cost)
+    features_rows(Q, W, Qd, lr[:, :3], lr[:, 3:], A, b, obs, terms)
 
 
 #: ``lag`` argument of :func:`step_rows` for actuators without lag
@@ -264,7 +264,7 @@ def step(
         s: current state (not modified).
         torque: applied (already clipped) torque, body frame, N·m.
         noise: optional held disturbance-noise sample ``(B,N,3)`` N·m, added to ``d``.
-        task: sets the observation and cost widths; the compiled columns are written here,
+        task: sets the observation and reward-term widths; the compiled columns are written here,
             the effort column and extension columns by the env (``task.outputs_rows``,
             ``Task.fill_extensions``).
         lag: ``(Ua (B·N, 3), τ)`` lagged actuators (:func:`step_rows`); ``torque`` is then
@@ -278,7 +278,7 @@ def step(
     new, res = step_buffers(p, task)
     step_rows((s.Q, s.W, s.Qd, s.t, s.k), U, bias_rows(p, noise), p.kernel_args,
               (new.Q, new.W, new.Qd, new.k, new.t),
-              (res.disturbance, res.lumped, res.obs, res.cost), lag, np.empty((p.B, 6)))
+              (res.disturbance, res.lumped, res.obs, res.terms), lag, np.empty((p.B, 6)))
     return new, res
 
 

@@ -8,7 +8,7 @@ taken from it), both env forms (spaces, ``infos["reward/<term>"]``), the
 controllers' observation indices, and the manual tables (:func:`markdown_tables`).
 
 **Adding a reward term** is one :class:`RewardTerm` in :data:`DEFAULT_TASK` plus the line
-of :func:`features_rows` that writes its column (``cost[e, i, _C_<NAME>]``): its weight
+of :func:`features_rows` that writes its column (``terms[e, i, _T_<NAME>]``): its weight
 becomes a field of :class:`RewardWeights` (default ``RewardTerm.weight``), and it appears
 in the reward, the infos and the docs. **Adding an observation entry** is one
 :class:`ObsEntry` plus the kernel line writing ``o[_O_<NAME> + k]``. Without touching the
@@ -104,7 +104,7 @@ class ObsEntry:
 
 @dataclass(frozen=True)
 class RewardTerm:
-    """One named cost term (≥ 0) of the reward.
+    """One named term (≥ 0) of the reward.
 
     Attributes:
         name: identifier: the :class:`RewardWeights` field and ``infos["reward/<name>"]``.
@@ -209,7 +209,7 @@ class Task:
 
     @property
     def step_terms(self) -> tuple[RewardTerm, ...]:
-        """The per-step terms, in cost-column order."""
+        """The per-step terms, in column order of ``terms``."""
         return self._step
 
     @property
@@ -217,7 +217,7 @@ class Task:
         return tuple(t.name for t in self.reward_terms)
 
     def weight_vector(self, weights: Any) -> NDArray[np.float64]:
-        """Weights of the per-step terms (cost-column order) from a :class:`RewardWeights`.
+        """Weights of the per-step terms (column order of ``terms``) from a :class:`RewardWeights`.
 
         A term that ``weights`` does not have (an extension term) uses its default.
         """
@@ -292,19 +292,19 @@ class Task:
         rest = tuple(e for e in self.observation[d:] if e.written_by != "communication")
         return Task(self.observation[:d] + tuple(entries) + rest, self.reward_terms)
 
-    def fill_extensions(self, ctx_obs: TaskContext | None, ctx_cost: TaskContext | None,
-                        obs: NDArray, cost: NDArray) -> None:
-        """Write the extension entries into ``obs (B,N,D)`` and terms into ``cost (B,N,K)``."""
+    def fill_extensions(self, ctx_obs: TaskContext | None, ctx_terms: TaskContext | None,
+                        obs: NDArray, terms: NDArray) -> None:
+        """Write the extension entries into ``obs (B,N,D)`` and terms into ``terms (B,N,K)``."""
         sl = self.obs_slices
         if ctx_obs is not None:
             for e in self.observation:
                 if e.compute is not None:
                     obs[..., sl[e.name]] = np.asarray(e.compute(ctx_obs)).reshape(
                         obs.shape[:2] + (e.size,))
-        if ctx_cost is not None:
+        if ctx_terms is not None:
             for c, t in enumerate(self.step_terms):
                 if t.compute is not None:
-                    cost[..., c] = np.asarray(t.compute(ctx_cost)).reshape(cost.shape[:2])
+                    terms[..., c] = np.asarray(t.compute(ctx_terms)).reshape(terms.shape[:2])
 
     @property
     def has_extensions(self) -> bool:
@@ -359,11 +359,11 @@ _O_NRATE = OBS_SLICES["neighbour_rate"].start
 _O_PIN = OBS_SLICES["pinning"].start
 _O_DEG = OBS_SLICES["in_degree"].start
 _STEP = [t.name for t in DEFAULT_TASK.step_terms]
-_C_ATT = _STEP.index("attitude")
-_C_RATE = _STEP.index("rate")
-_C_EFF = _STEP.index("effort")
-_C_DIS = _STEP.index("disagreement")
-_C_ABS = _STEP.index("attitude_abs")
+_T_ATT = _STEP.index("attitude")
+_T_RATE = _STEP.index("rate")
+_T_EFF = _STEP.index("effort")
+_T_DIS = _STEP.index("disagreement")
+_T_ABS = _STEP.index("attitude_abs")
 
 
 def _weights_post_init(self) -> None:
@@ -397,7 +397,7 @@ def markdown_tables(task: Task = DEFAULT_TASK) -> dict[str, str]:
         s = task.obs_slices[e.name]
         idx = f"{s.start}" if e.size == 1 else f"{s.start}–{s.stop - 1}"
         rows.append(f"| {idx} | {e.meaning} | {e.frame} | {e.unit} |")
-    terms = ["| term | weight (default) | cost | unit |", "|---|---|---|---|"]
+    terms = ["| term | weight (default) | value | unit |", "|---|---|---|---|"]
     for t in task.reward_terms:
         terms.append(f"| `{t.name}` | {t.weight:g} | {t.meaning} | {t.unit} |")
     return {"observation": "\n".join(rows), "reward": "\n".join(terms)}
@@ -409,8 +409,8 @@ def markdown_tables(task: Task = DEFAULT_TASK) -> dict[str, str]:
 
 
 @njit(cache=True, error_model="numpy")
-def features_rows(Q, W, Qd, wd, wdd, A, b, obs, cost):
-    """Observations ``(B, N, D)`` and the state cost columns of ``cost (B, N, K)``.
+def features_rows(Q, W, Qd, wd, wdd, A, b, obs, terms):
+    """Observations ``(B, N, D)`` and the state columns of ``terms (B, N, K)``.
 
     Q ``(B,N,4)``, W ``(B,N,3)`` body rates, Qd ``(B,4)``, wd/wdd ``(B,3)`` leader frame,
     A ``(B,N,N)``, b ``(B,N)``. Writes the compiled entries and the attitude, rate,
@@ -434,10 +434,10 @@ def features_rows(Q, W, Qd, wd, wdd, A, b, obs, cost):
             for k in range(3):
                 o[_O_LACC + k] = v[k]
             th = qangle(qe)
-            cost[e, i, _C_ATT] = th * th
-            cost[e, i, _C_ABS] = th
+            terms[e, i, _T_ATT] = th * th
+            terms[e, i, _T_ABS] = th
             r0, r1, r2 = o[_O_RATE], o[_O_RATE + 1], o[_O_RATE + 2]
-            cost[e, i, _C_RATE] = r0 * r0 + r1 * r1 + r2 * r2
+            terms[e, i, _T_RATE] = r0 * r0 + r1 * r1 + r2 * r2
             for k in range(3):
                 o[_O_NATT + k] = 0.0
                 o[_O_NRATE + k] = 0.0
@@ -458,19 +458,19 @@ def features_rows(Q, W, Qd, wd, wdd, A, b, obs, cost):
                 dis += a * thij * thij
             o[_O_PIN] = b[e, i]
             o[_O_DEG] = deg
-            cost[e, i, _C_DIS] = dis
+            terms[e, i, _T_DIS] = dis
 
 
 def features(Q, W, Qd, wd, wdd, A, b, task: Task = DEFAULT_TASK):
-    """Observations ``(B, N, D)`` float64 and step costs ``(B, N, K)`` of batched states.
+    """Observations ``(B, N, D)`` float64 and reward-term values ``(B, N, K)`` of batched states.
 
     The effort column is 0 here (it needs the torque); extension entries are not filled.
     """
     B, N = Q.shape[:2]
     obs = np.zeros((B, N, task.obs_dim))
-    cost = np.zeros((B, N, len(task.step_terms)))
-    features_rows(Q, W, Qd, wd, wdd, A, b, obs, cost)
-    return obs, cost
+    terms = np.zeros((B, N, len(task.step_terms)))
+    features_rows(Q, W, Qd, wd, wdd, A, b, obs, terms)
+    return obs, terms
 
 
 @njit(inline="always", cache=True, error_model="numpy")
@@ -490,25 +490,25 @@ def clip32_row(o, hi, o32):
 
 
 @njit(cache=True, error_model="numpy")
-def outputs_rows(obs, cost, w, torque, lim, Q, W, k, wdiv, dt, max_rate, num_steps, hi,
+def outputs_rows(obs, terms, w, torque, lim, Q, W, k, wdiv, dt, max_rate, num_steps, hi,
                   obs32, reward, err_deg, team, terminated, truncated, divergence,
                   obs_done=False):
     """Effort column, end flags, rewards, error angle and float32 observations of a step;
     returns the number of environments that ended.
 
     The one implementation of the task's step outputs, for every env form. Shapes: obs
-    ``(B,N,D)`` f64, cost ``(B,N,K)`` (effort column written here), w ``(K,)``, torque
+    ``(B,N,D)`` f64, terms ``(B,N,K)`` (effort column written here), w ``(K,)``, torque
     ``(B,N,3)``, lim ``(B,3)``, Q ``(B,N,4)``, W ``(B,N,3)``, k ``(B,)`` steps done,
     hi ``(D,)`` float32.
 
     Termination: a non-finite state or any |ω| component above ``max_rate`` (checked
     before any reward is formed). A diverging step's per-step terms are replaced by the
     charge ``divergence = π²·(num_steps − k + 1)·dt`` (rad²·s, the rest of the horizon from
-    the start of this step) times ``wdiv``; non-finite costs are reported as 0. Non-finite
+    the start of this step) times ``wdiv``; non-finite term values are reported as 0. Non-finite
     observation entries become 0 and every entry is clipped to ``±hi``
     (:func:`clip32_row`; skipped with ``obs_done``, where the caller wrote ``obs32``).
     """
-    B, N, K = cost.shape[0], cost.shape[1], cost.shape[2]
+    B, N, K = terms.shape[0], terms.shape[1], terms.shape[2]
     deg = 180.0 / np.pi
     ndone = 0
     for e in range(B):
@@ -531,20 +531,20 @@ def outputs_rows(obs, cost, w, torque, lim, Q, W, k, wdiv, dt, max_rate, num_ste
             t0 = torque[e, i, 0] / lim[e, 0]
             t1 = torque[e, i, 1] / lim[e, 1]
             t2 = torque[e, i, 2] / lim[e, 2]
-            cost[e, i, _C_EFF] = t0 * t0 + t1 * t1 + t2 * t2
+            terms[e, i, _T_EFF] = t0 * t0 + t1 * t1 + t2 * t2
             if ok:
                 r = 0.0
                 for c in range(K):
-                    r += w[c] * cost[e, i, c]
+                    r += w[c] * terms[e, i, c]
                 r *= -dt
             else:
                 for c in range(K):
-                    if not np.isfinite(cost[e, i, c]):
-                        cost[e, i, c] = 0.0
+                    if not np.isfinite(terms[e, i, c]):
+                        terms[e, i, c] = 0.0
                 r = -wdiv * divergence[e]
             reward[e, i] = r
             s += r
-            ca = cost[e, i, _C_ATT]
+            ca = terms[e, i, _T_ATT]
             err_deg[e, i] = np.sqrt(ca) * deg if np.isfinite(ca) else 180.0
             if not obs_done:
                 clip32_row(obs[e, i], hi, obs32[e, i])
@@ -552,12 +552,12 @@ def outputs_rows(obs, cost, w, torque, lim, Q, W, k, wdiv, dt, max_rate, num_ste
     return ndone
 
 
-def reward_info(task: Task, cost: NDArray, divergence: NDArray) -> dict[str, NDArray]:
+def term_info(task: Task, terms: NDArray, divergence: NDArray) -> dict[str, NDArray]:
     """``{"reward/<term>": (B, N)}`` unweighted terms of a step (divergence per env)."""
-    out = {f"reward/{t.name}": cost[..., c] for c, t in enumerate(task.step_terms)}
+    out = {f"reward/{t.name}": terms[..., c] for c, t in enumerate(task.step_terms)}
     for t in task.reward_terms:
         if t.kind == "terminal":
             out[f"reward/{t.name}"] = np.repeat(np.asarray(divergence)[:, None],
-                                                cost.shape[1], axis=1)
+                                                terms.shape[1], axis=1)
     return out
 

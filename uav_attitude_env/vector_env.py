@@ -96,7 +96,7 @@ class CoopAttitudeVectorEnv(VectorEnv):
                 "torque": r.torque, "attitude_error_deg": r.attitude_error_deg,
                 "disturbance": r.disturbance, "lumped_disturbance": r.lumped_disturbance,
                 "saturated": r.saturated, "t": r.t}
-        vals.update(r.reward_info())
+        vals.update(r.term_info())
         vals["agent_rewards"] = r.reward
         return vals
 

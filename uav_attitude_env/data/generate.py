@@ -25,7 +25,7 @@ from uav_attitude_env.data.native import (
 )
 from uav_attitude_env.evaluation.runner import start_method_for
 from uav_attitude_env.io import to_jsonable
-from uav_attitude_env.parallel import run_tasks
+from uav_attitude_env.parallel import run_jobs
 from uav_attitude_env.registry import PolicySpec, resolve_policy
 from uav_attitude_env.scenario import make_scenario
 from uav_attitude_env.suites import SUITES, check_training_seeds
@@ -65,8 +65,8 @@ DATA_RECORD_EXTRAS = DATA_RECORD + ("torque", "lumped_disturbance", "attitude_er
                                     "internals")
 
 
-def episodes_task(context: tuple[Any, PolicySpec, bool], items: list[tuple[int, int]]
-                  ) -> list[tuple[int, int, dict[str, Any], Any]]:
+def episodes_job(context: tuple[Any, PolicySpec, bool], items: list[tuple[int, int]]
+                 ) -> list[tuple[int, int, dict[str, Any], Any]]:
     """Roll out several ``(index, seed)`` episodes in one batched env; returns
     ``(index, seed, arrays, scenario)`` for the driver to write (any backend, any host)."""
     from uav_attitude_env.data.native import episode_arrays
@@ -109,10 +109,10 @@ def generate_native(
         progress: tqdm progress bar on stderr.
         allow_test_seeds: permit seeds that are test seeds of suite v1 (refused by
             default: datasets are training data).
-        backend, address: the parallel backend (:func:`uav_attitude_env.parallel.run_tasks`);
-            episode files are written by this process as tasks complete, so a cluster's
+        backend, address: the parallel backend (:func:`uav_attitude_env.parallel.run_jobs`);
+            episode files are written by this process as jobs complete, so a cluster's
             workers need no access to ``out``.
-        batch: episodes simulated together in one batched env per task
+        batch: episodes simulated together in one batched env per job
             (:func:`uav_attitude_env.rollout.rollout_batched`; bit-identical to one at a
             time).
         extras: also store torque, lumped disturbance, error angle and the policy's
@@ -170,15 +170,15 @@ def _generate_locked(out: Path, meta: dict, seeds: list[int], family: Any, facto
     done = {int(p.name[2:-3]) for p in load_dataset(out, warn=False).episode_files}
     todo = [(i, s) for i, s in enumerate(seeds) if i not in done]
     bs = max(1, int(batch))
-    tasks = [todo[j:j + bs] for j in range(0, len(todo), bs)]
+    jobs = [todo[j:j + bs] for j in range(0, len(todo), bs)]
     t0 = time.perf_counter()
 
-    def write(_i: int, rows: list) -> int:  # in this process, as each task completes
+    def write(_i: int, rows: list) -> int:  # in this process, as each job completes
         for index, seed, arrays, scen in rows:
             write_episode(out, index, arrays, seed, scen, desc, version)
         return sum(int(arrays["rewards"].shape[0]) for _, _, arrays, _ in rows)
 
-    steps = sum(run_tasks(episodes_task, tasks, (family, factory, extras), workers=workers,
+    steps = sum(run_jobs(episodes_job, jobs, (family, factory, extras), workers=workers,
                           progress=progress, desc=f"generate {desc['policy_id']} on {scenario}",
                           unit="ep", weight=len,
                           describe=lambda t: f"episodes {[i for i, _ in t]} (seeds "

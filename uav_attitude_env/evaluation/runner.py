@@ -24,7 +24,7 @@ import numpy as np
 
 from uav_attitude_env.io import to_jsonable, write_json
 from uav_attitude_env.metrics import episode_metrics
-from uav_attitude_env.parallel import run_tasks
+from uav_attitude_env.parallel import run_jobs
 from uav_attitude_env.policy import Policy
 from uav_attitude_env.registry import PolicySpec, resolve_policy
 from uav_attitude_env.suites import Suite, check_split_allowed, get_suite
@@ -80,8 +80,8 @@ METRIC_RECORD = ("attitude_error_deg", "torque", "rewards", "attitude", "angular
 _SCENARIOS: dict[tuple[str, int], Any] = {}  # per-process cache of built entry scenarios
 
 
-def episodes_task(context: tuple[Suite, PolicySpec, int | None],
-                  task: tuple[int, list[int]]
+def episodes_job(context: tuple[Suite, PolicySpec, int | None],
+                 job: tuple[int, list[int]]
                   ) -> list[tuple[int, int, dict[str, float], int]]:
     """The seeds of one entry in one batched rollout, as ``(entry, seed, metrics, steps)``
     rows, ``steps`` the control steps the episode ran (each episode bit-identical to a
@@ -89,7 +89,7 @@ def episodes_task(context: tuple[Suite, PolicySpec, int | None],
     from uav_attitude_env.rollout import rollout_batched
 
     suite, factory, max_steps = context
-    ei, seeds = task
+    ei, seeds = job
     key = (suite.hash, ei)
     if key not in _SCENARIOS:
         _SCENARIOS[key] = suite.entries[ei].build()
@@ -154,7 +154,7 @@ def evaluate(
             (:func:`uav_attitude_env.rollout.rollout_batched`; bit-identical to one at a
             time, several times faster).
         start_method: worker start method (default: :func:`start_method_for`).
-        backend, address: the parallel backend (:func:`uav_attitude_env.parallel.run_tasks`).
+        backend, address: the parallel backend (:func:`uav_attitude_env.parallel.run_jobs`).
         trust_pickle: let the agent loader unpickle an SB3 ``model.zip`` (trusted files).
 
     Returns:
@@ -180,13 +180,13 @@ def evaluate(
     names = [n for n in names if n not in refused]
     index = {e.name: i for i, e in enumerate(s.entries)}
     bs = max(1, int(batch))
-    tasks = []
+    jobs = []
     for n in names:
         sd = list(s.seeds(n, split=split))
-        tasks += [(index[n], sd[j:j + bs]) for j in range(0, len(sd), bs)]
-    n_episodes = sum(len(t[1]) for t in tasks)
+        jobs += [(index[n], sd[j:j + bs]) for j in range(0, len(sd), bs)]
+    n_episodes = sum(len(t[1]) for t in jobs)
     t0 = time.perf_counter()
-    rows = run_tasks(episodes_task, tasks, (s, factory, max_steps), workers=workers,
+    rows = run_jobs(episodes_job, jobs, (s, factory, max_steps), workers=workers,
                      progress=progress, desc=f"evaluate {factory.spec} on {s.name}/{split}",
                      unit="ep", weight=lambda t: len(t[1]),
                      describe=lambda t: f"entry {s.entries[t[0]].name!r} seeds {t[1]}",
