@@ -30,7 +30,7 @@ PROG = "uav-attitude train"
 #: flag → TrainConfig field, for the flags that map one to one (None = not given)
 _FIELDS = ("algo", "mode", "scenario", "timesteps", "seed", "n_envs", "layout",
            "residual_scale", "residual_penalty", "residual_gate", "gain_bounds", "expert",
-           "checkpoint_freq", "bc_episodes", "dataset", "dagger_rounds", "policy_id",
+           "checkpoint_freq", "snapshot_every", "bc_episodes", "dataset", "dagger_rounds", "policy_id",
            "frame_stack", "select_every", "log_std_init", "framework", "num_env_runners")
 
 
@@ -147,6 +147,9 @@ def register(sub: Any) -> None:
     p.add_argument("--select-every", type=int_range(0), default=None,
                    help="model selection on train seeds every N steps (0: off)")
     p.add_argument("--checkpoint-freq", type=int_range(1), default=None)
+    p.add_argument("--snapshot-every", type=int_range(0), default=None,
+                   help="export the agent to OUT/snapshots/<steps>/ every so many steps "
+                        "(wall and CPU time in OUT/snapshots.csv)")
     p.add_argument("--bc-episodes", type=int_range(1, 100_000), default=None)
     p.add_argument("--dataset", default=None, help="bc: native expert dataset directory")
     p.add_argument("--dagger-rounds", type=int_range(0, 1000), default=None)

@@ -217,6 +217,10 @@ class TrainConfig:
         select_seeds: episodes per selection round.
         algo_kwargs: SB3 constructor arguments (names in :data:`ALGO_KWARGS`).
         checkpoint_freq: steps between checkpoints.
+        snapshot_every: every this many steps, export the agent to
+            ``OUT/snapshots/<steps>/`` and append its wall and CPU time to
+            ``OUT/snapshots.csv`` (for success-against-time curves scored afterwards,
+            ``tools/fast_curves.py``; 0 = off). ``sb3`` and ``fast``.
         bc_episodes, bc_batch_size, bc_lr, dataset, dagger_rounds: behaviour cloning.
         policy_id: leaderboard name (default ``"<algo>-<mode>"``).
         recipe: the recipe this config came from (recorded, not used).
@@ -263,6 +267,7 @@ class TrainConfig:
     select_seeds: int = 10
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
     checkpoint_freq: int = 50_000
+    snapshot_every: int = 0
     bc_episodes: int = 20
     bc_batch_size: int = 256
     bc_lr: float = 1e-3
@@ -296,6 +301,7 @@ class TrainConfig:
         _int(self.timesteps, "timesteps", 1, 10**10)
         _int(self.n_envs, "n_envs", 1, 4096)
         _int(self.checkpoint_freq, "checkpoint_freq", 1)
+        _int(self.snapshot_every, "snapshot_every", 0, 10**10)
         _int(self.bc_episodes, "bc_episodes", 1, 100_000)
         _int(self.bc_batch_size, "bc_batch_size", 1, 10**7)
         _int(self.seed, "seed", 0, 2**31 - 1)
@@ -365,7 +371,8 @@ class TrainConfig:
             raise ValueError(f"framework 'rllib': supports algo 'ppo' with mode 'shared', got "
                              f"{self.algo!r}/{self.mode!r}")
         for name, default in (("frame_stack", 1), ("normalize_obs", False),
-                              ("normalize_reward", False), ("log_std_init", None)):
+                              ("normalize_reward", False), ("log_std_init", None),
+                              ("snapshot_every", 0)):
             if getattr(self, name) != default:
                 raise ValueError(f"{name}: not supported with framework 'rllib' (got "
                                  f"{getattr(self, name)!r})")

@@ -345,6 +345,8 @@ class _Rows:
 
 
 def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun:
+    from uav_attitude_env.agents.runs import record_snapshot, snapshot_dir
+
     B, R, D, A = env.num_envs, env.R, env.D, env.A
     k = opts.action_history
     W = D + k * A
@@ -383,8 +385,9 @@ def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun
     ep_ret, ep_returns = np.zeros(B), []
     per_iter = T * R
     iters = max(1, -(-cfg.timesteps // per_iter))
-    steps, t0 = 0, time.time()
-    best, next_sel, next_snap = None, cfg.select_every, opts.snapshot_every
+    steps, t0, c0 = 0, time.time(), time.process_time()
+    snap_every = cfg.snapshot_every or opts.snapshot_every
+    best, next_sel, next_snap = None, cfg.select_every, snap_every
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -467,11 +470,11 @@ def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun
             log.flush()
             if bar is not None:
                 bar.update(per_iter)
-            if opts.snapshot_every and (steps >= next_snap or it == iters - 1):
-                _export(nets, norm, cfg, opts, A, out / "snapshots" / f"{steps:010d}",
+            if snap_every and (steps >= next_snap or it == iters - 1):
+                _export(nets, norm, cfg, opts, A, snapshot_dir(out, steps),
                         {"num_timesteps": steps})
-                _append_csv(out / "snapshots.csv", ["timesteps", "wall_s"], [steps, round(wall, 2)])
-                next_snap = (steps // opts.snapshot_every + 1) * opts.snapshot_every
+                record_snapshot(out, steps, wall, time.process_time() - c0)
+                next_snap = (steps // snap_every + 1) * snap_every
             if cfg.select_every and (steps >= next_sel or it == iters - 1):
                 _export(nets, norm, cfg, opts, A, out / ".selection", {"num_timesteps": steps})
                 _, best, _ = selection_round(cfg, out / ".selection", steps, wall, best)
@@ -491,6 +494,7 @@ def _stagger(env, obs: np.ndarray) -> np.ndarray:
     it all B episodes start and end together and every rollout of ``n_steps ≪ H`` holds
     states of one phase only (the transient, or the steady state), so consecutive updates
     fit different data."""
+
     B, H = env.num_envs, env.family.num_steps
     offsets = (np.arange(B) * H) // B
     zero = np.zeros((B, env.num_followers, env.single_action_space.shape[0]))
@@ -499,15 +503,6 @@ def _stagger(env, obs: np.ndarray) -> np.ndarray:
         live = offsets > j
         obs = np.where(live[:, None, None], r.obs, obs)
     return obs
-
-
-def _append_csv(path: Path, header: list[str], row: list[Any]) -> None:
-    new = not path.exists()
-    with open(path, "a", newline="") as f:
-        w = csv.writer(f)
-        if new:
-            w.writerow(header)
-        w.writerow(row)
 
 
 def _update(torch, nets, optim, hp, opts, x_buf, a_buf, logp_buf, adv, ret, d_buf, gen):

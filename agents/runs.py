@@ -36,21 +36,25 @@ if TYPE_CHECKING:
 
 __all__ = ["RECORD_FILE", "save_model", "check_resume", "remove_run", "sha256_of",
            "latest_checkpoint", "prepare_out", "score_agent", "selection_round",
-           "SELECTION_SEED0", "check_train_seeds", "check_run_seeds"]
+           "SELECTION_SEED0", "check_train_seeds", "check_run_seeds", "snapshot_dir",
+           "record_snapshot", "SNAPSHOTS_FILE"]
 
 #: first training seed of the model-selection episodes (seeds selection_seed0 + k)
 SELECTION_SEED0 = 50_000
 
 RECORD_FILE = "checkpoints.json"
+#: one row per exported snapshot: ``timesteps, wall_s, cpu_s`` (``snapshot_every``)
+SNAPSHOTS_FILE = "snapshots.csv"
 _FORMAT = "uav-attitude-checkpoints/1"
 #: top-level files of a run directory
 _RUN_FILES = ("model.zip", "config.json", "bc_summary.json", "agent.json", "policy.pt",
-              "vecnormalize.json", "selection.csv", RECORD_FILE)
+              "vecnormalize.json", "selection.csv", RECORD_FILE, SNAPSHOTS_FILE)
 _AGENT_FILES = ("agent.json", "policy.pt")
 _CKPT = re.compile(r"model_(\d+)_steps\.zip$")
 _CKPT_FILE = re.compile(r"(model|vecnormalize)_\d+_steps\.(zip|json)")
 _RLLIB_CKPT = re.compile(r"rllib_\d+")
 _LOG_SEGMENT = re.compile(r"from_\d{9}")
+_SNAPSHOT = re.compile(r"\d{10}")
 
 
 sha256_of = file_sha256  # the one implementation is uav_attitude_env.io.file_sha256
@@ -139,6 +143,12 @@ def remove_run(out: str | Path) -> None:
     for name in ("best", ".selection"):
         if (out / name).is_dir() and not (out / name).is_symlink():
             _remove_agent_dir(out / name)
+    snaps = out / "snapshots"
+    if snaps.is_dir() and not snaps.is_symlink():
+        for p in snaps.iterdir():
+            if p.is_dir() and not p.is_symlink() and _SNAPSHOT.fullmatch(p.name):
+                _remove_agent_dir(p)
+        _rmdir_if_empty(snaps)
 
 
 def latest_checkpoint(out: str | Path) -> Path:
@@ -237,3 +247,22 @@ def selection_round(cfg: TrainConfig, scratch: Path, timesteps: int, wall_s: flo
         w.writerow([timesteps, round(wall_s, 1), sc["success"], sc["steady_state_error_deg"],
                     sc["itae"], int(improved)])
     return sc, best, improved
+
+
+def snapshot_dir(out: str | Path, timesteps: int) -> Path:
+    """``OUT/snapshots/<timesteps, 10 digits>/``: where a snapshot agent is exported."""
+    return Path(out) / "snapshots" / f"{int(timesteps):010d}"
+
+
+def record_snapshot(out: str | Path, timesteps: int, wall_s: float, cpu_s: float) -> None:
+    """Append ``timesteps, wall_s, cpu_s`` to ``OUT/snapshots.csv`` (after the agent was
+    exported to :func:`snapshot_dir`). ``cpu_s`` is this process's CPU time since training
+    started: on a loaded machine it is what the run would take on a quiet one, for a
+    trainer that uses one core (both the SB3 and the fast trainer do by default)."""
+    path = Path(out) / SNAPSHOTS_FILE
+    new = not path.exists()
+    with open(path, "a", newline="") as f:
+        w = csv.writer(f)
+        if new:
+            w.writerow(["timesteps", "wall_s", "cpu_s"])
+        w.writerow([int(timesteps), round(wall_s, 2), round(cpu_s, 2)])

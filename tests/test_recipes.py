@@ -187,3 +187,49 @@ def test_crafted_weights_file_runs_nothing_and_is_refused(tmp_path):
     (tmp_path / "a" / "agent.json").write_text(json.dumps(meta))
     with pytest.raises(AgentFileError, match="frame_stack"):
         load_policy(tmp_path / "a")
+
+
+@pytest.mark.parametrize("framework", ["sb3", "fast"])
+def test_snapshots_are_loadable_agents_with_their_wall_and_cpu_time(tmp_path, framework):
+    """``snapshot_every``: every k steps the agent is exported to ``snapshots/<steps>/``
+    with a row in ``snapshots.csv``; the last one acts exactly like the final agent, and an
+    ``overwrite`` run removes the old snapshots (they are the run's own files)."""
+    import csv
+
+    from uav_attitude_env.agents.train import train
+
+    kw = dict(algo="ppo", mode="shared", n_envs=2, net_arch=[8], out=str(tmp_path / "run"),
+              scenario_overrides={"horizon": 0.5}, snapshot_every=256, framework=framework,
+              algo_kwargs={"n_steps": 32, "batch_size": 64, "n_epochs": 1})
+    train(TrainConfig(timesteps=512, **kw), progress=False)
+    with open(tmp_path / "run" / "snapshots.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    steps = [int(r["timesteps"]) for r in rows]
+    assert len(steps) >= 2 and steps == sorted(steps) and steps[0] >= 256
+    assert all(float(r["cpu_s"]) > 0 and float(r["wall_s"]) > 0 for r in rows)
+    dirs = sorted(p.name for p in (tmp_path / "run" / "snapshots").iterdir())
+    assert dirs == [f"{s:010d}" for s in steps]
+    from uav_attitude_env.scenario import make_scenario
+
+    nom = make_scenario("paper2022").nominal()
+    obs = _obs_batch(4, seed=3).reshape(1, 4, 21)
+
+    def act(path):
+        pol = load_policy(path)
+        pol.reset_batch([nom])
+        return pol.act_batch(obs)
+
+    assert steps[-1] == json.loads((tmp_path / "run" / "agent.json").read_text())["num_timesteps"]
+    np.testing.assert_array_equal(act(tmp_path / "run"),
+                                  act(tmp_path / "run" / "snapshots" / dirs[-1]))
+    for d in dirs:
+        assert np.isfinite(act(tmp_path / "run" / "snapshots" / d)).all()
+    train(TrainConfig(timesteps=64, **{**kw, "snapshot_every": 0}), progress=False,
+          overwrite=True)
+    assert not (tmp_path / "run" / "snapshots").exists()
+    assert not (tmp_path / "run" / "snapshots.csv").exists()
+
+
+def test_snapshots_are_refused_with_rllib():
+    with pytest.raises(ValueError, match="snapshot_every: not supported with framework 'rllib'"):
+        TrainConfig(algo="ppo", mode="shared", framework="rllib", snapshot_every=100)

@@ -1,16 +1,21 @@
-"""Time to success of the fast trainer (docs/agents.md, "Fast trainer"), measured.
+"""Time to success of the fast trainer and of SB3 (docs/agents.md, "Fast trainer"), measured.
 
-``train`` runs a recipe for each training seed with ``fast.snapshot_every`` (one run at a
-time; the agent is exported to ``RUN/snapshots/<steps>/`` with its wall time). ``score``
+``train`` runs a recipe (``fast`` or ``sb3`` framework) for each training seed with
+``snapshot_every`` (one run at a time; the agent is exported to ``RUN/snapshots/<steps>/``
+with its wall and CPU time, :func:`uav_attitude_env.agents.runs.record_snapshot`). ``score``
 then evaluates every snapshot on the **test** seeds of a suite entry with the evaluation
 runner (outside training, as the leaderboard does), writes ``OUT/fast_curves.csv`` (recipe,
 seed, steps, wall-clock, success, ITAE, energy) and ``OUT/fast_curves.png`` (success against
 wall-clock and steps), and prints the time to the first snapshot with success ≥ 0.9 per
-seed. The expert's energy on the same entry is printed for the energy ratio.
+seed. The expert's energy on the same entry is printed for the energy ratio. Both trainers
+use one core, so their CPU time is the wall-clock of a quiet machine; the plot uses CPU
+time (``--time wall`` for wall-clock), which keeps runs on a loaded machine comparable.
 
 Run (a few minutes per seed on 2 cores)::
 
     python tools/fast_curves.py train --recipe ppo-fast-paper2022 --seeds 0 1000 2000 --runs runs/fast
+    python tools/fast_curves.py train --recipe ppo-shared-paper2022 --seeds 0 --runs runs/fast \
+        --snapshot-every 500000
     python tools/fast_curves.py score --runs runs/fast --entry paper2022 --out docs/agents
 """
 
@@ -27,18 +32,21 @@ TARGET = 0.9
 
 
 def train(args: argparse.Namespace) -> None:
+    import time
+
     from uav_attitude_env.agents.config import recipe
-    from uav_attitude_env.agents.fast_ppo import train_fast
+    from uav_attitude_env.agents.train import train as train_agent
 
     for seed in args.seeds:
-        kw = {"fast": {"snapshot_every": args.snapshot_every}}
+        kw = {"snapshot_every": args.snapshot_every}
         if args.timesteps:
             kw["timesteps"] = args.timesteps
         cfg = recipe(args.recipe, seed=seed, out=str(Path(args.runs) / f"{args.recipe}-s{seed}"),
                      **kw)
-        run = train_fast(cfg, progress=True, overwrite=True)
-        print(f"{args.recipe} seed {seed}: {run.num_timesteps} steps in {run.wall_time_s:.1f} s "
-              f"({run.steps_per_s:,.0f} steps/s)")
+        t0, c0 = time.time(), time.process_time()
+        train_agent(cfg, progress=True, overwrite=True)
+        print(f"{args.recipe} seed {seed}: {cfg.timesteps:,} steps in {time.time() - t0:.1f} s "
+              f"wall, {time.process_time() - c0:.1f} s CPU")
 
 
 def _score(agent: str, entry: str, suite: str) -> dict[str, float]:
@@ -61,7 +69,9 @@ def score(args: argparse.Namespace) -> None:
                 steps = int(r["timesteps"])
                 sc = _score(str(run / "snapshots" / f"{steps:010d}"), args.entry, args.suite)
                 rows.append({"recipe": cfg["recipe"], "seed": cfg["seed"], "timesteps": steps,
-                             "wall_s": float(r["wall_s"]), **sc})
+                             "wall_s": float(r["wall_s"]),
+                             "cpu_s": float(r["cpu_s"]) if r.get("cpu_s") else float("nan"),
+                             **sc})
                 print(rows[-1])
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -71,7 +81,8 @@ def score(args: argparse.Namespace) -> None:
         w.writerows(rows)
     expert = _score(args.expert, args.entry, args.suite)
     print(f"expert {args.expert} on {args.entry}: {expert}")
-    hits = []
+    key = f"{args.time}_s"
+    hits: dict[str, list[float]] = {}
     for (rec, seed) in sorted({(r["recipe"], r["seed"]) for r in rows}):
         mine = [r for r in rows if r["recipe"] == rec and r["seed"] == seed]
         first = next((r for r in mine if r["success"] >= TARGET), None)
@@ -79,16 +90,18 @@ def score(args: argparse.Namespace) -> None:
             print(f"{rec} seed {seed}: never reached {TARGET:.0%} success "
                   f"(best {max(r['success'] for r in mine):.2f})")
             continue
-        hits.append(first["wall_s"])
-        print(f"{rec} seed {seed}: {TARGET:.0%} success after {first['wall_s']:.1f} s, "
+        hits.setdefault(rec, []).append(first[key])
+        print(f"{rec} seed {seed}: {TARGET:.0%} success after {first['wall_s']:.1f} s wall, "
+              f"{first['cpu_s']:.1f} s CPU, "
               f"{first['timesteps']:,} steps; energy {first['control_energy']:.0f} = "
               f"{first['control_energy'] / expert['control_energy']:.1f}x the expert's")
-    if hits:
-        print(f"time to {TARGET:.0%}: mean {np.mean(hits):.1f} s over {len(hits)} seed(s)")
-    _plot(rows, out / "fast_curves.png", args.entry)
+    for rec, h in hits.items():
+        print(f"{rec}: time to {TARGET:.0%} ({args.time}): mean {np.mean(h):.1f} s over "
+              f"{len(h)} seed(s)")
+    _plot(rows, out / "fast_curves.png", args.entry, key)
 
 
-def _plot(rows: list[dict], path: Path, entry: str) -> None:
+def _plot(rows: list[dict], path: Path, entry: str, key: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -97,10 +110,12 @@ def _plot(rows: list[dict], path: Path, entry: str) -> None:
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.5), sharey=True)
     for (rec, seed) in sorted({(r["recipe"], r["seed"]) for r in rows}):
         mine = [r for r in rows if r["recipe"] == rec and r["seed"] == seed]
-        ax[0].plot([r["wall_s"] for r in mine], [r["success"] for r in mine], "o-",
+        ax[0].plot([r[key] for r in mine], [r["success"] for r in mine], "o-",
                    label=f"{rec} s{seed}")
         ax[1].plot([r["timesteps"] for r in mine], [r["success"] for r in mine], "o-")
-    ax[0].set_xlabel("wall-clock [s] (2 shared cores)")
+    ax[0].set_xlabel("CPU time [s] (one core; = quiet wall-clock)" if key == "cpu_s"
+                     else "wall-clock [s]")
+    ax[0].set_xscale("log")
     ax[1].set_xlabel("slot steps")
     ax[0].set_ylabel(f"success on {entry} test seeds")
     for a in ax:
@@ -126,6 +141,8 @@ def main() -> None:
     s.add_argument("--suite", default="v1")
     s.add_argument("--expert", default="fntsmc")
     s.add_argument("--out", default="docs/agents")
+    s.add_argument("--time", choices=("cpu", "wall"), default="cpu",
+                   help="the time axis and the time-to-90%% figure")
     args = p.parse_args()
     {"train": train, "score": score}[args.cmd](args)
 

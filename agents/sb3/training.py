@@ -19,8 +19,10 @@ from uav_attitude_env.agents.runs import (
     check_run_seeds,
     latest_checkpoint,
     prepare_out,
+    record_snapshot,
     save_model,
     selection_round,
+    snapshot_dir,
 )
 from uav_attitude_env.agents.sb3.envs import (
     make_vec_env_for,
@@ -121,6 +123,39 @@ def _callbacks(cfg: TrainConfig, progress: bool, venv: Any):
                 self.logger.record(f"selection/{k}", v)
             return True
 
+    class Snapshot(BaseCallback):
+        """Every ``snapshot_every`` steps, export the agent to ``snapshots/<steps>/`` and
+        record its wall and CPU time (:func:`~uav_attitude_env.agents.runs.record_snapshot`)."""
+
+        def __init__(self, every: int) -> None:
+            super().__init__()
+            self.every = every
+            self._next, self._last = 0, -1
+            self.t0, self.c0 = time.time(), time.process_time()
+
+        def _on_training_start(self) -> None:
+            self._next = (self.num_timesteps // self.every + 1) * self.every
+
+        def _snapshot(self, force: bool = False) -> None:
+            if self.num_timesteps >= self._next or (force and self.num_timesteps > self._last):
+                wall, cpu = time.time() - self.t0, time.process_time() - self.c0
+                export_model(self.model, venv, cfg, snapshot_dir(out, self.num_timesteps),
+                             {"num_timesteps": self.num_timesteps})
+                record_snapshot(out, self.num_timesteps, wall, cpu)
+                self._last = self.num_timesteps
+                self._next = (self.num_timesteps // self.every + 1) * self.every
+
+        # a rollout starts after the update on the steps before it: the policy then is the
+        # one trained on num_timesteps steps (during a rollout it is not yet updated)
+        def _on_rollout_start(self) -> None:
+            self._snapshot()
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_training_end(self) -> None:
+            self._snapshot(force=True)
+
     class Progress(BaseCallback):
         """tqdm bar over the total step count (starts at the resumed count)."""
 
@@ -153,6 +188,8 @@ def _callbacks(cfg: TrainConfig, progress: bool, venv: Any):
             self.logger.dump(self.num_timesteps)
 
     cbs: list[Any] = [Checkpoint(cfg.checkpoint_freq), FinalDump()]
+    if cfg.snapshot_every:
+        cbs.append(Snapshot(cfg.snapshot_every))
     if cfg.select_every:
         cbs.append(Selection())
     if progress:
