@@ -26,9 +26,6 @@ Options beyond SB3's PPO (``TrainConfig.fast``, :data:`FAST_OPTIONS`):
 * ``stagger`` (default on): spread the B episodes over the episode length before the
   first rollout (:func:`_stagger`), so each rollout mixes transient and steady state.
 * ``torch_threads``: intra-op threads (1 measured fastest on the loaded 2-core machine).
-* ``snapshot_every``: export the agent to ``OUT/snapshots/<steps>/`` every so many steps
-  with its wall time in ``OUT/snapshots.csv``, for time-to-success curves scored after
-  training (``tools/fast_curves.py``).
 * ``policy = "graph"``: the graph-aware actor and critic of
   :mod:`~uav_attitude_env.agents.graph_policy` (per-link encoder of width ``link_width``,
   weighted mean pooling, the head ``net_arch``) instead of MLPs; it normalises its own
@@ -86,7 +83,6 @@ FAST_OPTIONS: dict[str, tuple[str, float, float, Any]] = {
     "caps_sigma": ("real", 0.0, 1e3, 0.05),
     "stagger": ("bool", 0, 1, True),
     "torch_threads": ("int", 1, 64, 1),
-    "snapshot_every": ("int", 0, 10**10, 0),
     "policy": ("choice", 0, 0, "mlp"),
     "link_width": ("int", 1, 4096, 32),
     "mix": ("list", 0, 64, ()),
@@ -107,7 +103,6 @@ class FastOptions:
     caps_sigma: float = 0.05
     stagger: bool = True
     torch_threads: int = 1
-    snapshot_every: int = 0
     policy: str = "mlp"
     link_width: int = 32
     mix: tuple = ()
@@ -246,7 +241,7 @@ def train_fast(cfg: TrainConfig, progress: bool = True, overwrite: bool = False)
     Writes ``config.json`` (with ``steps_per_s`` and ``wall_time_s``), the final agent
     (``agent.json`` + ``policy.pt``), ``best/`` and ``selection.csv`` with
     ``select_every``, ``progress.csv`` (one row per update: steps, wall time, mean
-    training-episode return and losses) and, with ``fast.snapshot_every``, snapshots.
+    training-episode return and losses) and, with ``cfg.snapshot_every``, snapshots.
 
     Raises:
         FileExistsError: ``cfg.out`` holds a run and not ``overwrite``.
@@ -386,7 +381,7 @@ def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun
     per_iter = T * R
     iters = max(1, -(-cfg.timesteps // per_iter))
     steps, t0, c0 = 0, time.time(), time.process_time()
-    snap_every = cfg.snapshot_every or opts.snapshot_every
+    snap_every = cfg.snapshot_every
     best, next_sel, next_snap = None, cfg.select_every, snap_every
     bar = None
     if progress:
