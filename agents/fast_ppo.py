@@ -33,9 +33,6 @@ Options beyond SB3's PPO (``TrainConfig.fast``, :data:`FAST_OPTIONS`):
 * ``stagger`` (default on): spread the B episodes over the episode length before the
   first rollout (:func:`_stagger`), so each rollout mixes transient and steady state.
 * ``torch_threads``: intra-op threads (1 measured fastest on the loaded 2-core machine).
-* ``snapshot_every``: export the agent to ``OUT/snapshots/<steps>/`` every so many steps
-  with its wall time in ``OUT/snapshots.csv``, for time-to-success curves scored after
-  training (``tools/fast_curves.py``).
 * ``policy = "graph"``: the graph-aware actor and critic of
   :mod:`~uav_attitude_env.agents.graph_policy` (per-link encoder of width ``link_width``,
   weighted mean pooling, the head ``net_arch``) instead of MLPs; it normalises its own
@@ -94,7 +91,6 @@ FAST_OPTIONS: dict[str, tuple[str, float, float, Any]] = {
     "caps_sigma": ("real", 0.0, 1e3, 0.05),
     "stagger": ("bool", 0, 1, True),
     "torch_threads": ("int", 1, 64, 1),
-    "snapshot_every": ("int", 0, 10**10, 0),
     "policy": ("choice", 0, 0, "mlp"),
     "link_width": ("int", 1, 4096, 32),
     "mix": ("list", 0, 64, ()),
@@ -118,7 +114,6 @@ class FastOptions:
     caps_sigma: float = 0.05
     stagger: bool = True
     torch_threads: int = 1
-    snapshot_every: int = 0
     policy: str = "mlp"
     link_width: int = 32
     mix: tuple = ()
@@ -264,7 +259,7 @@ def train_fast(cfg: TrainConfig, progress: bool = True, overwrite: bool = False)
     Writes ``config.json`` (with ``steps_per_s`` and ``wall_time_s``), the final agent
     (``agent.json`` + ``policy.pt``), ``best/`` and ``selection.csv`` with
     ``select_every``, ``progress.csv`` (one row per update: steps, wall time, mean
-    training-episode return and losses) and, with ``fast.snapshot_every``, snapshots.
+    training-episode return and losses) and, with ``cfg.snapshot_every``, snapshots.
 
     Raises:
         FileExistsError: ``cfg.out`` holds a run and not ``overwrite``.
@@ -316,6 +311,8 @@ def train_fast(cfg: TrainConfig, progress: bool = True, overwrite: bool = False)
 
 
 def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun:
+    from uav_attitude_env.agents.runs import record_snapshot, snapshot_dir
+
     B, R, D, A = env.num_envs, env.R, env.D, env.A
     k = opts.action_history
     W = D + k * A
@@ -354,8 +351,9 @@ def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun
     ep_ret, ep_returns = np.zeros(B), []
     per_iter = T * R
     iters = max(1, -(-cfg.timesteps // per_iter))
-    steps, t0 = 0, time.time()
-    best, next_sel, next_snap = None, cfg.select_every, opts.snapshot_every
+    steps, t0, c0 = 0, time.time(), time.process_time()
+    snap_every = cfg.snapshot_every
+    best, next_sel, next_snap = None, cfg.select_every, snap_every
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -438,11 +436,11 @@ def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun
             log.flush()
             if bar is not None:
                 bar.update(per_iter)
-            if opts.snapshot_every and (steps >= next_snap or it == iters - 1):
-                _export(nets, norm, cfg, opts, A, out / "snapshots" / f"{steps:010d}",
+            if snap_every and (steps >= next_snap or it == iters - 1):
+                _export(nets, norm, cfg, opts, A, snapshot_dir(out, steps),
                         {"num_timesteps": steps})
-                _append_csv(out / "snapshots.csv", ["timesteps", "wall_s"], [steps, round(wall, 2)])
-                next_snap = (steps // opts.snapshot_every + 1) * opts.snapshot_every
+                record_snapshot(out, steps, wall, time.process_time() - c0)
+                next_snap = (steps // snap_every + 1) * snap_every
             if cfg.select_every and (steps >= next_sel or it == iters - 1):
                 _export(nets, norm, cfg, opts, A, out / ".selection", {"num_timesteps": steps})
                 _, best, _ = selection_round(cfg, out / ".selection", steps, wall, best)
@@ -456,13 +454,6 @@ def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun
     return FastRun(steps, wall, out, steps / wall if wall > 0 else float("nan"))
 
 
-def _append_csv(path: Path, header: list[str], row: list[Any]) -> None:
-    new = not path.exists()
-    with open(path, "a", newline="") as f:
-        w = csv.writer(f)
-        if new:
-            w.writerow(header)
-        w.writerow(row)
 
 
 def _update(torch, nets, optim, hp, opts, x_buf, a_buf, logp_buf, adv, ret, d_buf, gen):

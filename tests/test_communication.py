@@ -401,7 +401,7 @@ def test_fused_link_step_matches_the_staged_stages(name, kw):
         a = rng.uniform(-1, 1, (1, N, A))
         r1 = fused.step(a)
         r2 = staged.step(np.concatenate([a, np.zeros_like(a)]), mask=mask)
-        for f in ("obs", "reward", "attitude", "angular_velocity", "torque", "cost",
+        for f in ("obs", "reward", "attitude", "angular_velocity", "torque", "terms",
                   "lumped_disturbance", "link_age", "terminated", "truncated"):
             assert np.array_equal(getattr(r1, f)[0], getattr(r2, f)[0]), (k, f)
 
@@ -422,7 +422,7 @@ def test_threads_give_the_same_bits(kw):
     for _ in range(30):
         a = rng.uniform(-1.5, 1.5, (B, N, A))
         rs = [e.step(a) for e in envs]
-        for f in ("obs", "final_obs", "reward", "team_reward", "attitude", "cost",
+        for f in ("obs", "final_obs", "reward", "team_reward", "attitude", "terms",
                   "disturbance", "lumped_disturbance", "terminated", "truncated"):
             for r in rs[1:]:
                 assert np.array_equal(getattr(rs[0], f), getattr(r, f)), f
@@ -467,10 +467,10 @@ def test_packed_stage_views_are_the_stage_buffers():
     assert np.array_equal(link.D, np.full((N, N + 1), 3))  # 30 ms at 10 ms steps
 
 
-def test_cost_rows_are_the_cost_columns_of_features_rows():
-    """``task.cost_rows`` (the fused communication step's costs) gives the cost columns
+def test_term_rows_are_the_term_columns_of_features_rows():
+    """``task.term_rows`` (the fused communication step's reward terms) gives the term columns
     of ``task.features_rows`` bit for bit, on random states and graphs."""
-    from uav_attitude_env.task import DEFAULT_TASK, cost_rows, features_rows
+    from uav_attitude_env.task import DEFAULT_TASK, features_rows, term_rows
 
     def normalize(x):
         return x / np.linalg.norm(x, axis=-1, keepdims=True)
@@ -485,7 +485,7 @@ def test_cost_rows_are_the_cost_columns_of_features_rows():
     want = np.full((B, N, K), 7.0)
     features_rows(Q, W, Qd, wd, wdd, A, b, np.zeros((B, N, DEFAULT_TASK.obs_dim)), want)
     got = np.full((B, N, K), 7.0)
-    cost_rows(Q, W, Qd, wd, A, got)
+    term_rows(Q, W, Qd, wd, A, got)
     assert np.array_equal(got, want)
     eff = [t.name for t in DEFAULT_TASK.step_terms].index("effort")
     assert np.all(got[..., eff] == 7.0)  # effort is written later, by outputs_rows

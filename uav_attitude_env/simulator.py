@@ -4,7 +4,7 @@
 time step and limits; per-episode inertia, graph, disturbance and leader) into flat
 contiguous arrays once per reset. :class:`SimState` is the state value: time, followers'
 attitudes and rates, and the leader attitude. :func:`step` advances the state by one
-control period and returns what the task needs: observations, cost terms, the true
+control period and returns what the task needs: observations, reward-term values, the true
 disturbance and the exact lumped disturbance ``ΔM`` of docs/spec.md §B.5.
 
 There is no Python loop over environments or agents: every call is a handful of compiled
@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from uav_attitude_env import dynamics as _dyn
 from uav_attitude_env.quaternion import conjmul_rows
 from uav_attitude_env.scenario import Scenario
-from uav_attitude_env.task import DEFAULT_TASK, Task, cost_rows, features, features_rows
+from uav_attitude_env.task import DEFAULT_TASK, Task, features, features_rows, term_rows
 
 __all__ = ["EpisodeParams", "SimState", "StepResult", "episode_params", "replace_episodes",
            "initial_state", "step", "step_rows", "step_buffers", "bias_rows", "observe",
@@ -86,12 +86,12 @@ class SimState:
 class StepResult:
     """Outputs of one control step (arrays over ``(B, N, ...)``).
 
-    ``obs``/``cost`` are at the *new* time; ``disturbance`` and ``lumped`` are the true
+    ``obs``/``terms`` are at the *new* time; ``disturbance`` and ``lumped`` are the true
     ``d_i(t_k)`` and ``ΔM_i(t_k)`` at the start of the step, with the applied torque.
     """
 
     obs: NDArray
-    cost: NDArray
+    terms: NDArray
     disturbance: NDArray
     lumped: NDArray
 
@@ -191,7 +191,7 @@ def leader_rates(p: EpisodeParams, t: NDArray) -> tuple[NDArray, NDArray]:
 
 def observe(p: EpisodeParams, s: SimState, Q: NDArray | None = None, W: NDArray | None = None,
             task: Task = DEFAULT_TASK):
-    """Observations and costs of the state (optionally of measured ``Q``/``W`` instead)."""
+    """Observations and reward-term values of the state (optionally of measured ``Q``/``W`` instead)."""
     wd, wdd = leader_rates(p, s.t)
     return features(s.Q if Q is None else Q, s.W if W is None else W, s.Qd, wd, wdd, p.A, p.b,
                     task)
@@ -200,7 +200,7 @@ def observe(p: EpisodeParams, s: SimState, Q: NDArray | None = None, W: NDArray 
 @njit(cache=True, error_model="numpy")
 def step_rows(s0, U, bias, P, s1, out, lag, lr):
     """Fused physics step over all rows: d(t_k), ΔM(t_k), RK4 of followers and leader,
-    then observations/costs of the true state at t_k + dt. Composes the module kernels.
+    then observations/reward-term values of the true state at t_k + dt. Composes the module kernels.
 
     Arrays travel grouped (tuples):
 
@@ -208,8 +208,8 @@ def step_rows(s0, U, bias, P, s1, out, lag, lr):
       written (``t1 = k·dt``, not accumulated, so long episodes do not drift);
     * ``U (B·N, 3)`` the held (saturated) torque command, ``bias (B·N, 3)`` N·m;
     * ``P`` = :attr:`EpisodeParams.kernel_args`;
-    * ``out = (d, lumped, obs, cost)`` written; an ``obs`` of no columns, ``(B, N, 0)``,
-      writes the costs only (``task.cost_rows``: the communication stage forms the
+    * ``out = (d, lumped, obs, terms)`` written; an ``obs`` of no columns, ``(B, N, 0)``,
+      writes the reward terms only (``task.term_rows``: the communication stage forms the
       observations);
     * ``lag = (Ua, tau)``: with ``tau > 0`` the applied torque ``Ua (B·N, 3)`` is a state
       that lags the command (docs/communication.md §4), updated in place; ΔM(t_k) then
@@ -218,7 +218,7 @@ def step_rows(s0, U, bias, P, s1, out, lag, lr):
     """
     Q0, W0, Qd0, t, k0 = s0
     Q, W, Qd, k, t1 = s1
-    d, lumped, obs, cost = out
+    d, lumped, obs, terms = out
     J, Jinv, Js, amp, freq, phase, leader_amp, leader_freq, leader_phase, leader_offset, A, b, dt, nsub = P
     Ua, tau = lag
     B, N = Q0.shape[0], Q0.shape[1]
@@ -245,9 +245,9 @@ def step_rows(s0, U, bias, P, s1, out, lag, lr):
     _dyn.leader_rk4_rows(Qd, t, h, nsub, leader_amp, leader_freq, leader_phase, leader_offset)
     _dyn.sinusoid_rows(leader_amp, leader_freq, leader_phase, leader_offset, t1, lr, True)
     if obs.shape[2] == 0:  # a later stage forms the observations (communication)
-        cost_rows(Q, W, Qd, lr[:, :3], A, cost)
+        term_rows(Q, W, Qd, lr[:, :3], A, terms)
     else:
-        features_rows(Q, W, Qd, lr[:, :3], lr[:, 3:], A, b, obs, cost)
+        features_rows(Q, W, Qd, lr[:, :3], lr[:, 3:], A, b, obs, terms)
 
 
 #: ``lag`` argument of :func:`step_rows` for actuators without lag
@@ -269,7 +269,7 @@ def step(
         s: current state (not modified).
         torque: applied (already clipped) torque, body frame, N·m.
         noise: optional held disturbance-noise sample ``(B,N,3)`` N·m, added to ``d``.
-        task: sets the observation and cost widths; the compiled columns are written here,
+        task: sets the observation and reward-term widths; the compiled columns are written here,
             the effort column and extension columns by the env (``task.outputs_rows``,
             ``Task.fill_extensions``).
         lag: ``(Ua (B·N, 3), τ)`` lagged actuators (:func:`step_rows`); ``torque`` is then
@@ -283,7 +283,7 @@ def step(
     new, res = step_buffers(p, task)
     step_rows((s.Q, s.W, s.Qd, s.t, s.k), U, bias_rows(p, noise), p.kernel_args,
               (new.Q, new.W, new.Qd, new.k, new.t),
-              (res.disturbance, res.lumped, res.obs, res.cost), lag, np.empty((p.B, 6)))
+              (res.disturbance, res.lumped, res.obs, res.terms), lag, np.empty((p.B, 6)))
     return new, res
 
 
@@ -295,7 +295,7 @@ def bias_rows(p: EpisodeParams, noise: NDArray | None) -> NDArray:
 def step_buffers(p: EpisodeParams, task: Task = DEFAULT_TASK, with_obs: bool = True
                  ) -> tuple[SimState, StepResult]:
     """Fresh (uninitialised) arrays for the state and result of one step of ``p``
-    (``with_obs=False``: ``obs`` of no columns, the costs only, see :func:`step_rows`)."""
+    (``with_obs=False``: ``obs`` of no columns, the reward terms only, see :func:`step_rows`)."""
     B, N = p.B, p.N
     dl = np.empty((2, B, N, 3))  # d and ΔM
     return (SimState(np.empty(B), np.empty((B, N, 4)), np.empty((B, N, 3)), np.empty((B, 4)),
