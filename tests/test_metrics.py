@@ -175,6 +175,35 @@ def test_consensus_error_constant_offsets():
     assert M.consensus_error(t, Q[:, :1]) == 0.0
 
 
+def _consensus_naive(t, Q):
+    """The definition pair by pair: θ_ij of every i < j from relative_angle_deg, NaN → 180°
+    (pairs stacked pair-major, as consensus_error lays them out, so that the mean over
+    pairs adds in the same order and the two agree to the bit)."""
+    n = Q.shape[1]
+    th = np.stack([M.relative_angle_deg(Q[:, i], Q[:, j])
+                   for i in range(n) for j in range(i + 1, n)], axis=0).T
+    pair = np.where(np.isfinite(th), th, 180.0).mean(axis=1)
+    return float(np.trapezoid(pair, t) / (t[-1] - t[0]))
+
+
+@pytest.mark.parametrize("n", [2, 3, 7, 16])
+def test_consensus_error_matches_pairwise_loop_bit_for_bit(n):
+    rng = np.random.default_rng(n)
+    K = 301
+    Q = Rotation.random(K * n, random_state=n).as_quat().reshape(K, n, 4)
+    Q[rng.random((K, n)) < 0.5] *= -1  # both hemispheres
+    Q[K // 2:] = Q[K // 2:, :1] * (1 + 1e-12 * rng.standard_normal((K - K // 2, n, 4)))  # near 0
+    Q[7, 0] = np.nan  # a non-finite sample counts as 180°
+    t = np.arange(K) * 0.01
+    assert M.consensus_error(t, Q) == _consensus_naive(t, Q)
+    # a non-contiguous view gives the same
+    assert M.consensus_error(t[::2], Q[::2]) == _consensus_naive(t[::2], Q[::2])
+    # and the plain broadcast form over all pairs at once (what results/ were made with)
+    i, j = np.triu_indices(n, k=1)
+    pair = M._clean_angle(M.relative_angle_deg(Q[:, i], Q[:, j])).mean(axis=1)
+    assert M.consensus_error(t, Q) == float(np.trapezoid(pair, t) / (t[-1] - t[0]))
+
+
 def test_observer_error_after_transient():
     T, n, dt = 1000, 2, 0.01
     tk = np.arange(T) * dt

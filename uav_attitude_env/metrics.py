@@ -25,6 +25,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
@@ -435,8 +436,40 @@ def relative_angle_deg(q_a: ArrayLike, q_b: ArrayLike) -> NDArray[np.float64]:
     b = np.asarray(q_b, dtype=np.float64)
     s = np.where(np.sum(a * b, axis=-1, keepdims=True) < 0, -1.0, 1.0)
     bb = s * b
-    return np.rad2deg(4.0 * np.arctan2(np.linalg.norm(a - bb, axis=-1),
-                                       np.linalg.norm(a + bb, axis=-1)))
+    return _angle_from_norms(np.linalg.norm(a - bb, axis=-1), np.linalg.norm(a + bb, axis=-1))
+
+
+def _angle_from_norms(minus: NDArray, plus: NDArray) -> NDArray[np.float64]:
+    """``4·atan2(‖q_a − s q_b‖, ‖q_a + s q_b‖)`` in deg (:func:`relative_angle_deg`)."""
+    return np.rad2deg(4.0 * np.arctan2(minus, plus))
+
+
+@njit(cache=True, error_model="numpy")
+def _pair_norms(Q, ii, jj, minus, plus):
+    """``‖q_i − s q_j‖`` and ``‖q_i + s q_j‖`` (``s = sign(q_i·q_j)``) of every pair
+    p = (ii[p], jj[p]) and sample k of ``Q (K, N, 4)``, into ``minus, plus (P, K)``: the
+    operations of :func:`relative_angle_deg` in its order (sums over the 4 components
+    left to right, as numpy reduces them), so the angles agree with it bit for bit."""
+    P, K = minus.shape
+    for p in range(P):
+        for k in range(K):
+            a = Q[k, ii[p]]
+            b = Q[k, jj[p]]
+            d = a[0] * b[0]
+            for c in range(1, 4):
+                d += a[c] * b[c]
+            s = -1.0 if d < 0.0 else 1.0
+            x = a[0] - s * b[0]
+            y = a[0] + s * b[0]
+            m2 = x * x
+            p2 = y * y
+            for c in range(1, 4):
+                x = a[c] - s * b[c]
+                y = a[c] + s * b[c]
+                m2 += x * x
+                p2 += y * y
+            minus[p, k] = np.sqrt(m2)
+            plus[p, k] = np.sqrt(p2)
 
 
 def consensus_error(t: ArrayLike, attitude: ArrayLike) -> float:
@@ -444,18 +477,26 @@ def consensus_error(t: ArrayLike, attitude: ArrayLike) -> float:
 
     ``C = (1/t_T) ∫_0^{t_T} (2/(N(N−1))) Σ_{i<j} θ_ij(t) dt`` (trapezoidal rule), with
     ``θ_ij`` the angle of ``Q_i* ⊙ Q_j`` (:func:`relative_angle_deg`). 0 for N = 1.
+    The N(N−1)/2 pairs of every sample are formed in one compiled pass (no ``(K, P, 4)``
+    temporaries), with the same values as :func:`relative_angle_deg` on them, laid out
+    pair-major (``(P, K)`` seen as ``(K, P)``, the layout numpy gives ``Q[:, i]``) so the
+    mean over pairs sums in the same order as the plain numpy form did (results/ agree
+    bit for bit).
 
     Args:
         t: ``(K,)`` times, s.
         attitude: ``(K, N, 4)`` true follower attitudes.
     """
     t = np.asarray(t, dtype=np.float64)
-    Q = np.asarray(attitude, dtype=np.float64)
+    Q = np.ascontiguousarray(attitude, dtype=np.float64)
     n = Q.shape[1]
     if n < 2 or len(t) < 2:
         return 0.0
     i, j = np.triu_indices(n, k=1)
-    pair = _clean_angle(relative_angle_deg(Q[:, i], Q[:, j])).mean(axis=1)
+    minus = np.empty((i.size, Q.shape[0]))
+    plus = np.empty_like(minus)
+    _pair_norms(Q, i, j, minus, plus)
+    pair = _clean_angle(_angle_from_norms(minus.T, plus.T)).mean(axis=1)
     return float(np.trapezoid(pair, t) / (t[-1] - t[0]))
 
 
