@@ -147,6 +147,37 @@ def run_episode(
     return _loop(env.core, policy, [seed], obs, env.core.state_info(), max_steps, record)[0]
 
 
+#: record name -> the :class:`~uav_attitude_env.batch_step.BatchStep` field it is read from
+_STEP_FIELD = {"attitude": "attitude", "angular_velocity": "angular_velocity",
+               "attitude_error_deg": "attitude_error_deg", "observations": "final_obs",
+               "torque": "torque", "rewards": "reward",
+               "lumped_disturbance": "lumped_disturbance", "disturbance": "disturbance",
+               "saturated": "saturated", "leader_attitude": "leader_attitude"}
+
+
+class _Series:
+    """Rows ``(B, ...)`` of one recorded quantity, written in place into one array of
+    ``rows`` rows allocated at the first write (what ``np.stack`` of per-step copies
+    gives, without the copies: same shape, dtype promoted as ``np.stack`` promotes)."""
+
+    __slots__ = ("name", "rows", "buf", "count")
+
+    def __init__(self, name: str, rows: int) -> None:
+        self.name, self.rows, self.buf, self.count = name, rows, None, 0
+
+    def put(self, k: int, value: Any) -> None:
+        v = np.asarray(value)
+        buf = self.buf
+        if buf is None:
+            buf = self.buf = np.empty((self.rows,) + v.shape, dtype=v.dtype)
+        elif v.shape != buf.shape[1:]:
+            raise ValueError(f"{self.name}: rows of shape {v.shape} after {buf.shape[1:]}")
+        elif v.dtype != buf.dtype and np.result_type(buf.dtype, v.dtype) != buf.dtype:
+            buf = self.buf = buf.astype(np.result_type(buf.dtype, v.dtype))
+        buf[k] = v
+        self.count += 1
+
+
 def _loop(env: BatchedCoopAttitude, policy: Policy, seeds: list[int | None], obs: NDArray,
           info: dict[str, NDArray], max_steps: int | None, record: Sequence[str]
           ) -> list[Trajectory]:
@@ -167,44 +198,55 @@ def _loop(env: BatchedCoopAttitude, policy: Policy, seeds: list[int | None], obs
     trunc = np.zeros(B, dtype=bool)
     live = np.ones(B, dtype=bool)
     rec = set(record)
-    series: dict[str, list] = {k: [] for k in rec - {"reward_terms", "internals"}}
+    # state-like rows k = 0..T (row 0 the reset state), per-step rows k = 0..T-1
+    series = {k: _Series(k, steps + 1 if k in _STATE_LIKE else steps)
+              for k in RECORDABLE if k in rec and k not in ("reward_terms", "internals")}
     first = {"attitude": info["attitude"], "angular_velocity": info["angular_velocity"],
              "attitude_error_deg": info["attitude_error_deg"], "observations": obs,
              "leader_attitude": info["leader_attitude"]}
-    for k in series:
+    for k, sr in series.items():
         if k in _STATE_LIKE:
-            series[k].append(np.array(first[k], copy=True))
-    terms: dict[str, list] = {}
-    ints: dict[str, list] = {}
-    for _ in range(steps):
+            sr.put(0, first[k])
+    # (series, BatchStep field, row offset) written after every step
+    writes = [(sr, _STEP_FIELD[k], 1 if k in _STATE_LIKE else 0)
+              for k, sr in series.items() if k != "actions"]
+    act_series = series.get("actions")
+    want_terms, want_ints = "reward_terms" in rec, "internals" in rec
+    terms: dict[str, _Series] = {}
+    ints: dict[str, _Series] = {}
+    msg_bound = env.family.communication.message_bound
+    n = 0
+    for n in range(steps):
         u = np.asarray(policy.act_batch(obs), dtype=np.float64)
-        if "internals" in rec:
+        if want_ints:
             for k, v in policy.internals_batch().items():
-                ints.setdefault(k, []).append(np.array(v, copy=True))
-        act = torques_to_actions(u, lim, mode, env.message_dim,
-                                 env.family.communication.message_bound)
+                (ints.get(k) or ints.setdefault(k, _Series(f"internals[{k!r}]", steps))
+                 ).put(n, v)
+        act = torques_to_actions(u, lim, mode, env.message_dim, msg_bound)
         r = env.step(act, mask=None if live.all() else live)
         length[live] += 1
         term |= r.terminated & live
         trunc |= r.truncated & live
-        step_vals = {"attitude": r.attitude, "angular_velocity": r.angular_velocity,
-                     "attitude_error_deg": r.attitude_error_deg, "observations": r.final_obs,
-                     "actions": act, "torque": r.torque, "rewards": r.reward,
-                     "lumped_disturbance": r.lumped_disturbance,
-                     "disturbance": r.disturbance, "saturated": r.saturated,
-                     "leader_attitude": r.leader_attitude}
-        for k, lst in series.items():
-            lst.append(np.array(step_vals[k], copy=True))
-        if "reward_terms" in rec:
+        if act_series is not None:
+            act_series.put(n, act)
+        for sr, fld, off in writes:
+            sr.put(n + off, getattr(r, fld))
+        if want_terms:
             for k, v in r.reward_info().items():
-                terms.setdefault(k.split("/", 1)[1], []).append(np.array(v, copy=True))
+                name = k.split("/", 1)[1]
+                (terms.get(name) or terms.setdefault(name, _Series(f"reward_terms[{name!r}]",
+                                                                   steps))).put(n, v)
         live &= ~r.done
         if not live.any():
             break
         obs = r.obs
-    stacked = {k: np.stack(v) for k, v in series.items()}
-    terms_s = {k: np.stack(v) for k, v in terms.items()}
-    ints_s = {k: np.stack(v) for k, v in ints.items()}
+    ran = n + 1 if steps else 0
+    for sr in (*terms.values(), *ints.values()):
+        if sr.count != ran:
+            raise ValueError(f"{sr.name}: given at {sr.count} of {ran} steps")
+    stacked = {k: sr.buf for k, sr in series.items() if sr.buf is not None}
+    terms_s = {k: sr.buf for k, sr in terms.items()}
+    ints_s = {k: sr.buf for k, sr in ints.items()}
     out = []
     for b, seed in enumerate(seeds):
         T = int(length[b])
