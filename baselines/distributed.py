@@ -91,12 +91,13 @@ class DistributedObserverFNTSMC(Policy):
         self._M = noms[0].communication.message_dim
         self._pinned = np.array([m.communication.leader_access == "pinned" for m in noms])
         self._init = np.ones(self._B, dtype=bool)
-        self._q = np.tile([0.0, 0.0, 0.0, 1.0], (self._B, self._N, 1))
-        self._w = np.zeros((self._B, self._N, 3))
-        self._a = np.zeros((self._B, self._N, 3))
+        # the estimate [q̂, ω̂, â] of every follower, also the message sent: one array
+        # (the kernel updates it in place), q̂, ω̂, â are views of it
+        self._est = np.zeros((self._B, self._N, ESTIMATE_DIM))
+        self._est[..., 3] = 1.0
+        self._q, self._w, self._a = (self._est[..., 0:4], self._est[..., 4:7],
+                                     self._est[..., 7:10])
         self._v = np.empty((self._B, self._N, OBS_DIM))  # virtual observation rows
-        # [q̂, ω̂, â], the message sent (the kernel writes it each step)
-        self._est = np.concatenate([self._q, self._w, self._a], axis=-1)
 
     def reset_envs(self, mask: NDArray, nominals: Sequence[NominalModel] | None = None,
                    seeds: Sequence[int | None] | None = None) -> None:
@@ -133,8 +134,7 @@ class DistributedObserverFNTSMC(Policy):
         M = self._M
         K = (o.shape[-1] - _SLOT) // (9 + M) if M or o.shape[-1] > _SLOT else 0
         # steps 1-3 and the virtual observation row, compiled (baselines/kernels.py)
-        leader_observer_rows(o, self._init, self._pinned, self._dt, M, K, self._q, self._w,
-                             self._a, self._v, self._est)
+        leader_observer_rows(o, self._init, self._pinned, self._dt, M, K, self._est, self._v)
         u = self.inner.act_batch(self._v)
         out = np.zeros(o.shape[:2] + (3 + M,))
         out[..., :3] = u

@@ -416,15 +416,15 @@ def _unit(q):
 
 
 @njit(cache=True, error_model="numpy")
-def leader_observer_rows(obs, init, pinned, dt, M, K, q, w, a, v, est):
+def leader_observer_rows(obs, init, pinned, dt, M, K, est, v):
     """One step of the distributed leader observer for B environments of N followers.
 
     obs ``(B, N, D)`` with the communication block; init ``(B,)`` bool (first step of
     an episode, cleared here); pinned ``(B,)`` bool (leader access); M message floats,
-    K neighbour slots. The estimate ``q (B,N,4)``, ``w, a (B,N,3)`` (leader frame) is
-    updated in place; writes the virtual observation rows ``v (B, N, OBS_DIM)`` (the row
-    the env would give with the estimate as the leader) and ``est (B, N, 10)`` =
-    ``[q̂, ω̂, â]``, the message sent. Steps 1–3 of baselines/distributed.py.
+    K neighbour slots. The estimate ``est (B, N, 10)`` = ``[q̂, ω̂, â]`` (leader frame),
+    also the message sent, is updated in place; writes the virtual observation rows
+    ``v (B, N, OBS_DIM)`` (the row the env would give with the estimate as the leader).
+    Steps 1–3 of baselines/distributed.py.
     """
     B, N = obs.shape[0], obs.shape[1]
     ql = np.empty(4)
@@ -441,7 +441,7 @@ def leader_observer_rows(obs, init, pinned, dt, M, K, q, w, a, v, est):
     for e in range(B):
         for i in range(N):
             o = obs[e, i]
-            qi, wi, ai = q[e, i], w[e, i], a[e, i]
+            qi, wi, ai = est[e, i, 0:4], est[e, i, 4:7], est[e, i, 7:10]
             lmask = o[_LEAD] > 0.5
             lp = o[_LEAD + 2:_LEAD + 12]
             # the leader packet predicted over its age
@@ -520,9 +520,4 @@ def leader_observer_rows(obs, init, pinned, dt, M, K, q, w, a, v, est):
             qrot(qe, ai, r)
             for c in range(3):
                 vi[_AD + c] = r[c]
-            for c in range(4):
-                est[e, i, c] = qi[c]
-            for c in range(3):
-                est[e, i, 4 + c] = wi[c]
-                est[e, i, 7 + c] = ai[c]
         init[e] = False
