@@ -86,6 +86,7 @@ def rollout_batched(
     max_steps: int | None = None,
     record: Sequence[str] = RECORDABLE,
     options: dict | None = None,
+    internals: Sequence[str] | None = None,
     **overrides: Any,
 ) -> list[Trajectory]:
     """Roll out ``policy`` for one episode per seed, all in one batch.
@@ -99,6 +100,8 @@ def rollout_batched(
         max_steps: stop after this many steps (not counted as truncation).
         record: names from :data:`RECORDABLE` to keep (memory ``T·B·…``).
         options: reset options of the batch (``(B, N, 4)`` attitudes …).
+        internals: with ``"internals"`` recorded, keep only these of the policy's
+            :meth:`~uav_attitude_env.policy.Policy.internals_batch` (default: all).
 
     Returns:
         One :class:`Trajectory` per seed, in order.
@@ -117,7 +120,7 @@ def rollout_batched(
     else:
         env = BatchedCoopAttitude(scenario, B, autoreset=False, **overrides)
     obs, info = env.reset(seed=seed_list, options=options)
-    return _loop(env, policy, seed_list, obs, info, max_steps, record)
+    return _loop(env, policy, seed_list, obs, info, max_steps, record, internals)
 
 
 def run_episode(
@@ -127,6 +130,7 @@ def run_episode(
     options: dict | None = None,
     max_steps: int | None = None,
     record: Sequence[str] = RECORDABLE,
+    internals: Sequence[str] | None = None,
     **overrides: Any,
 ) -> Trajectory:
     """Roll out ``policy`` (torques in N·m) for one episode: :func:`rollout_batched` with B = 1.
@@ -138,13 +142,14 @@ def run_episode(
         seed: reset seed of the environment (and the policy).
         options: reset options (initial state override, ``(N, 4)`` / ``(N, 3)``).
         max_steps: stop early after this many steps (not counted as truncation).
-        record: see :func:`rollout_batched`.
+        record, internals: see :func:`rollout_batched`.
     """
     if not isinstance(env, CoopAttitudeParallelEnv):
         env = CoopAttitudeParallelEnv(env, **overrides)
     obs_d, _ = env.reset(seed=seed, options=options)
     obs = np.stack([obs_d[a] for a in env.possible_agents])[None]
-    return _loop(env.core, policy, [seed], obs, env.core.state_info(), max_steps, record)[0]
+    return _loop(env.core, policy, [seed], obs, env.core.state_info(), max_steps, record,
+                 internals)[0]
 
 
 #: record name -> the :class:`~uav_attitude_env.batch_step.BatchStep` field it is read from
@@ -179,8 +184,8 @@ class _Series:
 
 
 def _loop(env: BatchedCoopAttitude, policy: Policy, seeds: list[int | None], obs: NDArray,
-          info: dict[str, NDArray], max_steps: int | None, record: Sequence[str]
-          ) -> list[Trajectory]:
+          info: dict[str, NDArray], max_steps: int | None, record: Sequence[str],
+          internals: Sequence[str] | None = None) -> list[Trajectory]:
     bad = set(record) - set(RECORDABLE)
     if bad:
         raise ValueError(f"record: unknown name(s) {sorted(bad)}; valid are {list(RECORDABLE)}")
@@ -212,33 +217,48 @@ def _loop(env: BatchedCoopAttitude, policy: Policy, seeds: list[int | None], obs
               for k, sr in series.items() if k != "actions"]
     act_series = series.get("actions")
     want_terms, want_ints = "reward_terms" in rec, "internals" in rec
+    keep = None if internals is None else set(internals)
     terms: dict[str, _Series] = {}
     ints: dict[str, _Series] = {}
     msg_bound = env.family.communication.message_bound
+    everyone = True  # no episode has ended yet (the common case: no masks needed)
     n = 0
     for n in range(steps):
         u = np.asarray(policy.act_batch(obs), dtype=np.float64)
         if want_ints:
             for k, v in policy.internals_batch().items():
-                (ints.get(k) or ints.setdefault(k, _Series(f"internals[{k!r}]", steps))
-                 ).put(n, v)
+                if keep is None or k in keep:
+                    (ints.get(k) or ints.setdefault(k, _Series(f"internals[{k!r}]", steps))
+                     ).put(n, v)
         act = torques_to_actions(u, lim, mode, env.message_dim, msg_bound)
-        r = env.step(act, mask=None if live.all() else live)
-        length[live] += 1
-        term |= r.terminated & live
-        trunc |= r.truncated & live
+        r = env.step(act, mask=None if everyone else live)
+        if everyone:
+            length += 1
+            term |= r.terminated
+            trunc |= r.truncated
+        else:
+            length[live] += 1
+            term |= r.terminated & live
+            trunc |= r.truncated & live
         if act_series is not None:
             act_series.put(n, act)
-        for sr, fld, off in writes:
-            sr.put(n + off, getattr(r, fld))
+        if n:  # the env's fields keep their shapes and dtypes: plain row writes
+            for sr, fld, off in writes:
+                sr.buf[n + off] = getattr(r, fld)
+        else:
+            for sr, fld, off in writes:
+                sr.put(off, getattr(r, fld))
         if want_terms:
             for k, v in r.reward_info().items():
                 name = k.split("/", 1)[1]
                 (terms.get(name) or terms.setdefault(name, _Series(f"reward_terms[{name!r}]",
                                                                    steps))).put(n, v)
-        live &= ~r.done
-        if not live.any():
-            break
+        done = r.terminated | r.truncated
+        if done.any():
+            live &= ~done
+            everyone = False
+            if not live.any():
+                break
         obs = r.obs
     ran = n + 1 if steps else 0
     for sr in (*terms.values(), *ints.values()):

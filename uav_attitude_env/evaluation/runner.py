@@ -14,6 +14,7 @@ numbers do not depend on how episodes are scheduled across worker processes.
 
 from __future__ import annotations
 
+import functools
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -21,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from uav_attitude_env.io import to_jsonable, write_json
 from uav_attitude_env.metrics import episode_metrics
@@ -61,12 +63,19 @@ def bootstrap_ci(values: Sequence[float], n_resamples: int = 2000, level: float 
     mean = float(v.mean())
     if v.size < 2:
         return mean, mean, mean
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, v.size, size=(n_resamples, v.size))
-    means = v[idx].mean(axis=1)
+    means = v[_resample_index(v.size, int(n_resamples), seed)].mean(axis=1)
     a = (1.0 - level) / 2.0
     lo, hi = np.quantile(means, [a, 1.0 - a])
     return mean, float(lo), float(hi)
+
+
+@functools.lru_cache(maxsize=8)
+def _resample_index(size: int, n_resamples: int, seed: int) -> NDArray[np.int64]:
+    """The ``(n_resamples, size)`` resample indices of :func:`bootstrap_ci`: one draw of
+    its generator, shared by every metric of an entry (read-only)."""
+    idx = np.random.default_rng(seed).integers(0, size, size=(n_resamples, size))
+    idx.flags.writeable = False
+    return idx
 
 
 # ======================================================================================
@@ -76,6 +85,8 @@ def bootstrap_ci(values: Sequence[float], n_resamples: int = 2000, level: float 
 #: what :func:`episode_metrics` needs from a rollout
 METRIC_RECORD = ("attitude_error_deg", "torque", "rewards", "attitude", "angular_velocity",
                  "lumped_disturbance", "saturated", "internals")
+#: the policy internals it reads (the observer's estimate, for ``observer_error``)
+METRIC_INTERNALS = ("dM_hat",)
 
 _SCENARIOS: dict[tuple[str, int], Any] = {}  # per-process cache of built entry scenarios
 
@@ -94,7 +105,7 @@ def episodes_task(context: tuple[Suite, PolicySpec, int | None],
     if key not in _SCENARIOS:
         _SCENARIOS[key] = suite.entries[ei].build()
     trajs = rollout_batched(_SCENARIOS[key], factory(), list(seeds), max_steps=max_steps,
-                            record=METRIC_RECORD)
+                            record=METRIC_RECORD, internals=METRIC_INTERNALS)
     return [(ei, sd, episode_metrics(tr, dict(suite.metric_params)), tr.num_steps)
             for sd, tr in zip(seeds, trajs)]
 
