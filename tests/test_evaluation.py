@@ -201,6 +201,18 @@ def test_bootstrap_ci_is_seeded_and_brackets_the_mean():
     assert bootstrap_ci([2.5]) == (2.5, 2.5, 2.5)
 
 
+def test_bootstrap_ci_is_the_percentile_bootstrap_of_its_seeded_draw():
+    """Mean and 2.5/97.5 % quantiles of the means of B resamples drawn as
+    ``default_rng(seed).integers(0, n, (B, n))``, for several value sets sharing
+    (n, B, seed) (the draw is reused between them, and never changed by a call)."""
+    rng = np.random.default_rng(0)
+    for n, B, seed in ((20, 2000, 0), (20, 2000, 0), (7, 500, 3), (20, 300, 0)):
+        v = rng.normal(size=n)
+        idx = np.random.default_rng(seed).integers(0, n, size=(B, n))
+        lo, hi = np.quantile(v[idx].mean(axis=1), [0.025, 0.975])
+        assert bootstrap_ci(v, B, 0.95, seed) == (float(v.mean()), float(lo), float(hi))
+
+
 def test_result_contents(results):
     r = results["zero"][0]
     assert r["package_version"] and r["suite"]["hash"] == TINY.hash
