@@ -209,7 +209,8 @@ def test_bootstrap_ci_is_the_percentile_bootstrap_of_its_seeded_draw():
     for n, B, seed in ((20, 2000, 0), (20, 2000, 0), (7, 500, 3), (20, 300, 0)):
         v = rng.normal(size=n)
         idx = np.random.default_rng(seed).integers(0, n, size=(B, n))
-        lo, hi = np.quantile(v[idx].mean(axis=1), [0.025, 0.975])
+        q = (1.0 - 0.95) / 2.0
+        lo, hi = np.quantile(v[idx].mean(axis=1), [q, 1.0 - q])
         assert bootstrap_ci(v, B, 0.95, seed) == (float(v.mean()), float(lo), float(hi))
 
 

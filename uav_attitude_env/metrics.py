@@ -446,26 +446,20 @@ def _angle_from_norms(minus: NDArray, plus: NDArray) -> NDArray[np.float64]:
 
 @njit(cache=True, error_model="numpy")
 def _pair_norms(Q, ii, jj, minus, plus):
-    """``‖q_i − s q_j‖`` and ``‖q_i + s q_j‖`` (``s = sign(q_i·q_j)``) of every pair
-    p = (ii[p], jj[p]) and sample k of ``Q (K, N, 4)``, into ``minus, plus (P, K)``: the
-    operations of :func:`relative_angle_deg` in its order (sums over the 4 components
-    left to right, as numpy reduces them), so the angles agree with it bit for bit."""
+    """``‖q_i − s q_j‖``, ``‖q_i + s q_j‖`` (``s = sign(q_i·q_j)``) of pairs ``(ii[p], jj[p])``
+    of ``Q (K, N, 4)`` into ``(P, K)``: :func:`relative_angle_deg`'s operations in its order
+    (component sums left to right, as numpy reduces them), so the two agree bit for bit."""
     P, K = minus.shape
     for p in range(P):
         for k in range(K):
             a = Q[k, ii[p]]
             b = Q[k, jj[p]]
-            d = a[0] * b[0]
-            for c in range(1, 4):
-                d += a[c] * b[c]
+            d = ((a[0] * b[0] + a[1] * b[1]) + a[2] * b[2]) + a[3] * b[3]
             s = -1.0 if d < 0.0 else 1.0
-            x = a[0] - s * b[0]
-            y = a[0] + s * b[0]
-            m2 = x * x
-            p2 = y * y
+            x, y = a[0] - s * b[0], a[0] + s * b[0]
+            m2, p2 = x * x, y * y
             for c in range(1, 4):
-                x = a[c] - s * b[c]
-                y = a[c] + s * b[c]
+                x, y = a[c] - s * b[c], a[c] + s * b[c]
                 m2 += x * x
                 p2 += y * y
             minus[p, k] = np.sqrt(m2)
@@ -477,11 +471,9 @@ def consensus_error(t: ArrayLike, attitude: ArrayLike) -> float:
 
     ``C = (1/t_T) ∫_0^{t_T} (2/(N(N−1))) Σ_{i<j} θ_ij(t) dt`` (trapezoidal rule), with
     ``θ_ij`` the angle of ``Q_i* ⊙ Q_j`` (:func:`relative_angle_deg`). 0 for N = 1.
-    The N(N−1)/2 pairs of every sample are formed in one compiled pass (no ``(K, P, 4)``
-    temporaries), with the same values as :func:`relative_angle_deg` on them, laid out
-    pair-major (``(P, K)`` seen as ``(K, P)``, the layout numpy gives ``Q[:, i]``) so the
-    mean over pairs sums in the same order as the plain numpy form did (results/ agree
-    bit for bit).
+    The pairs are formed in one compiled pass (no ``(K, P, 4)`` temporaries), laid out
+    pair-major as numpy lays out ``Q[:, i]``, so the mean over pairs sums in the order of
+    the plain numpy form (results/ agree bit for bit).
 
     Args:
         t: ``(K,)`` times, s.
