@@ -86,6 +86,7 @@ def rollout_batched(
     max_steps: int | None = None,
     record: Sequence[str] = RECORDABLE,
     options: dict | None = None,
+    internals: Sequence[str] | None = None,
     **overrides: Any,
 ) -> list[Trajectory]:
     """Roll out ``policy`` for one episode per seed, all in one batch.
@@ -99,6 +100,8 @@ def rollout_batched(
         max_steps: stop after this many steps (not counted as truncation).
         record: names from :data:`RECORDABLE` to keep (memory ``T·B·…``).
         options: reset options of the batch (``(B, N, 4)`` attitudes …).
+        internals: with ``"internals"`` recorded, keep only these of the policy's
+            :meth:`~uav_attitude_env.policy.Policy.internals_batch` (default: all).
 
     Returns:
         One :class:`Trajectory` per seed, in order.
@@ -117,7 +120,7 @@ def rollout_batched(
     else:
         env = BatchedCoopAttitude(scenario, B, autoreset=False, **overrides)
     obs, info = env.reset(seed=seed_list, options=options)
-    return _loop(env, policy, seed_list, obs, info, max_steps, record)
+    return _loop(env, policy, seed_list, obs, info, max_steps, record, internals)
 
 
 def run_episode(
@@ -127,6 +130,7 @@ def run_episode(
     options: dict | None = None,
     max_steps: int | None = None,
     record: Sequence[str] = RECORDABLE,
+    internals: Sequence[str] | None = None,
     **overrides: Any,
 ) -> Trajectory:
     """Roll out ``policy`` (torques in N·m) for one episode: :func:`rollout_batched` with B = 1.
@@ -138,18 +142,50 @@ def run_episode(
         seed: reset seed of the environment (and the policy).
         options: reset options (initial state override, ``(N, 4)`` / ``(N, 3)``).
         max_steps: stop early after this many steps (not counted as truncation).
-        record: see :func:`rollout_batched`.
+        record, internals: see :func:`rollout_batched`.
     """
     if not isinstance(env, CoopAttitudeParallelEnv):
         env = CoopAttitudeParallelEnv(env, **overrides)
     obs_d, _ = env.reset(seed=seed, options=options)
     obs = np.stack([obs_d[a] for a in env.possible_agents])[None]
-    return _loop(env.core, policy, [seed], obs, env.core.state_info(), max_steps, record)[0]
+    return _loop(env.core, policy, [seed], obs, env.core.state_info(), max_steps, record,
+                 internals)[0]
+
+
+#: record name -> the :class:`~uav_attitude_env.batch_step.BatchStep` field it is read from
+_STEP_FIELD = {"attitude": "attitude", "angular_velocity": "angular_velocity",
+               "attitude_error_deg": "attitude_error_deg", "observations": "final_obs",
+               "torque": "torque", "rewards": "reward",
+               "lumped_disturbance": "lumped_disturbance", "disturbance": "disturbance",
+               "saturated": "saturated", "leader_attitude": "leader_attitude"}
+
+
+class _Series:
+    """Rows ``(B, ...)`` of one recorded quantity, written in place into one array of
+    ``rows`` rows allocated at the first write (what ``np.stack`` of per-step copies
+    gives, without the copies: same shape, dtype promoted as ``np.stack`` promotes)."""
+
+    __slots__ = ("name", "rows", "buf", "count")
+
+    def __init__(self, name: str, rows: int) -> None:
+        self.name, self.rows, self.buf, self.count = name, rows, None, 0
+
+    def put(self, k: int, value: Any) -> None:
+        v = np.asarray(value)
+        buf = self.buf
+        if buf is None:
+            buf = self.buf = np.empty((self.rows,) + v.shape, dtype=v.dtype)
+        elif v.shape != buf.shape[1:]:
+            raise ValueError(f"{self.name}: rows of shape {v.shape} after {buf.shape[1:]}")
+        elif v.dtype != buf.dtype and np.result_type(buf.dtype, v.dtype) != buf.dtype:
+            buf = self.buf = buf.astype(np.result_type(buf.dtype, v.dtype))
+        buf[k] = v
+        self.count += 1
 
 
 def _loop(env: BatchedCoopAttitude, policy: Policy, seeds: list[int | None], obs: NDArray,
-          info: dict[str, NDArray], max_steps: int | None, record: Sequence[str]
-          ) -> list[Trajectory]:
+          info: dict[str, NDArray], max_steps: int | None, record: Sequence[str],
+          internals: Sequence[str] | None = None) -> list[Trajectory]:
     bad = set(record) - set(RECORDABLE)
     if bad:
         raise ValueError(f"record: unknown name(s) {sorted(bad)}; valid are {list(RECORDABLE)}")
@@ -167,44 +203,70 @@ def _loop(env: BatchedCoopAttitude, policy: Policy, seeds: list[int | None], obs
     trunc = np.zeros(B, dtype=bool)
     live = np.ones(B, dtype=bool)
     rec = set(record)
-    series: dict[str, list] = {k: [] for k in rec - {"terms", "internals"}}
+    # state-like rows k = 0..T (row 0 the reset state), per-step rows k = 0..T-1
+    series = {k: _Series(k, steps + 1 if k in _STATE_LIKE else steps)
+              for k in RECORDABLE if k in rec and k not in ("terms", "internals")}
     first = {"attitude": info["attitude"], "angular_velocity": info["angular_velocity"],
              "attitude_error_deg": info["attitude_error_deg"], "observations": obs,
              "leader_attitude": info["leader_attitude"]}
-    for k in series:
+    for k, sr in series.items():
         if k in _STATE_LIKE:
-            series[k].append(np.array(first[k], copy=True))
-    terms: dict[str, list] = {}
-    ints: dict[str, list] = {}
-    for _ in range(steps):
+            sr.put(0, first[k])
+    # (series, BatchStep field, row offset) written after every step
+    writes = [(sr, _STEP_FIELD[k], 1 if k in _STATE_LIKE else 0)
+              for k, sr in series.items() if k != "actions"]
+    act_series = series.get("actions")
+    want_terms, want_ints = "terms" in rec, "internals" in rec
+    keep = None if internals is None else set(internals)
+    terms: dict[str, _Series] = {}
+    ints: dict[str, _Series] = {}
+    msg_bound = env.family.communication.message_bound
+    everyone = True  # no episode has ended yet (the common case: no masks needed)
+    n = 0
+    for n in range(steps):
         u = np.asarray(policy.act_batch(obs), dtype=np.float64)
-        if "internals" in rec:
+        if want_ints:
             for k, v in policy.internals_batch().items():
-                ints.setdefault(k, []).append(np.array(v, copy=True))
-        act = torques_to_actions(u, lim, mode, env.message_dim,
-                                 env.family.communication.message_bound)
-        r = env.step(act, mask=None if live.all() else live)
-        length[live] += 1
-        term |= r.terminated & live
-        trunc |= r.truncated & live
-        step_vals = {"attitude": r.attitude, "angular_velocity": r.angular_velocity,
-                     "attitude_error_deg": r.attitude_error_deg, "observations": r.final_obs,
-                     "actions": act, "torque": r.torque, "rewards": r.reward,
-                     "lumped_disturbance": r.lumped_disturbance,
-                     "disturbance": r.disturbance, "saturated": r.saturated,
-                     "leader_attitude": r.leader_attitude}
-        for k, lst in series.items():
-            lst.append(np.array(step_vals[k], copy=True))
-        if "terms" in rec:
+                if keep is None or k in keep:
+                    (ints.get(k) or ints.setdefault(k, _Series(f"internals[{k!r}]", steps))
+                     ).put(n, v)
+        act = torques_to_actions(u, lim, mode, env.message_dim, msg_bound)
+        r = env.step(act, mask=None if everyone else live)
+        if everyone:
+            length += 1
+            term |= r.terminated
+            trunc |= r.truncated
+        else:
+            length[live] += 1
+            term |= r.terminated & live
+            trunc |= r.truncated & live
+        if act_series is not None:
+            act_series.put(n, act)
+        if n:  # the env's fields keep their shapes and dtypes: plain row writes
+            for sr, fld, off in writes:
+                sr.buf[n + off] = getattr(r, fld)
+        else:
+            for sr, fld, off in writes:
+                sr.put(off, getattr(r, fld))
+        if want_terms:
             for k, v in r.term_info().items():
-                terms.setdefault(k.split("/", 1)[1], []).append(np.array(v, copy=True))
-        live &= ~r.done
-        if not live.any():
-            break
+                name = k.split("/", 1)[1]
+                (terms.get(name) or terms.setdefault(name, _Series(f"terms[{name!r}]",
+                                                                   steps))).put(n, v)
+        done = r.terminated | r.truncated
+        if done.any():
+            live &= ~done
+            everyone = False
+            if not live.any():
+                break
         obs = r.obs
-    stacked = {k: np.stack(v) for k, v in series.items()}
-    terms_s = {k: np.stack(v) for k, v in terms.items()}
-    ints_s = {k: np.stack(v) for k, v in ints.items()}
+    ran = n + 1 if steps else 0
+    for sr in (*terms.values(), *ints.values()):
+        if sr.count != ran:
+            raise ValueError(f"{sr.name}: given at {sr.count} of {ran} steps")
+    stacked = {k: sr.buf for k, sr in series.items() if sr.buf is not None}
+    terms_s = {k: sr.buf for k, sr in terms.items()}
+    ints_s = {k: sr.buf for k, sr in ints.items()}
     out = []
     for b, seed in enumerate(seeds):
         T = int(length[b])
