@@ -120,7 +120,7 @@ def _plot(rows: list[dict], path: Path, entry: str, key: str) -> None:
         ax[0].plot([r[key] for r in mine], [r["success"] for r in mine], "o-",
                    label=f"{rec} s{seed}")
         ax[1].plot([r["timesteps"] for r in mine], [r["success"] for r in mine], "o-")
-    ax[0].set_xlabel("CPU time [s] (one core; = quiet wall-clock)" if key == "cpu_s"
+    ax[0].set_xlabel("CPU time of the training process [s] (one core)" if key == "cpu_s"
                      else "wall-clock [s]")
     ax[0].set_xscale("log")
     ax[1].set_xlabel("slot steps")
