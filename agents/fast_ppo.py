@@ -31,7 +31,7 @@ Options beyond SB3's PPO (``TrainConfig.fast``, :data:`FAST_OPTIONS`):
 * ``reward_scale = c``: the learner sees ``c·r`` (value targets of order one; the
   returns logged in ``progress.csv`` are the env's own).
 * ``stagger`` (default on): spread the B episodes over the episode length before the
-  first rollout (:func:`_stagger`), so each rollout mixes transient and steady state.
+  first rollout (:func:`~uav_attitude_env.agents.fast_rows._stagger`), so each rollout mixes transient and steady state.
 * ``torch_threads``: intra-op threads (1 measured fastest on the loaded 2-core machine).
 * ``policy = "graph"``: the graph-aware actor and critic of
   :mod:`~uav_attitude_env.agents.graph_policy` (per-link encoder of width ``link_width``,
@@ -64,7 +64,7 @@ from typing import Any
 import numpy as np
 from uav_attitude_env.agents.config import TrainConfig, description_of, write_config
 from uav_attitude_env.agents.fast_policy import FAST_TRAINER, MAX_ACTION_HISTORY, history_input
-from uav_attitude_env.agents.fast_rows import _ResidualRows, _Rows, _stagger  # noqa: F401
+from uav_attitude_env.agents.fast_rows import _ResidualRows, _Rows
 from uav_attitude_env.agents.saved import make_mlp_actor, save_agent
 from uav_attitude_env.agents.saved.common import RunningNorm
 

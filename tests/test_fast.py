@@ -292,7 +292,7 @@ def test_fast_residual_rows_equal_the_sb3_residual_wrapper():
     on the same seeds and residuals: features, penalised rewards, episode ends and the
     final observation's features (horizon 0.1 s: several episode ends)."""
     pytest.importorskip("stable_baselines3")
-    from uav_attitude_env.agents.fast_ppo import _ResidualRows
+    from uav_attitude_env.agents.fast_rows import _ResidualRows
     from uav_attitude_env.agents.methods.residual_vec import ResidualVecEnv
 
     cfg = TrainConfig(algo="ppo", method="residual", layout="shared", framework="fast", scenario="ladder-2",

@@ -45,7 +45,8 @@ def test_every_recipe_loads_validates_and_builds_its_model(name, tmp_path):
     assert cfg.recipe == name and cfg.policy_id == name
     if cfg.framework == "fast":  # no SB3 model: the fast trainer's envs and networks
         from uav_attitude_env.agents.config import scenario_of
-        from uav_attitude_env.agents.fast_ppo import FastOptions, _Nets, _Rows
+        from uav_attitude_env.agents.fast_ppo import FastOptions, _Nets
+        from uav_attitude_env.agents.fast_rows import _Rows
 
         from uav_attitude_env.batched import BatchedCoopAttitude
         from uav_attitude_env.scenario import make_scenario
