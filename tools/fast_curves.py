@@ -64,16 +64,18 @@ def _score(agent: str, entry: str, suite: str) -> dict[str, float]:
 
 
 def score(args: argparse.Namespace) -> None:
+    from uav_attitude_env.agents.runs import SNAPSHOTS_FILE, snapshot_dir
+
     rows = []
     for run in sorted(Path(args.runs).iterdir()):
-        snaps = run / "snapshots.csv"
+        snaps = run / SNAPSHOTS_FILE
         if not snaps.exists():
             continue
         cfg = json.loads((run / "config.json").read_text())
         with open(snaps, newline="") as f:
             for r in csv.DictReader(f):
                 steps = int(r["timesteps"])
-                sc = _score(str(run / "snapshots" / f"{steps:010d}"), args.entry, args.suite)
+                sc = _score(str(snapshot_dir(run, steps)), args.entry, args.suite)
                 rows.append({"recipe": cfg["recipe"], "seed": cfg["seed"], "timesteps": steps,
                              "wall_s": float(r["wall_s"]),
                              "cpu_s": float(r["cpu_s"]) if r.get("cpu_s") else float("nan"),
