@@ -92,5 +92,14 @@ def test_readme_links_are_absolute():
             assert (ROOT / rel).exists(), f"README links to a missing path: {rel}"
 
 
+
+def test_ci_runs_the_readme_test_command():
+    """``.ci/run`` calls exactly the test command the README gives a newcomer."""
+    readme = (ROOT / "README.md").read_text().splitlines()
+    ci = [ln for ln in (ROOT / ".ci" / "run").read_text().splitlines()
+          if ln.startswith("python3 -m venv")]
+    assert len(ci) == 1, ".ci/run should hold one install-and-test command line"
+    assert ci[0] in readme, "README.md's test command differs from the one .ci/run runs"
+
 # tier: run with `pytest -m packaging` (CI runs every tier, see .ci/run)
 pytestmark = pytest.mark.packaging
