@@ -30,6 +30,7 @@ from uav_attitude_env.agents.constants import (
     LR_SCHEDULES,
     METHOD_LAYOUTS,
     METHODS,
+    framework_check_of,
     upgrade_settings,
 )
 
@@ -355,7 +356,7 @@ class TrainConfig:
         for fw in sorted(checks & set(FRAMEWORK_CHECKS)):  # e.g. agents/fast_ppo.py
             from uav_attitude_env.registry import import_attr
 
-            import_attr(FRAMEWORK_CHECKS[fw])(self)
+            import_attr(framework_check_of(fw, self.algo))(self)
         if self.framework == "rllib":
             self._check_rllib()
         elif self.num_env_runners:

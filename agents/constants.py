@@ -13,7 +13,8 @@ from typing import Any
 
 __all__ = ["METHODS", "LAYOUTS", "METHOD_LAYOUTS", "ACTOR_METHODS", "EXPERT_METHODS",
            "LEGACY_MODES", "split_mode", "upgrade_settings", "ALGO_NAMES", "FRAMEWORKS",
-           "ACTIVATIONS", "OUTPUTS", "LR_SCHEDULES", "TRAINERS", "FRAMEWORK_CHECKS"]
+           "ACTIVATIONS", "OUTPUTS", "LR_SCHEDULES", "TRAINERS", "FRAMEWORK_CHECKS",
+           "ALGO_TRAINERS", "trainer_of", "framework_check_of"]
 
 #: what is learned (``TrainConfig.method``, ``agent.json``'s ``method``):
 #:
@@ -120,3 +121,20 @@ FRAMEWORK_CHECKS: dict[str, str] = {
     "fast": "uav_attitude_env.agents.fast_ppo:check_fast_config",
 }
 
+#: ``(framework, algo) -> ("module:trainer", "module:check")`` for an algorithm a framework
+#: trains with a module of its own, in place of :data:`TRAINERS` / :data:`FRAMEWORK_CHECKS`
+ALGO_TRAINERS: dict[tuple[str, str], tuple[str, str]] = {
+    ("fast", "sac"): ("uav_attitude_env.agents.fast_sac:train_fast_sac",
+                      "uav_attitude_env.agents.fast_sac:check_fast_sac_config"),
+}
+
+
+def trainer_of(framework: str, algo: str) -> str:
+    """The ``"module:function"`` that trains ``algo`` with ``framework``."""
+    return ALGO_TRAINERS.get((framework, algo), (TRAINERS[framework], ""))[0]
+
+
+def framework_check_of(framework: str, algo: str) -> str:
+    """The ``"module:function"`` that checks a config of ``algo`` with ``framework``
+    (its :data:`FRAMEWORK_CHECKS` entry unless :data:`ALGO_TRAINERS` names one)."""
+    return ALGO_TRAINERS.get((framework, algo), ("", FRAMEWORK_CHECKS[framework]))[1]

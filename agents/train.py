@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from uav_attitude_env.agents.config import ALGO_DEFAULTS, TrainConfig, scenario_of
-from uav_attitude_env.agents.constants import TRAINERS
+from uav_attitude_env.agents.constants import trainer_of
 
 __all__ = ["train", "check_train_budget"]
 
@@ -86,5 +86,5 @@ def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: b
         if cfg.framework != "rllib":
             raise ValueError("address: only used with framework 'rllib'")
         options["address"] = address
-    trainer = import_attr(TRAINERS[cfg.framework])
+    trainer = import_attr(trainer_of(cfg.framework, cfg.algo))
     return trainer(cfg, progress=progress, overwrite=overwrite, **options)
