@@ -11,7 +11,8 @@ importing it (as the CLI does to register ``train``) loads neither.
   :mod:`~uav_attitude_env.agents.constants` – the methods, layouts (and their allowed pairs), algorithms and trainers.
 * :mod:`~uav_attitude_env.agents.train` – :func:`train`, which hands a config to its
   framework's trainer: :mod:`~uav_attitude_env.agents.sb3` (stable-baselines3),
-  :mod:`~uav_attitude_env.agents.rllib`, :mod:`~uav_attitude_env.agents.fast_ppo`.
+  :mod:`~uav_attitude_env.agents.rllib`, :mod:`~uav_attitude_env.agents.fast_ppo`,
+  :mod:`~uav_attitude_env.agents.fast_sac`.
 * :mod:`~uav_attitude_env.agents.runs` – output folders, checkpoints, model selection.
 * :mod:`~uav_attitude_env.agents.saved` – the saved-agent format and its loading.
 * :mod:`~uav_attitude_env.agents.methods` – residual RL, gain tuning, behaviour cloning.

@@ -245,7 +245,8 @@ class TrainConfig:
             scenario's ``reward_weights``, those of the task's extension terms to the task
             (:meth:`~uav_attitude_env.task.Task.with_weights`).
         fast: options of the fast trainer (``framework="fast"``,
-            :mod:`~uav_attitude_env.agents.fast_ppo`): action history, action-rate
+            :mod:`~uav_attitude_env.agents.fast_ppo`; with ``algo="sac"`` the subset of
+            :mod:`~uav_attitude_env.agents.fast_sac`): action history, action-rate
             penalty, CAPS regularisers, threads, snapshots.
     """
 

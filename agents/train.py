@@ -1,5 +1,8 @@
 """Training: one :func:`train` entry point for every method (SB3 PPO/SAC/TD3, or BC), and
-for RLlib (``framework="rllib"``, :mod:`~uav_attitude_env.agents.rllib`).
+for RLlib (``framework="rllib"``, :mod:`~uav_attitude_env.agents.rllib`) and the fast
+trainers (``framework="fast"``: PPO, :mod:`~uav_attitude_env.agents.fast_ppo`; SAC,
+:mod:`~uav_attitude_env.agents.fast_sac`; the trainer of a (framework, algo) pair is
+:func:`~uav_attitude_env.agents.constants.trainer_of`).
 
 Methods (``TrainConfig.method``, what is learned; environments in
 :mod:`~uav_attitude_env.agents.sb3.envs`): ``actor`` (a network acting directly),

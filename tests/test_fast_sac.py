@@ -221,20 +221,24 @@ def _mean_return(pol, scenario, seeds):
 @pytest.mark.slow
 def test_fast_sac_and_sb3_sac_reach_comparable_returns_on_ladder1(tmp_path):
     """The same SAC settings (network, rows per step, batch, buffer, learning rate, update
-    ratio, entropy tuning, observation normalisation, budget) with the compact SAC and with
-    SB3's SAC on ``ladder-1``: both beat the zero policy, and their returns on 10 training
-    seeds agree within 25 % of the zero policy's (a budget where neither has converged,
-    so the tolerance is the noise of one seed each; docs/agents.md)."""
+    ratio, entropy tuning, observation normalisation, budget, seed) with the compact SAC and
+    with SB3's SAC on ``ladder-1``, the reward weights scaled by 100 for both (the recipe's
+    ``reward_scale``, as scenario weights, which SB3 reads too): both beat the zero policy,
+    and their returns (default reward, 10 training seeds) agree within 25 % of the zero
+    policy's (one training seed each: the tolerance is run-to-run noise; docs/agents.md)."""
     from uav_attitude_env.policy import ZeroPolicy
+    from uav_attitude_env.scenario import make_scenario
 
     pytest.importorskip("stable_baselines3")
-    budget = 60_000
-    kw = dict(algo="sac", layout="shared", scenario="ladder-1", timesteps=budget, n_envs=32,
+    w = make_scenario("ladder-1").reward_weights
+    scaled = {k: 100.0 * v for k, v in vars(w).items()}
+    budget = 100_000
+    kw = dict(algo="sac", layout="shared", scenario="ladder-1", timesteps=budget, n_envs=16,
               net_arch=[64, 64], normalize_obs=True, seed=0, select_every=0,
-              scenario_overrides={"horizon": 10.0, "reward_weights": {"attitude_abs": 20.0}},
+              scenario_overrides={"reward_weights": scaled},
               algo_kwargs={"learning_starts": 5_000, "buffer_size": 200_000,
                            "batch_size": 256, "learning_rate": 1e-3, "train_freq": 1,
-                           "gradient_steps": 4, "tau": 0.005, "gamma": 0.99})
+                           "gradient_steps": 2, "tau": 0.005, "gamma": 0.99})
     runs = {"fast": TrainConfig(framework="fast", out=str(tmp_path / "fast"), **kw),
             "sb3": TrainConfig(framework="sb3", out=str(tmp_path / "sb3"),
                                checkpoint_freq=10 * budget, **kw)}
