@@ -1,5 +1,8 @@
 """Training: one :func:`train` entry point for every method (SB3 PPO/SAC/TD3, or BC), and
-for RLlib (``framework="rllib"``, :mod:`~uav_attitude_env.agents.rllib`).
+for RLlib (``framework="rllib"``, :mod:`~uav_attitude_env.agents.rllib`) and the fast
+trainers (``framework="fast"``: PPO, :mod:`~uav_attitude_env.agents.fast_ppo`; SAC,
+:mod:`~uav_attitude_env.agents.fast_sac`; the trainer of a (framework, algo) pair is
+:func:`~uav_attitude_env.agents.constants.trainer_of`).
 
 Methods (``TrainConfig.method``, what is learned; environments in
 :mod:`~uav_attitude_env.agents.sb3.envs`): ``actor`` (a network acting directly),
@@ -34,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from uav_attitude_env.agents.config import ALGO_DEFAULTS, TrainConfig, scenario_of
-from uav_attitude_env.agents.constants import TRAINERS
+from uav_attitude_env.agents.constants import trainer_of
 
 __all__ = ["train", "check_train_budget"]
 
@@ -86,5 +89,5 @@ def train(cfg: TrainConfig, resume: str | Path | bool | None = None, progress: b
         if cfg.framework != "rllib":
             raise ValueError("address: only used with framework 'rllib'")
         options["address"] = address
-    trainer = import_attr(TRAINERS[cfg.framework])
+    trainer = import_attr(trainer_of(cfg.framework, cfg.algo))
     return trainer(cfg, progress=progress, overwrite=overwrite, **options)
