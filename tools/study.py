@@ -26,6 +26,35 @@ results → learning curves, tables and pretrained agents.
 
 Defaults: ``RUNS = runs/study``, ``RESULTS = results/v1/agents``,
 ``PRETRAINED = results/pretrained``.
+
+Suite v2 (``--suite v2``; issue 18's v2 study)::
+
+    python tools/study.py train      --recipes ppo-fast-graph --seeds 0 1000 2000 --runs RUNS
+    python tools/study.py evaluate   --suite v2 --runs RUNS
+    python tools/study.py report     --suite v2 --runs RUNS [RUNS2 ...]
+    python tools/study.py pretrained --suite v2 --runs RUNS [RUNS2 ...]
+
+* ``evaluate --suite v2`` scores each finished run's selected agent on the **test** split of
+  **every** v2 entry into ``RESULTS/<recipe>/seed<S>.json`` (entries the agent cannot run —
+  a centralised agent on another N, an expert-based agent where its law needs the
+  leader — are recorded as refused by the runner, with the reason), and the same agent on
+  the **core** entries of v1 into ``RESULTS/<recipe>/v1/seed<S>.json`` (suite v1 is frozen:
+  v1 scores of new agents never go into ``results/v1``).
+* ``report --suite v2`` writes ``OUT`` (default ``results/v2/study.md``): per recipe its
+  seeds, steps, wall-clock and CPU time per seed, steps/s and the seed that model selection
+  on training seeds picks; per suite (v2, then v1) one table per metric (success, ITAE,
+  control energy) with a row per core entry and a column per recipe (mean ± std across
+  training seeds, n = seeds), the entry's expert as the last column; and the gap to the
+  expert on v2's held-out graph families.
+* ``pretrained --suite v2`` copies per recipe the training-seed-selected seed's agent to
+  ``PRETRAINED/<recipe>/`` and its v2 result to ``ROWS/<recipe>.json`` (default
+  ``results/v2/agents``; policy id ``<recipe>``), unless ``PRETRAINED/<recipe>/`` already holds
+  an agent of that training seed (then nothing is replaced); it does not rewrite
+  ``PRETRAINED/README.md`` (the v2 rows there are written by hand).
+
+``--runs`` takes several folders in the ``RUNS/<recipe>/seed<S>`` layout (for instance each
+helper's study folder); a (recipe, seed) found in two of them is an error. Defaults for v2:
+``RESULTS = results/v2/study``.
 """
 
 from __future__ import annotations
@@ -34,13 +63,15 @@ import argparse
 import json
 import shutil
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from uav_attitude_env.agents import report
 
 __all__ = ["train_runs", "evaluate_agent", "evaluate_runs", "rescore_pretrained",
-           "write_report", "export_pretrained", "main", "STUDY_ENTRIES"]
+           "write_report", "write_v2_report", "export_pretrained", "export_pretrained_v2",
+           "core_entries", "heldout_graph_entries", "main", "STUDY_ENTRIES", "V2_METRICS"]
 
 #: entries of the study tables (the full suite is evaluated and committed)
 STUDY_ENTRIES = ("paper2022", "paper2022-tv", "disturbance-x3", "saturation-15",
@@ -48,17 +79,52 @@ STUDY_ENTRIES = ("paper2022", "paper2022-tv", "disturbance-x3", "saturation-15",
                  "ladder-3")
 
 
-def _runs(runs: Path) -> dict[str, list[Path]]:
-    """``{recipe: [finished run dirs]}`` (runs whose config says ``status: done``)."""
+#: metrics of the v2 study's tables: (result key, label)
+V2_METRICS = (("success", "success (fraction of test episodes)"),
+              ("itae", "ITAE [deg·s²]"),
+              ("control_energy", "control energy [N²·m²·s]"))
+
+
+def _runs(runs: Path | Sequence[Path]) -> dict[str, list[Path]]:
+    """``{recipe: [finished run dirs]}`` (runs whose config says ``status: done``) of one
+    or several ``RUNS/<recipe>/seed<S>`` folders.
+
+    Raises:
+        ValueError: the same (recipe, seed) is in two of the folders.
+    """
     out: dict[str, list[Path]] = {}
-    for cfg in sorted(runs.glob("*/seed*/config.json")):
-        try:
-            if json.loads(cfg.read_text()).get("status") != "done":
+    for folder in ([runs] if isinstance(runs, Path) else list(runs)):
+        for cfg in sorted(Path(folder).glob("*/seed*/config.json")):
+            try:
+                if json.loads(cfg.read_text()).get("status") != "done":
+                    continue
+            except ValueError:
                 continue
-        except ValueError:
-            continue
-        out.setdefault(cfg.parent.parent.name, []).append(cfg.parent)
+            have = out.setdefault(cfg.parent.parent.name, [])
+            same = [d for d in have if d.name == cfg.parent.name]
+            if same:
+                raise ValueError(f"runs: {cfg.parent.parent.name}/{cfg.parent.name} is in "
+                                 f"both {same[0]} and {cfg.parent}")
+            have.append(cfg.parent)
+    for dirs in out.values():
+        dirs.sort(key=_seed_of)
     return out
+
+
+def core_entries(suite: str) -> list[str]:
+    """Names of a suite's core entries (those of its normalised score), in suite order."""
+    from uav_attitude_env.suites import get_suite
+
+    return [e.name for e in get_suite(suite).entries if e.core]
+
+
+def heldout_graph_entries() -> list[str]:
+    """v2's entries on held-out graph families (``graph.TEST_GRAPH_FAMILIES``)."""
+    from uav_attitude_env.graph import TEST_GRAPH_FAMILIES
+    from uav_attitude_env.suites import get_suite
+
+    return [e.name for e in get_suite("v2").entries
+            if e.overrides.get("family") in TEST_GRAPH_FAMILIES]
 
 
 def _seed_of(run: Path) -> int:
@@ -83,38 +149,55 @@ def _agent_dir(run: Path) -> Path:
     return run / "best" if (run / "best" / "agent.json").is_file() else run
 
 
-def evaluate_agent(agent: Path, workers: int = 1, progress: bool = False) -> dict[str, Any]:
-    """An agent's v1 test-split result: every entry, or for a centralised agent (a network
-    tied to its N) the entries with that N."""
+def evaluate_agent(agent: Path, workers: int = 1, progress: bool = False, suite: str = "v1",
+                   entries: Sequence[str] | None = None) -> dict[str, Any]:
+    """An agent's test-split result on ``suite``.
+
+    Suite v1 without ``entries``: every entry, or for a centralised agent (a network tied to
+    its N) the entries with that N (the committed v1 rows). Otherwise ``entries`` (None:
+    every entry of the suite), and the runner records the entries the agent cannot run as
+    refused, with the reason (``evaluation.runner.refusal``)."""
     from uav_attitude_env.evaluation import evaluate
     from uav_attitude_env.suites import get_suite
     from uav_attitude_env.task import OBS_DIM
 
-    suite = get_suite("v1")
-    entries = None  # all
-    meta = json.loads((agent / "agent.json").read_text())
-    if meta["layout"] == "centralized":
-        n = meta["actor"]["sizes"][0] // meta["frame_stack"] // OBS_DIM
-        entries = [e.name for e in suite.entries if e.build().num_followers == n]
-    return evaluate(str(agent), suite, split="test", workers=workers, progress=progress,
+    s = get_suite(suite)
+    if suite == "v1" and entries is None:
+        meta = json.loads((agent / "agent.json").read_text())
+        if meta["layout"] == "centralized":
+            n = meta["actor"]["sizes"][0] // meta["frame_stack"] // OBS_DIM
+            entries = [e.name for e in s.entries if e.build().num_followers == n]
+    return evaluate(str(agent), s, split="test", workers=workers, progress=progress,
                     entries=entries, batch=10)
 
 
-def evaluate_runs(runs: Path, results: Path, workers: int = 1, progress: bool = False) -> list[Path]:
-    """Score each finished run on the v1 test split (``RESULTS/<recipe>/seed<S>.json``);
-    runs already scored are skipped. Returns the files written."""
+def _score(res: dict[str, Any], name: str, run: Path, out: Path) -> Path:
     from uav_attitude_env.evaluation.runner import write_result
 
+    res["policy"]["policy_id"] = f"{name}@{run.name}"
+    res["policy"]["recipe"] = name
+    return write_result(res, out)
+
+
+def evaluate_runs(runs: Path | Sequence[Path], results: Path, workers: int = 1,
+                  progress: bool = False, suite: str = "v1") -> list[Path]:
+    """Score each finished run on the test split; runs already scored are skipped.
+    Returns the files written.
+
+    ``suite="v1"``: every v1 entry → ``RESULTS/<recipe>/seed<S>.json``. ``suite="v2"``:
+    every v2 entry → ``RESULTS/<recipe>/seed<S>.json`` and v1's core entries →
+    ``RESULTS/<recipe>/v1/seed<S>.json``."""
     written = []
     for name, dirs in _runs(runs).items():
         for run in dirs:
-            out = results / name / f"{run.name}.json"
-            if out.exists():
-                continue
-            res = evaluate_agent(_agent_dir(run), workers, progress)
-            res["policy"]["policy_id"] = f"{name}@{run.name}"
-            res["policy"]["recipe"] = name
-            written.append(write_result(res, out))
+            jobs = [(results / name / f"{run.name}.json", suite, None)]
+            if suite == "v2":
+                jobs.append((results / name / "v1" / f"{run.name}.json", "v1",
+                             core_entries("v1")))
+            for out, s, entries in jobs:
+                if not out.exists():
+                    res = evaluate_agent(_agent_dir(run), workers, progress, s, entries)
+                    written.append(_score(res, name, run, out))
     return written
 
 
@@ -139,7 +222,8 @@ def _selection_key(run: Path) -> tuple[float, float]:
     return (float(sel["success"][i]), -float(sel["steady_state_error_deg"][i]))
 
 
-def export_pretrained(runs: Path, results: Path, pretrained: Path) -> dict[str, Path]:
+def export_pretrained(runs: Path | Sequence[Path], results: Path,
+                      pretrained: Path) -> dict[str, Path]:
     """Per recipe, the training-seed-selected best run's agent → ``PRETRAINED/<recipe>``
     and its suite result → ``RESULTS/<recipe>.json``; writes ``PRETRAINED/README.md``."""
     from uav_attitude_env.io import write_json
@@ -191,7 +275,7 @@ def export_pretrained(runs: Path, results: Path, pretrained: Path) -> dict[str, 
     return chosen
 
 
-def write_report(runs: Path, results: Path, curves_png: Path) -> Path:
+def write_report(runs: Path | Sequence[Path], results: Path, curves_png: Path) -> Path:
     """``RESULTS/study.md`` and the learning-curve PNG (module docstring)."""
     from uav_attitude_env.evaluation.leaderboard import REFERENCES_DIR
 
@@ -282,34 +366,251 @@ def write_report(runs: Path, results: Path, curves_png: Path) -> Path:
     return out
 
 
+def _existing_seed(agent: Path) -> int | None:
+    """Training seed recorded in a saved agent's ``agent.json`` (None: no agent there)."""
+    f = agent / "agent.json"
+    if not f.is_file():
+        return None
+    return json.loads(f.read_text()).get("train_config", {}).get("seed")
+
+
+def export_pretrained_v2(runs: Path | Sequence[Path], results: Path, pretrained: Path,
+                         rows: Path) -> dict[str, dict[str, Any]]:
+    """Per recipe, the training-seed-selected run's agent → ``PRETRAINED/<recipe>`` and its
+    v2 result → ``ROWS/<recipe>.json`` (policy id ``<recipe>``), unless
+    ``PRETRAINED/<recipe>`` already holds an agent of the selected training seed (kept as
+    it is, with its row). ``PRETRAINED/README.md`` is not touched.
+
+    Returns:
+        ``{recipe: {"seed": selected seed, "replaced": whether files were written,
+        "previous_seed": the seed of the agent that was there (None: none)}}``.
+    """
+    from uav_attitude_env.io import write_json
+
+    out: dict[str, dict[str, Any]] = {}
+    for name, dirs in sorted(_runs(runs).items()):
+        scored = [d for d in dirs if (results / name / f"{d.name}.json").is_file()]
+        if not scored:
+            continue
+        run = max(scored, key=_selection_key)
+        dst = pretrained / name
+        previous = _existing_seed(dst)
+        replace = previous != _seed_of(run)
+        if replace:
+            if dst.exists():
+                shutil.rmtree(dst)
+            dst.mkdir(parents=True)
+            src = _agent_dir(run)
+            for f in ("agent.json", "policy.pt"):
+                shutil.copy2(src / f, dst / f)
+            res = json.loads((results / name / f"{run.name}.json").read_text())
+            res["policy"]["policy_id"] = name
+            res["policy"]["spec"] = str(dst)
+            write_json(rows / f"{name}.json", res)
+        out[name] = {"seed": _seed_of(run), "replaced": replace, "previous_seed": previous}
+    return out
+
+
+def _stats(files: list[Path], entry: str, metric: str) -> tuple[dict[str, float] | None, int]:
+    """``(report.seed_summary's stats of metric on entry or None, files refusing entry)``."""
+    res = [json.loads(f.read_text()) for f in files]
+    refused = sum(entry in r.get("refused", {}) for r in res)
+    s = report.seed_summary(files, metrics=(metric,)).get(entry, {}).get(metric)
+    return s, refused
+
+
+def _cell(files: list[Path], entry: str, metric: str) -> str:
+    s, refused = _stats(files, entry, metric)
+    if s is None:
+        return "refused" if refused == len(files) and files else "–"
+    if metric == "success":
+        return f"{s['mean']:.2f} ± {s['std']:.2f}"
+    return f"{report.fmt(s['mean'])} ± {report.fmt(s['std'], 2)}"
+
+
+def _expert_file(suite: str, expert: str) -> Path:
+    from uav_attitude_env.evaluation.leaderboard import REFERENCES_DIR
+
+    return REFERENCES_DIR / suite / f"{expert}.json"
+
+
+def _expert_value(suite: str, entry: str, metric: str) -> float | None:
+    """The entry's expert (``SuiteEntry.expert``) on it: its packaged reference's mean."""
+    from uav_attitude_env.suites import get_suite
+
+    f = _expert_file(suite, get_suite(suite).entry(entry).expert)
+    if not f.is_file():
+        return None
+    e = json.loads(f.read_text())["entries"].get(entry)
+    return None if e is None else float(e["metrics"][metric]["mean"])
+
+
+def _cpu_s(run: Path) -> float | None:
+    """CPU time of the run's last snapshot row (``snapshots.csv``; None: no snapshots)."""
+    import csv
+
+    from uav_attitude_env.agents.runs import SNAPSHOTS_FILE
+
+    f = run / SNAPSHOTS_FILE
+    if not f.is_file():
+        return None
+    with open(f, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    return float(rows[-1]["cpu_s"]) if rows else None
+
+
+def write_v2_report(runs: Path | Sequence[Path], results: Path, out: Path) -> Path:
+    """The v2 study's tables (module docstring) → ``out``."""
+
+    all_runs = _runs(runs)
+    per: dict[str, dict[str, list[Path]]] = {}  # recipe -> suite -> files
+    for name, dirs in all_runs.items():
+        v2 = [results / name / f"{d.name}.json" for d in dirs]
+        v1 = [results / name / "v1" / f"{d.name}.json" for d in dirs]
+        if any(f.is_file() for f in v2):
+            per[name] = {"v2": [f for f in v2 if f.is_file()],
+                         "v1": [f for f in v1 if f.is_file()]}
+    lines = ["# Learning study (suite v2, test seeds)", "",
+             "Per recipe: the agent each training seed's model selection kept (on training "
+             "seeds), scored on the 20 test seeds of every entry of suite v2, and the same "
+             "agents on the core entries of suite v1. Cells are mean ± std (sample) across "
+             "training seeds of each seed's test-seed mean; *refused*: the agent cannot run "
+             "the entry (the runner's reason is in the result file). Written by "
+             "`python tools/study.py report --suite v2`; result files under "
+             f"`{results}/<recipe>/` (v1: `.../v1/`).", "",
+             "## Training", "",
+             "Steps are slot steps (one control step of N followers counts N times). "
+             "Wall-clock includes the model-selection rounds; CPU is the training process's "
+             "CPU time at its last snapshot (on a loaded machine, close to what a quiet one "
+             "takes). *selected*: the seed whose agent model selection on training seeds "
+             "ranks first (the pretrained agent).", "",
+             "| recipe | seeds | steps | wall-clock per seed [s] (CPU [s]) | steps/s "
+             "(mean, min–max) | selected |",
+             "|---|---|---|---|---|---|"]
+    for name in per:
+        dirs = [d for d in all_runs[name] if (results / name / f"{d.name}.json").is_file()]
+        infos = [report.run_info(d) for d in dirs]
+        walls = []
+        for d, i in zip(dirs, infos):
+            cpu = _cpu_s(d)
+            walls.append(f"{i['seed']}: {i['wall_s']:.0f}" + (f" ({cpu:.0f})" if cpu else ""))
+        sps = [i["steps_per_s"] for i in infos if i["steps_per_s"]]
+        steps = sorted({i["steps"] for i in infos})
+        best = max(dirs, key=_selection_key)
+        lines.append(f"| `{name}` | {len(dirs)} | {', '.join(f'{s:,}' for s in steps)} | "
+                     f"{'; '.join(walls)} | {sum(sps) / len(sps):,.0f}, "
+                     f"{min(sps):,.0f}–{max(sps):,.0f} | {_seed_of(best)} |")
+    names = sorted(per)
+    for suite in ("v2", "v1"):
+        entries = core_entries(suite)
+        lines += ["", f"## Suite {suite}, core entries", ""]
+        if suite == "v1":
+            lines += ["The same agents on suite v1's core entries (v1's test seeds; the "
+                      "expert is `fntsmc`).", ""]
+        else:
+            lines += ["The expert of each entry is its `SuiteEntry.expert` (`fntsmc-do`, "
+                      "`fntsmc-do-quadrotor` on `realistic-quadrotor`).", ""]
+        for metric, label in V2_METRICS:
+            head = [f"`{n}` (n={len(per[n][suite])})" for n in names]
+            lines += [f"### {label}", "", "| entry | " + " | ".join(head) + " | expert |",
+                      "|---|" + "---|" * (len(names) + 1)]
+            for e in entries:
+                ev = _expert_value(suite, e, metric)
+                exp = "–" if ev is None else (f"{ev:.2f}" if metric == "success"
+                                             else report.fmt(ev))
+                lines.append(f"| {e} | " + " | ".join(_cell(per[n][suite], e, metric)
+                                                      for n in names) + f" | {exp} |")
+            lines.append("")
+    graphs = heldout_graph_entries()
+    lines += ["## Held-out graph families (v2): gap to the expert", "",
+              "Success on each held-out graph entry (mean ± std across training seeds, and "
+              "per seed), the expert's success and the gap (learned − expert); ITAE and energy "
+              "as ratios to the expert's. No agent saw these families in training.", "",
+              "| recipe | entry | success | per seed | expert | gap | ITAE ÷ expert | "
+              "energy ÷ expert |", "|---|---|---|---|---|---|---|---|"]
+    means: dict[str, float] = {}
+    for n in names:
+        files = per[n]["v2"]
+        vals = []
+        for e in graphs:
+            s, _ = _stats(files, e, "success")
+            if s is None:
+                continue
+            res = [json.loads(f.read_text())["entries"][e]["metrics"] for f in files]
+            seeds = ", ".join(f"{r['success']['mean']:.2f}" for r in res)
+            xs = _expert_value("v2", e, "success")
+            ratios = []
+            for m in ("itae", "control_energy"):
+                ref = _expert_value("v2", e, m)
+                mean = sum(r[m]["mean"] for r in res) / len(res)
+                ratios.append("–" if not ref else f"{mean / ref:.2f}×")
+            xcell, gap = (("–", "–") if xs is None
+                          else (f"{xs:.2f}", f"{s['mean'] - xs:+.2f}"))
+            lines.append(f"| `{n}` | {e} | {s['mean']:.2f} ± {s['std']:.2f} | {seeds} | "
+                         f"{xcell} | {gap} | {ratios[0]} | {ratios[1]} |")
+            vals.append(s["mean"])
+        if len(vals) == len(graphs):
+            means[n] = sum(vals) / len(vals)
+    if means:
+        best = max(means, key=means.__getitem__)
+        xs = [_expert_value("v2", e, "success") for e in graphs]
+        if all(x is not None for x in xs):
+            xm = sum(xs) / len(xs)
+            lines += ["", f"Best learned recipe on the {len(graphs)} held-out graph entries: "
+                      f"`{best}`, success {means[best]:.2f} (mean over entries and training "
+                      f"seeds) against the expert's {xm:.2f}: gap {means[best] - xm:+.2f}."]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(lines) + "\n")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python tools/study.py",
                                 description=__doc__.split("\n\n")[0])
     p.add_argument("step", choices=["train", "evaluate", "report", "pretrained",
                                     "rescore-pretrained"])
+    p.add_argument("--suite", choices=["v1", "v2"], default="v1",
+                   help="evaluate/report/pretrained: the suite of the study (v2 also scores "
+                        "v1's core entries)")
     p.add_argument("--recipes", nargs="*", default=None, help="train: recipe names")
     p.add_argument("--seeds", nargs="*", type=int, default=[0, 1000, 2000])
-    p.add_argument("--runs", default="runs/study")
-    p.add_argument("--results", default="results/v1/agents")
+    p.add_argument("--runs", nargs="+", default=["runs/study"],
+                   help="run folders (RUNS/<recipe>/seed<S>); train takes one")
+    p.add_argument("--results", default=None,
+                   help="per-seed results (default results/v1/agents; v2: results/v2/study)")
+    p.add_argument("--rows", default="results/v2/agents",
+                   help="pretrained --suite v2: where the pretrained agents' v2 rows go")
+    p.add_argument("--out", default="results/v2/study.md", help="report --suite v2: output")
     p.add_argument("--pretrained", default="results/pretrained")
     p.add_argument("--curves", default="docs/agents/study_curves.png")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--progress", action="store_true")
     a = p.parse_args(argv)
-    runs, results = Path(a.runs), Path(a.results)
+    runs = [Path(r) for r in a.runs]
+    results = Path(a.results or {"v1": "results/v1/agents", "v2": "results/v2/study"}[a.suite])
+    v2 = a.suite == "v2"
     if a.step == "train":
         from uav_attitude_env.agents.config import list_recipes
 
+        if len(runs) != 1:
+            p.error("train: give one --runs folder")
         names = a.recipes or list_recipes()
         bad = sorted(set(names) - set(list_recipes()))
         if bad:
             p.error(f"--recipes: unknown {bad}; recipes are {list_recipes()}")
-        train_runs(names, a.seeds, runs, a.progress)
+        train_runs(names, a.seeds, runs[0], a.progress)
     elif a.step == "evaluate":
-        for f in evaluate_runs(runs, results, a.workers, a.progress):
+        for f in evaluate_runs(runs, results, a.workers, a.progress, a.suite):
             print(f"wrote {f}")
     elif a.step == "report":
-        print(f"wrote {write_report(runs, results, Path(a.curves))}")
+        out = (write_v2_report(runs, results, Path(a.out)) if v2
+               else write_report(runs, results, Path(a.curves)))
+        print(f"wrote {out}")
+    elif a.step == "pretrained" and v2:
+        for name, d in export_pretrained_v2(runs, results, Path(a.pretrained),
+                                            Path(a.rows)).items():
+            what = "copied" if d["replaced"] else "kept (same seed already there)"
+            print(f"{name}: seed {d['seed']} {what}; previous seed {d['previous_seed']}")
     elif a.step == "pretrained":
         for name, d in export_pretrained(runs, results, Path(a.pretrained)).items():
             print(f"{name}: {d}")
