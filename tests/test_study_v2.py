@@ -29,12 +29,13 @@ GRAPHS = ["graph-cycle-n6", "graph-weighted-tree-n10", "graph-dense-n12", "graph
 
 
 def _run(root: Path, recipe: str, seed: int, wall: float, sps: float,
-         selection: list[tuple[float, float, int]], cpu: float | None = None) -> Path:
+         selection: list[tuple[float, float, int]], cpu: float | None = None,
+         method: str = "actor") -> Path:
     """A finished fake run: config, selection rows (success, ss error, best) and an agent."""
     d = root / recipe / f"seed{seed}"
     (d / "best").mkdir(parents=True)
     (d / "config.json").write_text(json.dumps({
-        "status": "done", "recipe": recipe, "seed": seed, "method": "actor",
+        "status": "done", "recipe": recipe, "seed": seed, "method": method,
         "layout": "shared", "algo": "ppo", "num_timesteps": 4096, "wall_time_s": wall,
         "steps_per_s": sps}))
     rows = ["timesteps,wall_s,success,steady_state_error_deg,itae,best"]
@@ -120,6 +121,10 @@ def test_v2_report_cells_are_mean_and_sample_std_across_seeds(tmp_path):
             {"pinned": {"success": 0.0, "itae": 50.0, "control_energy": 1.0}}, refused=GRAPHS)
     _result(results / "cen" / "v1" / "seed0.json",
             {"paper2022": {"success": 1.0, "itae": 7.0, "control_energy": 2.0}})
+    # an expert-based recipe, perfect on the held-out graphs
+    _run(runs_b, "res", 0, 30.0, 9_000.0, [(1.0, 0.1, 1)], method="residual")
+    _result(results / "res" / "seed0.json", {e: {"success": 1.0, "itae": 1.0,
+                                                  "control_energy": 1.0} for e in GRAPHS})
     md = study.write_v2_report([runs_a, runs_b], results, tmp_path / "study.md").read_text()
 
     train = _row(md, "`rec`", "## Training")
@@ -132,24 +137,25 @@ def test_v2_report_cells_are_mean_and_sample_std_across_seeds(tmp_path):
     assert _row(md, "`cen`", "## Training")[3] == "0: 60"
 
     sd = np.std([0.5, 1.0], ddof=1)
-    # columns: entry, `cen`, `rec` (sorted), expert
-    assert "| entry | `cen` (n=1) | `rec` (n=2) | expert |" in md
+    # columns: entry, `cen`, `rec`, `res` (sorted), expert
+    assert "| entry | `cen` (n=1) | `rec` (n=2) | `res` (n=1) | expert |" in md
     v2_succ = _row(md, "pinned", "## Suite v2")
     assert v2_succ[2] == f"0.75 ± {sd:.2f}" == "0.75 ± 0.35"
     assert v2_succ[1] == "0.00 ± 0.00"  # one seed: std 0
-    assert v2_succ[3] == f"{_expert('v2', 'fntsmc-do', 'pinned', 'success'):.2f}"
+    assert v2_succ[4] == f"{_expert('v2', 'fntsmc-do', 'pinned', 'success'):.2f}"
+    assert v2_succ[3] == "–"  # res has no pinned result (neither scored nor refused)
     assert _row(md, "graph-cycle-n6", "## Suite v2")[1] == "refused"
     v2_itae = _row(md, "pinned", "### ITAE")
     assert v2_itae[2] == f"110 ± {np.std([100.0, 120.0], ddof=1):.2g}" == "110 ± 14"
     assert _row(md, "pinned", "### control energy")[2] == "4e+03 ± 1.4e+03"
     rq = _row(md, "realistic-quadrotor", "### ITAE")
-    assert float(rq[3]) == pytest.approx(
+    assert float(rq[4]) == pytest.approx(
         _expert("v2", "fntsmc-do-quadrotor", "realistic-quadrotor", "itae"), rel=1e-2)
 
     v1 = md[md.index("## Suite v1"):]
     v1_itae = _row(v1, "paper2022", "### ITAE")
     assert v1_itae[2] == "55 ± 7.1" and v1_itae[1] == "7 ± 0"
-    assert float(v1_itae[3]) == pytest.approx(_expert("v1", "fntsmc", "paper2022", "itae"),
+    assert float(v1_itae[4]) == pytest.approx(_expert("v1", "fntsmc", "paper2022", "itae"),
                                               rel=1e-2)
     assert _row(v1, "sensor-noise", "### success")[2] == "–"  # not scored
 
@@ -161,8 +167,13 @@ def test_v2_report_cells_are_mean_and_sample_std_across_seeds(tmp_path):
     assert gap[6] == f"{110.0 / ref_itae:.2f}×"
     mean = np.mean([0.5, 0.75, 0.75, 0.75])  # the four entries' seed means
     xm = np.mean([_expert("v2", "fntsmc-do", e, "success") for e in GRAPHS])
-    assert (f"`rec`, success {mean:.2f} (mean over entries and training seeds) against the "
+    assert (f"from scratch (method `actor`) on the 4 held-out graph entries: `rec`, success {mean:.2f} (mean over entries and training seeds) against the "
             f"expert's {xm:.2f}: gap {mean - xm:+.2f}") in md.replace("\n", " ")
+    assert (f"Best learned recipe on the 4 held-out graph entries: `res`, success 1.00 "
+            f"(mean over entries and training seeds) against the expert's {xm:.2f}: gap "
+            f"{1.0 - xm:+.2f}.") in md
+    assert ("each entry's `SuiteEntry.expert` (`fntsmc-do`; `fntsmc-do-quadrotor` on "
+            "realistic-quadrotor)") in md
 
 
 def test_runs_in_two_folders_with_the_same_seed_are_an_error(tmp_path):

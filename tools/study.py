@@ -461,6 +461,8 @@ def _cpu_s(run: Path) -> float | None:
 
 def write_v2_report(runs: Path | Sequence[Path], results: Path, out: Path) -> Path:
     """The v2 study's tables (module docstring) → ``out``."""
+    from uav_attitude_env.suites import get_suite
+
 
     all_runs = _runs(runs)
     per: dict[str, dict[str, list[Path]]] = {}  # recipe -> suite -> files
@@ -505,11 +507,14 @@ def write_v2_report(runs: Path | Sequence[Path], results: Path, out: Path) -> Pa
         entries = core_entries(suite)
         lines += ["", f"## Suite {suite}, core entries", ""]
         if suite == "v1":
-            lines += ["The same agents on suite v1's core entries (v1's test seeds; the "
-                      "expert is `fntsmc`).", ""]
-        else:
-            lines += ["The expert of each entry is its `SuiteEntry.expert` (`fntsmc-do`, "
-                      "`fntsmc-do-quadrotor` on `realistic-quadrotor`).", ""]
+            lines += ["The same agents on suite v1's core entries (v1's test seeds).", ""]
+        by: dict[str, list[str]] = {}
+        for e in entries:
+            by.setdefault(get_suite(suite).entry(e).expert, []).append(e)
+        main = max(by, key=lambda k: len(by[k]))
+        others = "".join(f"; `{k}` on {', '.join(by[k])}" for k in sorted(by) if k != main)
+        lines += [f"Expert column: each entry's `SuiteEntry.expert` (`{main}`{others}), its "
+                  "packaged reference result.", ""]
         for metric, label in V2_METRICS:
             head = [f"`{n}` (n={len(per[n][suite])})" for n in names]
             lines += [f"### {label}", "", "| entry | " + " | ".join(head) + " | expert |",
@@ -529,6 +534,7 @@ def write_v2_report(runs: Path | Sequence[Path], results: Path, out: Path) -> Pa
               "| recipe | entry | success | per seed | expert | gap | ITAE ÷ expert | "
               "energy ÷ expert |", "|---|---|---|---|---|---|---|---|"]
     means: dict[str, float] = {}
+    scratch = {n for n in names if report.run_info(all_runs[n][0])["method"] == "actor"}
     for n in names:
         files = per[n]["v2"]
         vals = []
@@ -551,14 +557,19 @@ def write_v2_report(runs: Path | Sequence[Path], results: Path, out: Path) -> Pa
             vals.append(s["mean"])
         if len(vals) == len(graphs):
             means[n] = sum(vals) / len(vals)
-    if means:
-        best = max(means, key=means.__getitem__)
-        xs = [_expert_value("v2", e, "success") for e in graphs]
-        if all(x is not None for x in xs):
-            xm = sum(xs) / len(xs)
-            lines += ["", f"Best learned recipe on the {len(graphs)} held-out graph entries: "
-                      f"`{best}`, success {means[best]:.2f} (mean over entries and training "
-                      f"seeds) against the expert's {xm:.2f}: gap {means[best] - xm:+.2f}."]
+    xs = [_expert_value("v2", e, "success") for e in graphs]
+    if means and all(x is not None for x in xs):
+        xm = sum(xs) / len(xs)
+        lines.append("")
+        for what, pool in (("learned recipe", means),
+                           ("recipe learned from scratch (method `actor`)",
+                            {n: v for n, v in means.items() if n in scratch})):
+            if pool:
+                best = max(pool, key=pool.__getitem__)
+                lines.append(f"Best {what} on the {len(graphs)} held-out graph entries: "
+                             f"`{best}`, success {pool[best]:.2f} (mean over entries and "
+                             f"training seeds) against the expert's {xm:.2f}: gap "
+                             f"{pool[best] - xm:+.2f}.")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines) + "\n")
     return out
