@@ -125,7 +125,8 @@ def test_v2_report_cells_are_mean_and_sample_std_across_seeds(tmp_path):
     _run(runs_b, "res", 0, 30.0, 9_000.0, [(1.0, 0.1, 1)], method="residual")
     _result(results / "res" / "seed0.json", {e: {"success": 1.0, "itae": 1.0,
                                                   "control_energy": 1.0} for e in GRAPHS})
-    md = study.write_v2_report([runs_a, runs_b], results, tmp_path / "study.md").read_text()
+    md = study.write_v2_report([runs_a, runs_b], results, tmp_path / "study.md",
+                               min_seeds=1).read_text()
 
     train = _row(md, "`rec`", "## Training")
     assert train[1] == "2" and train[2] == "4,096"
@@ -159,7 +160,7 @@ def test_v2_report_cells_are_mean_and_sample_std_across_seeds(tmp_path):
                                               rel=1e-2)
     assert _row(v1, "sensor-noise", "### success")[2] == "–"  # not scored
 
-    gap = _row(md, "`rec`", "## Held-out graph")
+    gap = _row(md, "`rec` (n=2)", "## Held-out graph")
     assert gap[1] == "graph-cycle-n6" and gap[3] == "0.25, 0.75"
     x = _expert("v2", "fntsmc-do", "graph-cycle-n6", "success")
     assert gap[2] == f"0.50 ± {np.std([0.25, 0.75], ddof=1):.2f}" and gap[5] == f"{0.5 - x:+.2f}"
@@ -167,13 +168,18 @@ def test_v2_report_cells_are_mean_and_sample_std_across_seeds(tmp_path):
     assert gap[6] == f"{110.0 / ref_itae:.2f}×"
     mean = np.mean([0.5, 0.75, 0.75, 0.75])  # the four entries' seed means
     xm = np.mean([_expert("v2", "fntsmc-do", e, "success") for e in GRAPHS])
-    assert (f"from scratch (method `actor`) on the 4 held-out graph entries: `rec`, success {mean:.2f} (mean over entries and training seeds) against the "
+    assert (f"from scratch (method `actor`) with at least 1 training seeds on the 4 held-out "
+            f"graph entries: `rec`, success {mean:.2f} (mean over entries and training seeds) against the "
             f"expert's {xm:.2f}: gap {mean - xm:+.2f}") in md.replace("\n", " ")
-    assert (f"Best learned recipe on the 4 held-out graph entries: `res`, success 1.00 "
+    assert (f"Best learned recipe with at least 1 training seeds on the 4 held-out graph "
+            f"entries: `res`, success 1.00 "
             f"(mean over entries and training seeds) against the expert's {xm:.2f}: gap "
             f"{1.0 - xm:+.2f}.") in md
     assert ("each entry's `SuiteEntry.expert` (`fntsmc-do`; `fntsmc-do-quadrotor` on "
             "realistic-quadrotor)") in md
+    # with the default of 3 seeds neither `rec` (2) nor `res` (1) is ranked
+    md3 = study.write_v2_report([runs_a, runs_b], results, tmp_path / "s3.md").read_text()
+    assert "Best" not in md3 and "| `res` (n=1) | graph-cycle-n6 | 1.00 ± 0.00 |" in md3
 
 
 def test_runs_in_two_folders_with_the_same_seed_are_an_error(tmp_path):

@@ -459,8 +459,11 @@ def _cpu_s(run: Path) -> float | None:
     return float(rows[-1]["cpu_s"]) if rows else None
 
 
-def write_v2_report(runs: Path | Sequence[Path], results: Path, out: Path) -> Path:
-    """The v2 study's tables (module docstring) → ``out``."""
+def write_v2_report(runs: Path | Sequence[Path], results: Path, out: Path,
+                    min_seeds: int = 3) -> Path:
+    """The v2 study's tables (module docstring) → ``out``; the "best recipe" lines of the
+    held-out graph section consider recipes with at least ``min_seeds`` training seeds
+    (issue 18 asks for 3; single-seed probes are listed but not ranked)."""
     from uav_attitude_env.suites import get_suite
 
 
@@ -552,10 +555,10 @@ def write_v2_report(runs: Path | Sequence[Path], results: Path, out: Path) -> Pa
                 ratios.append("–" if not ref else f"{mean / ref:.2f}×")
             xcell, gap = (("–", "–") if xs is None
                           else (f"{xs:.2f}", f"{s['mean'] - xs:+.2f}"))
-            lines.append(f"| `{n}` | {e} | {s['mean']:.2f} ± {s['std']:.2f} | {seeds} | "
+            lines.append(f"| `{n}` (n={len(files)}) | {e} | {s['mean']:.2f} ± {s['std']:.2f} | {seeds} | "
                          f"{xcell} | {gap} | {ratios[0]} | {ratios[1]} |")
             vals.append(s["mean"])
-        if len(vals) == len(graphs):
+        if len(vals) == len(graphs) and len(files) >= min_seeds:
             means[n] = sum(vals) / len(vals)
     xs = [_expert_value("v2", e, "success") for e in graphs]
     if means and all(x is not None for x in xs):
@@ -566,8 +569,8 @@ def write_v2_report(runs: Path | Sequence[Path], results: Path, out: Path) -> Pa
                             {n: v for n, v in means.items() if n in scratch})):
             if pool:
                 best = max(pool, key=pool.__getitem__)
-                lines.append(f"Best {what} on the {len(graphs)} held-out graph entries: "
-                             f"`{best}`, success {pool[best]:.2f} (mean over entries and "
+                lines.append(f"Best {what} with at least {min_seeds} training seeds on the "
+                             f"{len(graphs)} held-out graph entries: `{best}`, success {pool[best]:.2f} (mean over entries and "
                              f"training seeds) against the expert's {xm:.2f}: gap "
                              f"{pool[best] - xm:+.2f}.")
     out.parent.mkdir(parents=True, exist_ok=True)
