@@ -190,11 +190,15 @@ def test_every_committed_agent_loads_as_it_is():
     modes = set()
     for d in agents:
         raw = json.loads((d / "agent.json").read_text())
-        assert raw["format"] == AGENT_FORMAT_V1  # committed files are not rewritten
-        modes.add(raw["mode"])
         meta, _, _ = read_agent(d)
-        assert meta["format"] == AGENT_FORMAT and meta["upgraded_from"] == AGENT_FORMAT_V1
-        assert (meta["method"], meta["layout"]) == split_mode(raw["mode"], raw["layout"])
+        assert meta["format"] == AGENT_FORMAT
+        if raw["format"] == AGENT_FORMAT_V1:  # committed files are not rewritten
+            modes.add(raw["mode"])
+            assert meta["upgraded_from"] == AGENT_FORMAT_V1
+            assert (meta["method"], meta["layout"]) == split_mode(raw["mode"], raw["layout"])
+        else:  # agents saved in today's format since (the v2 study's)
+            assert raw["format"] == AGENT_FORMAT and "upgraded_from" not in meta
+            assert (meta["method"], meta["layout"]) == (raw["method"], raw["layout"])
         load_policy(d)
     assert modes >= {"centralized", "shared", "residual", "gains"}
 
