@@ -190,12 +190,17 @@ def test_every_committed_agent_loads_as_it_is():
     modes = set()
     for d in agents:
         raw = json.loads((d / "agent.json").read_text())
-        assert raw["format"] == AGENT_FORMAT_V1  # committed files are not rewritten
-        modes.add(raw["mode"])
         meta, _, _ = read_agent(d)
-        assert meta["format"] == AGENT_FORMAT and meta["upgraded_from"] == AGENT_FORMAT_V1
-        assert (meta["method"], meta["layout"]) == split_mode(raw["mode"], raw["layout"])
+        assert meta["format"] == AGENT_FORMAT
         load_policy(d)
+        if raw["format"] == AGENT_FORMAT:  # written after the split: read as it is
+            assert "upgraded_from" not in meta
+            assert (meta["method"], meta["layout"]) == (raw["method"], raw["layout"])
+            continue
+        assert raw["format"] == AGENT_FORMAT_V1  # older files are not rewritten
+        modes.add(raw["mode"])
+        assert meta["upgraded_from"] == AGENT_FORMAT_V1
+        assert (meta["method"], meta["layout"]) == split_mode(raw["mode"], raw["layout"])
     assert modes >= {"centralized", "shared", "residual", "gains"}
 
 
@@ -235,6 +240,26 @@ def test_committed_agents_score_their_committed_rows(name):
     for k in want:
         np.testing.assert_allclose(np.asarray(got[k], float), np.asarray(want[k], float),
                                    rtol=1e-4, atol=1e-6, err_msg=k)
+
+
+@pytest.mark.slow
+def test_the_low_energy_agent_meets_issue_18s_energy_goal_against_the_expert():
+    """The committed from-scratch agent of ``ppo-fast-paper2022-lowenergy`` keeps >= 90 %
+    success on the 20 v1 ``paper2022`` test seeds at <= 2x the expert's (``fntsmc``)
+    control energy on the same seeds (docs/agents.md, "Energy"); a few seconds."""
+    from uav_attitude_env.evaluation import evaluate
+
+    def metrics(policy):
+        res = evaluate(policy, "v1", split="test", entries=["paper2022"], batch=20,
+                       progress=False, bootstrap_resamples=10)
+        return res["entries"]["paper2022"]["per_seed"]
+
+    agent = metrics(str(PRETRAINED / "ppo-fast-paper2022-lowenergy"))
+    expert = metrics("fntsmc")
+    assert len(agent["success"]) == len(expert["success"]) == 20
+    assert np.mean(agent["success"]) >= 0.9
+    assert np.mean(agent["control_energy"]) <= 2.0 * np.mean(expert["control_energy"])
+    assert np.mean(expert["success"]) == 1.0  # the reference itself is sound
 
 
 def test_a_run_from_before_the_split_resumes_and_loads(tmp_path):
