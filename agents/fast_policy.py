@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from uav_attitude_env.agents.saved import ActorPredictor, AgentFileError
 
 from uav_attitude_env.policy import Policy
+from uav_attitude_env.task import OBS_DIM
 
 __all__ = ["FAST_TRAINER", "FastActorPolicy", "fast_policy", "graph_actor_policy",
            "history_input"]
@@ -70,9 +71,10 @@ class FastActorPolicy(Policy):
         nominals = list(nominals)
         self._N = N = nominals[0].num_followers
         M = nominals[0].communication.message_dim
-        if self.A != 3 + M:
+        if self.A != 3 + M and self.A != 3:
             raise ValueError(f"{self.policy_id}: the actor outputs {self.A} actions per "
                              f"follower, the scenario takes {3 + M} (message_dim {M})")
+        self._M = M  # an actor of torques only sends zeros where the scenario takes messages
         self._lim = np.stack([np.asarray(m.torque_limit, dtype=np.float64)
                               for m in nominals])[:, None, :]
         self._hist = np.zeros((len(nominals) * N, self.k * self.A))
@@ -91,6 +93,11 @@ class FastActorPolicy(Policy):
             raise RuntimeError(f"{self.policy_id}: act_batch() before reset_batch()")
         obs = np.asarray(obs, dtype=np.float32)
         B, N, D = obs.shape
+        if D > OBS_DIM == self.obs_width:
+            # a communication block follows the compiled entries (docs/communication.md):
+            # an actor trained without one acts on entries 0-20, which the env forms from
+            # what the follower receives (as agents/saved/loading.py does for SB3 agents)
+            obs, D = obs[..., :OBS_DIM], OBS_DIM
         if D != self.obs_width:
             raise ValueError(f"{self.policy_id}: the actor takes {self.obs_width} observation "
                              f"entries per follower, the scenario gives {D}")
@@ -102,7 +109,9 @@ class FastActorPolicy(Policy):
             self._hist = np.concatenate([self._hist[:, self.A:], a], axis=1)
         a = a.reshape(B, N, self.A)
         u = a[..., :3] * self._lim
-        return u if self.A == 3 else np.concatenate([u, a[..., 3:]], axis=-1)
+        if self.A > 3:
+            return np.concatenate([u, a[..., 3:]], axis=-1)
+        return np.concatenate([u, np.zeros((B, N, self._M))], axis=-1) if self._M else u
 
     def config(self) -> dict[str, Any]:
         return {"policy": self.policy_id, "layout": "shared", **self._config}

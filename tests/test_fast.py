@@ -198,6 +198,28 @@ def test_fast_recipe_beats_zero_and_random_on_ladder1_within_a_minute(tmp_path):
     assert r_agent > max(r_zero, r_rand), (r_agent, r_zero, r_rand)
 
 
+
+def test_an_mlp_agent_without_messages_acts_on_the_compiled_entries_and_sends_zeros(tmp_path):
+    """As the SB3 agents do (agents/saved/loading.py): on a scenario with a communication
+    block and messages ('pinned', message_dim 10) a fast MLP trained without them acts on
+    entries 0-20 (formed from what the follower receives) and sends a zero message."""
+    train_fast(_cfg(tmp_path), progress=False)
+    pol = load_policy(tmp_path / "run")
+    env = BatchedCoopAttitude("pinned", 2)
+    obs, _ = env.reset(seed=3)
+    assert obs.shape[-1] > 21
+    pol.reset_batch(env.nominal_models(), [3, 4])
+    act = pol.act_batch(obs)
+    assert act.shape == (2, env.num_followers, 3 + 10)
+    np.testing.assert_array_equal(act[..., 3:], 0.0)
+    ref = _reference_actions(tmp_path / "run", obs[..., :21].reshape(-1, 21), 1)[0]
+    lim = env.torque_limits[:, None, :]
+    np.testing.assert_allclose((act[..., :3] / lim).reshape(ref.shape), ref, atol=1e-5)
+    from uav_attitude_env.rollout import rollout_batched
+
+    tr = rollout_batched("pinned", pol, [0], max_steps=5)  # the env form users score with
+    assert tr[0].torque.shape == (5, env.num_followers, 3) and np.isfinite(tr[0].torque).all()
+
 @pytest.mark.parametrize("policy", ["mlp", "graph"])
 def test_a_message_emitting_agent_runs_in_every_env_form(tmp_path, policy):
     """A fast agent trained on 'pinned' (message_dim 10: actions of 3 + 10), with the MLP
