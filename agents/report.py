@@ -11,12 +11,17 @@ and evaluation result files (``uav-attitude evaluate ... --out FILE``).
   steps and wall-clock.
 * :func:`seed_summary` — mean and spread across training seeds of each metric per entry.
 * :func:`paired_comparison` — per-seed paired differences between two result files.
+* :func:`paired_seed_comparison` — the same across training seeds: two recipes' result
+  files (one per training seed each), test-seed differences of the training-seed means,
+  with a bootstrap CI and an exact sign test.
+* :func:`sign_test` — the exact two-sided sign test (binomial, ties dropped).
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +31,7 @@ from uav_attitude_env.evaluation.leaderboard import format_number as fmt
 
 __all__ = ["read_progress", "read_selection", "plot_learning_curves", "plot_training_returns",
            "seed_summary",
-           "paired_comparison", "run_info", "fmt"]
+           "paired_comparison", "paired_seed_comparison", "sign_test", "run_info", "fmt"]
 
 
 def _columns(rows: list[dict[str, str]]) -> dict[str, np.ndarray]:
@@ -241,3 +246,82 @@ def paired_comparison(file_a: str | Path, file_b: str | Path, entry: str = "pape
                   "wins_a": int((a < b).sum()), "n": int(len(d))}
     return out
 
+
+
+def sign_test(d: np.ndarray) -> float:
+    """Exact two-sided sign test of the median of paired differences ``d`` being 0.
+
+    Zero differences are dropped; with ``n`` non-zero differences of which ``k`` are
+    positive, ``p = min(1, 2 · P[X ≤ min(k, n − k)])`` for ``X ~ Binomial(n, 1/2)``
+    (1.0 when every difference is zero).
+    """
+    d = np.asarray(d, dtype=float)
+    n = int((d != 0).sum())
+    if n == 0:
+        return 1.0
+    k = int(min((d > 0).sum(), (d < 0).sum()))
+    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2.0 ** n
+    return float(min(1.0, 2.0 * tail))
+
+
+def paired_seed_comparison(files_a: list[str | Path], files_b: list[str | Path], entry: str,
+                           metrics: tuple[str, ...] = ("success", "itae",
+                                                       "steady_state_error_deg",
+                                                       "control_energy"),
+                           higher_is_better: tuple[str, ...] = ("success",),
+                           resamples: int = 2000, seed: int = 0
+                           ) -> dict[str, dict[str, Any]]:
+    """Recipe a against recipe b on the same test seeds of ``entry``, over training seeds.
+
+    ``files_a`` / ``files_b`` are result files of the two recipes, one per training seed
+    (the two lists may differ in length; the recipes are trained independently, so file k
+    of a is not paired with file k of b). For each test seed j the statistic is
+    ``d_j = mean_k a_kj − mean_k b_kj`` (the training-seed mean of each recipe, then the
+    paired difference).
+
+    Returns:
+        ``{metric: {"mean_a", "mean_b", "mean_diff" (mean of d_j), "ci95" (percentile
+        bootstrap of the mean of d_j over test seeds), "ci95_seeds" (two-level bootstrap:
+        training seeds of each recipe resampled independently, test seeds jointly),
+        "better_a" / "better_b" (test seeds where a / b is better, by ``higher_is_better``),
+        "ties", "sign_p" (exact two-sided :func:`sign_test` on d_j), "per_seed_a" /
+        "per_seed_b" (each training seed's test-seed mean), "n" (test seeds)}}``.
+        Metrics missing from any file are left out.
+
+    Raises:
+        ValueError: a list is empty, or the files ran different seeds of ``entry``.
+    """
+    if not files_a or not files_b:
+        raise ValueError("paired_seed_comparison: files_a and files_b must be non-empty")
+    runs = [json.loads(Path(f).read_text())["entries"][entry] for f in [*files_a, *files_b]]
+    seeds = runs[0]["seeds"]
+    for f, r in zip([*files_a, *files_b], runs):
+        if r["seeds"] != seeds:
+            raise ValueError(f"paired_seed_comparison: {f} ran other seeds of {entry!r} than "
+                             f"{(files_a or files_b)[0]}")
+    ra, rb = runs[:len(files_a)], runs[len(files_a):]
+    rng = np.random.default_rng(seed)
+    n = len(seeds)
+    out: dict[str, dict[str, Any]] = {}
+    for m in metrics:
+        if not all(m in r["per_seed"] for r in runs):
+            continue
+        a = np.asarray([r["per_seed"][m] for r in ra], dtype=float)  # (K_a, n)
+        b = np.asarray([r["per_seed"][m] for r in rb], dtype=float)  # (K_b, n)
+        d = a.mean(axis=0) - b.mean(axis=0)
+        idx = rng.integers(0, n, (resamples, n))
+        boots = d[idx].mean(axis=1)
+        ka = rng.integers(0, len(a), (resamples, len(a)))
+        kb = rng.integers(0, len(b), (resamples, len(b)))
+        two = np.array([(a[ka[r]][:, idx[r]].mean() - b[kb[r]][:, idx[r]].mean())
+                        for r in range(resamples)])
+        sgn = 1.0 if m in higher_is_better else -1.0
+        out[m] = {"mean_a": float(a.mean()), "mean_b": float(b.mean()),
+                  "mean_diff": float(d.mean()),
+                  "ci95": [float(x) for x in np.percentile(boots, [2.5, 97.5])],
+                  "ci95_seeds": [float(x) for x in np.percentile(two, [2.5, 97.5])],
+                  "better_a": int((sgn * d > 0).sum()), "better_b": int((sgn * d < 0).sum()),
+                  "ties": int((d == 0).sum()), "sign_p": sign_test(d),
+                  "per_seed_a": [float(x) for x in a.mean(axis=1)],
+                  "per_seed_b": [float(x) for x in b.mean(axis=1)], "n": n}
+    return out
