@@ -86,3 +86,29 @@ def test_different_test_seeds_or_empty_lists_are_refused(tmp_path):
         report.paired_seed_comparison(fa, fb, "pinned")
     with pytest.raises(ValueError, match="non-empty"):
         report.paired_seed_comparison([], fb, "pinned")
+
+
+def test_paired_recipes_tool_reads_seed_files_and_writes_the_comparison(tmp_path, capsys):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "tools" / "paired_recipes.py"
+    spec = importlib.util.spec_from_file_location("tools_paired_recipes", path)
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    seeds = range(4)
+    for rec, base in (("m", 1.0), ("n", 3.0)):
+        (tmp_path / rec).mkdir()
+        for s in (0, 1000, 2000):
+            _result(tmp_path / rec / f"seed{s}.json",
+                    {"itae": [base + s / 1000 + j for j in seeds],
+                     "success": [1.0 if rec == "m" else 0.0] * 4}, seeds)
+    out = tmp_path / "cmp.json"
+    tool.main(["--results", str(tmp_path), "--entry", "pinned", "--a", "m", "--b", "n",
+               "--json", str(out)])
+    text = capsys.readouterr().out
+    assert "| itae |" in text and "| success |" in text
+    res = json.loads(out.read_text())
+    assert res["a_files"] == ["seed0.json", "seed1000.json", "seed2000.json"]
+    assert res["metrics"]["itae"]["mean_diff"] == pytest.approx(-2.0)
+    assert res["metrics"]["success"]["better_a"] == 4
