@@ -112,3 +112,19 @@ def test_paired_recipes_tool_reads_seed_files_and_writes_the_comparison(tmp_path
     assert res["a_files"] == ["seed0.json", "seed1000.json", "seed2000.json"]
     assert res["metrics"]["itae"]["mean_diff"] == pytest.approx(-2.0)
     assert res["metrics"]["success"]["better_a"] == 4
+
+
+@pytest.mark.parametrize("name", ["ppo-fast-graph-pinned", "ppo-fast-graph-comm-delay"])
+def test_message_recipes_differ_from_their_baseline_only_in_message_dim(name):
+    """The message comparison is only fair if the pair differs in ``message_dim`` alone."""
+    from uav_attitude_env.agents.config import load_recipes
+
+    table = load_recipes()
+    a, b = dict(table[name]), dict(table[f"{name}-nomsg"])
+    a.pop("notes", None), b.pop("notes", None)
+    b_over = dict(b["scenario_overrides"])
+    assert b_over.pop("communication") == {"message_dim": 0}
+    assert "communication" not in a["scenario_overrides"]
+    assert b_over == a["scenario_overrides"]
+    a.pop("scenario_overrides"), b.pop("scenario_overrides")
+    assert a == b

@@ -35,8 +35,8 @@ def seed_files(results: Path, recipe: str) -> list[Path]:
 def table(cmp: dict, a: str, b: str, n_a: int, n_b: int) -> str:
     """Markdown rows of one :func:`paired_seed_comparison` result."""
     f = report.fmt
-    lines = [f"`{a}` ({n_a} training seeds) − `{b}` ({n_b}); {next(iter(cmp.values()))['n']} "
-             "paired test seeds", "",
+    lines = [f"`{a}` (training seeds: {n_a}) − `{b}` ({n_b}); "
+             f"{next(iter(cmp.values()))['n']} paired test seeds", "",
              "| metric | a | b | a − b | 95 % CI (test seeds) | 95 % CI (+ training seeds) "
              "| a better / b better / tie | sign-test p |",
              "|---|---|---|---|---|---|---|---|"]
