@@ -190,12 +190,15 @@ def test_every_committed_agent_loads_as_it_is():
     modes = set()
     for d in agents:
         raw = json.loads((d / "agent.json").read_text())
-        assert raw["format"] == AGENT_FORMAT_V1  # committed files are not rewritten
-        modes.add(raw["mode"])
         meta, _, _ = read_agent(d)
+        load_policy(d)
+        if raw["format"] == AGENT_FORMAT:  # an agent saved in today's format (retrained)
+            assert "upgraded_from" not in meta
+            continue
+        assert raw["format"] == AGENT_FORMAT_V1  # older committed files are not rewritten
+        modes.add(raw["mode"])
         assert meta["format"] == AGENT_FORMAT and meta["upgraded_from"] == AGENT_FORMAT_V1
         assert (meta["method"], meta["layout"]) == split_mode(raw["mode"], raw["layout"])
-        load_policy(d)
     assert modes >= {"centralized", "shared", "residual", "gains"}
 
 
