@@ -30,6 +30,7 @@ from uav_attitude_env.agents.constants import (
     LR_SCHEDULES,
     METHOD_LAYOUTS,
     METHODS,
+    framework_check_of,
     upgrade_settings,
 )
 
@@ -244,7 +245,8 @@ class TrainConfig:
             scenario's ``reward_weights``, those of the task's extension terms to the task
             (:meth:`~uav_attitude_env.task.Task.with_weights`).
         fast: options of the fast trainer (``framework="fast"``,
-            :mod:`~uav_attitude_env.agents.fast_ppo`): action history, action-rate
+            :mod:`~uav_attitude_env.agents.fast_ppo`; with ``algo="sac"`` the subset of
+            :mod:`~uav_attitude_env.agents.fast_sac`): action history, action-rate
             penalty, CAPS regularisers, threads, snapshots.
     """
 
@@ -355,7 +357,7 @@ class TrainConfig:
         for fw in sorted(checks & set(FRAMEWORK_CHECKS)):  # e.g. agents/fast_ppo.py
             from uav_attitude_env.registry import import_attr
 
-            import_attr(FRAMEWORK_CHECKS[fw])(self)
+            import_attr(framework_check_of(fw, self.algo))(self)
         if self.framework == "rllib":
             self._check_rllib()
         elif self.num_env_runners:
