@@ -69,7 +69,7 @@ from uav_attitude_env.agents.saved import make_mlp_actor, save_agent
 from uav_attitude_env.agents.saved.common import RunningNorm
 
 __all__ = ["FAST_OPTIONS", "FAST_ALGO_KWARGS", "FAST_DEFAULTS", "FastOptions", "FastRun",
-           "check_fast_config", "train_fast", "RunningNorm"]
+           "run_fast", "check_fast_config", "train_fast", "RunningNorm"]
 
 #: ``TrainConfig.algo_kwargs`` the fast PPO reads (SB3's names and meanings)
 FAST_ALGO_KWARGS = {"n_steps", "batch_size", "n_epochs", "gamma", "learning_rate",
@@ -265,6 +265,17 @@ def train_fast(cfg: TrainConfig, progress: bool = True, overwrite: bool = False)
         FileExistsError: ``cfg.out`` holds a run and not ``overwrite``.
         ValueError: a seed that is a suite test seed, or a bad config.
     """
+    return run_fast(cfg, progress, overwrite, FAST_DEFAULTS, _train)
+
+
+def run_fast(cfg: TrainConfig, progress: bool, overwrite: bool, defaults: dict[str, Any],
+             loop) -> FastRun:
+    """The session every fast trainer shares: output folder, torch threads, training
+    seeds checked inside ``training_context()``, the rows (:class:`_ResidualRows` for
+    method ``residual``, else one batched env per ``mix`` entry), ``config.json`` before
+    and after; ``loop(cfg, opts, hp, env, out, progress, torch, selection_round)`` trains
+    (``hp``: ``defaults`` updated with ``cfg.algo_kwargs``). The config is checked by the
+    caller."""
     import torch
     from uav_attitude_env.agents.config import scenario_of
     from uav_attitude_env.agents.runs import (
@@ -279,7 +290,7 @@ def train_fast(cfg: TrainConfig, progress: bool = True, overwrite: bool = False)
     from uav_attitude_env.suites import training_context
 
     opts = FastOptions.from_dict(cfg.fast)
-    hp = {**FAST_DEFAULTS, **cfg.algo_kwargs}
+    hp = {**defaults, **cfg.algo_kwargs}
     prepare_out(cfg, overwrite)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -293,13 +304,12 @@ def train_fast(cfg: TrainConfig, progress: bool = True, overwrite: bool = False)
                 check_train_seeds(list(range(SELECTION_SEED0, SELECTION_SEED0 + cfg.select_seeds)))
             if cfg.method == "residual":
                 env = _ResidualRows(BatchedCoopAttitude(scenario_of(cfg), cfg.n_envs), cfg)
-            elif opts.mix:
-                env = _Rows([BatchedCoopAttitude(make_scenario(cfg.scenario, **{
-                    **cfg.scenario_overrides, **m}), cfg.n_envs) for m in opts.mix])
             else:
-                env = _Rows([BatchedCoopAttitude(scenario_of(cfg), cfg.n_envs)])
+                scens = ([make_scenario(cfg.scenario, **{**cfg.scenario_overrides, **m})
+                          for m in opts.mix] or [scenario_of(cfg)])
+                env = _Rows([BatchedCoopAttitude(sc, cfg.n_envs) for sc in scens])
             write_config(cfg, status="training", start_timesteps=0)
-            run = _train(cfg, opts, hp, env, out, progress, torch, selection_round)
+            run = loop(cfg, opts, hp, env, out, progress, torch, selection_round)
     finally:
         torch.set_num_threads(threads)
     shutil.rmtree(out / ".selection", ignore_errors=True)

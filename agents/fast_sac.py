@@ -47,16 +47,14 @@ from __future__ import annotations
 
 import csv
 import math
-import shutil
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from uav_attitude_env.agents.config import TrainConfig, description_of, write_config
+from uav_attitude_env.agents.config import TrainConfig, description_of
 from uav_attitude_env.agents.fast_policy import FAST_TRAINER, history_input
-from uav_attitude_env.agents.fast_ppo import FastOptions, FastRun
-from uav_attitude_env.agents.fast_rows import _Rows
+from uav_attitude_env.agents.fast_ppo import FastOptions, FastRun, run_fast
 from uav_attitude_env.agents.saved import make_mlp_actor, save_agent
 from uav_attitude_env.agents.saved.common import RunningNorm
 
@@ -211,46 +209,8 @@ def train_fast_sac(cfg: TrainConfig, progress: bool = True, overwrite: bool = Fa
         FileExistsError: ``cfg.out`` holds a run and not ``overwrite``.
         ValueError: a seed that is a suite test seed, or a bad config.
     """
-    import torch
-    from uav_attitude_env.agents.config import scenario_of
-    from uav_attitude_env.agents.runs import (
-        SELECTION_SEED0,
-        check_train_seeds,
-        prepare_out,
-        selection_round,
-    )
-
-    from uav_attitude_env.batched import BatchedCoopAttitude
-    from uav_attitude_env.scenario import make_scenario
-    from uav_attitude_env.suites import training_context
-
     check_fast_sac_config(cfg)
-    opts = FastOptions.from_dict(cfg.fast)
-    hp = {**FAST_SAC_DEFAULTS, **cfg.algo_kwargs}
-    prepare_out(cfg, overwrite)
-    out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
-    threads = torch.get_num_threads()
-    torch.set_num_threads(opts.torch_threads)
-    try:
-        with training_context():
-            n_sub = max(1, len(opts.mix))
-            check_train_seeds(list(range(cfg.seed, cfg.seed + n_sub * cfg.n_envs)))
-            if cfg.select_every:
-                check_train_seeds(list(range(SELECTION_SEED0, SELECTION_SEED0 + cfg.select_seeds)))
-            scens = ([make_scenario(cfg.scenario, **{**cfg.scenario_overrides, **m})
-                      for m in opts.mix] or [scenario_of(cfg)])
-            env = _Rows([BatchedCoopAttitude(s, cfg.n_envs) for s in scens])
-            write_config(cfg, status="training", start_timesteps=0)
-            run = _train(cfg, opts, hp, env, out, progress, torch, selection_round)
-    finally:
-        torch.set_num_threads(threads)
-    shutil.rmtree(out / ".selection", ignore_errors=True)
-    write_config(cfg, status="done", start_timesteps=0, num_timesteps=run.num_timesteps,
-                 wall_time_s=run.wall_time_s, steps_per_s=run.steps_per_s,
-                 best=str(out / "best") if (out / "best").exists() else None,
-                 torch_threads=opts.torch_threads)
-    return run
+    return run_fast(cfg, progress, overwrite, FAST_SAC_DEFAULTS, _train)
 
 
 def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun:

@@ -138,9 +138,10 @@ def test_time_limit_ends_bootstrap_and_divergences_do_not(tmp_path, monkeypatch)
     """Every stored transition: the next input is the env's final observation where an
     episode hit its time limit, and only a termination is stored as terminal."""
     import uav_attitude_env.agents.fast_sac as fs
+    from uav_attitude_env.agents.fast_rows import _Rows
 
     seen, added = [], []
-    step0, add0 = fs._Rows.step, fs._Replay.add
+    step0, add0 = _Rows.step, fs._Replay.add
 
     def step(self, a):
         r = step0(self, a)
@@ -152,7 +153,7 @@ def test_time_limit_ends_bootstrap_and_divergences_do_not(tmp_path, monkeypatch)
         added.append((x2.copy(), term.copy()))
         return add0(self, x, a, r, x2, term)
 
-    monkeypatch.setattr(fs._Rows, "step", step)
+    monkeypatch.setattr(_Rows, "step", step)
     monkeypatch.setattr(fs._Replay, "add", add)
     # horizon 0.1 s: several time-limit ends within 600 steps
     train_fast_sac(_cfg(tmp_path, timesteps=600, scenario_overrides={"horizon": 0.1},
