@@ -15,6 +15,10 @@ and evaluation result files (``uav-attitude evaluate ... --out FILE``).
   files (one per training seed each), test-seed differences of the training-seed means,
   with a bootstrap CI and an exact sign test.
 * :func:`sign_test` — the exact two-sided sign test (binomial, ties dropped).
+* :func:`seed_stats`, :func:`seed_cell` — one metric on one entry across training seeds'
+  result files (mean ± sample std, or "refused"), for the study's tables.
+* :func:`expert_value` — an entry's expert (``SuiteEntry.expert``) on it, from its
+  packaged reference result.
 """
 
 from __future__ import annotations
@@ -31,7 +35,8 @@ from uav_attitude_env.evaluation.leaderboard import format_number as fmt
 
 __all__ = ["read_progress", "read_selection", "plot_learning_curves", "plot_training_returns",
            "seed_summary",
-           "paired_comparison", "paired_seed_comparison", "sign_test", "run_info", "fmt"]
+           "paired_comparison", "paired_seed_comparison", "sign_test", "run_info", "fmt",
+           "seed_stats", "seed_cell", "expert_value"]
 
 
 def _columns(rows: list[dict[str, str]]) -> dict[str, np.ndarray]:
@@ -325,3 +330,36 @@ def paired_seed_comparison(files_a: list[str | Path], files_b: list[str | Path],
                   "per_seed_a": [float(x) for x in a.mean(axis=1)],
                   "per_seed_b": [float(x) for x in b.mean(axis=1)], "n": n}
     return out
+
+
+def seed_stats(files: list[Path], entry: str, metric: str
+               ) -> tuple[dict[str, float] | None, int]:
+    """``(seed_summary's stats of metric on entry, or None; how many files refused it)``."""
+    res = [json.loads(Path(f).read_text()) for f in files]
+    refused = sum(entry in r.get("refused", {}) for r in res)
+    s = seed_summary(files, metrics=(metric,)).get(entry, {}).get(metric)
+    return s, refused
+
+
+def seed_cell(files: list[Path], entry: str, metric: str) -> str:
+    """A table cell: ``mean ± std`` across the files, "refused" when every file refused the
+    entry, "–" when none has it."""
+    s, refused = seed_stats(files, entry, metric)
+    if s is None:
+        return "refused" if refused == len(files) and files else "–"
+    if metric == "success":
+        return f"{s['mean']:.2f} ± {s['std']:.2f}"
+    return f"{fmt(s['mean'])} ± {fmt(s['std'], 2)}"
+
+
+def expert_value(suite: str, entry: str, metric: str) -> float | None:
+    """The entry's expert (``SuiteEntry.expert``) on it: its packaged reference's mean
+    (None: no reference file or no such entry in it)."""
+    from uav_attitude_env.evaluation.leaderboard import REFERENCES_DIR
+    from uav_attitude_env.suites import get_suite
+
+    f = REFERENCES_DIR / suite / f"{get_suite(suite).entry(entry).expert}.json"
+    if not f.is_file():
+        return None
+    e = json.loads(f.read_text())["entries"].get(entry)
+    return None if e is None else float(e["metrics"][metric]["mean"])

@@ -37,7 +37,7 @@ if TYPE_CHECKING:
 __all__ = ["RECORD_FILE", "save_model", "check_resume", "remove_run", "sha256_of",
            "latest_checkpoint", "prepare_out", "score_agent", "selection_round",
            "SELECTION_SEED0", "check_train_seeds", "check_run_seeds", "snapshot_dir",
-           "record_snapshot", "SNAPSHOTS_FILE"]
+           "record_snapshot", "SNAPSHOTS_FILE", "snapshot_cpu_s"]
 
 #: first training seed of the model-selection episodes (seeds selection_seed0 + k)
 SELECTION_SEED0 = 50_000
@@ -266,3 +266,13 @@ def record_snapshot(out: str | Path, timesteps: int, wall_s: float, cpu_s: float
         if new:
             w.writerow(["timesteps", "wall_s", "cpu_s"])
         w.writerow([int(timesteps), round(wall_s, 2), round(cpu_s, 2)])
+
+
+def snapshot_cpu_s(run: str | Path) -> float | None:
+    """CPU time [s] of a run's last snapshot row (``snapshots.csv``; None: no snapshots)."""
+    f = Path(run) / SNAPSHOTS_FILE
+    if not f.is_file():
+        return None
+    with open(f, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    return float(rows[-1]["cpu_s"]) if rows else None

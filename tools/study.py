@@ -68,6 +68,7 @@ from pathlib import Path
 from typing import Any
 
 from uav_attitude_env.agents import report
+from uav_attitude_env.agents.runs import snapshot_cpu_s
 
 __all__ = ["train_runs", "evaluate_agent", "evaluate_runs", "rescore_pretrained",
            "write_report", "write_v2_report", "export_pretrained", "export_pretrained_v2",
@@ -411,54 +412,6 @@ def export_pretrained_v2(runs: Path | Sequence[Path], results: Path, pretrained:
     return out
 
 
-def _stats(files: list[Path], entry: str, metric: str) -> tuple[dict[str, float] | None, int]:
-    """``(report.seed_summary's stats of metric on entry or None, files refusing entry)``."""
-    res = [json.loads(f.read_text()) for f in files]
-    refused = sum(entry in r.get("refused", {}) for r in res)
-    s = report.seed_summary(files, metrics=(metric,)).get(entry, {}).get(metric)
-    return s, refused
-
-
-def _cell(files: list[Path], entry: str, metric: str) -> str:
-    s, refused = _stats(files, entry, metric)
-    if s is None:
-        return "refused" if refused == len(files) and files else "–"
-    if metric == "success":
-        return f"{s['mean']:.2f} ± {s['std']:.2f}"
-    return f"{report.fmt(s['mean'])} ± {report.fmt(s['std'], 2)}"
-
-
-def _expert_file(suite: str, expert: str) -> Path:
-    from uav_attitude_env.evaluation.leaderboard import REFERENCES_DIR
-
-    return REFERENCES_DIR / suite / f"{expert}.json"
-
-
-def _expert_value(suite: str, entry: str, metric: str) -> float | None:
-    """The entry's expert (``SuiteEntry.expert``) on it: its packaged reference's mean."""
-    from uav_attitude_env.suites import get_suite
-
-    f = _expert_file(suite, get_suite(suite).entry(entry).expert)
-    if not f.is_file():
-        return None
-    e = json.loads(f.read_text())["entries"].get(entry)
-    return None if e is None else float(e["metrics"][metric]["mean"])
-
-
-def _cpu_s(run: Path) -> float | None:
-    """CPU time of the run's last snapshot row (``snapshots.csv``; None: no snapshots)."""
-    import csv
-
-    from uav_attitude_env.agents.runs import SNAPSHOTS_FILE
-
-    f = run / SNAPSHOTS_FILE
-    if not f.is_file():
-        return None
-    with open(f, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    return float(rows[-1]["cpu_s"]) if rows else None
-
-
 def write_v2_report(runs: Path | Sequence[Path], results: Path, out: Path,
                     min_seeds: int = 3) -> Path:
     """The v2 study's tables (module docstring) → ``out``; the "best recipe" lines of the
@@ -497,7 +450,7 @@ def write_v2_report(runs: Path | Sequence[Path], results: Path, out: Path,
         infos = [report.run_info(d) for d in dirs]
         walls = []
         for d, i in zip(dirs, infos):
-            cpu = _cpu_s(d)
+            cpu = snapshot_cpu_s(d)
             walls.append(f"{i['seed']}: {i['wall_s']:.0f}" + (f" ({cpu:.0f})" if cpu else ""))
         sps = [i["steps_per_s"] for i in infos if i["steps_per_s"]]
         steps = sorted({i["steps"] for i in infos})
@@ -523,10 +476,10 @@ def write_v2_report(runs: Path | Sequence[Path], results: Path, out: Path,
             lines += [f"### {label}", "", "| entry | " + " | ".join(head) + " | expert |",
                       "|---|" + "---|" * (len(names) + 1)]
             for e in entries:
-                ev = _expert_value(suite, e, metric)
+                ev = report.expert_value(suite, e, metric)
                 exp = "–" if ev is None else (f"{ev:.2f}" if metric == "success"
                                              else report.fmt(ev))
-                lines.append(f"| {e} | " + " | ".join(_cell(per[n][suite], e, metric)
+                lines.append(f"| {e} | " + " | ".join(report.seed_cell(per[n][suite], e, metric)
                                                       for n in names) + f" | {exp} |")
             lines.append("")
     graphs = heldout_graph_entries()
@@ -542,15 +495,15 @@ def write_v2_report(runs: Path | Sequence[Path], results: Path, out: Path,
         files = per[n]["v2"]
         vals = []
         for e in graphs:
-            s, _ = _stats(files, e, "success")
+            s, _ = report.seed_stats(files, e, "success")
             if s is None:
                 continue
             res = [json.loads(f.read_text())["entries"][e]["metrics"] for f in files]
             seeds = ", ".join(f"{r['success']['mean']:.2f}" for r in res)
-            xs = _expert_value("v2", e, "success")
+            xs = report.expert_value("v2", e, "success")
             ratios = []
             for m in ("itae", "control_energy"):
-                ref = _expert_value("v2", e, m)
+                ref = report.expert_value("v2", e, m)
                 mean = sum(r[m]["mean"] for r in res) / len(res)
                 ratios.append("–" if not ref else f"{mean / ref:.2f}×")
             xcell, gap = (("–", "–") if xs is None
@@ -560,7 +513,7 @@ def write_v2_report(runs: Path | Sequence[Path], results: Path, out: Path,
             vals.append(s["mean"])
         if len(vals) == len(graphs) and len(files) >= min_seeds:
             means[n] = sum(vals) / len(vals)
-    xs = [_expert_value("v2", e, "success") for e in graphs]
+    xs = [report.expert_value("v2", e, "success") for e in graphs]
     if means and all(x is not None for x in xs):
         xm = sum(xs) / len(xs)
         lines.append("")
