@@ -179,6 +179,12 @@ def test_v2_report_cells_are_mean_and_sample_std_across_seeds(tmp_path):
             "realistic-quadrotor)") in md
     # with the default of 3 seeds neither `rec` (2) nor `res` (1) is ranked
     md3 = study.write_v2_report([runs_a, runs_b], results, tmp_path / "s3.md").read_text()
+    # the command writes the same report and the selection curves of every run
+    assert study.main(["report", "--suite", "v2", "--runs", str(runs_a), str(runs_b),
+                       "--results", str(results), "--out", str(tmp_path / "cli.md"),
+                       "--curves", str(tmp_path / "curves.png")]) == 0
+    assert (tmp_path / "cli.md").read_text() == md3
+    assert (tmp_path / "curves.png").stat().st_size > 0
     assert "Best" not in md3 and "| `res` (n=1) | graph-cycle-n6 | 1.00 ± 0.00 |" in md3
 
 

@@ -549,7 +549,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="pretrained --suite v2: where the pretrained agents' v2 rows go")
     p.add_argument("--out", default="results/v2/study.md", help="report --suite v2: output")
     p.add_argument("--pretrained", default="results/pretrained")
-    p.add_argument("--curves", default="docs/agents/study_curves.png")
+    p.add_argument("--curves", default=None, help="report: the learning curves' figure "
+                   "(default docs/agents/study_curves.png; v2: docs/agents/study_v2_curves.png)")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--progress", action="store_true")
     a = p.parse_args(argv)
@@ -570,9 +571,12 @@ def main(argv: list[str] | None = None) -> int:
         for f in evaluate_runs(runs, results, a.workers, a.progress, a.suite):
             print(f"wrote {f}")
     elif a.step == "report":
-        out = (write_v2_report(runs, results, Path(a.out)) if v2
-               else write_report(runs, results, Path(a.curves)))
-        print(f"wrote {out}")
+        curves = Path(a.curves or f"docs/agents/study{'_v2' if v2 else ''}_curves.png")
+        if v2:  # model selection on training seeds against steps and wall-clock
+            print(f"wrote {write_v2_report(runs, results, Path(a.out))}")
+            print(f"wrote {report.plot_learning_curves(_runs(runs), curves)}")
+        else:
+            print(f"wrote {write_report(runs, results, curves)}")
     elif a.step == "pretrained" and v2:
         for name, d in export_pretrained_v2(runs, results, Path(a.pretrained),
                                             Path(a.rows)).items():
