@@ -278,9 +278,17 @@ def test_train_and_benchmark_budgets(tmp_path, capsys, monkeypatch):
 # ---------------------------------------------------------------------- one-line errors
 
 
+def _sigint_as_in_a_terminal() -> None:
+    """Child pre-exec: Ctrl-C's default disposition, as a shell gives a foreground job. A
+    child inherits an ignored SIGINT (a test runner's worker may ignore it), and Python
+    then installs no KeyboardInterrupt handler, so the signal would never arrive."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_exits_130_with_one_line():
     p = subprocess.Popen([*CLI, "benchmark", "--seconds", "20", "--repeats", "5"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=_sigint_as_in_a_terminal)
     deadline = time.time() + 60
     line = p.stdout.readline()  # the header is printed once imports are done
     assert line, p.stderr.read()
@@ -307,7 +315,7 @@ except KeyboardInterrupt:
 def test_ctrl_c_ends_the_worker_pool_at_once():
     """The pool's own shutdown waited for every running and queued job (a hang)."""
     p = subprocess.Popen([sys.executable, "-c", _POOL_SCRIPT], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+                         stderr=subprocess.PIPE, text=True, preexec_fn=_sigint_as_in_a_terminal)
     assert p.stdout.readline() == "go\n"
     time.sleep(1.0)  # the workers are sleeping in their jobs
     t0 = time.perf_counter()
