@@ -69,7 +69,7 @@ from uav_attitude_env.agents.saved import make_mlp_actor, save_agent
 from uav_attitude_env.agents.saved.common import RunningNorm
 
 __all__ = ["FAST_OPTIONS", "FAST_ALGO_KWARGS", "FAST_DEFAULTS", "FastOptions", "FastRun",
-           "run_fast", "check_fast_config", "train_fast", "RunningNorm"]
+           "run_fast", "Checkpoints", "check_fast_config", "train_fast", "RunningNorm"]
 
 #: ``TrainConfig.algo_kwargs`` the fast PPO reads (SB3's names and meanings)
 FAST_ALGO_KWARGS = {"n_steps", "batch_size", "n_epochs", "gamma", "learning_rate",
@@ -320,9 +320,33 @@ def run_fast(cfg: TrainConfig, progress: bool, overwrite: bool, defaults: dict[s
     return run
 
 
-def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun:
-    from uav_attitude_env.agents.runs import record_snapshot, snapshot_dir
+class Checkpoints:
+    """Snapshots (``cfg.snapshot_every``) and model-selection rounds (``cfg.select_every``)
+    after an update, and the last update always; both fast trainers' schedule.
+    ``export(folder)`` writes the current agent there."""
 
+    def __init__(self, cfg: TrainConfig, out: Path, selection_round) -> None:
+        self.cfg, self.out, self._round = cfg, out, selection_round
+        self.best = None
+        self.next_snap, self.next_sel = cfg.snapshot_every, cfg.select_every
+
+    def __call__(self, export, steps: int, wall: float, cpu: float, last: bool) -> None:
+        from uav_attitude_env.agents.runs import record_snapshot, snapshot_dir
+
+        every = self.cfg.snapshot_every
+        if every and (steps >= self.next_snap or last):
+            export(snapshot_dir(self.out, steps))
+            record_snapshot(self.out, steps, wall, cpu)
+            self.next_snap = (steps // every + 1) * every
+        every = self.cfg.select_every
+        if every and (steps >= self.next_sel or last):
+            export(self.out / ".selection")
+            _, self.best, _ = self._round(self.cfg, self.out / ".selection", steps, wall,
+                                          self.best)
+            self.next_sel = (steps // every + 1) * every
+
+
+def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun:
     B, R, D, A = env.num_envs, env.R, env.D, env.A
     k = opts.action_history
     W = D + k * A
@@ -362,8 +386,7 @@ def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun
     per_iter = T * R
     iters = max(1, -(-cfg.timesteps // per_iter))
     steps, t0, c0 = 0, time.time(), time.process_time()
-    snap_every = cfg.snapshot_every
-    best, next_sel, next_snap = None, cfg.select_every, snap_every
+    checkpoint = Checkpoints(cfg, out, selection_round)
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -446,15 +469,8 @@ def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun
             log.flush()
             if bar is not None:
                 bar.update(per_iter)
-            if snap_every and (steps >= next_snap or it == iters - 1):
-                _export(nets, norm, cfg, opts, A, snapshot_dir(out, steps),
-                        {"num_timesteps": steps})
-                record_snapshot(out, steps, wall, time.process_time() - c0)
-                next_snap = (steps // snap_every + 1) * snap_every
-            if cfg.select_every and (steps >= next_sel or it == iters - 1):
-                _export(nets, norm, cfg, opts, A, out / ".selection", {"num_timesteps": steps})
-                _, best, _ = selection_round(cfg, out / ".selection", steps, wall, best)
-                next_sel = (steps // cfg.select_every + 1) * cfg.select_every
+            checkpoint(lambda d, s=steps: _export(nets, norm, cfg, opts, A, d, {"num_timesteps": s}),
+                       steps, wall, time.process_time() - c0, it == iters - 1)
     finally:
         log.close()
         if bar is not None:

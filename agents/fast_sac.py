@@ -54,7 +54,7 @@ from typing import Any
 import numpy as np
 from uav_attitude_env.agents.config import TrainConfig, description_of
 from uav_attitude_env.agents.fast_policy import FAST_TRAINER, history_input
-from uav_attitude_env.agents.fast_ppo import FastOptions, FastRun, run_fast
+from uav_attitude_env.agents.fast_ppo import Checkpoints, FastOptions, FastRun, run_fast
 from uav_attitude_env.agents.saved import make_mlp_actor, save_agent
 from uav_attitude_env.agents.saved.common import RunningNorm
 
@@ -214,8 +214,6 @@ def train_fast_sac(cfg: TrainConfig, progress: bool = True, overwrite: bool = Fa
 
 
 def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun:
-    from uav_attitude_env.agents.runs import record_snapshot, snapshot_dir
-
     B, R, D, A = env.num_envs, env.R, env.D, env.A
     k = opts.action_history
     W = D + k * A
@@ -255,8 +253,7 @@ def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun
     ep_ret, ep_returns = np.zeros(B), []
     calls = max(1, -(-cfg.timesteps // R))
     steps, n_updates, t0, c0 = 0, 0, time.time(), time.process_time()
-    snap_every = cfg.snapshot_every
-    best, next_sel, next_snap = None, cfg.select_every, snap_every
+    checkpoint = Checkpoints(cfg, out, selection_round)
     log_every = max(1, 8192 // R)
     stats = np.zeros(4)
     n_stats = 0
@@ -323,15 +320,8 @@ def _train(cfg, opts, hp, env, out, progress, torch, selection_round) -> FastRun
                 stats[:], n_stats = 0.0, 0
             if bar is not None:
                 bar.update(R)
-            if snap_every and (steps >= next_snap or call == calls - 1):
-                _export(nets, norm, cfg, opts, A, snapshot_dir(out, steps),
-                        {"num_timesteps": steps})
-                record_snapshot(out, steps, wall, time.process_time() - c0)
-                next_snap = (steps // snap_every + 1) * snap_every
-            if cfg.select_every and (steps >= next_sel or call == calls - 1):
-                _export(nets, norm, cfg, opts, A, out / ".selection", {"num_timesteps": steps})
-                _, best, _ = selection_round(cfg, out / ".selection", steps, wall, best)
-                next_sel = (steps // cfg.select_every + 1) * cfg.select_every
+            checkpoint(lambda d, s=steps: _export(nets, norm, cfg, opts, A, d, {"num_timesteps": s}),
+                       steps, wall, time.process_time() - c0, call == calls - 1)
     finally:
         log.close()
         if bar is not None:
