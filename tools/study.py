@@ -223,11 +223,28 @@ def _selection_key(run: Path) -> tuple[float, float]:
     return (float(sel["success"][i]), -float(sel["steady_state_error_deg"][i]))
 
 
+def _install_agent(run: Path, name: str, dst: Path, results: Path, row: Path) -> dict:
+    """Copy the run's selected agent to ``dst`` (replacing it) and write its suite result,
+    relabelled as ``name`` at ``dst``, to ``row``; returns that result."""
+    from uav_attitude_env.io import write_json
+
+    if dst.exists():
+        shutil.rmtree(dst)
+    dst.mkdir(parents=True)
+    src = _agent_dir(run)
+    for f in ("agent.json", "policy.pt"):
+        shutil.copy2(src / f, dst / f)
+    res = json.loads((results / name / f"{run.name}.json").read_text())
+    res["policy"]["policy_id"] = name
+    res["policy"]["spec"] = str(dst)
+    write_json(row, res)
+    return res
+
+
 def export_pretrained(runs: Path | Sequence[Path], results: Path,
                       pretrained: Path) -> dict[str, Path]:
     """Per recipe, the training-seed-selected best run's agent → ``PRETRAINED/<recipe>``
     and its suite result → ``RESULTS/<recipe>.json``; writes ``PRETRAINED/README.md``."""
-    from uav_attitude_env.io import write_json
 
     chosen: dict[str, Path] = {}
     rows = []
@@ -237,20 +254,11 @@ def export_pretrained(runs: Path | Sequence[Path], results: Path,
             continue
         run = max(scored, key=_selection_key)
         dst = pretrained / name
-        if dst.exists():
-            shutil.rmtree(dst)
-        dst.mkdir(parents=True)
-        src = _agent_dir(run)
-        for f in ("agent.json", "policy.pt"):
-            shutil.copy2(src / f, dst / f)
-        res = json.loads((results / name / f"{run.name}.json").read_text())
-        res["policy"]["policy_id"] = name
-        res["policy"]["spec"] = str(dst)
-        write_json(results / f"{name}.json", res)
+        res = _install_agent(run, name, dst, results, results / f"{name}.json")
         info = report.run_info(run)
         m = res["entries"]["paper2022"]["metrics"]
         rows.append(f"| [`{name}`]({name}/) | {info['algo']}/{info['method']}/{info['layout']} | "
-                    f"{_seed_of(run)} | {(src / 'policy.pt').stat().st_size // 1024} kB | "
+                    f"{_seed_of(run)} | {(dst / 'policy.pt').stat().st_size // 1024} kB | "
                     f"{m['success']['mean']:.2f} | {report.fmt(m['steady_state_error_deg']['mean'])} |")
         chosen[name] = dst
     text = "\n".join([
@@ -386,7 +394,6 @@ def export_pretrained_v2(runs: Path | Sequence[Path], results: Path, pretrained:
         ``{recipe: {"seed": selected seed, "replaced": whether files were written,
         "previous_seed": the seed of the agent that was there (None: none)}}``.
     """
-    from uav_attitude_env.io import write_json
 
     out: dict[str, dict[str, Any]] = {}
     for name, dirs in sorted(_runs(runs).items()):
@@ -398,16 +405,7 @@ def export_pretrained_v2(runs: Path | Sequence[Path], results: Path, pretrained:
         previous = _existing_seed(dst)
         replace = previous != _seed_of(run)
         if replace:
-            if dst.exists():
-                shutil.rmtree(dst)
-            dst.mkdir(parents=True)
-            src = _agent_dir(run)
-            for f in ("agent.json", "policy.pt"):
-                shutil.copy2(src / f, dst / f)
-            res = json.loads((results / name / f"{run.name}.json").read_text())
-            res["policy"]["policy_id"] = name
-            res["policy"]["spec"] = str(dst)
-            write_json(rows / f"{name}.json", res)
+            _install_agent(run, name, dst, results, rows / f"{name}.json")
         out[name] = {"seed": _seed_of(run), "replaced": replace, "previous_seed": previous}
     return out
 
