@@ -177,6 +177,8 @@ def _score(res: dict[str, Any], name: str, run: Path, out: Path) -> Path:
 
     res["policy"]["policy_id"] = f"{name}@{run.name}"
     res["policy"]["recipe"] = name
+    # the run's place relative to its runs folder: no machine path in committed results
+    res["policy"]["spec"] = f"RUNS/{name}/{run.name}/{_agent_dir(run).relative_to(run)}".rstrip("/.")
     return write_result(res, out)
 
 
