@@ -43,7 +43,9 @@ __all__ = [
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 
 # --------------------------------------------------------------------------------------
-# Kernels on one quaternion (1-D views). Inlined into every compiled caller.
+# Kernels on one quaternion (1-D views, or scalars: ``hamilton``, ``rotate3``). Inlined
+# into every compiled caller. In loops over many rows the scalar forms are the fast ones:
+# each array a compiled helper takes costs a reference-count update per call.
 # --------------------------------------------------------------------------------------
 
 
@@ -71,16 +73,21 @@ def qconjmul(p, q, out):
 
 
 @njit(inline="always", cache=True, error_model="numpy")
-def qrot(q, v, out):
-    """out = R(q) v: inertial-frame vector v expressed in the body frame."""
-    x, y, z, w = q[0], q[1], q[2], q[3]
-    v0, v1, v2 = v[0], v[1], v[2]
+def rotate3(x, y, z, w, v0, v1, v2):
+    """The components of R(q) v on scalars, ``q = [x, y, z, w]``: the inertial-frame
+    vector v expressed in the body frame."""
     c = 2.0 * w * w - 1.0
     d = 2.0 * (x * v0 + y * v1 + z * v2)
     # R = (2w²−1)I + 2qqᵀ − 2w S(q)  ⇒  Rv = c v + d q − 2w (q × v)
-    out[0] = c * v0 + d * x - 2.0 * w * (y * v2 - z * v1)
-    out[1] = c * v1 + d * y - 2.0 * w * (z * v0 - x * v2)
-    out[2] = c * v2 + d * z - 2.0 * w * (x * v1 - y * v0)
+    return (c * v0 + d * x - 2.0 * w * (y * v2 - z * v1),
+            c * v1 + d * y - 2.0 * w * (z * v0 - x * v2),
+            c * v2 + d * z - 2.0 * w * (x * v1 - y * v0))
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def qrot(q, v, out):
+    """out = R(q) v: inertial-frame vector v expressed in the body frame."""
+    out[0], out[1], out[2] = rotate3(q[0], q[1], q[2], q[3], v[0], v[1], v[2])
 
 
 @njit(inline="always", cache=True, error_model="numpy")

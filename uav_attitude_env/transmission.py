@@ -28,7 +28,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from uav_attitude_env.quaternion import qconjmul, qrot
+from uav_attitude_env.quaternion import hamilton, rotate3
 from uav_attitude_env.task import OBS_DIM, OBS_SLICES, ObsEntry, clip32_row
 
 __all__ = ["LinkStage", "comm_entries", "LEADER_PACKET", "SLOT_FIELDS"]
@@ -130,34 +130,18 @@ def measure_rows(hist, Q, W, k, ds, active, Qm, Wm):
 
 
 @njit(inline="always", cache=True, error_model="numpy")
-def _deliver(e, i, link, c, first, buf, lk, key, kk):
-    """Receive (or drop) the candidate packet sent at step ``c`` on one link: returns the
-    new 'sent step' of the packet held (−1: none) and whether the candidate is taken (the
-    caller then copies it into the held packet)."""
-    S, GB = buf
-    D, P, PGB, PBG, ge = lk
-    cur = S[e, i, link]
-    if first:
-        GB[e, i, link] = 0
-        return c, True
-    if c <= cur:
-        return cur, False
-    lost = False
-    p = P[i, link]
-    if p > 0.0:
-        u = _uniform(key[e], kk, i * D.shape[1] + link)
-        if ge:
-            if GB[e, i, link] == 0:
-                if u < PGB[i, link]:
-                    GB[e, i, link] = 1
-            elif u < PBG[i, link]:
-                GB[e, i, link] = 0
-            lost = GB[e, i, link] == 1
-        else:
-            lost = u < p
-    if lost:
-        return cur, False
-    return c, True
+def _lost(u, p, pgb, pbg, ge, gb):
+    """Whether the packet of draw ``u`` is dropped, and the link's Gilbert–Elliott state
+    after it (``ge``: bursty, ``gb`` 0 good, 1 bad; else independent, probability ``p``).
+    Scalars only: a helper that takes arrays costs a reference count per call."""
+    if ge:
+        if gb == 0:
+            if u < pgb:
+                gb = 1
+        elif u < pbg:
+            gb = 0
+        return gb == 1, gb
+    return u < p, gb
 
 
 @njit(cache=True, error_model="numpy")
@@ -172,14 +156,20 @@ def transmit_rows(k, active, first, Qm, Wm, msg, Qd, lr, rings, held, buf, lk, k
     BF (B,N))`` the links in force; ``first[e]``: a reset (every link in force takes the
     step-0 packet, no loss); ``slot_src (B,N,K)`` the in-neighbours of the union graph
     (links outside it never carry a packet, their ``S`` stays −1 from the reset).
+
+    On each in-link in force of receiver i (the leader link 0, then ``1 + j`` for the
+    slot sources j) the candidate is the packet sent at ``c = max(k − d, 0)``; it is
+    taken at a reset, else if it is newer than the one held and not dropped.
     """
     RF, RL = rings
     HF, HL = held
-    S = buf[0]
+    S, GB = buf
+    D, P, PGB, PBG, ge = lk
     AF, BF = graph
-    D = lk[0]
     B, H, N = RF.shape[0], RF.shape[1], RF.shape[2]
     M = RF.shape[3] - 7
+    K = slot_src.shape[2]
+    L1 = D.shape[1]
     for e in range(B):
         if not active[e]:
             continue
@@ -197,30 +187,40 @@ def transmit_rows(k, active, first, Qm, Wm, msg, Qd, lr, rings, held, buf, lk, k
         for a in range(6):
             RL[e, w, 4 + a] = lr[e, a]
         for i in range(N):
-            # leader → i
-            if (not pinned) or BF[e, i] > 0.0:
-                c = max(kk - D[i, 0], 0)
-                S[e, i, 0], take = _deliver(e, i, 0, c, first[e], buf, lk, key, kk)
-                if take:
-                    r = c % H
+            for s in range(-1, K):  # s = −1: the leader link
+                if s < 0:
+                    j = -1
+                    inforce = (not pinned) or BF[e, i] > 0.0
+                else:
+                    j = slot_src[e, i, s]
+                    if j < 0:
+                        break
+                    inforce = AF[e, i, j] > 0.0
+                link = 1 + j
+                if not inforce:
+                    S[e, i, link] = -1
+                    continue
+                c = max(kk - D[i, link], 0)
+                if first[e]:
+                    GB[e, i, link] = 0
+                else:
+                    if c <= S[e, i, link]:
+                        continue  # nothing newer: keep the packet held
+                    p = P[i, link]
+                    if p > 0.0:
+                        lost, GB[e, i, link] = _lost(_uniform(key[e], kk, i * L1 + link), p,
+                                                     PGB[i, link], PBG[i, link], ge,
+                                                     GB[e, i, link])
+                        if lost:
+                            continue  # hold the last packet received
+                S[e, i, link] = c
+                r = c % H
+                if j < 0:
                     for a in range(LEADER_PACKET):
                         HL[e, i, a] = RL[e, r, a]
-            else:
-                S[e, i, 0] = -1
-            for s in range(slot_src.shape[2]):
-                j = slot_src[e, i, s]
-                if j < 0:
-                    break
-                if AF[e, i, j] > 0.0:
-                    c = max(kk - D[i, 1 + j], 0)
-                    S[e, i, 1 + j], take = _deliver(e, i, 1 + j, c, first[e], buf, lk, key,
-                                                    kk)
-                    if take:
-                        r = c % H
-                        for a in range(7 + M):
-                            HF[e, i, j, a] = RF[e, r, j, a]
                 else:
-                    S[e, i, 1 + j] = -1
+                    for a in range(7 + M):
+                        HF[e, i, j, a] = RF[e, r, j, a]
 
 
 @njit(cache=True, error_model="numpy")
@@ -247,16 +247,14 @@ def observe32_rows(k, active, Qm, Wm, held, S, graph, slot_src, hi, obs32):
 @njit(inline="always", cache=True, error_model="numpy")
 def _observe(k, active, Qm, Wm, held, S, graph, slot_src, obs, hi, obs32, f32):
     """The observation stage into ``obs`` float64, or (``f32``) through one float64 row
-    into ``obs32`` (``task.clip32_row``)."""
+    into ``obs32`` (``task.clip32_row``). Quaternions and vectors are scalars here
+    (``hamilton``, ``rotate3``), the same arithmetic as ``qconjmul`` and ``qrot``."""
     HF, HL = held
     AF, BF = graph
     B, N = Qm.shape[0], Qm.shape[1]
     M = HF.shape[3] - 7
     K = slot_src.shape[2]
-    # scratch vectors as views of one allocation (a call per block of envs)
-    w = np.empty(32 + obs.shape[2])
-    qe, qij, v, qd, wd, wdd = w[0:4], w[4:8], w[8:11], w[11:15], w[15:18], w[18:21]
-    qi, pj, wj, row = w[21:25], w[25:29], w[29:32], w[32:]
+    row = np.empty(obs.shape[2])  # the float64 row of the f32 path
     for e in range(B):
         if not active[e]:
             continue
@@ -265,34 +263,32 @@ def _observe(k, active, Qm, Wm, held, S, graph, slot_src, obs, hi, obs32, f32):
             o = row if f32 else obs[e, i]
             have = S[e, i, 0] >= 0
             if have:
-                for a in range(4):
-                    qd[a] = HL[e, i, a]
-                for a in range(3):
-                    wd[a] = HL[e, i, 4 + a]
-                    wdd[a] = HL[e, i, 7 + a]
-            else:
-                qd[0] = 0.0
-                qd[1] = 0.0
-                qd[2] = 0.0
-                qd[3] = 1.0
-                for a in range(3):
-                    wd[a] = 0.0
-                    wdd[a] = 0.0
-            for a in range(4):
-                qi[a] = Qm[e, i, a]
-            qconjmul(qd, qi, qe)  # eq. (4) corrected (erratum E9)
-            for a in range(4):
-                o[_O_ATT + a] = qe[a]
-            qrot(qe, wd, v)
-            for a in range(3):
-                o[_O_LRATE + a] = v[a]
-                o[_O_RATE + a] = Wm[e, i, a] - v[a]
-            qrot(qe, wdd, v)
-            for a in range(3):
-                o[_O_LACC + a] = v[a]
-            for a in range(3):
-                o[_O_NATT + a] = 0.0
-                o[_O_NRATE + a] = 0.0
+                dx, dy, dz, dw = HL[e, i, 0], HL[e, i, 1], HL[e, i, 2], HL[e, i, 3]
+                w0, w1, w2 = HL[e, i, 4], HL[e, i, 5], HL[e, i, 6]
+                a0, a1, a2 = HL[e, i, 7], HL[e, i, 8], HL[e, i, 9]
+            else:  # identity and zeros without a leader packet
+                dx, dy, dz, dw = 0.0, 0.0, 0.0, 1.0
+                w0 = w1 = w2 = a0 = a1 = a2 = 0.0
+            ix, iy, iz, iw = Qm[e, i, 0], Qm[e, i, 1], Qm[e, i, 2], Qm[e, i, 3]
+            # Q_d* ⊙ Q̂_i, eq. (4) corrected (erratum E9)
+            ex, ey, ez, ew = hamilton(-dx, -dy, -dz, dw, ix, iy, iz, iw)
+            o[_O_ATT] = ex
+            o[_O_ATT + 1] = ey
+            o[_O_ATT + 2] = ez
+            o[_O_ATT + 3] = ew
+            v0, v1, v2 = rotate3(ex, ey, ez, ew, w0, w1, w2)
+            o[_O_LRATE] = v0
+            o[_O_LRATE + 1] = v1
+            o[_O_LRATE + 2] = v2
+            r0, r1, r2 = Wm[e, i, 0], Wm[e, i, 1], Wm[e, i, 2]
+            o[_O_RATE] = r0 - v0
+            o[_O_RATE + 1] = r1 - v1
+            o[_O_RATE + 2] = r2 - v2
+            v0, v1, v2 = rotate3(ex, ey, ez, ew, a0, a1, a2)
+            o[_O_LACC] = v0
+            o[_O_LACC + 1] = v1
+            o[_O_LACC + 2] = v2
+            n0 = n1 = n2 = m0 = m1 = m2 = 0.0  # the aggregated neighbour terms
             deg = 0.0
             # one pass over the in-neighbours of the union graph (ascending j, the order
             # of task.features_rows): the aggregated terms and the per-link slots
@@ -306,23 +302,35 @@ def _observe(k, active, Qm, Wm, held, S, graph, slot_src, obs, hi, obs32, f32):
                     for a in range(9 + M):
                         o[base + a] = 0.0
                     continue
-                for a in range(4):
-                    pj[a] = HF[e, i, j, a]
-                for a in range(3):
-                    wj[a] = HF[e, i, j, 4 + a]
-                qconjmul(pj, qi, qij)
-                sgn = 1.0 if qij[3] >= 0.0 else -1.0
-                qrot(qij, wj, v)
+                # Q̂_j* ⊙ Q̂_i, and ω̂_j in i's body frame
+                qx, qy, qz, qw = hamilton(-HF[e, i, j, 0], -HF[e, i, j, 1], -HF[e, i, j, 2],
+                                          HF[e, i, j, 3], ix, iy, iz, iw)
+                sgn = 1.0 if qw >= 0.0 else -1.0
+                v0, v1, v2 = rotate3(qx, qy, qz, qw, HF[e, i, j, 4], HF[e, i, j, 5],
+                                     HF[e, i, j, 6])
                 o[base] = 1.0
                 o[base + 1] = aij
                 o[base + 2] = float(kk - S[e, i, 1 + j])
-                for a in range(3):
-                    o[_O_NATT + a] += aij * sgn * qij[a]
-                    o[_O_NRATE + a] += aij * (Wm[e, i, a] - v[a])
-                    o[base + 3 + a] = sgn * qij[a]
-                    o[base + 6 + a] = Wm[e, i, a] - v[a]
+                n0 += aij * sgn * qx
+                n1 += aij * sgn * qy
+                n2 += aij * sgn * qz
+                m0 += aij * (r0 - v0)
+                m1 += aij * (r1 - v1)
+                m2 += aij * (r2 - v2)
+                o[base + 3] = sgn * qx
+                o[base + 4] = sgn * qy
+                o[base + 5] = sgn * qz
+                o[base + 6] = r0 - v0
+                o[base + 7] = r1 - v1
+                o[base + 8] = r2 - v2
                 for a in range(M):
                     o[base + 9 + a] = HF[e, i, j, 7 + a]
+            o[_O_NATT] = n0
+            o[_O_NATT + 1] = n1
+            o[_O_NATT + 2] = n2
+            o[_O_NRATE] = m0
+            o[_O_NRATE + 1] = m1
+            o[_O_NRATE + 2] = m2
             o[_O_PIN] = BF[e, i]
             o[_O_DEG] = deg
             # communication block
@@ -332,11 +340,20 @@ def _observe(k, active, Qm, Wm, held, S, graph, slot_src, obs, hi, obs32, f32):
                 o[_O_OWN + 4 + a] = Wm[e, i, a]
             o[_O_LEAD] = 1.0 if have else 0.0
             o[_O_LEAD + 1] = float(kk - S[e, i, 0]) if have else 0.0
-            for a in range(4):
-                o[_O_LEAD + 2 + a] = qd[a] if have else 0.0
-            for a in range(3):
-                o[_O_LEAD + 6 + a] = wd[a]
-                o[_O_LEAD + 9 + a] = wdd[a]
+            if have:
+                o[_O_LEAD + 2] = dx
+                o[_O_LEAD + 3] = dy
+                o[_O_LEAD + 4] = dz
+                o[_O_LEAD + 5] = dw
+            else:
+                for a in range(4):
+                    o[_O_LEAD + 2 + a] = 0.0
+            o[_O_LEAD + 6] = w0
+            o[_O_LEAD + 7] = w1
+            o[_O_LEAD + 8] = w2
+            o[_O_LEAD + 9] = a0
+            o[_O_LEAD + 10] = a1
+            o[_O_LEAD + 11] = a2
             if f32:
                 clip32_row(o, hi, obs32[e, i])
 
