@@ -95,3 +95,25 @@ def test_manual_tables_come_from_the_definition():
         assert f"`{name}`" in docs, name
     for t in REWARD_TERMS:
         assert f"`{t}`" in docs, t
+
+
+def test_observation_clipping_matches_numpy():
+    """``clip32_row`` (every env form's float32 observations): the float32 value clipped
+    to ``±hi``, NaN → 0, ±inf and float64 values past float32's range → ±hi, checked
+    against NumPy's clip on the same rows."""
+    from uav_attitude_env.task import clip32_row
+
+    rng = np.random.default_rng(3)
+    hi = rng.uniform(0.5, 4.0, 64).astype(np.float32)
+    hi[:4] = np.float32(np.finfo(np.float32).max)
+    o = rng.normal(scale=3.0, size=64)
+    o[4:14] = [np.nan, np.inf, -np.inf, 1e300, -1e300, -0.0, 0.0, hi[11], -hi[12], 5e-324]
+    o[:4] = [np.inf, -np.inf, 1e39, np.nan]
+    got = np.empty(64, np.float32)
+    clip32_row(o, hi, got)
+    with np.errstate(over="ignore"):
+        want = np.clip(o.astype(np.float32), -hi, hi)
+    want[np.isnan(o)] = 0.0
+    np.testing.assert_array_equal(got, want)
+    assert np.signbit(got[9]) and not np.signbit(got[10])  # -0.0 and 0.0 kept
+    assert got[5] == hi[5] and got[6] == -hi[6] and got[4] == 0.0

@@ -493,16 +493,14 @@ def features(Q, W, Qd, wd, wdd, A, b, task: Task = DEFAULT_TASK):
 def clip32_row(o, hi, o32):
     """``o32 = float32(o)`` clipped to ``±hi``; NaN → 0 and ±inf → ±hi (one observation
     row, ``(D,)``)."""
+    # selects only, no branches, so the loop vectorises: ±inf compare past ±hi and
+    # are clipped like any large value, NaN fails every compare and becomes 0
     for j in range(o.shape[0]):
         v = np.float32(o[j])
         h = hi[j]
-        if not np.isfinite(v):
-            v = np.float32(0.0) if np.isnan(v) else (h if v > 0 else -h)
-        elif v > h:
-            v = h
-        elif v < -h:
-            v = -h
-        o32[j] = v
+        v = h if v > h else v
+        v = -h if v < -h else v
+        o32[j] = v if v == v else np.float32(0.0)
 
 
 @njit(cache=True, error_model="numpy")
