@@ -420,6 +420,40 @@ def test_benchmark_command_runs(capsys):
     assert "µs/step" in capsys.readouterr().out
 
 
+def test_benchmark_alternates_runs_and_pairs_their_ratio():
+    """``time_alternating`` runs the callables round by round (after one warm-up and one
+    sizing call each), and the paired ratio of a call that sleeps twice as long is about 2."""
+    import time
+
+    from uav_attitude_env.benchmark import time_alternating
+
+    calls: list[str] = []
+
+    def sleeper(tag, s):
+        def f():
+            calls.append(tag)
+            time.sleep(s)
+        return f
+
+    timing, ratio = time_alternating({"a": sleeper("a", 0.002), "b": sleeper("b", 0.004)},
+                                     seconds=0.01, repeats=4)
+    rounds = [c for i, c in enumerate(calls) if i == 0 or calls[i - 1] != c]
+    assert rounds == ["a", "b"] + ["a", "b"] * 4  # set-up, then four alternating rounds
+    assert set(timing) == {"a", "b"} and set(ratio) == {"b"}
+    assert 1.5 < ratio["b"] < 2.6, ratio
+    assert timing["a"].best <= timing["a"].median and timing["b"].best >= 0.004
+
+
+def test_benchmark_communication_prints_paired_ratios(capsys):
+    from uav_attitude_env.cli import main
+
+    assert main(["benchmark", "--communication", "--batched", "--sizes", "4", "--seconds",
+                 "0.01", "--repeats", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "single env on/off:" in out and out.count("on/off") >= 3
+    assert out.count("paired") >= 3 and "B=4" in out
+
+
 def test_make_vec_uses_the_batched_env():
     """``gymnasium.make_vec(id, vectorization_mode="vector_entry_point")`` gives the batched env,
     and its first step equals B single ``gymnasium.make`` envs."""

@@ -19,6 +19,11 @@ the best and the median wall time and, in brackets, the best CPU time of this pr
 (``time.process_time``), which on a shared machine is the closest estimate of one
 dedicated core. Everything runs on one core (the numba kernels are serial), except the
 threaded rows of ``--communication`` (``BatchedCoopAttitude(threads=n)``), printed apart.
+
+``--communication`` times each pair, stage off and on, in alternating runs and prints
+their paired ratio (:func:`time_alternating`): on a virtual machine whose speed drifts by
+tens of percent within a minute, off and on timed one after the other can differ by the
+drift alone.
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["numpy_rk4_step", "Timing", "time_call", "bench_single", "bench_batch_size",
+__all__ = ["numpy_rk4_step", "Timing", "time_call", "time_alternating", "bench_single", "bench_batch_size",
            "bench_batched", "bench_rollouts", "bench_communication", "COMM_BENCH"]
 
 #: what ``benchmark --communication`` switches on: 50 ms links, 10 % loss, M = 4 messages
@@ -67,6 +72,33 @@ def time_call(fn: Callable[[], object], seconds: float = 0.5, repeats: int = 3) 
         wall.append((time.perf_counter() - t0) / n)
         cpu.append((time.process_time() - c0) / n)
     return Timing(min(wall), float(np.median(wall)), min(cpu))
+
+
+def time_alternating(fns: dict[str, Callable[[], object]], seconds: float = 0.5,
+                     repeats: int = 3) -> tuple[dict[str, Timing], dict[str, float]]:
+    """Time several callables in alternating runs: run r of every one, then run r + 1 of
+    every one, …, so a machine whose speed drifts slows them alike. Returns the
+    :class:`Timing` of each and, for each one after the first, its **paired ratio**: the
+    median over the runs of its wall time divided by the first one's in the same round."""
+    n = {}
+    for name, fn in fns.items():
+        fn()  # warm-up (compilation, caches)
+        t0 = time.perf_counter()
+        fn()
+        n[name] = max(1, int(seconds / max(time.perf_counter() - t0, 1e-7)))
+    wall: dict[str, list[float]] = {k: [] for k in fns}
+    cpu: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            c0, t0 = time.process_time(), time.perf_counter()
+            for _ in range(n[name]):
+                fn()
+            wall[name].append((time.perf_counter() - t0) / n[name])
+            cpu[name].append((time.process_time() - c0) / n[name])
+    first = np.array(wall[next(iter(fns))])
+    timing = {k: Timing(min(wall[k]), float(np.median(wall[k])), min(cpu[k])) for k in fns}
+    ratio = {k: float(np.median(np.array(wall[k]) / first)) for k in list(fns)[1:]}
+    return timing, ratio
 
 
 # --------------------------------------------------------------------------------------
@@ -261,20 +293,24 @@ def bench_rollouts(n: int = 16, scenario: str = "paper2022", steps: int = 500,
 
 
 def bench_communication(scenario: str = "paper2022", B: int = 1024, seconds: float = 0.5,
-                        repeats: int = 3, threads: int | None = None) -> dict[str, Timing]:
+                        repeats: int = 3, threads: int | None = None) -> dict[str, object]:
     """:class:`Timing` of a step with the communication stage off and on (:data:`COMM_BENCH`):
     the single ParallelEnv (N = 4 for the paper) and the batched env with ``B`` envs, zero
     actions (messages included). The batched env is timed serial (``"batched off"``,
     ``"batched on"``, the default ``threads=1``) and with ``threads`` threads
-    (``"threaded off"``, ``"threaded on"``; default: the machine's cores, at least 2), each
-    pair off/on in the same process, one after the other."""
+    (``"threaded off"``, ``"threaded on"``; default: the machine's cores, at least 2). Each
+    pair off/on runs in this process in alternating runs (:func:`time_alternating`);
+    ``"<pair> ratio"`` is its paired on/off ratio of wall time, ``"threads"`` the thread
+    count."""
     import os
 
     from uav_attitude_env.batched import BatchedCoopAttitude
     from uav_attitude_env.env import CoopAttitudeParallelEnv
 
     threads = max(2, os.cpu_count() or 1) if threads is None else int(threads)
-    out: dict[str, Timing] = {}
+    out: dict[str, object] = {"threads": threads}
+    pairs: dict[str, dict[str, Callable[[], object]]] = {"single": {}, "batched": {},
+                                                         "threaded": {}}
     for tag, kw in (("off", {}), ("on", COMM_BENCH)):
         env = CoopAttitudeParallelEnv(scenario, **kw)
         env.reset(seed=0)
@@ -286,13 +322,15 @@ def bench_communication(scenario: str = "paper2022", B: int = 1024, seconds: flo
                 env.reset()
             env.step(zero)
 
-        out[f"single {tag}"] = time_call(env_step, seconds, repeats)
+        pairs["single"][tag] = env_step
         for name, th in (("batched", 1), ("threaded", threads)):
             core = BatchedCoopAttitude(scenario, B, threads=th, **kw)
             core.reset(seed=0)
             za = np.zeros((B, core.num_followers) + core.single_action_space.shape,
                           np.float32)
-            out[f"{name} {tag}"] = time_call(lambda core=core, za=za: core.step(za),
-                                             seconds, repeats)
-    out["threads"] = threads  # type: ignore[assignment]
+            pairs[name][tag] = lambda core=core, za=za: core.step(za)
+    for name, fns in pairs.items():
+        timing, ratio = time_alternating(fns, seconds, repeats)
+        out[f"{name} off"], out[f"{name} on"] = timing["off"], timing["on"]
+        out[f"{name} ratio"] = ratio["on"]
     return out

@@ -41,13 +41,15 @@ def _cli(args: argparse.Namespace) -> int:
         out = bench_communication(args.scenario, B, args.seconds, args.repeats)
         N = 4 if args.scenario == "paper2022" else None
         print(f"\n{args.scenario}: communication stage off vs on ({COMM_BENCH['communication']}), "
-              "zero actions; best wall (median wall) [best CPU time]")
+              "zero actions, off and on in alternating runs; best wall (median wall) "
+              "[best CPU time]; on/off: the median of the runs' paired ratios of wall time")
         for tag in ("off", "on"):
             t = out[f"single {tag}"]
             print(f"  ParallelEnv.step, {tag:3s}       {t.best * 1e6:8.1f} µs/step "
                   f"({t.median * 1e6:.1f}) [{t.cpu * 1e6:.1f}]")
         on, off = out["single on"], out["single off"]
-        print(f"  single env on/off: {on.best / off.best:.2f}x (CPU {on.cpu / off.cpu:.2f}x)")
+        print(f"  single env on/off: {out['single ratio']:.2f}x paired (best/best "
+              f"{on.best / off.best:.2f}x, CPU {on.cpu / off.cpu:.2f}x)")
         n = N or 4
         th = out["threads"]
         for name, label in (("batched", "serial (threads=1, the default)"),
@@ -57,6 +59,7 @@ def _cli(args: argparse.Namespace) -> int:
             for tag in ("off", "on"):
                 t = out[f"{name} {tag}"]
                 print(f"    {tag:3s}  {_fmt_rate(B, n, t)} agent-steps/s")
+            print(f"    on/off {out[f'{name} ratio']:.2f}x paired")
         return 0
     if not args.batched:
         out = bench_single(args.scenario, args.seconds, args.repeats)
