@@ -29,7 +29,19 @@ from numba import njit
 from numpy.typing import NDArray
 
 from uav_attitude_env.quaternion import hamilton, rotate3
-from uav_attitude_env.task import OBS_DIM, OBS_SLICES, ObsEntry, clip32_row
+from uav_attitude_env.task import (
+    _O_ATT,
+    _O_DEG,
+    _O_LACC,
+    _O_LRATE,
+    _O_NATT,
+    _O_NRATE,
+    _O_PIN,
+    _O_RATE,
+    OBS_DIM,
+    ObsEntry,
+    clip32_row,
+)
 
 __all__ = ["LinkStage", "comm_entries", "LEADER_PACKET", "SLOT_FIELDS"]
 
@@ -41,15 +53,8 @@ STATE_PACKET = 7
 #: then the neighbour's message (M)
 SLOT_FIELDS = 9
 
-_O_ATT = OBS_SLICES["attitude_error"].start
-_O_RATE = OBS_SLICES["rate_error"].start
-_O_LRATE = OBS_SLICES["leader_rate"].start
-_O_LACC = OBS_SLICES["leader_acceleration"].start
-_O_NATT = OBS_SLICES["neighbour_attitude"].start
-_O_NRATE = OBS_SLICES["neighbour_rate"].start
-_O_PIN = OBS_SLICES["pinning"].start
-_O_DEG = OBS_SLICES["in_degree"].start
-# the communication block starts right after the compiled entries
+# the communication block starts right after the compiled entries (their column offsets,
+# _O_ATT … _O_DEG, are task.py's)
 _O_OWN = OBS_DIM
 _O_LEAD = _O_OWN + 7
 _O_SLOT = _O_LEAD + 12
