@@ -437,10 +437,10 @@ def test_bad_threads_names_the_field(bad):
 
 
 def test_packed_stage_views_are_the_stage_buffers():
-    """The fused step's views of the packed stage (``transmission.stage_rows`` on
+    """The fused step's views of the packed stage (``link_buffers.stage_rows`` on
     ``LinkStage.fbuf, .ibuf``) are the same memory, shapes and constants as the named
     views the staged path uses, for a block of rows ``lo:hi``."""
-    from uav_attitude_env.transmission import stage_rows
+    from uav_attitude_env.link_buffers import stage_rows
 
     env = BatchedCoopAttitude("realistic", 70, max_cycles=20,
                               communication={"delay": 0.03, "loss": 0.1, "message_dim": 2,

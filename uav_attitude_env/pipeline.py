@@ -28,12 +28,12 @@ import numpy as np
 from numba import njit
 
 from uav_attitude_env import simulator as sim
+from uav_attitude_env.link_buffers import stage_rows
 from uav_attitude_env.task import outputs_rows
 from uav_attitude_env.transmission import (
     link_age_rows,
     measure_rows,
     observe32_rows,
-    stage_rows,
     transmit_rows,
 )
 
@@ -169,7 +169,7 @@ def link_blocks(c0, c1, s0, U, bias, P, s1, out, lag, lr, fbuf, ibuf, msg, age, 
     measurement, transmission, observation (the observations written as float32
     directly) then ``task.outputs_rows``; one compiled call, no new math, the GIL
     released. ``fbuf, ibuf``: the stage's packed buffers (``LinkStage.fbuf, .ibuf``,
-    cut into blocks by ``transmission.stage_rows``); ``msg (B, N, M)`` the messages
+    cut into blocks by ``link_buffers.stage_rows``); ``msg (B, N, M)`` the messages
     sent, ``age (B, N, N+1)`` written. Returns the number of envs that ended."""
     B = s0[0].shape[0]
     ndone = 0
