@@ -490,3 +490,22 @@ def test_term_rows_are_the_term_columns_of_features_rows():
     eff = [t.name for t in DEFAULT_TASK.step_terms].index("effort")
     assert np.all(got[..., eff] == 7.0)  # effort is written later, by outputs_rows
     assert not np.any(np.delete(got, eff, axis=-1) == 7.0)
+
+
+def test_output_hash_tool_is_deterministic_and_sees_a_changed_bit():
+    """``tools/output_hash.py``: the same configuration hashes the same on 1 and 2 threads
+    and in a second run, and a different loss probability changes the hash."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "tools" / "output_hash.py"
+    spec = importlib.util.spec_from_file_location("tools_output_hash", path)
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    assert len(tool.configurations()) == 20
+    comm = {"communication": {"delay": 0.02, "loss": 0.3, "message_dim": 2}}
+    h1 = tool.run_hash("paper2022", comm, 3, 1, steps=60)
+    assert h1 == tool.run_hash("paper2022", comm, 3, 1, steps=60)
+    assert h1 == tool.run_hash("paper2022", comm, 3, 2, steps=60)
+    other = {"communication": {"delay": 0.02, "loss": 0.31, "message_dim": 2}}
+    assert h1 != tool.run_hash("paper2022", other, 3, 1, steps=60)
