@@ -35,8 +35,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["numpy_rk4_step", "Timing", "time_call", "time_alternating", "bench_single", "bench_batch_size",
-           "bench_batched", "bench_rollouts", "bench_communication", "COMM_BENCH"]
+__all__ = ["numpy_rk4_step", "Timing", "time_call", "time_alternating", "bench_single",
+           "bench_batch_size", "bench_batched", "bench_rollouts", "bench_communication",
+           "COMM_BENCH"]
 
 #: what ``benchmark --communication`` switches on: 50 ms links, 10 % loss, M = 4 messages
 COMM_BENCH = {"communication": {"delay": 0.05, "loss": 0.1, "message_dim": 4}}
@@ -58,20 +59,9 @@ class Timing(NamedTuple):
 
 
 def time_call(fn: Callable[[], object], seconds: float = 0.5, repeats: int = 3) -> Timing:
-    """Time ``fn``: ``repeats`` runs of about ``seconds`` each, after a warm-up call."""
-    fn()  # warm-up (compilation, caches)
-    t0 = time.perf_counter()
-    fn()
-    dt = time.perf_counter() - t0
-    n = max(1, int(seconds / max(dt, 1e-7)))
-    wall, cpu = [], []
-    for _ in range(repeats):
-        c0, t0 = time.process_time(), time.perf_counter()
-        for _ in range(n):
-            fn()
-        wall.append((time.perf_counter() - t0) / n)
-        cpu.append((time.process_time() - c0) / n)
-    return Timing(min(wall), float(np.median(wall)), min(cpu))
+    """Time ``fn``: ``repeats`` runs of about ``seconds`` each, after a warm-up call
+    (:func:`time_alternating` of the one callable)."""
+    return time_alternating({"fn": fn}, seconds, repeats)[0]["fn"]
 
 
 def time_alternating(fns: dict[str, Callable[[], object]], seconds: float = 0.5,
