@@ -457,9 +457,11 @@ def test_packed_stage_views_are_the_stage_buffers():
              (graph[1], link.graph[1]), (slot, link.slot_src), (Qm, link._QW[0]),
              (Wm, link._QW[1])]
     for got, want in pairs:
-        w = want[lo:hi]
+        # the rings are slot-major, (slots, B, ...): their env rows are axis 1
+        rings = (*link.rings, *link.hist)
+        w = want[:, lo:hi] if any(want is r for r in rings) else want[lo:hi]
         assert got.shape == w.shape and got.dtype == w.dtype
-        assert got.ctypes.data == w.ctypes.data
+        assert got.ctypes.data == w.ctypes.data and got.strides == w.strides
     for got, want in zip(lk[:4], (link.D, link.P, link.PGB, link.PBG)):
         assert got.shape == want.shape and got.ctypes.data == want.ctypes.data
     assert (ds, pinned, lk[4]) == (link.ds, True, True) and ds == 1

@@ -40,11 +40,14 @@ _NH = len(HEADER)
 def stage_shapes(B: int, N: int, H: int, M: int, K: int, ds: int) -> dict[str, tuple]:
     """Shape of every field of the stage (:data:`F_FIELDS`, :data:`I_FIELDS`): ``H``
     packets per ring, ``M`` message floats, ``K`` in-link slots, ``ds`` steps of sensor
-    delay. Fields with a leading ``B`` are per env (cut into blocks of rows)."""
+    delay. Fields with a leading ``B`` are per env (cut into blocks of rows). The rings
+    (HQ, HW, RF, RL) are slot-major, ``(slots, B, ...)``: one step's entries of a block
+    of envs lie together, so a step writes one contiguous run and reads another (the
+    per-env layout cost the fused step about 7 % at B = 1024, docs/speed.md)."""
     PK = STATE_PACKET + M
     L = (N, N + 1)
-    return {"HQ": (B, ds + 1, N, 4), "HW": (B, ds + 1, N, 3), "RF": (B, H, N, PK),
-            "RL": (B, H, LEADER_PACKET), "HF": (B, N, N, PK), "HL": (B, N, LEADER_PACKET),
+    return {"HQ": (ds + 1, B, N, 4), "HW": (ds + 1, B, N, 3), "RF": (H, B, N, PK),
+            "RL": (H, B, LEADER_PACKET), "HF": (B, N, N, PK), "HL": (B, N, LEADER_PACKET),
             "AF": (B, N, N), "BF": (B, N), "Qm": (B, N, 4), "Wm": (B, N, 3), "P": L,
             "PGB": L, "PBG": L, "S": (B, N, N + 1), "GB": (B, N, N + 1), "key": (B,),
             "slot_src": (B, N, K), "D": L}
@@ -74,6 +77,16 @@ def _rows(buf, ib, f, lo, hi, size):
 
 
 @njit(inline="always", cache=True)
+def _slots(buf, ib, f, lo, hi, shape):
+    """Envs ``lo:hi`` (axis 1) of the slot-major ring ``f`` of full ``shape``."""
+    o = ib[f]
+    n = 1
+    for s in shape:
+        n *= s
+    return buf[o:o + n].reshape(shape)[:, lo:hi]
+
+
+@njit(inline="always", cache=True)
 def stage_rows(fb, ib, lo, hi):
     """The stage buffers of envs ``lo:hi`` out of the packed ``fb``, ``ib``
     (:func:`alloc_stage`, the same views as
@@ -87,10 +100,10 @@ def stage_rows(fb, ib, lo, hi):
     L = N * (N + 1)
     flags = np.zeros(2 * n, np.bool_)  # every env active, none at a reset
     flags[:n] = True
-    hist = (_rows(fb, ib, _HQ, lo, hi, (ds + 1) * N * 4).reshape((n, ds + 1, N, 4)),
-            _rows(fb, ib, _HW, lo, hi, (ds + 1) * N * 3).reshape((n, ds + 1, N, 3)))
-    rings = (_rows(fb, ib, _RF, lo, hi, H * N * PK).reshape((n, H, N, PK)),
-             _rows(fb, ib, _RL, lo, hi, H * LEADER_PACKET).reshape((n, H, LEADER_PACKET)))
+    B, S = ib[0], ds + 1
+    hist = (_slots(fb, ib, _HQ, lo, hi, (S, B, N, 4)), _slots(fb, ib, _HW, lo, hi, (S, B, N, 3)))
+    rings = (_slots(fb, ib, _RF, lo, hi, (H, B, N, PK)),
+             _slots(fb, ib, _RL, lo, hi, (H, B, LEADER_PACKET)))
     held = (_rows(fb, ib, _HF, lo, hi, N * N * PK).reshape((n, N, N, PK)),
             _rows(fb, ib, _HL, lo, hi, N * LEADER_PACKET).reshape((n, N, LEADER_PACKET)))
     buf = (_rows(ib, ib, _S, lo, hi, L).reshape((n, N, N + 1)),

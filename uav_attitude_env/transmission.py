@@ -111,9 +111,9 @@ def _uniform(key, k, link):
 @njit(cache=True, error_model="numpy")
 def measure_rows(hist, Q, W, k, ds, active, Qm, Wm):
     """Sensor stage: push the true state of step ``k[e]`` into ``hist = (HQ, HW)``
-    (``(B, ds+1, N, 4/3)`` rings) and read the state ``ds`` steps old into ``Qm, Wm``."""
+    (``(ds+1, B, N, 4/3)`` rings, slot-major as the packet rings) and read the state ``ds`` steps old into ``Qm, Wm``."""
     HQ, HW = hist
-    B, H, N = HQ.shape[0], HQ.shape[1], HQ.shape[2]
+    H, B, N = HQ.shape[0], HQ.shape[1], HQ.shape[2]
     for e in range(B):
         if not active[e]:
             continue
@@ -121,14 +121,14 @@ def measure_rows(hist, Q, W, k, ds, active, Qm, Wm):
         r = max(k[e] - ds, 0) % H
         for i in range(N):
             for a in range(4):
-                HQ[e, w, i, a] = Q[e, i, a]
+                HQ[w, e, i, a] = Q[e, i, a]
             for a in range(3):
-                HW[e, w, i, a] = W[e, i, a]
+                HW[w, e, i, a] = W[e, i, a]
         for i in range(N):
             for a in range(4):
-                Qm[e, i, a] = HQ[e, r, i, a]
+                Qm[e, i, a] = HQ[r, e, i, a]
             for a in range(3):
-                Wm[e, i, a] = HW[e, r, i, a]
+                Wm[e, i, a] = HW[r, e, i, a]
 
 
 @njit(inline="always", cache=True, error_model="numpy")
@@ -151,7 +151,8 @@ def transmit_rows(k, active, first, Qm, Wm, msg, Qd, lr, rings, held, buf, lk, k
                   pinned, slot_src):
     """Transmission stage of step ``k[e]`` for the envs where ``active``.
 
-    rings ``= (RF (B,H,N,7+M), RL (B,H,10))`` sent packets; held ``= (HF (B,N,N,7+M),
+    rings ``= (RF (H,B,N,7+M), RL (H,B,10))`` sent packets, slot-major (the packets of
+    one step lie together: a block of envs writes and reads two contiguous runs); held ``= (HF (B,N,N,7+M),
     HL (B,N,10))`` the packet each receiver holds; buf ``= (S (B,N,N+1) sent step held,
     −1 none; GB (B,N,N+1) Gilbert–Elliott state)``; lk ``= (D, P, PGB, PBG, ge)`` per-link
     delays (steps), loss, G→B and B→G probabilities, bursty flag; graph ``= (AF (B,N,N),
@@ -168,7 +169,7 @@ def transmit_rows(k, active, first, Qm, Wm, msg, Qd, lr, rings, held, buf, lk, k
     S, GB = buf
     D, P, PGB, PBG, ge = lk
     AF, BF = graph
-    B, H, N = RF.shape[0], RF.shape[1], RF.shape[2]
+    H, B, N = RF.shape[0], RF.shape[1], RF.shape[2]
     M = RF.shape[3] - 7
     K = slot_src.shape[2]
     L1 = D.shape[1]
@@ -179,15 +180,15 @@ def transmit_rows(k, active, first, Qm, Wm, msg, Qd, lr, rings, held, buf, lk, k
         w = kk % H
         for j in range(N):
             for a in range(4):
-                RF[e, w, j, a] = Qm[e, j, a]
+                RF[w, e, j, a] = Qm[e, j, a]
             for a in range(3):
-                RF[e, w, j, 4 + a] = Wm[e, j, a]
+                RF[w, e, j, 4 + a] = Wm[e, j, a]
             for a in range(M):
-                RF[e, w, j, 7 + a] = msg[e, j, a]
+                RF[w, e, j, 7 + a] = msg[e, j, a]
         for a in range(4):
-            RL[e, w, a] = Qd[e, a]
+            RL[w, e, a] = Qd[e, a]
         for a in range(6):
-            RL[e, w, 4 + a] = lr[e, a]
+            RL[w, e, 4 + a] = lr[e, a]
         for i in range(N):
             for s in range(-1, K):  # s = −1: the leader link
                 if s < 0:
@@ -219,10 +220,10 @@ def transmit_rows(k, active, first, Qm, Wm, msg, Qd, lr, rings, held, buf, lk, k
                 r = c % H
                 if j < 0:
                     for a in range(LEADER_PACKET):
-                        HL[e, i, a] = RL[e, r, a]
+                        HL[e, i, a] = RL[r, e, a]
                 else:
                     for a in range(7 + M):
-                        HF[e, i, j, a] = RF[e, r, j, a]
+                        HF[e, i, j, a] = RF[r, e, j, a]
 
 
 @njit(cache=True, error_model="numpy")
@@ -478,8 +479,8 @@ class LinkStage:
             for e in idx:
                 self.key[e] = np.uint64(rngs[e].integers(0, 2**63, dtype=np.int64))
         HQ, HW = self.hist
-        HQ[idx] = Q[idx][:, None]
-        HW[idx] = W[idx][:, None]
+        HQ[:, idx] = Q[idx][None]
+        HW[:, idx] = W[idx][None]
         self.msg[idx] = 0.0
         self.S[idx] = -1
         k0 = np.zeros(self.B, dtype=np.int64)
@@ -491,11 +492,11 @@ class LinkStage:
 
     def _fill_rings(self, idx, Q, W, Qd, lr) -> None:
         RF, RL = self.rings
-        RF[idx, :, :, :4] = Q[idx][:, None]
-        RF[idx, :, :, 4:7] = W[idx][:, None]
-        RF[idx, :, :, 7:] = 0.0
-        RL[idx, :, :4] = Qd[idx][:, None]
-        RL[idx, :, 4:] = lr[idx][:, None]
+        RF[:, idx, :, :4] = Q[idx][None]
+        RF[:, idx, :, 4:7] = W[idx][None]
+        RF[:, idx, :, 7:] = 0.0
+        RL[:, idx, :4] = Qd[idx][None]
+        RL[:, idx, 4:] = lr[idx][None]
 
     def measure(self, k: NDArray, active: NDArray, Q: NDArray, W: NDArray
                 ) -> tuple[NDArray, NDArray]:
