@@ -21,6 +21,7 @@ from uav_attitude_env.disturbances import (
     random_sinusoid_disturbance,
 )
 from uav_attitude_env.scenario import LeaderReference, list_scenarios, make_scenario
+from uav_attitude_env.task import DEFAULT_TASK
 
 ZERO = dyn.SinusoidParams(np.zeros((3, 1)), np.zeros((3, 1)), np.zeros((3, 1)), np.zeros(3))
 # Full, non-diagonal symmetric inertia: the paper's J_1 of eq. (28) (kg·m²)
@@ -402,3 +403,59 @@ def test_simulator_batch_equals_separate_episodes():
         np.testing.assert_array_equal(rb.lumped[0], r.lumped[b])
     with pytest.raises(ValueError, match="cannot share a batch"):
         sim.episode_params([make_scenario("paper2022"), make_scenario("quadrotor")])
+
+
+def _public_step(p, s, U):
+    """``(Q, W, Q_d)`` after one step of ``p`` from ``s`` by the public, memo-free
+    ``dynamics.follower_step`` and ``dynamics.leader_step``."""
+    B, N = p.B, p.N
+    K = p.amp.shape[-1]
+    dist = dyn.SinusoidParams(p.amp.reshape(B, N, 3, K), p.freq.reshape(B, N, 3, K),
+                              p.phase.reshape(B, N, 3, K), p.bias.reshape(B, N, 3))
+    Q, W = dyn.follower_step(s.Q, s.W, U, p.J.reshape(B, N, 3, 3), s.t[:, None], p.control_dt,
+                             p.substeps, dist, p.Jinv.reshape(B, N, 3, 3))
+    rate = dyn.SinusoidParams(p.leader_amp, p.leader_freq, p.leader_phase, p.leader_offset)
+    return Q, W, dyn.leader_step(s.Qd, s.t, p.control_dt, p.substeps, rate)
+
+
+@pytest.mark.parametrize("substeps", [1, 2, 3])
+def test_sine_memo_never_changes_a_result(substeps):
+    """The sine memo of ``EpisodeParams`` (``dynamics.follower_step_rows``,
+    ``dynamics.leader_step_rows``) gives bit for bit the steps computed with an empty memo,
+    where every sine comes from ``np.sin``, and the states of the public ``follower_step``
+    and ``leader_step``, which have no memo; also when ``replace_episodes`` swaps the
+    constants of some rows while their time goes on (the memo of those rows is stale)."""
+    rng = np.random.default_rng(3)
+    fam = make_scenario("randomized", physics_substeps=substeps)
+    scs = [fam.sample(rng) for _ in range(5)]
+    new = [fam.sample(rng) for _ in range(2)]
+    ics = [s.initial_state.sample(rng, 4) for s in scs]
+    Q0, W0 = np.stack([q for q, _ in ics]), np.stack([w for _, w in ics])
+    U = rng.uniform(-50, 50, (90, len(scs), 4, 3))
+    memo, cold = sim.episode_params(scs), sim.episode_params(scs)
+    s_m, s_c = sim.initial_state(scs, Q0, W0), sim.initial_state(scs, Q0, W0)
+    eff = [t.name for t in DEFAULT_TASK.step_terms].index("effort")  # the env writes it
+    hits, swapped = 0, False
+    idx = np.array([1, 3])
+    for k in range(90):
+        hit = memo.memo[0] == np.repeat(s_m.t, 4)
+        hits += int(hit.sum())
+        if k >= 40 and not swapped and hit.reshape(-1, 4)[idx].all():
+            # rows 1 and 3 get other constants mid-episode, t unchanged, where their memo
+            # holds sines at this very t
+            for p in (memo, cold):
+                sim.replace_episodes(p, idx, new, scs[:1] + new[:1] + scs[2:3] + new[1:])
+            swapped = True
+        cold.memo[0][:] = cold.leader_memo[0][:] = np.nan
+        ref = _public_step(memo, s_m, U[k])
+        s_m, r_m = sim.step(memo, s_m, U[k])
+        s_c, r_c = sim.step(cold, s_c, U[k])
+        for a, b in zip((s_m.Q, s_m.W, s_m.Qd), ref):  # no memo there
+            np.testing.assert_array_equal(a, b)
+        for a, b in ((s_m.Q, s_c.Q), (s_m.W, s_c.W), (s_m.Qd, s_c.Qd), (r_m.obs, r_c.obs),
+                     (np.delete(r_m.terms, eff, -1), np.delete(r_c.terms, eff, -1)),
+                     (r_m.disturbance, r_c.disturbance),
+                     (r_m.lumped, r_c.lumped)):
+            np.testing.assert_array_equal(a, b)
+    assert swapped and hits > 0  # the memo was used (k·dt equals (k − 1)·dt + dt on most steps)
+    assert np.all(memo.leader_memo[0] == s_m.t)  # the leader's sines at the last time

@@ -120,8 +120,28 @@ def _dist(amp, freq, phase, bias, m, t):
 
 
 @njit(inline="always", cache=True, error_model="numpy")
+def _axis_memo(amp, freq, phase, m, a, t, sv):
+    """``sinusoid_axis`` of row ``m``, axis ``a`` at ``t``, the same operations, with each
+    ``sin`` also stored into the memo ``sv[m, a]``."""
+    s = 0.0
+    for k in range(amp.shape[2]):
+        sn = np.sin(freq[m, a, k] * t + phase[m, a, k])
+        sv[m, a, k] = sn
+        s += amp[m, a, k] * sn
+    return s
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def _dist_memo(amp, freq, phase, bias, m, t, sv):
+    """:func:`_dist`, bit for bit, with its sines stored into ``sv[m]``."""
+    return (bias[m, 0] + _axis_memo(amp, freq, phase, m, 0, t, sv),
+            bias[m, 1] + _axis_memo(amp, freq, phase, m, 1, t, sv),
+            bias[m, 2] + _axis_memo(amp, freq, phase, m, 2, t, sv))
+
+
+@njit(inline="always", cache=True, error_model="numpy")
 def _follower_row(Q, W, Ua, Uc, r, lag, J, Jinv, m, t, h, nsub, amp, freq, phase, bias,
-                  d0, d1, d2):
+                  d0, d1, d2, given, de0, de1, de2):
     """RK4 of body ``m`` over ``nsub`` substeps of ``h`` s from ``t``, in place; ``(d0, d1,
     d2) = d(t)`` is given by the caller.
 
@@ -129,7 +149,8 @@ def _follower_row(Q, W, Ua, Uc, r, lag, J, Jinv, m, t, h, nsub, amp, freq, phase
     ``Ua[m] = Uc[m]`` is held; with lag the applied torque ``Ua[m]`` is a state,
     ``u̇ = r (u_cmd − u)`` with ``r = 1/τ``, integrated in the same stages (docs/
     communication.md §4). ``d`` at the end of a substep is the next substep's ``d(t)``
-    (the same time ``t + h``), so it is evaluated once.
+    (the same time ``t + h``), so it is evaluated once. With ``given``, ``(de0, de1, de2)``
+    is the caller's ``d`` at the end of the last substep (:func:`follower_step_rows`).
     """
     q0, q1, q2, q3 = Q[m, 0], Q[m, 1], Q[m, 2], Q[m, 3]
     w0, w1, w2 = W[m, 0], W[m, 1], W[m, 2]
@@ -137,7 +158,7 @@ def _follower_row(Q, W, Ua, Uc, r, lag, J, Jinv, m, t, h, nsub, amp, freq, phase
     c0, c1, c2 = Uc[m, 0], Uc[m, 1], Uc[m, 2]
     c = 0.5 * h
     g = h / 6.0
-    for _ in range(nsub):
+    for sub in range(nsub):
         a0, a1, a2, a3, a4, a5, a6 = _rhs(q0, q1, q2, q3, w0, w1, w2, u0, u1, u2,
                                           d0, d1, d2, J, Jinv, m)
         s0, s1, s2 = u0, u1, u2
@@ -157,7 +178,10 @@ def _follower_row(Q, W, Ua, Uc, r, lag, J, Jinv, m, t, h, nsub, amp, freq, phase
         if lag:
             kc0, kc1, kc2 = r * (c0 - s0), r * (c1 - s1), r * (c2 - s2)
             s0, s1, s2 = u0 + h * kc0, u1 + h * kc1, u2 + h * kc2
-        d0, d1, d2 = _dist(amp, freq, phase, bias, m, t + h)
+        if given and sub == nsub - 1:
+            d0, d1, d2 = de0, de1, de2
+        else:
+            d0, d1, d2 = _dist(amp, freq, phase, bias, m, t + h)
         f0, f1, f2, f3, f4, f5, f6 = _rhs(q0 + h * e0, q1 + h * e1, q2 + h * e2, q3 + h * e3,
                                           w0 + h * e4, w1 + h * e5, w2 + h * e6,
                                           s0, s1, s2, d0, d1, d2, J, Jinv, m)
@@ -191,7 +215,7 @@ def follower_rk4_rows(Q, W, U, J, Jinv, t0, h, nsub, amp, freq, phase, bias):
     for m in range(Q.shape[0]):
         d0, d1, d2 = _dist(amp, freq, phase, bias, m, t0[m])
         _follower_row(Q, W, U, U, 0.0, False, J, Jinv, m, t0[m], h, nsub, amp, freq, phase,
-                      bias, d0, d1, d2)
+                      bias, d0, d1, d2, False, 0.0, 0.0, 0.0)
 
 
 @njit(cache=True, error_model="numpy")
@@ -205,12 +229,12 @@ def follower_lag_rk4_rows(Q, W, Ua, Uc, tau, J, Jinv, t0, h, nsub, amp, freq, ph
     for m in range(Q.shape[0]):
         d0, d1, d2 = _dist(amp, freq, phase, bias, m, t0[m])
         _follower_row(Q, W, Ua, Uc, r, True, J, Jinv, m, t0[m], h, nsub, amp, freq, phase,
-                      bias, d0, d1, d2)
+                      bias, d0, d1, d2, False, 0.0, 0.0, 0.0)
 
 
 @njit(cache=True, error_model="numpy")
 def follower_step_rows(Q, W, U, Ua, tau, J, Jinv, Js, t0, h, nsub, amp, freq, phase, bias,
-                       d, lumped):
+                       d, lumped, memo):
     """One control step of M bodies, each row in one pass: the true ``d(t_k)`` into
     ``d (M, 3)``, ``ΔM(t_k)`` into ``lumped (M, 3)`` (:func:`lumped_rows`, with the
     applied torque), then RK4 (:func:`follower_rk4_rows`, or with ``tau > 0``
@@ -219,19 +243,31 @@ def follower_step_rows(Q, W, U, Ua, tau, J, Jinv, Js, t0, h, nsub, amp, freq, ph
     The sines of ``d(t_k)`` are evaluated once for the output and the first RK4 stage:
     the output sums them onto the offset (:func:`sinusoid_rows`), the stage onto 0.0 then
     adds the offset (:func:`_eval_sinusoids`), so both keep their own bits.
+
+    ``memo = (mt (M,), sv (M, 3, K))``, the sine memo: ``sv[m]`` holds
+    ``sin(ν t + φ)`` of row m's disturbance at ``t = mt[m]`` (NaN: none). A step stores
+    the sines of its last stage's ``d`` (at the end of the step, evaluated before the
+    RK4 stages: no store inside them); the next step takes them for ``d(t_k)`` when
+    ``t_k`` is that same float (``k·dt`` against ``(k − 1)·dt + dt``: two steps in three
+    at 10 ms), instead of calling ``sin`` again. The sine of the same argument is the
+    same number, so the memo never changes a result; :func:`simulator.replace_episodes`
+    clears the rows whose constants it replaces.
     """
+    mt, sv = memo
     lag = tau > 0.0
     r = 1.0 / tau if lag else 0.0
     Uapp = Ua if lag else U
     K = amp.shape[2]
     for m in range(Q.shape[0]):
         t = t0[m]
+        hit = mt[m] == t
         d0 = d1 = d2 = 0.0
         for a in range(3):
             so = bias[m, a]
             sr = 0.0
             for k in range(K):
-                v = amp[m, a, k] * np.sin(freq[m, a, k] * t + phase[m, a, k])
+                sn = sv[m, a, k] if hit else np.sin(freq[m, a, k] * t + phase[m, a, k])
+                v = amp[m, a, k] * sn
                 so += v
                 sr += v
             d[m, a] = so
@@ -241,9 +277,14 @@ def follower_step_rows(Q, W, U, Ua, tau, J, Jinv, Js, t0, h, nsub, amp, freq, ph
                 d1 = bias[m, a] + sr
             else:
                 d2 = bias[m, a] + sr
+        te = t
+        for _ in range(nsub):  # the end of the last substep, as _follower_row reaches it
+            te += h
+        de0, de1, de2 = _dist_memo(amp, freq, phase, bias, m, te, sv)
+        mt[m] = te
         _lumped_row(W, Uapp, d, J, Jinv, Js, lumped, m)
         _follower_row(Q, W, Uapp, U, r, lag, J, Jinv, m, t, h, nsub, amp, freq, phase, bias,
-                      d0, d1, d2)
+                      d0, d1, d2, True, de0, de1, de2)
 
 
 @njit(cache=True, error_model="numpy")
@@ -272,6 +313,71 @@ def leader_rk4_rows(Q, t0, h, nsub, amp, freq, phase, offset):
             _rk4_update(q, h, k1, k2, k3, k4)
             qnormalize(q)
             t += h
+
+
+@njit(cache=True, error_model="numpy")
+def leader_step_rows(Q, t0, t1, h, nsub, amp, freq, phase, offset, lr, memo):
+    """:func:`leader_rk4_rows` from ``t0`` then ``lr = (ω_d, ω̇_d)`` at ``t1``
+    (:func:`sinusoid_rows` with the derivative), bit for bit, with a sine memo
+    ``memo = (mt (B,), sv (B, 3, Kl))`` as in :func:`follower_step_rows`: the sines of
+    ``ω_d(t1)`` are kept, so the next step's first stage (at that same ``t1``) takes them,
+    and ``ω_d(t1)`` takes the last stage's sines when ``t0 + h`` is the same float as
+    ``t1``."""
+    mt, sv = memo
+    Kl = amp.shape[2]
+    k1 = np.empty(4)
+    k2 = np.empty(4)
+    k3 = np.empty(4)
+    k4 = np.empty(4)
+    qs = np.empty(4)
+    w = np.empty(3)
+    last = np.empty((3, Kl))  # the sines of the last stage, at time tl
+    for m in range(Q.shape[0]):
+        q = Q[m]
+        t = t0[m]
+        tl = np.nan
+        for sub in range(nsub):
+            if sub == 0 and mt[m] == t:  # _eval_sinusoids on the memo's sines
+                for a in range(3):
+                    s = 0.0
+                    for k in range(Kl):
+                        s += amp[m, a, k] * sv[m, a, k]
+                    w[a] = offset[m, a] + s
+            else:
+                _eval_sinusoids(amp[m], freq[m], phase[m], offset[m], t, w)
+            _kin_rhs(q, w, k1)
+            _eval_sinusoids(amp[m], freq[m], phase[m], offset[m], t + 0.5 * h, w)
+            _axpy(q, 0.5 * h, k1, qs)
+            _kin_rhs(qs, w, k2)
+            _axpy(q, 0.5 * h, k2, qs)
+            _kin_rhs(qs, w, k3)
+            tl = t + h
+            for a in range(3):  # _eval_sinusoids at t + h, keeping the sines
+                s = 0.0
+                for k in range(Kl):
+                    sn = np.sin(freq[m, a, k] * tl + phase[m, a, k])
+                    last[a, k] = sn
+                    s += amp[m, a, k] * sn
+                w[a] = offset[m, a] + s
+            _axpy(q, h, k3, qs)
+            _kin_rhs(qs, w, k4)
+            _rk4_update(q, h, k1, k2, k3, k4)
+            qnormalize(q)
+            t += h
+        te = t1[m]
+        same = tl == te
+        for a in range(3):  # sinusoid_rows(..., deriv=True) at t1
+            s = offset[m, a]
+            ds = 0.0
+            for k in range(Kl):
+                arg = freq[m, a, k] * te + phase[m, a, k]
+                sn = last[a, k] if same else np.sin(arg)
+                sv[m, a, k] = sn
+                s += amp[m, a, k] * sn
+                ds += amp[m, a, k] * freq[m, a, k] * np.cos(arg)
+            lr[m, a] = s
+            lr[m, 3 + a] = ds
+        mt[m] = te
 
 
 @njit(cache=True, error_model="numpy")

@@ -84,14 +84,16 @@ def obs32_rows(obs, hi, obs32):
 def _cut_phys(lo, hi, N, s0, U, bias, P, s1, out, lag, lr):
     Q0, W0, Qd0, t, k0 = s0
     Q, W, Qd, k, t1 = s1
-    J, Jinv, Js, amp, freq, phase, la, lf, lp, lo_, A, b, dt, nsub = P
+    J, Jinv, Js, amp, freq, phase, la, lf, lp, lo_, A, b, dt, nsub, memos = P
+    (mt, sv), (lmt, lsv) = memos
     d, lumped, obs, terms = out
     Ua, tau = lag
     r0, r1 = lo * N, hi * N
     return ((Q0[lo:hi], W0[lo:hi], Qd0[lo:hi], t[lo:hi], k0[lo:hi]), U[r0:r1],
             bias[r0:r1],
             (J[r0:r1], Jinv[r0:r1], Js[r0:r1], amp[r0:r1], freq[r0:r1], phase[r0:r1],
-             la[lo:hi], lf[lo:hi], lp[lo:hi], lo_[lo:hi], A[lo:hi], b[lo:hi], dt, nsub),
+             la[lo:hi], lf[lo:hi], lp[lo:hi], lo_[lo:hi], A[lo:hi], b[lo:hi], dt, nsub,
+             ((mt[r0:r1], sv[r0:r1]), (lmt[lo:hi], lsv[lo:hi]))),
             (Q[lo:hi], W[lo:hi], Qd[lo:hi], k[lo:hi], t1[lo:hi]),
             (d[lo:hi], lumped[lo:hi], obs[lo:hi], terms[lo:hi]),
             (Ua[r0:r1] if tau > 0.0 else Ua, tau), lr[lo:hi])

@@ -13,7 +13,7 @@ kernels over all ``B·N`` rows.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
@@ -51,18 +51,31 @@ class EpisodeParams:
     b: NDArray  # (B, N)
     control_dt: float
     substeps: int
+    #: the sine memo of the disturbance ``(mt (B·N,), sv (B·N, 3, K))`` and of the leader
+    #: rate ``(B,), (B, 3, Kl)``: ``sin(ν t + φ)`` at the time ``mt`` of each row's last
+    #: evaluation (NaN: none), a cache of a function of these constants that the next step
+    #: reads (``dynamics.follower_step_rows``, ``dynamics.leader_step_rows``); it never
+    #: changes a result. Not an init field: every object starts with its own, empty memo
+    memo: tuple = field(init=False, repr=False)
+    leader_memo: tuple = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        M, B = self.amp.shape[0], self.leader_amp.shape[0]
+        object.__setattr__(self, "memo", (np.full(M, np.nan), np.zeros(self.amp.shape)))
+        object.__setattr__(self, "leader_memo",
+                           (np.full(B, np.nan), np.zeros(self.leader_amp.shape)))
 
     @property
     def kernel_args(self) -> tuple:  # noqa: D401
         """``(J, Jinv, Js, amp, freq, phase, leader_amp, leader_freq, leader_phase,
-        leader_offset, A, b, dt, nsub)``
+        leader_offset, A, b, dt, nsub, (memo, leader_memo))``
         in the order :func:`step_rows` takes them (the arrays are updated in place by
         :func:`replace_episodes`, so the tuple stays valid for this object)."""
         args = self.__dict__.get("_args")
         if args is None:
             args = (self.J, self.Jinv, self.Js, self.amp, self.freq, self.phase, self.leader_amp,
                     self.leader_freq, self.leader_phase, self.leader_offset, self.A, self.b, self.control_dt,
-                    self.substeps)
+                    self.substeps, (self.memo, self.leader_memo))
             object.__setattr__(self, "_args", args)
         return args
 
@@ -161,6 +174,7 @@ def replace_episodes(p: EpisodeParams, idx: NDArray, scens: list[Scenario],
     for name in ("leader_amp", "leader_freq", "leader_phase"):
         getattr(p, name)[idx] = _pad_last(getattr(one, name), Kl)
     p.leader_offset[idx], p.A[idx], p.b[idx] = one.leader_offset, one.A, one.b
+    p.memo[0][rows] = p.leader_memo[0][idx] = np.nan  # their memoised sines are stale
     return p
 
 
@@ -219,7 +233,8 @@ def step_rows(s0, U, bias, P, s1, out, lag, lr):
     Q0, W0, Qd0, t, k0 = s0
     Q, W, Qd, k, t1 = s1
     d, lumped, obs, terms = out
-    J, Jinv, Js, amp, freq, phase, leader_amp, leader_freq, leader_phase, leader_offset, A, b, dt, nsub = P
+    J, Jinv, Js, amp, freq, phase, leader_amp, leader_freq, leader_phase, leader_offset, A, b, dt, nsub, \
+        memos = P
     Ua, tau = lag
     B, N = Q0.shape[0], Q0.shape[1]
     M = B * N
@@ -241,9 +256,9 @@ def step_rows(s0, U, bias, P, s1, out, lag, lr):
             t_rows[e * N + i] = t[e]
     h = dt / nsub
     _dyn.follower_step_rows(Qr, Wr, U, Ua, tau, J, Jinv, Js, t_rows, h, nsub, amp, freq,
-                            phase, bias, d.reshape(M, 3), lumped.reshape(M, 3))
-    _dyn.leader_rk4_rows(Qd, t, h, nsub, leader_amp, leader_freq, leader_phase, leader_offset)
-    _dyn.sinusoid_rows(leader_amp, leader_freq, leader_phase, leader_offset, t1, lr, True)
+                            phase, bias, d.reshape(M, 3), lumped.reshape(M, 3), memos[0])
+    _dyn.leader_step_rows(Qd, t, t1, h, nsub, leader_amp, leader_freq, leader_phase,
+                          leader_offset, lr, memos[1])
     if obs.shape[2] == 0:  # a later stage forms the observations (communication)
         term_rows(Q, W, Qd, lr[:, :3], A, terms)
     else:
