@@ -317,6 +317,45 @@ def test_torque_clipping_and_saturated_flag():
     assert infos["follower_0"]["reward/effort"] == pytest.approx(2.25)
 
 
+def test_action_kernels_match_numpy():
+    """``inputs.actions_rows`` / ``actions_msg_rows`` (the batched env's action pass)
+    against numpy: the clipped torque, the saturated flag (clipped by more than 1e-9
+    relative), the clipped message, and the flat index of the first NaN or ±inf."""
+    from uav_attitude_env.inputs import actions_msg_rows, actions_rows
+
+    rng = np.random.default_rng(0)
+    M, bound = 500, 0.7
+    lim = rng.uniform(0.5, 100.0, (M, 3))
+    lim[0] = 0.0
+    raw = rng.uniform(-1.5, 1.5, (M, 7))
+    raw[1, :3], raw[2, :3] = 1.0, -1.0  # at the limit
+    raw[3, :3], raw[4, :3] = [1 + 5e-10, 0.2, 0.2], [0.3, -(1 + 2e-9), 0.1]  # within/beyond
+    raw[5, 3:] = [2.0, -2.0, 0.5, -0.0]
+    for normalized in (True, False):
+        x = raw if normalized else raw * 50.0
+        v = x[:, :3] * lim if normalized else x[:, :3]
+        want, want_sat = np.clip(v, -lim, lim), (np.abs(v) > lim * (1 + 1e-9)).any(axis=1)
+        want_msg = np.clip(x[:, 3:] * (bound if normalized else 1.0), -bound, bound)
+        torque, msg, sat = np.empty((M, 3)), np.empty((M, 4)), np.empty(M, bool)
+        assert actions_rows(np.ascontiguousarray(x[:, :3]), lim, normalized, torque, sat) == -1
+        np.testing.assert_array_equal(torque, want)
+        np.testing.assert_array_equal(sat, want_sat)
+        torque[:], sat[:] = np.nan, False
+        assert actions_msg_rows(x, lim, normalized, bound, torque, msg, sat) == -1
+        np.testing.assert_array_equal(torque, want)
+        np.testing.assert_array_equal(sat, want_sat)
+        np.testing.assert_array_equal(msg, want_msg)
+        if normalized:
+            assert want_sat[1:5].tolist() == [False, False, False, True]
+    for bad in (np.nan, np.inf, -np.inf):
+        x = raw.copy()
+        x[7, 5], x[9, 1] = bad, np.nan
+        assert actions_msg_rows(x, lim, True, bound, torque, msg, sat) == 7 * 7 + 5
+        x3 = np.ascontiguousarray(raw[:, :3])
+        x3[4, 2], x3[300, 0] = bad, np.nan
+        assert actions_rows(x3, lim, True, torque, sat) == 4 * 3 + 2
+
+
 def test_action_mode_torque():
     env = U.parallel_env("quadrotor", action_mode="torque")
     lim = env.family.torque_limit

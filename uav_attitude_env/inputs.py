@@ -266,34 +266,50 @@ def first_nonfinite(x):
 
 @njit(cache=True, error_model="numpy")
 def scale_clip_rows(raw, lim, normalized, torque, saturated):
-    """torque = clip(raw·lim or raw, ±lim) per row; saturated[m]: an axis was clipped.
+    """torque = clip(raw·lim or raw, ±lim) per row; saturated[m]: an axis was clipped by
+    more than 1e-9 relative (a value at the limit up to rounding is not saturated).
 
-    ``raw``/``torque`` ``(M, 3)``, ``lim`` ``(M, 3)`` N·m (the env's per-axis limit).
+    ``raw``/``torque`` ``(M, 3)``, ``lim`` ``(M, 3)`` N·m (the env's per-axis limit, ≥ 0).
+    Selects, not branches, so the loop vectorises (for ``lim ≥ 0``, beyond
+    ``lim·(1 + 1e-9)`` implies beyond ``lim``).
     """
     for m in range(raw.shape[0]):
         sat = False
         for a in range(3):
             lo = lim[m, a]
             v = raw[m, a] * lo if normalized else raw[m, a]
-            if v > lo:
-                sat = sat or v > lo * (1 + 1e-9)
-                v = lo
-            elif v < -lo:
-                sat = sat or v < -lo * (1 + 1e-9)
-                v = -lo
-            torque[m, a] = v
+            sat |= (v > lo * (1 + 1e-9)) | (v < -lo * (1 + 1e-9))
+            torque[m, a] = lo if v > lo else (-lo if v < -lo else v)
         saturated[m] = sat
+
+
+@njit(inline="always", cache=True)
+def _first_nonfinite(flat):
+    """Index of the first NaN or ±inf of the float64 ``flat``, or -1: a count over the
+    exponent bits (all ones only for NaN and inf), which vectorises, then a scan for the
+    index only when there is one."""
+    bits = flat.view(np.uint64)
+    e = np.uint64(0x7FF0000000000000)
+    n = 0
+    for k in range(bits.shape[0]):
+        n += (bits[k] & e) == e
+    if n == 0:
+        return -1
+    for k in range(flat.shape[0]):
+        if not np.isfinite(flat[k]):
+            return k
+    return -1
 
 
 @njit(cache=True, error_model="numpy")
 def actions_rows(raw, lim, normalized, torque, saturated):
     """Check and scale actions in one pass: returns the flat index of the first NaN/inf
-    entry of ``raw (M, 3)`` (nothing written then), else -1 after scaling and clipping
-    (``torque = clip(raw·lim or raw, ±lim)``, ``saturated[m]``: an axis was clipped)."""
-    flat = raw.reshape(-1)
-    for k in range(flat.shape[0]):
-        if not np.isfinite(flat[k]):
-            return k
+    entry of ``raw (M, 3)`` float64 (nothing written then), else -1 after scaling and
+    clipping (``torque = clip(raw·lim or raw, ±lim)``, ``saturated[m]``: an axis was
+    clipped)."""
+    k = _first_nonfinite(raw.reshape(-1))
+    if k >= 0:
+        return k
     scale_clip_rows(raw, lim, normalized, torque, saturated)
     return -1
 
@@ -304,10 +320,9 @@ def actions_msg_rows(raw, lim, normalized, bound, torque, msg, saturated):
     columns are scaled and clipped into ``torque (M, 3)``, the message columns scaled by
     ``bound`` in normalized mode and clipped to ``±bound`` into ``msg (M, K)``. Returns the
     flat index of the first NaN/inf, or -1."""
-    flat = raw.reshape(-1)
-    for k in range(flat.shape[0]):
-        if not np.isfinite(flat[k]):
-            return k
+    k = _first_nonfinite(raw.reshape(-1))
+    if k >= 0:
+        return k
     scale_clip_rows(raw[:, :3], lim, normalized, torque, saturated)
     sc = bound if normalized else 1.0
     for m in range(raw.shape[0]):
