@@ -132,18 +132,16 @@ def measure_rows(hist, Q, W, k, ds, active, Qm, Wm):
 
 
 @njit(inline="always", cache=True, error_model="numpy")
-def _lost(u, p, pgb, pbg, ge, gb):
-    """Whether the packet of draw ``u`` is dropped, and the link's Gilbert–Elliott state
-    after it (``ge``: bursty, ``gb`` 0 good, 1 bad; else independent, probability ``p``).
-    Scalars only: a helper that takes arrays costs a reference count per call."""
-    if ge:
-        if gb == 0:
-            if u < pgb:
-                gb = 1
-        elif u < pbg:
-            gb = 0
-        return gb == 1, gb
-    return u < p, gb
+def _gilbert_elliott(u, pgb, pbg, gb):
+    """The link's Gilbert–Elliott state after draw ``u`` (0 good, 1 bad: the packet is
+    dropped), from ``gb``. Scalars only: a helper that takes arrays costs a reference
+    count per call."""
+    if gb == 0:
+        if u < pgb:
+            gb = 1
+    elif u < pbg:
+        gb = 0
+    return gb
 
 
 @njit(cache=True, error_model="numpy")
@@ -211,9 +209,14 @@ def transmit_rows(k, active, first, Qm, Wm, msg, Qd, lr, rings, held, buf, lk, k
                         continue  # nothing newer: keep the packet held
                     p = P[i, link]
                     if p > 0.0:
-                        lost, GB[e, i, link] = _lost(_uniform(key[e], kk, i * L1 + link), p,
-                                                     PGB[i, link], PBG[i, link], ge,
-                                                     GB[e, i, link])
+                        u = _uniform(key[e], kk, i * L1 + link)
+                        if ge:  # only the bursty model reads and writes GB
+                            gb = _gilbert_elliott(u, PGB[i, link], PBG[i, link],
+                                                  GB[e, i, link])
+                            GB[e, i, link] = gb
+                            lost = gb == 1
+                        else:  # independent, probability p
+                            lost = u < p
                         if lost:
                             continue  # hold the last packet received
                 S[e, i, link] = c
