@@ -287,6 +287,28 @@ def follower_step_rows(Q, W, U, Ua, tau, J, Jinv, Js, t0, h, nsub, amp, freq, ph
                       d0, d1, d2, True, de0, de1, de2)
 
 
+@njit(inline="always", cache=True, error_model="numpy")
+def _leader_stages_123(q, w, h, amp, freq, phase, offset, t, k1, k2, k3, qs):
+    """The leader's first three RK4 stages from ``w = ω_d(t)``: k1, then ``ω_d(t + h/2)``
+    into ``w``, k2 and k3."""
+    _kin_rhs(q, w, k1)
+    _eval_sinusoids(amp, freq, phase, offset, t + 0.5 * h, w)
+    _axpy(q, 0.5 * h, k1, qs)
+    _kin_rhs(qs, w, k2)
+    _axpy(q, 0.5 * h, k2, qs)
+    _kin_rhs(qs, w, k3)
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def _leader_stage_4(q, w, h, k1, k2, k3, k4, qs):
+    """The leader's last RK4 stage from ``w = ω_d(t + h)``, the update of ``q`` and its
+    renormalisation."""
+    _axpy(q, h, k3, qs)
+    _kin_rhs(qs, w, k4)
+    _rk4_update(q, h, k1, k2, k3, k4)
+    qnormalize(q)
+
+
 @njit(cache=True, error_model="numpy")
 def leader_rk4_rows(Q, t0, h, nsub, amp, freq, phase, offset):
     """In-place RK4 of the leader kinematics with analytic ω_d(t) inside the stages."""
@@ -301,17 +323,10 @@ def leader_rk4_rows(Q, t0, h, nsub, amp, freq, phase, offset):
         t = t0[m]
         for _ in range(nsub):
             _eval_sinusoids(amp[m], freq[m], phase[m], offset[m], t, w)
-            _kin_rhs(q, w, k1)
-            _eval_sinusoids(amp[m], freq[m], phase[m], offset[m], t + 0.5 * h, w)
-            _axpy(q, 0.5 * h, k1, qs)
-            _kin_rhs(qs, w, k2)
-            _axpy(q, 0.5 * h, k2, qs)
-            _kin_rhs(qs, w, k3)
+            _leader_stages_123(q, w, h, amp[m], freq[m], phase[m], offset[m], t, k1, k2, k3,
+                               qs)
             _eval_sinusoids(amp[m], freq[m], phase[m], offset[m], t + h, w)
-            _axpy(q, h, k3, qs)
-            _kin_rhs(qs, w, k4)
-            _rk4_update(q, h, k1, k2, k3, k4)
-            qnormalize(q)
+            _leader_stage_4(q, w, h, k1, k2, k3, k4, qs)
             t += h
 
 
@@ -321,8 +336,8 @@ def leader_step_rows(Q, t0, t1, h, nsub, amp, freq, phase, offset, lr, memo):
     (:func:`sinusoid_rows` with the derivative), bit for bit, with a sine memo
     ``memo = (mt (B,), sv (B, 3, Kl))`` as in :func:`follower_step_rows`: the sines of
     ``ω_d(t1)`` are kept, so the next step's first stage (at that same ``t1``) takes them,
-    and ``ω_d(t1)`` takes the last stage's sines when ``t0 + h`` is the same float as
-    ``t1``."""
+    and ``ω_d(t1)`` takes the last stage's sines (stored into the memo as they are
+    computed) when ``t0 + h`` is the same float as ``t1``."""
     mt, sv = memo
     Kl = amp.shape[2]
     k1 = np.empty(4)
@@ -331,7 +346,6 @@ def leader_step_rows(Q, t0, t1, h, nsub, amp, freq, phase, offset, lr, memo):
     k4 = np.empty(4)
     qs = np.empty(4)
     w = np.empty(3)
-    last = np.empty((3, Kl))  # the sines of the last stage, at time tl
     for m in range(Q.shape[0]):
         q = Q[m]
         t = t0[m]
@@ -345,24 +359,12 @@ def leader_step_rows(Q, t0, t1, h, nsub, amp, freq, phase, offset, lr, memo):
                     w[a] = offset[m, a] + s
             else:
                 _eval_sinusoids(amp[m], freq[m], phase[m], offset[m], t, w)
-            _kin_rhs(q, w, k1)
-            _eval_sinusoids(amp[m], freq[m], phase[m], offset[m], t + 0.5 * h, w)
-            _axpy(q, 0.5 * h, k1, qs)
-            _kin_rhs(qs, w, k2)
-            _axpy(q, 0.5 * h, k2, qs)
-            _kin_rhs(qs, w, k3)
+            _leader_stages_123(q, w, h, amp[m], freq[m], phase[m], offset[m], t, k1, k2, k3,
+                               qs)
             tl = t + h
-            for a in range(3):  # _eval_sinusoids at t + h, keeping the sines
-                s = 0.0
-                for k in range(Kl):
-                    sn = np.sin(freq[m, a, k] * tl + phase[m, a, k])
-                    last[a, k] = sn
-                    s += amp[m, a, k] * sn
-                w[a] = offset[m, a] + s
-            _axpy(q, h, k3, qs)
-            _kin_rhs(qs, w, k4)
-            _rk4_update(q, h, k1, k2, k3, k4)
-            qnormalize(q)
+            for a in range(3):  # _eval_sinusoids at t + h, its sines into the memo
+                w[a] = offset[m, a] + _axis_memo(amp, freq, phase, m, a, tl, sv)
+            _leader_stage_4(q, w, h, k1, k2, k3, k4, qs)
             t += h
         te = t1[m]
         same = tl == te
@@ -371,7 +373,7 @@ def leader_step_rows(Q, t0, t1, h, nsub, amp, freq, phase, offset, lr, memo):
             ds = 0.0
             for k in range(Kl):
                 arg = freq[m, a, k] * te + phase[m, a, k]
-                sn = last[a, k] if same else np.sin(arg)
+                sn = sv[m, a, k] if same else np.sin(arg)
                 sv[m, a, k] = sn
                 s += amp[m, a, k] * sn
                 ds += amp[m, a, k] * freq[m, a, k] * np.cos(arg)
