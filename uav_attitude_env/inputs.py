@@ -256,8 +256,15 @@ def option_array(x: Any, k: int, name: str, B: int, N: int) -> NDArray[np.float6
 
 @njit(cache=True, error_model="numpy")
 def first_nonfinite(x):
-    """Flat index of the first NaN/inf entry of ``x``, or -1."""
+    """Flat index of the first NaN/inf entry of ``x``, or -1: a count of them first, a
+    loop without an early exit that vectorises, then a scan for the index only when there
+    is one."""
     flat = x.reshape(-1)
+    n = 0
+    for k in range(flat.shape[0]):
+        n += not np.isfinite(flat[k])
+    if n == 0:
+        return -1
     for k in range(flat.shape[0]):
         if not np.isfinite(flat[k]):
             return k
@@ -283,31 +290,13 @@ def scale_clip_rows(raw, lim, normalized, torque, saturated):
         saturated[m] = sat
 
 
-@njit(inline="always", cache=True)
-def _first_nonfinite(flat):
-    """Index of the first NaN or ±inf of the float64 ``flat``, or -1: a count over the
-    exponent bits (all ones only for NaN and inf), which vectorises, then a scan for the
-    index only when there is one."""
-    bits = flat.view(np.uint64)
-    e = np.uint64(0x7FF0000000000000)
-    n = 0
-    for k in range(bits.shape[0]):
-        n += (bits[k] & e) == e
-    if n == 0:
-        return -1
-    for k in range(flat.shape[0]):
-        if not np.isfinite(flat[k]):
-            return k
-    return -1
-
-
 @njit(cache=True, error_model="numpy")
 def actions_rows(raw, lim, normalized, torque, saturated):
     """Check and scale actions in one pass: returns the flat index of the first NaN/inf
-    entry of ``raw (M, 3)`` float64 (nothing written then), else -1 after scaling and
+    entry of ``raw (M, 3)`` (nothing written then), else -1 after scaling and
     clipping (``torque = clip(raw·lim or raw, ±lim)``, ``saturated[m]``: an axis was
     clipped)."""
-    k = _first_nonfinite(raw.reshape(-1))
+    k = first_nonfinite(raw)
     if k >= 0:
         return k
     scale_clip_rows(raw, lim, normalized, torque, saturated)
@@ -320,7 +309,7 @@ def actions_msg_rows(raw, lim, normalized, bound, torque, msg, saturated):
     columns are scaled and clipped into ``torque (M, 3)``, the message columns scaled by
     ``bound`` in normalized mode and clipped to ``±bound`` into ``msg (M, K)``. Returns the
     flat index of the first NaN/inf, or -1."""
-    k = _first_nonfinite(raw.reshape(-1))
+    k = first_nonfinite(raw)
     if k >= 0:
         return k
     scale_clip_rows(raw[:, :3], lim, normalized, torque, saturated)
