@@ -233,8 +233,8 @@ def step_rows(s0, U, bias, P, s1, out, lag, lr):
     Q0, W0, Qd0, t, k0 = s0
     Q, W, Qd, k, t1 = s1
     d, lumped, obs, terms = out
-    J, Jinv, Js, amp, freq, phase, leader_amp, leader_freq, leader_phase, leader_offset, A, b, dt, nsub, \
-        memos = P
+    (J, Jinv, Js, amp, freq, phase, leader_amp, leader_freq, leader_phase, leader_offset, A, b,
+     dt, nsub, memos) = P
     Ua, tau = lag
     B, N = Q0.shape[0], Q0.shape[1]
     M = B * N

@@ -111,7 +111,8 @@ def _uniform(key, k, link):
 @njit(cache=True, error_model="numpy")
 def measure_rows(hist, Q, W, k, ds, active, Qm, Wm):
     """Sensor stage: push the true state of step ``k[e]`` into ``hist = (HQ, HW)``
-    (``(ds+1, B, N, 4/3)`` rings, slot-major as the packet rings) and read the state ``ds`` steps old into ``Qm, Wm``."""
+    (``(ds+1, B, N, 4/3)`` rings, slot-major as the packet rings) and read the state
+    ``ds`` steps old into ``Qm, Wm``."""
     HQ, HW = hist
     H, B, N = HQ.shape[0], HQ.shape[1], HQ.shape[2]
     for e in range(B):
@@ -150,8 +151,8 @@ def transmit_rows(k, active, first, Qm, Wm, msg, Qd, lr, rings, held, buf, lk, k
     """Transmission stage of step ``k[e]`` for the envs where ``active``.
 
     rings ``= (RF (H,B,N,7+M), RL (H,B,10))`` sent packets, slot-major (the packets of
-    one step lie together: a block of envs writes and reads two contiguous runs); held ``= (HF (B,N,N,7+M),
-    HL (B,N,10))`` the packet each receiver holds; buf ``= (S (B,N,N+1) sent step held,
+    one step lie together: a block of envs writes and reads two contiguous runs); held
+    ``= (HF (B,N,N,7+M), HL (B,N,10))`` the packet each receiver holds; buf ``= (S (B,N,N+1) sent step held,
     −1 none; GB (B,N,N+1) Gilbert–Elliott state)``; lk ``= (D, P, PGB, PBG, ge)`` per-link
     delays (steps), loss, G→B and B→G probabilities, bursty flag; graph ``= (AF (B,N,N),
     BF (B,N))`` the links in force; ``first[e]``: a reset (every link in force takes the
