@@ -43,7 +43,7 @@ def stage_shapes(B: int, N: int, H: int, M: int, K: int, ds: int) -> dict[str, t
     delay. Fields with a leading ``B`` are per env (cut into blocks of rows). The rings
     (HQ, HW, RF, RL) are slot-major, ``(slots, B, ...)``: one step's entries of a block
     of envs lie together, so a step writes one contiguous run and reads another (the
-    per-env layout cost the fused step about 7 % at B = 1024, docs/speed.md)."""
+    per-env layout cost the fused step about 6 % at B = 1024, docs/speed.md)."""
     PK = STATE_PACKET + M
     L = (N, N + 1)
     return {"HQ": (ds + 1, B, N, 4), "HW": (ds + 1, B, N, 3), "RF": (H, B, N, PK),
